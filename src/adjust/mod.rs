@@ -1,0 +1,1 @@
+//! `adjust`: being written.

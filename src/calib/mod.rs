@@ -1,0 +1,1 @@
+//! `calib`: not implemented yet (see the open issues).

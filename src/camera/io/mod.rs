@@ -1,0 +1,2 @@
+//! Camera files: OpenCV FileStorage YAML/XML, mrcal `.cameramodel`, Metashape XML, COLMAP
+//! `cameras.txt`.

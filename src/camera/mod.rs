@@ -1,0 +1,296 @@
+//! Cameras: the [`LensModel`] trait, the lens models, and camera files ([`io`]).
+//!
+//! Pixel convention: OpenCV's, the centre of the top-left pixel is (0, 0). Camera frame: x
+//! right, y down, z forward. Every model describes its parameters once, in a static
+//! [`ParamSpec`] table whose order is the storage order; file I/O, `camera show`, fixing
+//! parameters by name and report labels are all driven from that table.
+//!
+//! Models:
+//! - [`Pinhole`]: fx, fy, cx, cy.
+//! - [`OpenCv`]: fx, fy, cx, cy and 4, 5, 8, 12 or 14 distortion coefficients in OpenCV's order
+//!   k1, k2, p1, p2, k3, k4, k5, k6, s1, s2, s3, s4, τx, τy.
+//! - [`BrownFraser`]: the photogrammetric model (c, xp, yp, K1..K3, P1, P2, B1, B2) in
+//!   millimetres with an explicit pixel pitch; the correction applies to *measured* image
+//!   coordinates, so projection is the iterative direction.
+//! - [`KannalaBrandt`]: OpenCV's fisheye model, fx, fy, cx, cy, k1..k4.
+
+pub mod io;
+
+mod brown;
+mod kannala_brandt;
+mod opencv;
+mod pinhole;
+
+use nalgebra::{DMatrix, Matrix2x3, Point2, Vector3};
+use serde::{Deserialize, Serialize};
+
+/// Unit of a lens parameter.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub enum ParamUnit {
+    /// Pixels.
+    Pixel,
+    /// Millimetres.
+    Millimetre,
+    /// Dimensionless (distortion of normalised coordinates).
+    Unitless,
+    /// Inverse powers of millimetres (photogrammetric distortion terms, e.g. K1 in mm⁻²).
+    PerMillimetrePower(i8),
+    /// Radians (e.g. the tilt angles τx, τy).
+    Radian,
+}
+
+/// Which group a parameter belongs to, so that a whole group can be fixed or freed.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub enum ParamGroup {
+    /// Focal length / principal distance.
+    Focal,
+    /// Principal point.
+    PrincipalPoint,
+    /// Radial distortion.
+    Radial,
+    /// Decentring (tangential) distortion.
+    Tangential,
+    /// Thin-prism distortion.
+    ThinPrism,
+    /// Sensor tilt.
+    Tilt,
+    /// Affinity and shear (B1, B2).
+    Affinity,
+}
+
+/// The description of one lens parameter: the single source of names, order, units and defaults.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct ParamSpec {
+    /// The name as written in files and on the command line (`fx`, `k1`, `P2`, …).
+    pub name: &'static str,
+    /// Unit.
+    pub unit: ParamUnit,
+    /// Group.
+    pub group: ParamGroup,
+    /// Default value (0 for distortion terms).
+    pub default: f64,
+    /// One line for people.
+    pub description: &'static str,
+}
+
+/// Why a point could not be projected.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[non_exhaustive]
+pub enum ProjectError {
+    /// The point is at or behind the camera's z = 0 plane (for models that cannot see there).
+    #[error("point is behind the camera (z = {z})")]
+    BehindCamera {
+        /// The point's z in the camera frame.
+        z: f64,
+    },
+    /// A coordinate is NaN or infinite.
+    #[error("point has a non-finite coordinate")]
+    NonFinite,
+    /// An iterative projection (Brown–Fraser) did not converge.
+    #[error("projection did not converge after {iterations} iterations (residual {residual})")]
+    NotConverged {
+        /// Iterations used.
+        iterations: usize,
+        /// Last residual.
+        residual: f64,
+    },
+}
+
+/// Why a pixel could not be unprojected.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[non_exhaustive]
+pub enum UnprojectError {
+    /// A coordinate is NaN or infinite.
+    #[error("pixel has a non-finite coordinate")]
+    NonFinite,
+    /// The iteration did not reach 1e-12 in normalised coordinates.
+    #[error("unprojection did not converge after {iterations} iterations (residual {residual})")]
+    NotConverged {
+        /// Iterations used.
+        iterations: usize,
+        /// Last residual in normalised coordinates.
+        residual: f64,
+    },
+}
+
+/// Errors in building or changing a model.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[non_exhaustive]
+pub enum ModelError {
+    /// Wrong number of parameters.
+    #[error("{model} takes {expected} parameters, got {got}")]
+    ParamCount {
+        /// Model name.
+        model: &'static str,
+        /// Expected counts, in words.
+        expected: String,
+        /// What was given.
+        got: usize,
+    },
+    /// A parameter value is not acceptable (non-finite, zero focal length, …).
+    #[error("{model}: parameter {name} = {value} is invalid: {why}")]
+    BadParam {
+        /// Model name.
+        model: &'static str,
+        /// Parameter name.
+        name: &'static str,
+        /// Value.
+        value: f64,
+        /// Why.
+        why: &'static str,
+    },
+}
+
+/// Projection with its analytic Jacobians.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ProjectionJacobians {
+    /// The pixel (OpenCV convention).
+    pub q_px: Point2<f64>,
+    /// d pixel / d point (camera frame), 2×3.
+    pub dq_dp: Matrix2x3<f64>,
+    /// d pixel / d parameters, 2×N in [`LensModel::param_specs`] order.
+    pub dq_dparams: DMatrix<f64>,
+}
+
+/// A lens model: projection from the camera frame to pixels and back.
+///
+/// Camera frame x right, y down, z forward; pixels in the OpenCV convention.
+pub trait LensModel {
+    /// Model name as in files (`pinhole`, `opencv8`, `brown_fraser`, `kannala_brandt`).
+    fn model_name(&self) -> &'static str;
+    /// Parameter table, in storage order.
+    fn param_specs(&self) -> &'static [ParamSpec];
+    /// Current parameter values, in [`LensModel::param_specs`] order.
+    fn params(&self) -> Vec<f64>;
+    /// Replaces all parameter values.
+    ///
+    /// # Errors
+    /// [`ModelError`] on a wrong count or invalid value.
+    fn set_params(&mut self, params: &[f64]) -> Result<(), ModelError>;
+    /// Projects a point of the camera frame to a pixel.
+    ///
+    /// # Errors
+    /// [`ProjectError`] when the point cannot be seen by the model.
+    fn project(&self, p_cam: &Vector3<f64>) -> Result<Point2<f64>, ProjectError>;
+    /// Projects with analytic Jacobians with respect to the point and the parameters.
+    ///
+    /// # Errors
+    /// As [`LensModel::project`].
+    fn project_jacobians(&self, p_cam: &Vector3<f64>) -> Result<ProjectionJacobians, ProjectError>;
+    /// Unprojects a pixel to normalised coordinates (x/z, y/z) — the ray (x, y, 1) — converged to
+    /// 1e-12 in normalised coordinates.
+    ///
+    /// # Errors
+    /// [`UnprojectError::NotConverged`] when the iteration does not converge.
+    fn unproject(&self, q_px: &Point2<f64>) -> Result<Point2<f64>, UnprojectError>;
+    /// The radius in normalised coordinates (tan of the off-axis angle for pinhole-like models,
+    /// the angle θ for fisheye) up to which radial distortion is monotonic: the model's valid
+    /// region. `None` when it is monotonic everywhere.
+    fn monotonic_radius(&self) -> Option<f64>;
+}
+
+/// The pinhole model: `u = fx·x/z + cx`, `v = fy·y/z + cy`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Pinhole {
+    /// Focal length in x, px.
+    pub fx: f64,
+    /// Focal length in y, px.
+    pub fy: f64,
+    /// Principal point x, px.
+    pub cx: f64,
+    /// Principal point y, px.
+    pub cy: f64,
+}
+
+/// OpenCV's radial-tangential model (with rational, thin-prism and tilt terms).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct OpenCv {
+    /// Focal length in x, px.
+    pub fx: f64,
+    /// Focal length in y, px.
+    pub fy: f64,
+    /// Principal point x, px.
+    pub cx: f64,
+    /// Principal point y, px.
+    pub cy: f64,
+    /// 4, 5, 8, 12 or 14 coefficients in OpenCV's order k1, k2, p1, p2, k3, k4, k5, k6, s1, s2,
+    /// s3, s4, τx, τy.
+    pub dist: Vec<f64>,
+}
+
+/// The photogrammetric Brown–Fraser model as DBAT and Australis define it.
+///
+/// Image coordinates in millimetres; the correction applies to measured image coordinates, so
+/// unprojection is closed-form and projection iterates. See `brown.rs` for the exact formula
+/// and the image-coordinate frame.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct BrownFraser {
+    /// Principal distance, mm.
+    pub c_mm: f64,
+    /// Principal point x, mm.
+    pub xp_mm: f64,
+    /// Principal point y, mm.
+    pub yp_mm: f64,
+    /// Radial K1, mm⁻².
+    pub k1: f64,
+    /// Radial K2, mm⁻⁴.
+    pub k2: f64,
+    /// Radial K3, mm⁻⁶.
+    pub k3: f64,
+    /// Decentring P1, mm⁻¹.
+    pub p1: f64,
+    /// Decentring P2, mm⁻¹.
+    pub p2: f64,
+    /// Affinity B1.
+    pub b1: f64,
+    /// Shear B2.
+    pub b2: f64,
+    /// Pixel pitch in x, mm (fixed, not estimated).
+    pub pixel_pitch_x_mm: f64,
+    /// Pixel pitch in y, mm (fixed, not estimated).
+    pub pixel_pitch_y_mm: f64,
+    /// Image width, px (fixes the mm frame origin).
+    pub width_px: u32,
+    /// Image height, px.
+    pub height_px: u32,
+}
+
+/// Kannala–Brandt, as OpenCV's `fisheye` module: θ_d = θ(1 + k1θ² + k2θ⁴ + k3θ⁶ + k4θ⁸).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct KannalaBrandt {
+    /// Focal length in x, px.
+    pub fx: f64,
+    /// Focal length in y, px.
+    pub fy: f64,
+    /// Principal point x, px.
+    pub cx: f64,
+    /// Principal point y, px.
+    pub cy: f64,
+    /// k1..k4.
+    pub k: [f64; 4],
+}
+
+/// Any lens model: the enum that dispatches [`LensModel`] with a `match`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "model", rename_all = "snake_case")]
+pub enum AnyLens {
+    /// Pinhole.
+    Pinhole(Pinhole),
+    /// OpenCV radial-tangential.
+    OpenCv(OpenCv),
+    /// Photogrammetric Brown–Fraser.
+    BrownFraser(BrownFraser),
+    /// Kannala–Brandt fisheye.
+    KannalaBrandt(KannalaBrandt),
+}
+
+/// A camera: a lens model and the image size.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Camera {
+    /// The lens model.
+    pub lens: AnyLens,
+    /// Image width, px.
+    pub width_px: u32,
+    /// Image height, px.
+    pub height_px: u32,
+}

@@ -1,0 +1,50 @@
+//! Subcommands. Each lives in its own file with its `Args` struct and a `run` function.
+//!
+//! Exit codes: 0 success, 1 the job ran but its result failed a check (e.g. not converged),
+//! 2 error (bad input, I/O), as [`EXIT_ERROR`].
+
+mod bal;
+mod camera;
+mod targets;
+
+use clap::{Parser, Subcommand};
+use std::process::ExitCode;
+
+/// Exit code for errors (bad input, I/O).
+pub const EXIT_ERROR: u8 = 2;
+
+/// Photogrammetric camera and boresight calibration.
+#[derive(Parser, Debug)]
+#[command(name = "boresight", version, about, long_about = None)]
+pub struct Cli {
+    /// Print less.
+    #[arg(short, long, global = true)]
+    pub quiet: bool,
+    /// Print more (repeat for more detail).
+    #[arg(short, long, global = true, action = clap::ArgAction::Count)]
+    pub verbose: u8,
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand, Debug)]
+enum Command {
+    /// Camera files: show, convert, project, unproject.
+    #[command(subcommand)]
+    Camera(camera::CameraCommand),
+    /// Coded target families: list codes, print sheets.
+    #[command(subcommand)]
+    Targets(targets::TargetsCommand),
+    /// Solve a Bundle Adjustment in the Large (BAL) problem.
+    Bal(bal::BalArgs),
+}
+
+/// Parses the command line and runs the subcommand.
+pub fn run() -> anyhow::Result<ExitCode> {
+    let cli = Cli::parse();
+    match cli.command {
+        Command::Camera(c) => camera::run(c),
+        Command::Targets(c) => targets::run(c),
+        Command::Bal(a) => bal::run(a),
+    }
+}

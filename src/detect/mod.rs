@@ -1,0 +1,1 @@
+//! `detect`: not implemented yet (see the open issues).

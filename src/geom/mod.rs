@@ -1,0 +1,1 @@
+//! `geom`: being written.

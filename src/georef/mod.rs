@@ -1,0 +1,1 @@
+//! `georef`: not implemented yet (see the open issues).

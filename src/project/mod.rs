@@ -1,0 +1,1 @@
+//! `project`: not implemented yet (see the open issues).

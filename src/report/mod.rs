@@ -1,0 +1,1 @@
+//! `report`: not implemented yet (see the open issues).

@@ -1,0 +1,1 @@
+//! `sim`: not implemented yet (see the open issues).
