@@ -3,6 +3,9 @@
 mod adjust;
 mod camera_io;
 mod camera_models;
+mod detect;
 mod geom;
+#[cfg(feature = "opencv")]
+mod opencv_live;
 mod pos;
 mod targets;

@@ -1,0 +1,1 @@
+//! Live cross-checks against the OpenCV library (feature `opencv`).
