@@ -1,0 +1,1 @@
+//! Printable target sheets (SVG at exact physical scale, PDF): being written.
