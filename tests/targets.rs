@@ -266,3 +266,475 @@ fn id_lists() {
         assert!(parse_id_list(bad).is_err(), "{bad}");
     }
 }
+
+// ---------------------------------------------------------------------------------------
+// Sheets: decode the geometry back out of the SVG that was written.
+
+use boresight::targets::sheet::{self, PageSize, SheetError, SheetSpec};
+use std::f64::consts::TAU;
+
+/// One target as recovered from the SVG drawing alone (no `data-*` attributes).
+#[derive(Debug)]
+struct DecodedTarget {
+    x_mm: f64,
+    y_mm: f64,
+    dot_radius_mm: f64,
+    /// (inner, outer) ring radius in mm, `None` without sectors.
+    ring_mm: Option<(f64, f64)>,
+    /// Bit s set iff the centre of sector s (counter-clockwise from 3 o'clock, y up on the
+    /// print) lies inside a drawn sector path.
+    code: u32,
+    label: String,
+    ink: String,
+}
+
+fn attr(n: roxmltree::Node, name: &str) -> f64 {
+    n.attribute(name)
+        .unwrap_or_else(|| panic!("missing {name}"))
+        .parse()
+        .unwrap()
+}
+
+/// Corners a, b, c, d; (outer, inner) radius; (large-arc, sweep) flags of both arcs.
+type SectorPath = ([(f64, f64); 4], (f64, f64), (u8, u8), (u8, u8));
+
+/// Parses `M ax ay A R R 0 L S bx by L cx cy A r r 0 L S' dx dy Z` (what an annular sector
+/// must look like) and returns the four corners, radii and flags.
+fn parse_sector(d: &str) -> SectorPath {
+    let t: Vec<&str> = d.split_whitespace().collect();
+    assert_eq!(t.len(), 23, "{d}");
+    assert_eq!((t[0], t[3], t[11], t[14], t[22]), ("M", "A", "L", "A", "Z"));
+    let f = |i: usize| t[i].parse::<f64>().unwrap();
+    let u = |i: usize| t[i].parse::<u8>().unwrap();
+    assert_eq!(f(4), f(5), "circular arcs");
+    assert_eq!(f(15), f(16));
+    (
+        [(f(1), f(2)), (f(9), f(10)), (f(12), f(13)), (f(20), f(21))],
+        (f(4), f(15)),
+        (u(7), u(8)),
+        (u(18), u(19)),
+    )
+}
+
+/// Print angle (counter-clockwise from +x, y up) of page point p around centre c (y down).
+fn print_angle(c: (f64, f64), p: (f64, f64)) -> f64 {
+    (-(p.1 - c.1)).atan2(p.0 - c.0).rem_euclid(TAU)
+}
+
+fn decode_svg(svg: &str, bits: u32) -> (roxmltree::Document<'_>, Vec<DecodedTarget>) {
+    let doc = roxmltree::Document::parse(svg).unwrap();
+    let mut out = Vec::new();
+    for g in doc
+        .descendants()
+        .filter(|n| n.has_tag_name("g") && n.attribute("class") == Some("target"))
+    {
+        let dot = g.children().find(|n| n.has_tag_name("circle")).unwrap();
+        let (cx, cy, r) = (attr(dot, "cx"), attr(dot, "cy"), attr(dot, "r"));
+        let ink = dot.attribute("fill").unwrap().to_string();
+        let mut code = 0u32;
+        let mut ring: Option<(f64, f64)> = None;
+        for p in g.children().filter(|n| n.has_tag_name("path")) {
+            assert_eq!(p.attribute("fill"), Some(ink.as_str()));
+            let (pts, (ro, ri), (large_o, sweep_o), (large_i, sweep_i)) =
+                parse_sector(p.attribute("d").unwrap());
+            // Corners lie on the circles the arcs claim.
+            let dist = |q: (f64, f64)| (q.0 - cx).hypot(q.1 - cy);
+            for (q, rad) in pts.iter().zip([ro, ro, ri, ri]) {
+                assert!((dist(*q) - rad).abs() < 1e-5, "{q:?} {rad}");
+            }
+            match ring {
+                None => ring = Some((ri, ro)),
+                Some(rr) => assert_eq!(rr, (ri, ro)),
+            }
+            // Outer arc counter-clockwise on the print = sweep 0 in the y-down page frame;
+            // inner arc back the other way.
+            assert_eq!((sweep_o, sweep_i), (0, 1));
+            let a0 = print_angle((cx, cy), pts[0]);
+            let a1 = print_angle((cx, cy), pts[1]);
+            assert!((print_angle((cx, cy), pts[2]) - a1).abs() < 1e-6);
+            assert!((print_angle((cx, cy), pts[3]) - a0).abs() < 1e-6);
+            let mut span = (a1 - a0).rem_euclid(TAU);
+            if span < 1e-9 {
+                span = TAU;
+            }
+            assert_eq!(large_o, u8::from(span > std::f64::consts::PI));
+            assert_eq!(large_i, large_o);
+            // Edges fall on sector boundaries.
+            let step = TAU / f64::from(bits);
+            for a in [a0, a1] {
+                let k = a / step;
+                assert!((k - k.round()).abs() < 1e-6, "edge at {a} rad");
+            }
+            for s in 0..bits {
+                let mid = (f64::from(s) + 0.5) * step;
+                if (mid - a0).rem_euclid(TAU) < span {
+                    assert_eq!(code >> s & 1, 0, "sector {s} drawn twice");
+                    code |= 1 << s;
+                }
+            }
+        }
+        let label = g
+            .children()
+            .find(|n| n.has_tag_name("text"))
+            .and_then(|n| n.text())
+            .unwrap()
+            .to_string();
+        out.push(DecodedTarget {
+            x_mm: cx,
+            y_mm: cy,
+            dot_radius_mm: r,
+            ring_mm: ring,
+            code,
+            label,
+            ink,
+        });
+    }
+    (doc, out)
+}
+
+fn check_page_scale(doc: &roxmltree::Document, w: f64, h: f64) {
+    let root = doc.root_element();
+    assert_eq!(root.attribute("width"), Some(format!("{w}mm").as_str()));
+    assert_eq!(root.attribute("height"), Some(format!("{h}mm").as_str()));
+    assert_eq!(
+        root.attribute("viewBox"),
+        Some(format!("0 0 {w} {h}").as_str())
+    );
+    let bar = doc
+        .descendants()
+        .find(|n| n.attribute("id") == Some("scale-bar-length"))
+        .unwrap();
+    assert_eq!(attr(bar, "width"), 100.0);
+    let x = attr(bar, "x");
+    assert!(x >= 0.0 && x + 100.0 <= w);
+    // The bar's end ticks are exactly 100 user units (= mm) apart.
+    let ticks: Vec<f64> = doc
+        .descendants()
+        .filter(|n| n.attribute("class") == Some("tick"))
+        .map(|n| attr(n, "x") + 0.5 * attr(n, "width"))
+        .collect();
+    assert_eq!(ticks.len(), 11);
+    assert!((ticks[10] - ticks[0] - 100.0).abs() < 1e-9);
+}
+
+#[test]
+fn svg_sheet_decodes_to_the_requested_targets() {
+    for (family, ids, r, polarity) in [
+        (Family::Metashape12, "1-60", 4.0, Polarity::BlackOnWhite),
+        (
+            Family::Metashape12,
+            "150-161,31,57",
+            2.0,
+            Polarity::WhiteOnBlack,
+        ),
+        (
+            Family::Metashape14,
+            "1,5,9-12,561",
+            3.0,
+            Polarity::BlackOnWhite,
+        ),
+        (
+            Family::Metashape20,
+            "26013,1,777",
+            2.5,
+            Polarity::BlackOnWhite,
+        ),
+        (Family::Aicon14, "1-9,516", 3.0, Polarity::BlackOnWhite),
+        (Family::Aicon12, "147", 6.0, Polarity::WhiteOnBlack),
+    ] {
+        let spec = SheetSpec {
+            family: Some(family),
+            ids: parse_id_list(ids).unwrap(),
+            dot_radius_mm: r,
+            polarity,
+            page: PageSize::A4,
+            margin_mm: SheetSpec::DEFAULT_MARGIN_MM,
+        };
+        let layout = sheet::layout(&spec).unwrap();
+        let mut seen = Vec::new();
+        for page in 0..layout.pages.len() {
+            let svg = sheet::render_svg(&layout, page);
+            let (doc, targets) = decode_svg(&svg, family.bits());
+            check_page_scale(&doc, 210.0, 297.0);
+            let (inner, outer) = family.ring_radii();
+            for t in &targets {
+                assert!((t.dot_radius_mm - r).abs() < 1e-9);
+                let (ri, ro) = t.ring_mm.unwrap();
+                assert!((ri / t.dot_radius_mm - inner).abs() < 1e-9, "{family}");
+                assert!((ro / t.dot_radius_mm - outer).abs() < 1e-9, "{family}");
+                let id = family.id_of(canonical_code(t.code, family.bits())).unwrap();
+                // Printed in canonical orientation: the drawn bits are the canonical code.
+                assert_eq!(t.code, family.code_of(id).unwrap());
+                assert_eq!(t.label, id.to_string());
+                let expected_ink = match polarity {
+                    Polarity::BlackOnWhite => "black",
+                    Polarity::WhiteOnBlack => "white",
+                };
+                assert_eq!(t.ink, expected_ink);
+                // On the page, with the whole quiet zone inside the margins.
+                let qz = (outer + 1.0) * r;
+                assert!(t.x_mm - qz >= 10.0 - 1e-9 && t.x_mm + qz <= 200.0 + 1e-9);
+                assert!(t.y_mm - qz >= 10.0 - 1e-9 && t.y_mm + qz <= 287.0 + 1e-9);
+                seen.push(id);
+            }
+            // Quiet zones do not overlap.
+            for (i, a) in targets.iter().enumerate() {
+                for b in &targets[i + 1..] {
+                    let d = (a.x_mm - b.x_mm).hypot(a.y_mm - b.y_mm);
+                    assert!(d >= 2.0 * (outer + 1.0) * r - 1e-9, "{d}");
+                }
+            }
+        }
+        assert_eq!(seen, spec.ids, "{family} {ids}");
+    }
+}
+
+#[test]
+fn svg_geometry_agrees_with_is_dark_at() {
+    // Sample the drawn sector paths (as decoded) and TargetPattern::is_dark_at on a polar grid.
+    let spec = SheetSpec {
+        family: Some(Family::Metashape16),
+        ids: vec![1, 2, 1000, 2001],
+        dot_radius_mm: 3.0,
+        polarity: Polarity::BlackOnWhite,
+        page: PageSize::A4,
+        margin_mm: 10.0,
+    };
+    let layout = sheet::layout(&spec).unwrap();
+    let (_, targets) = decode_svg(&sheet::render_svg(&layout, 0), 16);
+    for (t, placed) in targets.iter().zip(&layout.pages[0]) {
+        let (ri, ro) = t.ring_mm.unwrap();
+        for k in 0..720 {
+            let a = (f64::from(k) + 0.25) * TAU / 720.0;
+            let rho = 0.5 * (ri + ro);
+            let s = (a / (TAU / 16.0)).floor() as u32;
+            assert_eq!(
+                placed.pattern.is_dark_at(rho * a.cos(), rho * a.sin()),
+                t.code >> s & 1 == 1
+            );
+        }
+    }
+}
+
+#[test]
+fn uncoded_sheet_and_page_sizes() {
+    let spec = SheetSpec {
+        family: None,
+        ids: (1..=20).collect(),
+        dot_radius_mm: 5.0,
+        polarity: Polarity::BlackOnWhite,
+        page: PageSize::parse("300x200").unwrap(),
+        margin_mm: 10.0,
+    };
+    let layout = sheet::layout(&spec).unwrap();
+    let svg = sheet::render_svg(&layout, 0);
+    let (doc, targets) = decode_svg(&svg, 12);
+    check_page_scale(&doc, 300.0, 200.0);
+    assert_eq!(targets.len(), 20);
+    assert!(targets.iter().all(|t| t.ring_mm.is_none() && t.code == 0));
+    assert_eq!(PageSize::parse("a3").unwrap().size_mm(), (297.0, 420.0));
+    assert_eq!(PageSize::parse("A2").unwrap().size_mm(), (420.0, 594.0));
+    assert_eq!(PageSize::parse("Letter").unwrap().size_mm(), (215.9, 279.4));
+    for bad in ["A5", "0x100", "axb", "-3x4"] {
+        assert!(matches!(
+            PageSize::parse(bad),
+            Err(SheetError::InvalidPage { .. })
+        ));
+    }
+}
+
+#[test]
+fn sheet_errors() {
+    let mut spec = SheetSpec {
+        family: Some(Family::Metashape12),
+        ids: vec![1, 162],
+        dot_radius_mm: 4.0,
+        polarity: Polarity::BlackOnWhite,
+        page: PageSize::A4,
+        margin_mm: 10.0,
+    };
+    let e = sheet::layout(&spec).unwrap_err();
+    assert!(
+        e.to_string().contains("#162") && e.to_string().contains("1 to 161"),
+        "{e}"
+    );
+    spec.ids = vec![1];
+    spec.dot_radius_mm = 30.0; // needs a 270 mm cell
+    assert!(matches!(
+        sheet::layout(&spec),
+        Err(SheetError::DoesNotFit { .. })
+    ));
+    spec.dot_radius_mm = 4.0;
+    spec.ids = (1..=161).collect();
+    let layout = sheet::layout(&spec).unwrap();
+    let per_page = layout.grid.0 * layout.grid.1;
+    assert_eq!(layout.pages.len(), 161usize.div_ceil(per_page));
+    assert!(layout.pages.iter().all(|p| p.len() <= per_page));
+}
+
+// ---------------------------------------------------------------------------------------
+// Command line.
+
+fn boresight(args: &[&str]) -> std::process::Output {
+    std::process::Command::new(env!("CARGO_BIN_EXE_boresight"))
+        .args(args)
+        .output()
+        .unwrap()
+}
+
+#[test]
+fn cli_list() {
+    let out = boresight(&["targets", "list", "--family", "metashape12"]);
+    assert!(out.status.success());
+    let text = String::from_utf8(out.stdout).unwrap();
+    let lines: Vec<&str> = text.lines().collect();
+    assert_eq!(lines.len(), 161);
+    assert_eq!(lines[0], "1 71");
+    assert_eq!(lines[160], "161 2015");
+    let out = boresight(&["targets", "list", "--family", "aicon14", "--json"]);
+    assert!(out.status.success());
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(v["family"], "aicon14");
+    assert_eq!(v["targets"].as_array().unwrap().len(), 516);
+    assert_eq!(v["targets"][0]["code"], 129);
+    let out = boresight(&["targets", "list", "--family", "metashape13"]);
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("metashape12"));
+}
+
+#[test]
+fn cli_print_svg_pdf_and_refusals() {
+    let dir = tempfile::tempdir().unwrap();
+    let svg = dir.path().join("sheet.svg");
+    let s = svg.to_str().unwrap();
+    let args = [
+        "targets",
+        "print",
+        "--family",
+        "metashape12",
+        "--ids",
+        "1-60",
+        "--dot-radius-mm",
+        "4",
+        "--page",
+        "A4",
+        "-o",
+        s,
+    ];
+    let out = boresight(&args);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    // 60 targets of 4 mm do not fit one A4 page: NAME-1.svg, NAME-2.svg.
+    let p1 = dir.path().join("sheet-1.svg");
+    let p2 = dir.path().join("sheet-2.svg");
+    let mut ids = Vec::new();
+    for p in [&p1, &p2] {
+        let text = std::fs::read_to_string(p).unwrap();
+        let (_, targets) = decode_svg(&text, 12);
+        ids.extend(targets.iter().map(|t| {
+            Family::Metashape12
+                .id_of(canonical_code(t.code, 12))
+                .unwrap()
+        }));
+    }
+    assert_eq!(ids, (1..=60).collect::<Vec<_>>());
+    // A second run refuses to overwrite, and names the file.
+    let out = boresight(&args);
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("--force"));
+    let mut forced = args.to_vec();
+    forced.push("--force");
+    assert!(boresight(&forced).status.success());
+    // Ids that do not exist.
+    let out = boresight(&[
+        "targets",
+        "print",
+        "--family",
+        "metashape12",
+        "--ids",
+        "160-170",
+        "--dot-radius-mm",
+        "2",
+        "-o",
+        s,
+    ]);
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("no target #162"));
+    assert!(!svg.exists());
+    // Too large for the page.
+    let out = boresight(&[
+        "targets",
+        "print",
+        "--family",
+        "metashape12",
+        "--ids",
+        "1",
+        "--dot-radius-mm",
+        "40",
+        "-o",
+        s,
+    ]);
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("larger page"));
+    // PDF: one document with all pages at the paper size in points.
+    let pdf = dir.path().join("sheet.pdf");
+    let out = boresight(&[
+        "targets",
+        "print",
+        "--family",
+        "metashape12",
+        "--ids",
+        "1-60",
+        "--dot-radius-mm",
+        "4",
+        "--polarity",
+        "white-on-black",
+        "-o",
+        pdf.to_str().unwrap(),
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let bytes = std::fs::read(&pdf).unwrap();
+    let text = String::from_utf8_lossy(&bytes);
+    assert!(text.starts_with("%PDF-"));
+    assert!(text.contains("/Count 2"));
+    let boxes: Vec<&str> = text
+        .match_indices("/MediaBox [")
+        .map(|(i, _)| &text[i..])
+        .collect();
+    assert_eq!(boxes.len(), 2);
+    for b in boxes {
+        let inner = &b["/MediaBox [".len()..b.find(']').unwrap()];
+        let v: Vec<f64> = inner
+            .split_whitespace()
+            .map(|x| x.parse().unwrap())
+            .collect();
+        assert!((v[2] - 210.0 / 25.4 * 72.0).abs() < 1e-3, "{v:?}");
+        assert!((v[3] - 297.0 / 25.4 * 72.0).abs() < 1e-3, "{v:?}");
+    }
+    // Uncoded dots fill one page by default.
+    let dots = dir.path().join("dots.svg");
+    let out = boresight(&[
+        "targets",
+        "print",
+        "--family",
+        "uncoded",
+        "--dot-radius-mm",
+        "3",
+        "-o",
+        dots.to_str().unwrap(),
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let (_, targets) = decode_svg(&std::fs::read_to_string(&dots).unwrap(), 12);
+    assert!(targets.len() > 20 && targets.iter().all(|t| t.ring_mm.is_none()));
+}
