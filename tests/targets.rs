@@ -738,3 +738,148 @@ fn cli_print_svg_pdf_and_refusals() {
     let (_, targets) = decode_svg(&std::fs::read_to_string(&dots).unwrap(), 12);
     assert!(targets.len() > 20 && targets.iter().all(|t| t.ring_mm.is_none()));
 }
+
+/// A filled path of a PDF page: its segments as (kind, points), kind 'm', 'l' or 'c'.
+type PdfPath = Vec<(char, Vec<(f64, f64)>)>;
+
+/// Parses the filled paths, the `cm` matrix and the shown strings of an uncompressed PDF
+/// content stream as pdf-writer writes it (one operator per line).
+fn parse_pdf_content(content: &str) -> (Vec<f64>, Vec<PdfPath>, Vec<String>) {
+    let mut cm = Vec::new();
+    let mut paths = Vec::new();
+    let mut texts = Vec::new();
+    let mut current: PdfPath = Vec::new();
+    for line in content.lines() {
+        if let Some(t) = line.strip_suffix(" Tj") {
+            texts.push(t.trim_start_matches('(').trim_end_matches(')').to_string());
+            continue;
+        }
+        let tok: Vec<&str> = line.split_whitespace().collect();
+        let Some((&op, args)) = tok.split_last() else {
+            continue;
+        };
+        let v: Vec<f64> = args.iter().filter_map(|a| a.parse().ok()).collect();
+        let pts = |v: &[f64]| v.chunks(2).map(|p| (p[0], p[1])).collect::<Vec<_>>();
+        match op {
+            "cm" => cm = v,
+            "m" if current.iter().any(|(k, _)| *k == 'm') && !current.is_empty() => {
+                // A stroke-only sequence of moves and lines (marks): drop it.
+                current = vec![('m', pts(&v))];
+            }
+            "m" => current.push(('m', pts(&v))),
+            "l" => current.push(('l', pts(&v))),
+            "c" => current.push(('c', pts(&v))),
+            "f" if !current.is_empty() => paths.push(std::mem::take(&mut current)),
+            "S" | "re" => current.clear(),
+            _ => {}
+        }
+    }
+    (cm, paths, texts)
+}
+
+#[test]
+fn pdf_sheet_decodes_to_the_requested_targets() {
+    let family = Family::Metashape14;
+    let r = 3.0;
+    let spec = SheetSpec {
+        family: Some(family),
+        ids: parse_id_list("1-3,300,561").unwrap(),
+        dot_radius_mm: r,
+        polarity: Polarity::BlackOnWhite,
+        page: PageSize::A3,
+        margin_mm: 10.0,
+    };
+    let layout = sheet::layout(&spec).unwrap();
+    let pdf = sheet::render_pdf(&layout);
+    let find = |from: usize, pat: &[u8]| {
+        pdf[from..]
+            .windows(pat.len())
+            .position(|w| w == pat)
+            .unwrap()
+            + from
+    };
+    let start = find(0, b"stream\n") + "stream\n".len();
+    let end = find(start, b"endstream");
+    let raw =
+        miniz_oxide::inflate::decompress_to_vec_zlib(pdf[start..end].trim_ascii_end()).unwrap();
+    let (cm, paths, texts) = parse_pdf_content(std::str::from_utf8(&raw).unwrap());
+    // One page unit = 1 mm, y down from the top of the A3 page.
+    let s = 72.0 / 25.4;
+    let expected_cm = [s, 0.0, 0.0, -s, 0.0, 420.0 * s];
+    for (a, b) in cm.iter().zip(expected_cm) {
+        assert!((a - b).abs() < 1e-4, "{cm:?}");
+    }
+    // Dots: closed Bézier loops; their centre is the mean of the 24 equally spaced knots.
+    let bez_mid = |p0: (f64, f64), c: &[(f64, f64)]| {
+        (
+            (p0.0 + 3.0 * c[0].0 + 3.0 * c[1].0 + c[2].0) / 8.0,
+            (p0.1 + 3.0 * c[0].1 + 3.0 * c[1].1 + c[2].1) / 8.0,
+        )
+    };
+    let mut dots = Vec::new();
+    let mut sectors = Vec::new();
+    for p in &paths {
+        if p.iter().any(|(k, _)| *k == 'l') {
+            sectors.push(p);
+        } else {
+            let knots: Vec<(f64, f64)> = p.iter().map(|(_, v)| *v.last().unwrap()).collect();
+            let n = (knots.len() - 1) as f64; // first knot = last knot
+            let cx = knots[1..].iter().map(|q| q.0).sum::<f64>() / n;
+            let cy = knots[1..].iter().map(|q| q.1).sum::<f64>() / n;
+            dots.push((cx, cy));
+        }
+    }
+    assert_eq!(dots.len(), spec.ids.len());
+    let mut codes = vec![0u32; dots.len()];
+    let (inner, outer) = family.ring_radii();
+    for p in sectors {
+        // Nearest dot.
+        let start = p[0].1[0];
+        let (ti, &(cx, cy)) = dots
+            .iter()
+            .enumerate()
+            .min_by(|a, b| {
+                let da = (a.1 .0 - start.0).hypot(a.1 .1 - start.1);
+                let db = (b.1 .0 - start.0).hypot(b.1 .1 - start.1);
+                da.total_cmp(&db)
+            })
+            .unwrap();
+        // Every knot and every Bézier midpoint on the ring's circles (f32 precision).
+        let mut prev = start;
+        let mut line_end = None;
+        for (k, v) in p {
+            let q = *v.last().unwrap();
+            let mut check = vec![q];
+            if *k == 'c' {
+                check.push(bez_mid(prev, v));
+            }
+            if *k == 'l' {
+                line_end = Some(q);
+            }
+            for z in check {
+                let d = (z.0 - cx).hypot(z.1 - cy) / r;
+                assert!(
+                    (d - inner).abs() < 1e-4 || (d - outer).abs() < 1e-4,
+                    "{d} at {z:?}"
+                );
+            }
+            prev = q;
+        }
+        let a0 = print_angle((cx, cy), start);
+        let a1 = print_angle((cx, cy), line_end.unwrap());
+        let span = (a1 - a0).rem_euclid(TAU);
+        let step = TAU / 14.0;
+        for sct in 0..14 {
+            if ((f64::from(sct) + 0.5) * step - a0).rem_euclid(TAU) < span {
+                codes[ti] |= 1 << sct;
+            }
+        }
+    }
+    for (i, &id) in spec.ids.iter().enumerate() {
+        assert_eq!(family.code_of(id), Some(codes[i]), "target #{id}");
+    }
+    // Labels in order after the caption; the scale bar text last.
+    let labels: Vec<String> = spec.ids.iter().map(u32::to_string).collect();
+    assert_eq!(texts[1..texts.len() - 1], labels[..]);
+    assert!(texts[0].contains("metashape14"));
+}

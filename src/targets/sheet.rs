@@ -798,7 +798,7 @@ fn pdf_page_content(layout: &SheetLayout, page: usize) -> Vec<u8> {
 /// Renders all pages of `layout` as one PDF document. Each page's MediaBox is the paper size
 /// in points (1 mm = 72/25.4 pt), drawn with the same geometry as [`render_svg`]; arcs are
 /// cubic Béziers of at most 15° (radial error below 1e-9 of the radius), text is Helvetica
-/// (a PDF base font, not embedded).
+/// (a PDF base font, not embedded). Page streams are Flate-compressed.
 #[must_use]
 pub fn render_pdf(layout: &SheetLayout) -> Vec<u8> {
     use pdf_writer::{Finish, Name, Pdf, Rect, Ref, TextStr};
@@ -831,7 +831,10 @@ pub fn render_pdf(layout: &SheetLayout) -> Vec<u8> {
         page.contents(content_ref(i));
         page.resources().fonts().pair(Name(b"F1"), font);
         page.finish();
-        pdf.stream(content_ref(i), &pdf_page_content(layout, i));
+        let content = pdf_page_content(layout, i);
+        let packed = miniz_oxide::deflate::compress_to_vec_zlib(&content, 9);
+        pdf.stream(content_ref(i), &packed)
+            .filter(pdf_writer::Filter::FlateDecode);
     }
     pdf.finish()
 }
