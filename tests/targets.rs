@@ -883,3 +883,66 @@ fn pdf_sheet_decodes_to_the_requested_targets() {
     assert_eq!(texts[1..texts.len() - 1], labels[..]);
     assert!(texts[0].contains("metashape14"));
 }
+
+#[test]
+fn committed_ready_sheets_decode_as_named() {
+    // Every SVG under targets/ is named FAMILY_rRmm_IDS_A4[-PAGE].svg (or uncoded_rRmm_A4.svg)
+    // by targets/make_sheets.sh; decode each and check it holds what its name says.
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("targets");
+    let mut by_sheet: std::collections::BTreeMap<String, Vec<u32>> = Default::default();
+    let mut checked = 0;
+    for dir in std::fs::read_dir(&root).unwrap() {
+        let dir = dir.unwrap().path();
+        if !dir.is_dir() {
+            continue;
+        }
+        for file in std::fs::read_dir(&dir).unwrap() {
+            let path = file.unwrap().path();
+            if path.extension().and_then(|e| e.to_str()) != Some("svg") {
+                continue;
+            }
+            let name = path.file_stem().unwrap().to_str().unwrap().to_string();
+            let parts: Vec<&str> = name.split('_').collect();
+            let family = parts[0];
+            assert_eq!(dir.file_name().unwrap().to_str(), Some(family), "{name}");
+            let r: f64 = parts[1]
+                .strip_prefix('r')
+                .and_then(|s| s.strip_suffix("mm"))
+                .unwrap()
+                .parse()
+                .unwrap();
+            let svg = std::fs::read_to_string(&path).unwrap();
+            let bits = Family::from_name(family).map_or(12, |f| f.bits());
+            let (doc, targets) = decode_svg(&svg, bits);
+            check_page_scale(&doc, 210.0, 297.0);
+            assert!(!targets.is_empty(), "{name}");
+            for t in &targets {
+                assert!((t.dot_radius_mm - r).abs() < 1e-9, "{name}");
+            }
+            if family == "uncoded" {
+                assert!(targets.iter().all(|t| t.ring_mm.is_none()), "{name}");
+                checked += 1;
+                continue;
+            }
+            let f = Family::from_name(family).unwrap();
+            let ids: Vec<u32> = targets
+                .iter()
+                .map(|t| {
+                    let id = f.id_of(canonical_code(t.code, bits)).unwrap();
+                    assert_eq!(t.code, f.code_of(id).unwrap());
+                    assert_eq!(t.label, id.to_string(), "{name}");
+                    id
+                })
+                .collect();
+            let sheet = format!("{}_{}_{}", parts[0], parts[1], parts[2]);
+            by_sheet.entry(sheet).or_default().extend(ids);
+            checked += 1;
+        }
+    }
+    assert!(checked >= 10, "only {checked} sheets found");
+    for (sheet, mut ids) in by_sheet {
+        ids.sort_unstable();
+        let range = sheet.rsplit('_').next().unwrap();
+        assert_eq!(ids, parse_id_list(range).unwrap(), "{sheet}");
+    }
+}
