@@ -946,3 +946,103 @@ fn committed_ready_sheets_decode_as_named() {
         assert_eq!(ids, parse_id_list(range).unwrap(), "{sheet}");
     }
 }
+
+// ---------------------------------------------------------------------------------------
+// Real targets: the AICON 14-bit numbering and the reading direction against another
+// detector's ids on a real image (tests/data/coded_targets_real: matthiashar/marker_detection
+// in.jpg, MIT; ids and centres from expected.md, read off that detector's annotated output).
+
+/// (id, centre x, centre y, mean full ellipse axis) in px, from expected.md: the ten targets
+/// that are not strongly tilted (43 and 44 are left out; this is a code check, not a detector).
+const REAL_AICON14: [(u32, f64, f64, f64); 10] = [
+    (1, 82.1, 82.8, 24.9),
+    (106, 149.1, 53.2, 11.5),
+    (107, 202.9, 52.9, 12.95),
+    (3, 77.1, 155.8, 7.05),
+    (24, 77.3, 189.5, 7.3),
+    (91, 154.1, 216.2, 12.85),
+    (49, 324.0, 68.0, 11.45),
+    (50, 385.3, 68.3, 13.25),
+    (70, 322.9, 193.0, 12.65),
+    (71, 384.6, 193.4, 12.6),
+];
+
+#[test]
+fn aicon14_ids_of_real_targets_read_counter_clockwise_with_y_up() {
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("tests/data/coded_targets_real/in.jpg");
+    let img = image::open(&path).unwrap().to_luma8();
+    let (w, h) = img.dimensions();
+    // Bilinear sample, OpenCV pixel convention (centre of the top-left pixel at (0, 0)).
+    let at = |x: f64, y: f64| -> f64 {
+        let (x0, y0) = (x.floor(), y.floor());
+        let (fx, fy) = (x - x0, y - y0);
+        let (i, j) = (x0 as u32, y0 as u32);
+        assert!(i + 1 < w && j + 1 < h);
+        let p = |a: u32, b: u32| f64::from(img.get_pixel(a, b).0[0]);
+        p(i, j) * (1.0 - fx) * (1.0 - fy)
+            + p(i + 1, j) * fx * (1.0 - fy)
+            + p(i, j + 1) * (1.0 - fx) * fy
+            + p(i + 1, j + 1) * fx * fy
+    };
+    let f = Family::Aicon14;
+    let (inner, outer) = f.ring_radii();
+    let mut mirrored_differs = 0;
+    for (id, cx, cy, axis) in REAL_AICON14 {
+        let r = 0.5 * axis;
+        let centre: f64 = (-1..=1)
+            .flat_map(|dx| (-1..=1).map(move |dy| (f64::from(dx), f64::from(dy))))
+            .map(|(dx, dy)| at(cx + dx, cy + dy))
+            .sum::<f64>()
+            / 9.0;
+        // The gap between dot and ring (at 1.5 r) has the background colour.
+        let gap: f64 = (0..48)
+            .map(|k| {
+                let a = f64::from(k) * TAU / 48.0;
+                at(cx + 1.5 * r * a.cos(), cy + 1.5 * r * a.sin())
+            })
+            .sum::<f64>()
+            / 48.0;
+        let threshold = 0.5 * (centre + gap);
+        let rho = 0.5 * (inner + outer) * r;
+        let step = TAU / 14.0;
+        // Sector means at print angle a (counter-clockwise from 3 o'clock, y UP): image point
+        // (cx + ρ cos a, cy − ρ sin a). The unknown ring rotation is found as the phase that
+        // gives the strongest sector contrast.
+        let sectors = |phase: f64| -> Vec<f64> {
+            (0..14)
+                .map(|s| {
+                    (0..6)
+                        .map(|k| {
+                            let a =
+                                phase + (f64::from(s) + 0.12 + 0.76 * f64::from(k) / 5.0) * step;
+                            at(cx + rho * a.cos(), cy - rho * a.sin())
+                        })
+                        .sum::<f64>()
+                        / 6.0
+                })
+                .collect()
+        };
+        let best = (0..52)
+            .map(|k| sectors(f64::from(k) * step / 52.0))
+            .max_by(|a, b| {
+                let score = |v: &Vec<f64>| v.iter().map(|x| (x - threshold).abs()).sum::<f64>();
+                score(a).total_cmp(&score(b))
+            })
+            .unwrap();
+        let dark_dot = centre < gap;
+        let code = (0..14)
+            .filter(|&s| (best[s] < threshold) == dark_dot)
+            .fold(0u32, |c, s| c | 1 << s);
+        assert_eq!(
+            f.id_of(canonical_code(code, 14)),
+            Some(id),
+            "target {id}: code {code:014b}"
+        );
+        // Reading the same ring clockwise (y down taken as y up) gives another id.
+        if f.id_of(mirror_code(code, 14)) != Some(id) {
+            mirrored_differs += 1;
+        }
+    }
+    assert_eq!(mirrored_differs, 8); // ids 1 and 49 are mirror symmetric
+}
