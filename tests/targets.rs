@@ -1046,3 +1046,18 @@ fn aicon14_ids_of_real_targets_read_counter_clockwise_with_y_up() {
     }
     assert_eq!(mirrored_differs, 8); // ids 1 and 49 are mirror symmetric
 }
+
+#[test]
+fn decode_accepts_any_rotation_and_names_the_mirror_otherwise() {
+    let f = Family::Metashape12;
+    for id in 1..=f.count() {
+        let c = f.code_of(id).unwrap();
+        for k in 0..12 {
+            let raw = ((c << k) | (c >> (12 - k))) & 0xfff;
+            assert_eq!(f.decode(raw), Some(id));
+        }
+        let reversed = c.reverse_bits() >> 20;
+        assert_eq!(f.decode(reversed), f.id_of(mirror_code(c, 12)));
+    }
+    assert_eq!(f.decode(0b1), None); // popcount 1
+}

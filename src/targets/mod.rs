@@ -183,9 +183,10 @@ impl Family {
     /// Ascending. Computed once per family and cached.
     #[must_use]
     pub fn codes(self) -> &'static [u32] {
-        static TABLES: [OnceLock<Vec<u32>>; 6] = [const { OnceLock::new() }; 6];
-        let index = Family::ALL.iter().position(|&f| f == self).unwrap_or(0);
-        TABLES[index].get_or_init(|| enumerate_codes(self))
+        static TABLES: [OnceLock<Vec<u32>>; Family::ALL.len()] =
+            [const { OnceLock::new() }; Family::ALL.len()];
+        // The discriminants are 0..6 in the order of `ALL`.
+        TABLES[self as usize].get_or_init(|| enumerate_codes(self))
     }
 
     /// Number of targets in the family.
@@ -212,6 +213,14 @@ impl Family {
     pub fn id_of(self, canonical_code: u32) -> Option<u32> {
         let index = self.codes().binary_search(&canonical_code).ok()?;
         u32::try_from(index + 1).ok()
+    }
+
+    /// The target number of a ring read in any rotation: `id_of(canonical_code(raw, bits))`.
+    /// `raw` must be read counter-clockwise *as seen on the print* (in an image with y down,
+    /// that is clockwise on screen); a ring read the other way gives the mirror's number.
+    #[must_use]
+    pub fn decode(self, raw_code: u32) -> Option<u32> {
+        self.id_of(canonical_code(raw_code, self.bits()))
     }
 
     /// The code ring's (inner, outer) radii in units of the centre-dot radius:

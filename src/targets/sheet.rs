@@ -17,6 +17,23 @@
 //! than 100 mm plus margins). Crop marks stand at the corners of the target area and cut
 //! marks at the cell corners. Targets that do not fit one page continue on further pages
 //! ([`SheetLayout::pages`]); a page too small for even one target is an error.
+//!
+//! ```
+//! use boresight::targets::sheet::{layout, render_svg, PageSize, SheetSpec};
+//! use boresight::targets::{parse_id_list, Family, Polarity};
+//! let spec = SheetSpec {
+//!     family: Some(Family::Metashape12),
+//!     ids: parse_id_list("1-60").unwrap(),
+//!     dot_radius_mm: 4.0,
+//!     polarity: Polarity::BlackOnWhite,
+//!     page: PageSize::A4,
+//!     margin_mm: SheetSpec::DEFAULT_MARGIN_MM,
+//! };
+//! let sheet = layout(&spec).unwrap();
+//! assert_eq!(sheet.pages.len(), 2); // 5 x 6 targets of 4 mm per A4 page
+//! let svg = render_svg(&sheet, 0);
+//! assert!(svg.contains(r#"width="210mm" height="297mm" viewBox="0 0 210 297""#));
+//! ```
 
 use super::{Family, Polarity, TargetError, TargetPattern};
 use std::fmt::Write as _;
