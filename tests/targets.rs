@@ -1061,3 +1061,41 @@ fn decode_accepts_any_rotation_and_names_the_mirror_otherwise() {
     }
     assert_eq!(f.decode(0b1), None); // popcount 1
 }
+
+#[test]
+fn narrow_pages_get_a_shorter_scale_bar_and_large_pages_more_targets() {
+    let mut spec = SheetSpec {
+        family: Some(Family::Aicon12),
+        ids: vec![1, 2],
+        dot_radius_mm: 2.0,
+        polarity: Polarity::BlackOnWhite,
+        page: PageSize::parse("80 x 120 mm").unwrap(),
+        margin_mm: 5.0,
+    };
+    let layout = sheet::layout(&spec).unwrap();
+    assert_eq!(layout.scale_bar_mm, 50.0);
+    let svg = sheet::render_svg(&layout, 0);
+    let doc = roxmltree::Document::parse(&svg).unwrap();
+    let bar = doc
+        .descendants()
+        .find(|n| n.attribute("id") == Some("scale-bar-length"))
+        .unwrap();
+    assert_eq!(attr(bar, "width"), 50.0);
+    assert!(attr(bar, "x") + 50.0 <= 80.0);
+    let mut per_page = Vec::new();
+    for page in ["Letter", "A4", "A3", "A2"] {
+        spec.page = PageSize::parse(page).unwrap();
+        spec.margin_mm = 10.0;
+        let l = sheet::layout(&spec).unwrap();
+        let (w, h) = spec.page.size_mm();
+        let svg = sheet::render_svg(&l, 0);
+        let (doc, targets) = decode_svg(&svg, 12);
+        check_page_scale(&doc, w, h);
+        assert_eq!(targets.len(), 2);
+        per_page.push(l.grid.0 * l.grid.1);
+    }
+    assert!(
+        per_page[1] < per_page[2] && per_page[2] < per_page[3],
+        "{per_page:?}"
+    );
+}
