@@ -32,19 +32,65 @@ pub fn skew(a: &Vector3<f64>) -> Matrix3<f64> {
 pub fn rotation_from_angle_axis(r: &Vector3<f64>) -> Matrix3<f64> {
     let theta2 = r.norm_squared();
     let theta = theta2.sqrt();
-    // R = I + a·K + b·K², K = skew(r) (not normalised), a = sin θ/θ, b = (1 − cos θ)/θ².
-    let (a, b) = if theta < 1e-4 {
-        // Series: error below θ⁶/5040 < 2e-28.
+    if theta < 1e-4 {
+        // R = I + a·K + b·K², K = skew(r), a = sin θ/θ, b = (1 − cos θ)/θ² by their series
+        // (truncation error below θ⁶/5040 < 2e-28).
+        let a = 1.0 - theta2 / 6.0 + theta2 * theta2 / 120.0;
+        let b = 0.5 - theta2 / 24.0 + theta2 * theta2 / 720.0;
+        let k = skew(r);
+        return Matrix3::identity() + k * a + k * k * b;
+    }
+    // R = cos θ·I + (1 − cos θ)·n·nᵀ + sin θ·[n]×, with 1 − cos θ = 2 sin²(θ/2).
+    let n = r / theta;
+    let (s, c) = theta.sin_cos();
+    let h = (0.5 * theta).sin();
+    let one_minus_c = 2.0 * h * h;
+    Matrix3::identity() * c + n * n.transpose() * one_minus_c + skew(&n) * s
+}
+
+/// The derivatives of [`rotation_from_angle_axis`]: element `[i][j]` is `∂R_flat[j]/∂r_i`,
+/// with `R` flattened row-major (OpenCV's 3×9 Jacobian layout of `cv::Rodrigues(rvec)`).
+///
+/// Differentiates `R = I + a(θ)·K + b(θ)·K²` (K = `skew(r)`): Taylor series of `a'(θ)/θ` and
+/// `b'(θ)/θ` below θ = 0.1 (to θ⁸), closed forms above, so it is accurate to rounding at
+/// every angle including r = 0, where it is `∂R/∂r_i = skew(e_i)`.
+#[must_use]
+pub fn rotation_from_angle_axis_jacobian(r: &Vector3<f64>) -> [[f64; 9]; 3] {
+    let t2 = r.norm_squared();
+    let t = t2.sqrt();
+    let (a, b, da, db) = if t < 0.1 {
+        let t4 = t2 * t2;
+        let t6 = t4 * t2;
+        let t8 = t4 * t4;
         (
-            1.0 - theta2 / 6.0 + theta2 * theta2 / 120.0,
-            0.5 - theta2 / 24.0 + theta2 * theta2 / 720.0,
+            1.0 - t2 / 6.0 + t4 / 120.0 - t6 / 5040.0 + t8 / 362_880.0,
+            0.5 - t2 / 24.0 + t4 / 720.0 - t6 / 40_320.0 + t8 / 3_628_800.0,
+            // a'(θ)/θ and b'(θ)/θ
+            -1.0 / 3.0 + t2 / 30.0 - t4 / 840.0 + t6 / 45_360.0 - t8 / 3_991_680.0,
+            -1.0 / 12.0 + t2 / 180.0 - t4 / 6720.0 + t6 / 453_600.0 - t8 / 47_900_160.0,
         )
     } else {
-        let half = (0.5 * theta).sin() / theta;
-        (theta.sin() / theta, 2.0 * half * half)
+        let (s, c) = t.sin_cos();
+        let half = (0.5 * t).sin() / t;
+        let a = s / t;
+        let b = 2.0 * half * half;
+        (a, b, (c - a) / t2, (a - 2.0 * b) / t2)
     };
     let k = skew(r);
-    Matrix3::identity() + k * a + k * k * b
+    let k2 = k * k;
+    let mut out = [[0.0; 9]; 3];
+    for (i, row) in out.iter_mut().enumerate() {
+        let mut e = Vector3::zeros();
+        e[i] = 1.0;
+        let ei = skew(&e);
+        let d = ei * a + (ei * k + k * ei) * b + k * (da * r[i]) + k2 * (db * r[i]);
+        for rr in 0..3 {
+            for cc in 0..3 {
+                row[3 * rr + cc] = d[(rr, cc)];
+            }
+        }
+    }
+    out
 }
 
 /// The angle-axis vector `r = θ·n`, θ in [0, π], of a rotation matrix (inverse of

@@ -87,9 +87,9 @@ pub fn ecef_from_geodetic(g: &Geodetic) -> Vector3<f64> {
 /// Geodetic position of an ECEF point (m). Inverse of [`ecef_from_geodetic`].
 ///
 /// Bowring's parametric-latitude iteration (started from Bowring's 1976 estimate, repeated to
-/// convergence, at most 10 steps; two suffice at terrestrial heights), then the height from
-/// `h = p·cos φ + z·sin φ − a·√(1 − e² sin²φ)`, which has no division by cos φ and so is exact
-/// at the poles. Round trip error ≪ 1e-9 m from −500 m to beyond 20 000 km, at every latitude
+/// convergence, at most 10 steps; two suffice at terrestrial heights), then the height as the
+/// distance from the foot point on the meridian ellipse along the normal, which has no
+/// division by cos φ and so is exact at the poles. Round trip error ≪ 1e-9 m from −500 m to beyond 20 000 km, at every latitude
 /// including the poles (tests: `geom::geodesy_*`). On the polar axis the longitude is 0; at the
 /// Earth's centre the result is (φ = π/2, λ = 0, h = −b). Longitude in (−π, π].
 #[must_use]
@@ -123,8 +123,13 @@ pub fn geodetic_from_ecef(pt: &Vector3<f64>) -> Geodetic {
             break;
         }
     }
+    // Height along the normal from the foot point F = (a cos β, b sin β) of the meridian
+    // ellipse, β the reduced latitude of the final φ: h = (P − F)·(cos φ, sin φ). The two
+    // differences are small near the surface, so rounding stays at the level of |P|·ε; no
+    // division by cos φ, so it is exact at the poles too.
     let (sl, cl) = lat.sin_cos();
-    let h = p * cl + z * sl - a * (1.0 - e2 * sl * sl).sqrt();
+    let (sb, cb) = ((1.0 - WGS84_F) * sl).atan2(cl).sin_cos();
+    let h = (p - a * cb) * cl + (z - b * sb) * sl;
     Geodetic::new(lat, lon, h)
 }
 

@@ -84,7 +84,7 @@ mod rotation;
 pub use angle_axis::{
     angle_axis_from_rotation, is_rotation, nearest_rotation, quaternion_from_rotation,
     quaternion_from_wxyz, quaternion_to_wxyz, rotation3, rotation_from_angle_axis,
-    rotation_from_quaternion, skew,
+    rotation_from_angle_axis_jacobian, rotation_from_quaternion, skew,
 };
 pub use boresight::{body_from_cam, boresight_angles_from_rcb, boresight_rcb, BoresightAngles};
 pub use geodesy::{

@@ -7,18 +7,22 @@
 //! - **passive** [`r1`], [`r2`], [`r3`] (the seed's notation): the matrix re-expresses a fixed
 //!   vector in axes turned by `+t`; `r1(t) = rot_x(t)ᵀ = rot_x(−t)`, and so on.
 //!
-//! Gimbal-lock convention used by every angle extraction in this module and in
-//! the boresight angles ([`crate::geom::boresight_angles_from_rcb`]): when the middle angle is within about 1e-14 rad·(cos) of ±90°,
-//! the angle of the **right-most factor** (the one applied first to a vector) is set to 0 and
-//! the whole remaining rotation goes to the left-most angle. The matrix rebuilt from the
-//! returned angles still equals the input to rounding.
+//! Gimbal-lock convention used by every angle extraction in this module and by
+//! [`crate::geom::boresight_angles_from_rcb`]: when the cosine of the middle angle is below
+//! [`GIMBAL_LOCK_COS`] (1e-15, which catches ±90° given exactly, where the double
+//! `cos(π/2)` is 6e-17), the angle of the **right-most factor** (the one applied first to a
+//! vector) is set to 0 and the whole remaining rotation goes to the left-most angle. Away from
+//! the lock the right-most angle is extracted first and the left-most one from the compensated
+//! matrix, so the matrix rebuilt from the returned angles equals the input to within 2e-15
+//! everywhere, also just next to the lock, where the individual angles are ill-conditioned
+//! (their error grows like 1e-16 / cos of the middle angle).
 
 use nalgebra::{ArrayStorage, Matrix3};
 use std::f64::consts::{PI, TAU};
 
 /// Below this value of the cosine of the middle angle, an Euler-type decomposition is treated
 /// as gimbal-locked: the right-most angle is set to 0 (see the module documentation).
-pub const GIMBAL_LOCK_COS: f64 = 1e-14;
+pub const GIMBAL_LOCK_COS: f64 = 1e-15;
 
 /// Degrees from radians.
 #[must_use]
@@ -153,7 +157,7 @@ pub fn map_from_cam_photo_opk(omega_rad: f64, phi_rad: f64, kappa_rad: f64) -> M
 
 /// ω, φ, κ (rad) from `map_from_cam_photo` (inverse of [`map_from_cam_photo_opk`]).
 ///
-/// `atan2` based: ω = atan2(−R23, R33), φ = atan2(R13, √(R23²+R33²)), κ from the remaining
+/// `atan2` based: ω = atan2(−R23, R33), φ = atan2(R13, √(R11²+R12²)), κ from the remaining
 /// rotation. Ranges: ω, κ in (−π, π], φ in [−π/2, π/2]. At gimbal lock (φ = ±90°) κ is set to 0
 /// and the rotation goes to ω. `r` is assumed to be a rotation matrix.
 #[must_use]
