@@ -939,6 +939,39 @@ fn enu_from_ned_at_distant_vehicle_is_exact() {
     );
 }
 
+proptest! {
+    #![proptest_config(ProptestConfig { cases: 256, failure_persistence: None, ..ProptestConfig::default() })]
+
+    /// Any origin, any point within ~300 km: map ↔ geodetic ↔ ECEF round trips, the NED → ENU
+    /// rotation is a proper rotation equal to the ECEF composition, and map_from_body maps the
+    /// body's down axis to the vehicle's own down direction.
+    #[test]
+    fn tangent_frame_round_trips_anywhere(
+        lat0 in -1.5f64..1.5, lon0 in -PI..PI, h0 in -500.0f64..5000.0,
+        dlat in -0.03f64..0.03, dlon in -0.03f64..0.03, h in -500.0f64..20_000.0,
+        roll in -PI..PI, pitch in -1.5f64..1.5, heading in 0.0..TAU,
+    ) {
+        let frame = LocalTangentFrame::new(Geodetic::new(lat0, lon0, h0));
+        let lat = (lat0 + dlat).clamp(-FRAC_PI_2, FRAC_PI_2);
+        let v = Geodetic::new(lat, lon0 + dlon, h);
+        let p = frame.enu_from_geodetic(&v);
+        let back = frame.geodetic_from_enu(&p);
+        prop_assert!(geodetic_error_m(&v, &back) < 1e-8);
+        let e = ecef_from_geodetic(&v);
+        prop_assert!((frame.ecef_from_enu(&frame.enu_from_ecef(&e)) - e).norm() < 1e-8);
+        let r = frame.enu_from_ned_at(&v);
+        prop_assert!(is_rotation(&r, 2e-15));
+        let via = ecef_from_enu_rotation(lat0, lon0).transpose() * ecef_from_ned_rotation(v.lat_rad, v.lon_rad);
+        prop_assert!(max_abs_diff(&r, &via) < 1e-15);
+        // Down at the vehicle, in map axes, by finite difference of the height.
+        let down = (frame.enu_from_geodetic(&Geodetic::new(v.lat_rad, v.lon_rad, h - 1.0))
+            - frame.enu_from_geodetic(&Geodetic::new(v.lat_rad, v.lon_rad, h + 1.0))) / 2.0;
+        let m = frame.map_from_body(&v, roll, pitch, heading);
+        let body_down_in_map = m * ned_from_body_rph(roll, pitch, heading).transpose() * Vector3::z();
+        prop_assert!((body_down_in_map - down).norm() < 1e-8);
+    }
+}
+
 /// map_from_body and the lever arm: a vehicle at the origin heading east, level: a lever arm
 /// 2 m forward, 0.5 m right, 1 m down puts the camera 2 m east, 0.5 m south, 1 m down.
 #[test]

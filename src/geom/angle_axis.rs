@@ -28,6 +28,15 @@ pub fn skew(a: &Vector3<f64>) -> Matrix3<f64> {
 /// Rodrigues: the rotation matrix turning vectors by `|r|` (rad) about `r/|r|` (active), as
 /// OpenCV's `cv::Rodrigues(rvec)`. `r = 0` gives the identity.
 /// Inverse: [`angle_axis_from_rotation`].
+///
+/// ```
+/// use boresight::geom::{angle_axis_from_rotation, rotation_from_angle_axis};
+/// use nalgebra::Vector3;
+/// let r = Vector3::new(0.0, 0.0, std::f64::consts::FRAC_PI_2); // 90° about z
+/// let m = rotation_from_angle_axis(&r);
+/// assert!((m * Vector3::x() - Vector3::y()).norm() < 1e-15);
+/// assert!((angle_axis_from_rotation(&m) - r).norm() < 1e-15);
+/// ```
 #[must_use]
 pub fn rotation_from_angle_axis(r: &Vector3<f64>) -> Matrix3<f64> {
     let theta2 = r.norm_squared();
@@ -183,6 +192,14 @@ pub fn rotation_from_quaternion(q: &UnitQuaternion<f64>) -> Matrix3<f64> {
 
 /// The serialised form of a quaternion: `[w, x, y, z]` (Hamilton, w first).
 /// Inverse: [`quaternion_from_wxyz`].
+///
+/// ```
+/// use boresight::geom::{quaternion_from_rotation, quaternion_to_wxyz, rot_z};
+/// let q = quaternion_from_rotation(&rot_z(std::f64::consts::PI / 3.0)); // 60° about z
+/// let [w, x, y, z] = quaternion_to_wxyz(&q);
+/// assert!((w - 30f64.to_radians().cos()).abs() < 1e-15 && x == 0.0 && y == 0.0);
+/// assert!((z - 0.5).abs() < 1e-15);
+/// ```
 #[must_use]
 pub fn quaternion_to_wxyz(q: &UnitQuaternion<f64>) -> [f64; 4] {
     [q.w, q.i, q.j, q.k]

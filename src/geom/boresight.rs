@@ -30,7 +30,7 @@ use serde::{Deserialize, Serialize};
 use super::rotation::GIMBAL_LOCK_COS;
 
 /// The three boresight angles Θx, Θy, Θz of the seed's Eq. (1), in radians.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
 pub struct BoresightAngles {
     /// Θx (rad), the angle of the passive rotation R1 about the first axis.
     pub theta_x_rad: f64,
@@ -82,6 +82,17 @@ impl BoresightAngles {
 /// `R_c^b = R1(Θx)·R2(Θy)·R3(Θz)` (seed Eq. (1)): maps vectors from the mount-turned camera
 /// frame `c` to the IMU body frame, `v_body = R_c^b · v_c`.
 /// Inverse: [`boresight_angles_from_rcb`].
+///
+/// ```
+/// use boresight::geom::{boresight_rcb, BoresightAngles};
+/// let a = BoresightAngles::from_deg(10.0, -20.0, 30.0);
+/// let r = boresight_rcb(&a);
+/// // Eq. (1): first row (cos Θy cos Θz, cos Θy sin Θz, −sin Θy).
+/// let (y, z) = (a.theta_y_rad, a.theta_z_rad);
+/// assert!((r[(0, 0)] - y.cos() * z.cos()).abs() < 1e-15);
+/// assert!((r[(0, 1)] - y.cos() * z.sin()).abs() < 1e-15);
+/// assert!((r[(0, 2)] + y.sin()).abs() < 1e-15);
+/// ```
 #[must_use]
 pub fn boresight_rcb(a: &BoresightAngles) -> Matrix3<f64> {
     r1(a.theta_x_rad) * r2(a.theta_y_rad) * r3(a.theta_z_rad)
@@ -106,7 +117,18 @@ pub fn boresight_angles_from_rcb(r: &Matrix3<f64>) -> BoresightAngles {
 
 /// `body_from_cam = R_c^b · M`: maps vectors from the vision camera frame (x right, y down,
 /// z forward) to the IMU body frame (x forward, y right, z down), given the boresight angles
-/// and the fixed nominal mount `mount = M` (`v_c = M · v_cam`).
+/// and the fixed nominal mount `mount = M` (`v_c = M · v_cam`). The columns of `M` are the
+/// camera axes expressed in body axes when Θ = 0.
+///
+/// ```
+/// use boresight::geom::{body_from_cam, BoresightAngles};
+/// use nalgebra::{Matrix3, Vector3};
+/// // Forward-looking camera, image top up: cam x = body y, cam y = body z, cam z = body x.
+/// let mount = Matrix3::new(0.0, 0.0, 1.0, 1.0, 0.0, 0.0, 0.0, 1.0, 0.0);
+/// let b = body_from_cam(&BoresightAngles::default(), &mount);
+/// assert_eq!(b * Vector3::z(), Vector3::x()); // optical axis = forward
+/// assert_eq!(b * Vector3::y(), Vector3::z()); // image down = body down
+/// ```
 #[must_use]
 pub fn body_from_cam(a: &BoresightAngles, mount: &Matrix3<f64>) -> Matrix3<f64> {
     boresight_rcb(a) * mount

@@ -92,6 +92,13 @@ pub fn ecef_from_geodetic(g: &Geodetic) -> Vector3<f64> {
 /// division by cos φ and so is exact at the poles. Round trip error ≪ 1e-9 m from −500 m to beyond 20 000 km, at every latitude
 /// including the poles (tests: `geom::geodesy_*`). On the polar axis the longitude is 0; at the
 /// Earth's centre the result is (φ = π/2, λ = 0, h = −b). Longitude in (−π, π].
+///
+/// ```
+/// use boresight::geom::{ecef_from_geodetic, geodetic_from_ecef, Geodetic};
+/// let g = Geodetic::from_deg(-33.9, 18.4, 1500.0);
+/// let back = geodetic_from_ecef(&ecef_from_geodetic(&g));
+/// assert!((back.lat_rad - g.lat_rad).abs() < 1e-15 && (back.h_m - g.h_m).abs() < 1e-8);
+/// ```
 #[must_use]
 pub fn geodetic_from_ecef(pt: &Vector3<f64>) -> Geodetic {
     let (x, y, z) = (pt.x, pt.y, pt.z);
@@ -155,6 +162,17 @@ pub fn ecef_from_ned_rotation(lat_rad: f64, lon_rad: f64) -> Matrix3<f64> {
 /// position).
 ///
 /// `p_enu = enu_from_ecef · (p_ecef − origin_ecef)`. Serialised as its origin [`Geodetic`].
+///
+/// ```
+/// use boresight::geom::{Geodetic, LocalTangentFrame, camera_position, rad};
+/// use nalgebra::Vector3;
+/// let frame = LocalTangentFrame::new(Geodetic::from_deg(47.3769, 8.5417, 408.0));
+/// let vehicle = Geodetic::from_deg(47.38, 8.55, 900.0);
+/// let p_imu = frame.enu_from_geodetic(&vehicle); // metres east, north, up of the origin
+/// let map_from_body = frame.map_from_body(&vehicle, rad(1.0), rad(-2.0), rad(45.0));
+/// let p_cam = camera_position(&p_imu, &map_from_body, &Vector3::new(0.2, 0.0, 0.5));
+/// assert!(((p_cam - p_imu).norm() - 0.2f64.hypot(0.5)).abs() < 1e-12);
+/// ```
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(from = "Geodetic", into = "Geodetic")]
 pub struct LocalTangentFrame {

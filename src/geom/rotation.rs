@@ -113,6 +113,14 @@ pub fn r3(t: f64) -> Matrix3<f64> {
 /// vehicle*. A vector in body axes maps to NED with `v_ned = ned_from_body · v_body`.
 /// Angles in radians; heading is measured from north towards east.
 /// Inverse: [`rph_from_ned_from_body`].
+///
+/// ```
+/// use boresight::geom::{ned_from_body_rph, rad};
+/// use nalgebra::Vector3;
+/// // Heading 90°: the nose (body x) points east (NED y).
+/// let c = ned_from_body_rph(0.0, 0.0, rad(90.0));
+/// assert!((c * Vector3::x() - Vector3::y()).norm() < 1e-15);
+/// ```
 #[must_use]
 pub fn ned_from_body_rph(roll_rad: f64, pitch_rad: f64, heading_rad: f64) -> Matrix3<f64> {
     rot_z(heading_rad) * rot_y(pitch_rad) * rot_x(roll_rad)
@@ -150,6 +158,16 @@ pub fn rph_from_ned_from_body(r: &Matrix3<f64>) -> (f64, f64, f64) {
 /// `cam_photo` is the photogrammetric camera frame (x right, y up, z backward, looking along
 /// −z); convert from the in-code vision camera frame with [`cam_photo_from_cam`]. `map` is the
 /// ENU-like mapping frame. Inverse: [`opk_from_map_from_cam_photo`].
+///
+/// ```
+/// use boresight::geom::{cam_photo_from_cam, map_from_cam_photo_opk, opk_from_map_from_cam_photo};
+/// use nalgebra::Vector3;
+/// // ω = φ = κ = 0: a nadir photo; the vision optical axis +z_cam points down (−Up).
+/// let map_from_cam = map_from_cam_photo_opk(0.0, 0.0, 0.0) * cam_photo_from_cam();
+/// assert_eq!(map_from_cam * Vector3::z(), -Vector3::z());
+/// let (o, p, k) = opk_from_map_from_cam_photo(&map_from_cam_photo_opk(0.1, -0.2, 3.0));
+/// assert!((o - 0.1).abs() < 1e-15 && (p + 0.2).abs() < 1e-15 && (k - 3.0).abs() < 1e-15);
+/// ```
 #[must_use]
 pub fn map_from_cam_photo_opk(omega_rad: f64, phi_rad: f64, kappa_rad: f64) -> Matrix3<f64> {
     rot_x(omega_rad) * rot_y(phi_rad) * rot_z(kappa_rad)
