@@ -217,6 +217,28 @@ fn body_from_cam_applies_the_mount_then_the_boresight() {
     assert_mat_close(&body_from_cam(&a, &mount), &want, 2e-16, "body_from_cam");
 }
 
+/// ∂R_c^b/∂Θ against central differences of the written-out Eq. (1).
+#[test]
+fn boresight_jacobian_vs_finite_differences() {
+    for &(x, y, z) in &[
+        (0.1, -0.2, 0.3),
+        (2.5, 1.4, -3.0),
+        (0.0, 0.0, 0.0),
+        (-1.0, -1.5, 0.7),
+    ] {
+        let jac = boresight_rcb_jacobian(&BoresightAngles::new(x, y, z));
+        let h = 1e-6;
+        let fd = [
+            (eq1_written_out(x + h, y, z) - eq1_written_out(x - h, y, z)) / (2.0 * h),
+            (eq1_written_out(x, y + h, z) - eq1_written_out(x, y - h, z)) / (2.0 * h),
+            (eq1_written_out(x, y, z + h) - eq1_written_out(x, y, z - h)) / (2.0 * h),
+        ];
+        for k in 0..3 {
+            assert_mat_close(&jac[k], &fd[k], 1e-9, "dR/dTheta");
+        }
+    }
+}
+
 fn angle_close(a: f64, b: f64, tol: f64) -> bool {
     wrap_pi(a - b).abs() <= tol
 }

@@ -115,6 +115,22 @@ pub fn boresight_angles_from_rcb(r: &Matrix3<f64>) -> BoresightAngles {
     }
 }
 
+/// The partial derivatives of [`boresight_rcb`]: `[∂R/∂Θx, ∂R/∂Θy, ∂R/∂Θz]` (per radian),
+/// e.g. `∂R/∂Θx = R1'(Θx)·R2(Θy)·R3(Θz)` with `R1'(t) = [[0,0,0],[0,−sin t,cos t],[0,−cos t,−sin t]]`.
+/// For the boresight calibration's normal equations; the derivative of `body_from_cam` is
+/// `∂R/∂Θ · M`.
+#[must_use]
+pub fn boresight_rcb_jacobian(a: &BoresightAngles) -> [Matrix3<f64>; 3] {
+    let (sx, cx) = a.theta_x_rad.sin_cos();
+    let (sy, cy) = a.theta_y_rad.sin_cos();
+    let (sz, cz) = a.theta_z_rad.sin_cos();
+    let d1 = Matrix3::new(0.0, 0.0, 0.0, 0.0, -sx, cx, 0.0, -cx, -sx);
+    let d2 = Matrix3::new(-sy, 0.0, -cy, 0.0, 0.0, 0.0, cy, 0.0, -sy);
+    let d3 = Matrix3::new(-sz, cz, 0.0, -cz, -sz, 0.0, 0.0, 0.0, 0.0);
+    let (m1, m2, m3) = (r1(a.theta_x_rad), r2(a.theta_y_rad), r3(a.theta_z_rad));
+    [d1 * m2 * m3, m1 * d2 * m3, m1 * m2 * d3]
+}
+
 /// `body_from_cam = R_c^b · M`: maps vectors from the vision camera frame (x right, y down,
 /// z forward) to the IMU body frame (x forward, y right, z down), given the boresight angles
 /// and the fixed nominal mount `mount = M` (`v_c = M · v_cam`). The columns of `M` are the

@@ -86,7 +86,10 @@ pub use angle_axis::{
     quaternion_from_wxyz, quaternion_to_wxyz, rotation3, rotation_from_angle_axis,
     rotation_from_angle_axis_jacobian, rotation_from_quaternion, skew,
 };
-pub use boresight::{body_from_cam, boresight_angles_from_rcb, boresight_rcb, BoresightAngles};
+pub use boresight::{
+    body_from_cam, boresight_angles_from_rcb, boresight_rcb, boresight_rcb_jacobian,
+    BoresightAngles,
+};
 pub use geodesy::{
     camera_position, ecef_from_enu_rotation, ecef_from_geodetic, ecef_from_ned_rotation,
     enu_from_ned_same_point, geodetic_from_ecef, prime_vertical_radius_m, Geodetic,
