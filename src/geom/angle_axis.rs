@@ -106,9 +106,9 @@ pub fn rotation_from_angle_axis_jacobian(r: &Vector3<f64>) -> [[f64; 9]; 3] {
 /// [`rotation_from_angle_axis`], as OpenCV's `cv::Rodrigues(R)` for an orthonormal `R`).
 ///
 /// `m` is assumed orthonormal with determinant +1; for a noisy matrix call
-/// [`nearest_rotation`] first (OpenCV does that implicitly with an SVD). At exactly θ = π the
-/// sign of the axis is not determined by the matrix; the result has w = 0 and the axis as
-/// extracted by Shepperd's method (largest component positive).
+/// [`nearest_rotation`] first (OpenCV does that implicitly with an SVD). At exactly θ = π,
+/// `r` and `−r` are the same rotation; which one is returned follows the sign of the rounding
+/// noise in the antisymmetric part of `m` (largest component positive when it is exactly 0).
 #[must_use]
 pub fn angle_axis_from_rotation(m: &Matrix3<f64>) -> Vector3<f64> {
     let [w, x, y, z] = quaternion_wxyz_from_matrix(m);

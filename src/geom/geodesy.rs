@@ -6,13 +6,16 @@
 //! - **ECEF**: Earth-centred Earth-fixed, metres; x towards (φ, λ) = (0, 0), z towards the
 //!   north pole.
 //! - **ENU** at (φ, λ): x east, y north, z up (along the ellipsoid normal).
-//! - **NED** at (φ, λ): x north, y east, z down. `ned = diag`-permutation of ENU at the *same*
-//!   point: `ecef_from_ned = ecef_from_enu · [[0,1,0],[1,0,0],[0,0,−1]]`.
+//! - **NED** at (φ, λ): x north, y east, z down; at the *same* point it is an axis swap of ENU,
+//!   `ecef_from_ned = ecef_from_enu · [[0,1,0],[1,0,0],[0,0,−1]]`.
 //! - **Mapping frame**: [`LocalTangentFrame`], the ENU frame at a fixed project origin,
 //!   extended to a Cartesian frame (the tangent plane, *not* a map projection). Points far from
 //!   the origin keep their exact 3-D position; the local vertical at a vehicle is then no longer
 //!   the map z axis, and [`LocalTangentFrame::enu_from_ned_at`] contains that exactly (meridian
-//!   convergence and deflection of the normal), composed through ECEF.
+//!   convergence and the tilt between the two ellipsoid normals), composed through ECEF.
+//!
+//! Heights are ellipsoidal throughout; geoid undulations (orthometric heights) are not handled
+//! here.
 
 use super::rotation::ned_from_body_rph;
 use nalgebra::{Matrix3, Vector3};

@@ -38,8 +38,8 @@
 //!
 //! **Gimbal lock.** Every angle extraction (boresight, roll-pitch-heading, ω-φ-κ) sets the
 //! angle of the right-most factor to 0 when the middle angle is ±90° (its cosine below
-//! [`GIMBAL_LOCK_COS`]): Θz = 0, roll = 0, κ = 0 respectively. The rebuilt matrix still equals
-//! the input to rounding, also just next to the lock.
+//! [`GIMBAL_LOCK_COS`]): Θz = 0, roll = 0, κ = 0 respectively. The matrix rebuilt from the
+//! angles equals the input to within 4e-15, also just next to the lock.
 //!
 //! **Geodesy.** WGS84; [`Geodetic`] is (φ, λ, ellipsoidal h); ECEF metres; ENU
 //! at a point = (east, north, up along the ellipsoid normal); NED = (north, east, down). The
@@ -59,6 +59,14 @@
 //! ([`rotation_from_angle_axis`], [`angle_axis_from_rotation`]), θ in [0, π]; quaternions are
 //! Hamilton, `w = cos(θ/2)`, and **w first** in every serialised form
 //! ([`quaternion_to_wxyz`]).
+//!
+//! **Derivatives** for the adjustment: [`rotation_from_angle_axis_jacobian`] (OpenCV's 3×9
+//! layout) and [`boresight_rcb_jacobian`] (∂R_c^b/∂Θ).
+//!
+//! **Accuracy** (measured in tests/geom.rs, stated in `docs/conventions.md`): geodetic ↔ ECEF
+//! round trip ≤ 3e-9 m (a few ulps of ECEF coordinates) at every latitude from −500 m to
+//! 20 km; Rodrigues both ways to rounding at every angle, including near 0 and π where
+//! OpenCV's `cv::Rodrigues` loses up to |r| (near 0) or ε/sin θ (near π).
 //!
 //! # Example
 //! ```
