@@ -700,6 +700,26 @@ fn geodesy_known_points() {
     assert!(g.lat_rad.is_finite() && (g.h_m + WGS84_B_M).abs() < 1e-9);
 }
 
+#[test]
+fn geodetic_check_rejects_bad_input() {
+    assert!(Geodetic::from_deg(90.0, 540.0, -400.0).check().is_ok());
+    assert!(Geodetic::from_deg(-90.0, 0.0, 0.0).check().is_ok());
+    let e = Geodetic::from_deg(90.5, 0.0, 0.0).check().unwrap_err();
+    assert!(
+        matches!(
+            e,
+            GeomError::BadGeodetic {
+                field: "lat_rad",
+                ..
+            }
+        ),
+        "{e}"
+    );
+    assert!(e.to_string().contains("lat_rad"));
+    assert!(Geodetic::new(0.0, f64::NAN, 0.0).check().is_err());
+    assert!(Geodetic::new(0.0, 0.0, f64::INFINITY).check().is_err());
+}
+
 /// Distance (m) between two geodetic positions, via ECEF.
 fn geo_dist_m(a: &Geodetic, b: &Geodetic) -> f64 {
     (ecef_from_geodetic(a) - ecef_from_geodetic(b)).norm()

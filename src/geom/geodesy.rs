@@ -18,6 +18,7 @@
 //! here.
 
 use super::rotation::ned_from_body_rph;
+use super::GeomError;
 use nalgebra::{Matrix3, Vector3};
 use serde::{Deserialize, Serialize};
 
@@ -64,6 +65,25 @@ impl Geodetic {
     #[must_use]
     pub fn from_deg(lat_deg: f64, lon_deg: f64, h_m: f64) -> Self {
         Self::new(lat_deg.to_radians(), lon_deg.to_radians(), h_m)
+    }
+
+    /// Checks a position read from user input: all fields finite and |φ| ≤ π/2 (+1e-12 rad
+    /// for rounding of a pole written in degrees). Any longitude is accepted (it is periodic).
+    ///
+    /// # Errors
+    /// [`GeomError::BadGeodetic`] naming the offending field and value.
+    pub fn check(&self) -> Result<(), GeomError> {
+        let bad = |field: &'static str, value: f64| Err(GeomError::BadGeodetic { field, value });
+        if !self.lat_rad.is_finite() || self.lat_rad.abs() > std::f64::consts::FRAC_PI_2 + 1e-12 {
+            return bad("lat_rad", self.lat_rad);
+        }
+        if !self.lon_rad.is_finite() {
+            return bad("lon_rad", self.lon_rad);
+        }
+        if !self.h_m.is_finite() {
+            return bad("h_m", self.h_m);
+        }
+        Ok(())
     }
 }
 

@@ -121,6 +121,14 @@ pub enum GeomError {
         /// Its norm.
         norm: f64,
     },
+    /// A geodetic position with a non-finite field or a latitude beyond ±90°.
+    #[error("invalid geodetic position: {field} = {value}")]
+    BadGeodetic {
+        /// The field (`lat_rad`, `lon_rad` or `h_m`).
+        field: &'static str,
+        /// Its value.
+        value: f64,
+    },
     /// A matrix that cannot be turned into a rotation.
     #[error("matrix is not usable as a rotation: {reason}")]
     NotARotation {
