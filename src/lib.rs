@@ -15,7 +15,7 @@
 //!   Units are part of names (`_px`, `_m`, `_rad`, `_deg`, `_s`); radians inside.
 //! - **Boresight** (seed Eq. (1)): `v_body = R_c^b · v_c`, `R_c^b = R1(Θx)·R2(Θy)·R3(Θz)` with the
 //!   passive elementary rotations R1, R2, R3; `v_c = M · v_cam` for the nominal mount `M`, hence
-//!   `body_from_cam = R_c^b · M`. See [`geom::boresight`].
+//!   `body_from_cam = R_c^b · M`. See [`geom::boresight_rcb`].
 //! - **IMU attitude**: `C_ned_from_body = Rz(heading)·Ry(pitch)·Rx(roll)` (active rotations),
 //!   body x forward, y right, z down.
 //! - **ω-φ-κ**: `map_from_cam_photo = Rx(ω)·Ry(φ)·Rz(κ)` (active).
