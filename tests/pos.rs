@@ -6,8 +6,12 @@ use std::path::{Path, PathBuf};
 
 use boresight::geom::{enu_from_ned_same_point, Geodetic, LocalTangentFrame};
 use boresight::pos::csv::{parse_csv_trajectory, CsvPosition};
-use boresight::pos::events::{parse_event_csv, EventColumns};
-use boresight::pos::sbet::{encode_sbet, parse_sbet, read_sbet, write_sbet, SbetReader};
+use boresight::pos::events::{
+    event_from_exif, parse_event_csv, read_exif_time_strings, EventColumns,
+};
+use boresight::pos::sbet::{
+    encode_sbet, parse_sbet, read_sbet, read_sbet_window, write_sbet, SbetReader,
+};
 use boresight::pos::smrmsg::{
     encode_smrmsg, parse_smrmsg, read_smrmsg, write_smrmsg, SigmaTrack, SmrmsgReader,
     RAD_PER_ARCMIN,
@@ -902,4 +906,97 @@ fn event_csv_reads_names_and_times() {
     .expect("parses");
     let err = traj.sample_events(&late).expect_err("outside");
     assert!(err.to_string().contains("IMG_9.JPG"));
+}
+
+#[test]
+fn sbet_window_keeps_the_bracketing_records() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let path = dir.path().join("w.out");
+    let recs = read_sbet(&data("sbet_excerpt.out")).expect("excerpt");
+    write_sbet(&path, &recs, false).expect("writes");
+    // Records are 0.2 s apart from 226926.0; the window [226926.5, 226927.1] needs 226926.4
+    // .. 226927.2.
+    let w = read_sbet_window(&path, 226926.5, 226927.1).expect("reads");
+    assert_eq!(w.first().map(|r| r.time_s), Some(recs[2].time_s));
+    assert_eq!(w.last().map(|r| r.time_s), Some(recs[6].time_s));
+    assert_eq!(w, recs[2..=6].to_vec());
+    let traj = Trajectory::from_sbet(&w, "w").expect("trajectory");
+    assert!(traj.sample_at(226926.5, "a").is_ok() && traj.sample_at(226927.1, "b").is_ok());
+}
+
+/// A minimal JPEG (SOI, APP1 with a hand-built little-endian TIFF/EXIF block, EOI) holding
+/// DateTimeOriginal, OffsetTimeOriginal and SubSecTimeOriginal, laid out after the TIFF 6.0 /
+/// EXIF 2.31 specifications.
+fn jpeg_with_exif_time(dt: &str, offset: &str, subsec: &str) -> Vec<u8> {
+    assert_eq!(dt.len(), 19);
+    assert_eq!(offset.len(), 6);
+    assert!(subsec.len() <= 3);
+    let mut t = Vec::new();
+    let u16le = |t: &mut Vec<u8>, v: u16| t.extend_from_slice(&v.to_le_bytes());
+    let u32le = |t: &mut Vec<u8>, v: u32| t.extend_from_slice(&v.to_le_bytes());
+    t.extend_from_slice(b"II*\0");
+    u32le(&mut t, 8); // IFD0 at 8
+    u16le(&mut t, 1); // one entry: the Exif IFD pointer
+    u16le(&mut t, 0x8769);
+    u16le(&mut t, 4); // LONG
+    u32le(&mut t, 1);
+    u32le(&mut t, 26); // Exif IFD at 8 + 2 + 12 + 4
+    u32le(&mut t, 0); // no next IFD
+    u16le(&mut t, 3); // Exif IFD: 3 entries, sorted by tag
+    u16le(&mut t, 0x9003); // DateTimeOriginal, ASCII 20, at 68
+    u16le(&mut t, 2);
+    u32le(&mut t, 20);
+    u32le(&mut t, 68);
+    u16le(&mut t, 0x9011); // OffsetTimeOriginal, ASCII 7, at 88
+    u16le(&mut t, 2);
+    u32le(&mut t, 7);
+    u32le(&mut t, 88);
+    u16le(&mut t, 0x9291); // SubSecTimeOriginal, ASCII ≤ 4, inline
+    u16le(&mut t, 2);
+    u32le(&mut t, subsec.len() as u32 + 1);
+    let mut inline = subsec.as_bytes().to_vec();
+    inline.resize(4, 0);
+    t.extend_from_slice(&inline);
+    u32le(&mut t, 0);
+    assert_eq!(t.len(), 68);
+    t.extend_from_slice(dt.as_bytes());
+    t.push(0);
+    t.extend_from_slice(offset.as_bytes());
+    t.push(0);
+    let mut app1 = b"Exif\0\0".to_vec();
+    app1.extend_from_slice(&t);
+    let mut jpeg = vec![0xFF, 0xD8, 0xFF, 0xE1];
+    jpeg.extend_from_slice(&(app1.len() as u16 + 2).to_be_bytes());
+    jpeg.extend_from_slice(&app1);
+    jpeg.extend_from_slice(&[0xFF, 0xD9]);
+    jpeg
+}
+
+#[test]
+fn exposure_event_from_exif_of_an_image_file() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let img = dir.path().join("IMG_0100.JPG");
+    std::fs::write(
+        &img,
+        jpeg_with_exif_time("2026:02:01 11:00:00", "+01:00", "125"),
+    )
+    .expect("write");
+    let strings = read_exif_time_strings(&img).expect("EXIF");
+    assert_eq!(
+        strings.date_time_original.as_deref(),
+        Some("2026:02:01 11:00:00")
+    );
+    assert_eq!(strings.offset_time_original.as_deref(), Some("+01:00"));
+    assert_eq!(strings.sub_sec_time_original.as_deref(), Some("125"));
+    let (ev, gps) = event_from_exif(&img, &CameraClock::default(), 0.0).expect("event");
+    // 2026-02-01T10:00:00.125 UTC, a Sunday: seconds of week = 10 h + 0.125 s + 18 s.
+    let days = count_days(2026, 2, 1) - count_days(1980, 1, 6);
+    assert_eq!(gps.week, days / 7);
+    assert_eq!(ev.image, "IMG_0100.JPG");
+    assert!((ev.time_s - (36000.125 + 18.0)).abs() < 1e-9);
+    // An image without EXIF is a named error.
+    let bare = dir.path().join("bare.jpg");
+    std::fs::write(&bare, [0xFF, 0xD8, 0xFF, 0xD9]).expect("write");
+    let err = event_from_exif(&bare, &CameraClock::default(), 0.0).expect_err("no EXIF");
+    assert!(err.to_string().contains("bare.jpg"), "{err}");
 }

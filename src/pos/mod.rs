@@ -26,6 +26,36 @@
 //! - **σ**: one standard deviation; position σ in metres along north/east/down, attitude σ in
 //!   radians inside the crate (SMRMSG stores arc-minutes, converted at the boundary).
 //!
+//! ## Example
+//! ```
+//! use boresight::pos::sbet::{encode_sbet, parse_sbet};
+//! use boresight::pos::{SbetRecord, Trajectory};
+//! use std::path::Path;
+//!
+//! // Two SBET records 1 s apart, flying east at 60 m/s, wander angle 30°.
+//! let mut a = [0.0; 17];
+//! a[0] = 226_926.0; // GPS seconds of week
+//! a[1] = 44.19_f64.to_radians();
+//! a[2] = (-79.85_f64).to_radians();
+//! a[3] = 855.0;
+//! a[4] = 60.0; // east velocity, m/s
+//! a[9] = 120_f64.to_radians(); // platform heading
+//! a[10] = 30_f64.to_radians(); // wander angle: true heading = 120° − 30° = 90°
+//! let mut b = a;
+//! b[0] += 1.0;
+//! b[2] += 60.0 / (6_388_000.0 * 44.19_f64.to_radians().cos());
+//! let bytes = encode_sbet(&[SbetRecord::from_array(&a), SbetRecord::from_array(&b)]);
+//! let records = parse_sbet(&bytes, Path::new("sbet_demo.out"))?;
+//! let trajectory = Trajectory::from_sbet(&records, "sbet_demo.out")?;
+//! let s = trajectory.sample_at(226_926.5, "IMG_0001.JPG")?;
+//! assert!((s.heading_rad.to_degrees() - 90.0).abs() < 1e-6);
+//! assert!((s.velocity_enu_m_s.x - 60.0).abs() < 0.05); // about 60 m/s east
+//! // Outside the trajectory: an error naming the image.
+//! let err = trajectory.sample_at(226_930.0, "IMG_0002.JPG").unwrap_err();
+//! assert!(err.to_string().contains("IMG_0002.JPG"));
+//! # Ok::<(), boresight::pos::PosError>(())
+//! ```
+//!
 //! Every reader names the file and the record (binary files: 0-based record index and byte
 //! offset) or the 1-based line and column (text files) of bad input; every writer writes
 //! atomically through [`crate::io_util::write_atomic`].

@@ -227,6 +227,46 @@ pub fn read_sbet(path: &Path) -> Result<Vec<SbetRecord>, PosError> {
     parse_sbet(&read_file(path)?, path)
 }
 
+/// Streams an SBET file and keeps only the records with `start_s ≤ time ≤ end_s` (plus the
+/// one just before and the one just after, so that interpolation over the whole window is
+/// possible): the way to read a flight-long 200 Hz file for a few minutes of images without
+/// holding it all in memory. Records with non-finite fields before the first kept record are
+/// skipped; later ones are an error.
+///
+/// # Errors
+/// [`PosError::Io`] when the file cannot be read; [`PosError::Truncated`] for a partial
+/// record; [`PosError::NonFinite`] for a non-finite field of a kept record.
+pub fn read_sbet_window(
+    path: &Path,
+    start_s: f64,
+    end_s: f64,
+) -> Result<Vec<SbetRecord>, PosError> {
+    let mut out: Vec<SbetRecord> = Vec::new();
+    let mut before: Option<SbetRecord> = None;
+    for item in SbetReader::open(path)? {
+        let rec = match item {
+            Ok(r) => r,
+            Err(PosError::NonFinite { .. }) if out.is_empty() => continue,
+            Err(e) => return Err(e),
+        };
+        if rec.time_s < start_s {
+            before = Some(rec);
+            continue;
+        }
+        if let Some(b) = before.take() {
+            out.push(b);
+        }
+        out.push(rec);
+        if rec.time_s > end_s {
+            break;
+        }
+    }
+    if out.is_empty() {
+        out.extend(before);
+    }
+    Ok(out)
+}
+
 /// Encodes records as SBET bytes (inverse of [`parse_sbet`]; values are written bit-exactly).
 #[must_use]
 pub fn encode_sbet(records: &[SbetRecord]) -> Vec<u8> {
