@@ -573,6 +573,8 @@ fn hermite_is_exact_for_a_cubic_trajectory() {
             "t {t}: {}",
             (v_map - v(t)).norm()
         );
+        assert!((s.velocity_map_m_s(&frame) - v_map).norm() < 1e-12);
+        assert!((s.position_map_m(&frame) - got).norm() < 1e-12);
     }
 }
 

@@ -25,9 +25,9 @@ use super::sbet::SbetRecord;
 use super::smrmsg::{PosSigma, SigmaTrack};
 use super::PosError;
 use crate::geom::{
-    ecef_from_enu_rotation, ecef_from_geodetic, ecef_from_ned_rotation, geodetic_from_ecef,
-    ned_from_body_rph, quaternion_from_rotation, rotation_from_quaternion, rph_from_ned_from_body,
-    wrap_two_pi, Geodetic,
+    ecef_from_enu_rotation, ecef_from_geodetic, ecef_from_ned_rotation, enu_from_ned_same_point,
+    geodetic_from_ecef, ned_from_body_rph, quaternion_from_rotation, rotation_from_quaternion,
+    rph_from_ned_from_body, wrap_two_pi, Geodetic, LocalTangentFrame,
 };
 
 /// One trajectory sample of the IMU body.
@@ -71,6 +71,32 @@ impl PosSample {
     #[must_use]
     pub fn ned_from_body(&self) -> Matrix3<f64> {
         ned_from_body_rph(self.roll_rad, self.pitch_rad, self.heading_rad)
+    }
+
+    /// `map_from_body` in the project frame `frame` (ENU at its origin), exactly:
+    /// `frame.enu_from_ned_at(geodetic) · ned_from_body` ([`LocalTangentFrame::map_from_body`]).
+    #[must_use]
+    pub fn map_from_body(&self, frame: &LocalTangentFrame) -> Matrix3<f64> {
+        frame.map_from_body(
+            &self.geodetic,
+            self.roll_rad,
+            self.pitch_rad,
+            self.heading_rad,
+        )
+    }
+
+    /// Position of the IMU reference point in the project frame `frame` (ENU at its
+    /// origin), m.
+    #[must_use]
+    pub fn position_map_m(&self, frame: &LocalTangentFrame) -> Vector3<f64> {
+        frame.enu_from_geodetic(&self.geodetic)
+    }
+
+    /// Velocity in the project frame `frame` (rotated exactly from the ENU frame at the
+    /// vehicle), m/s.
+    #[must_use]
+    pub fn velocity_map_m_s(&self, frame: &LocalTangentFrame) -> Vector3<f64> {
+        frame.enu_from_ned_at(&self.geodetic) * enu_from_ned_same_point() * self.velocity_enu_m_s
     }
 }
 
