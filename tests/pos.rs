@@ -9,6 +9,7 @@ use boresight::pos::csv::{parse_csv_trajectory, CsvPosition};
 use boresight::pos::events::{
     event_from_exif, parse_event_csv, read_exif_time_strings, EventColumns,
 };
+use boresight::pos::projection::TransverseMercator;
 use boresight::pos::sbet::{
     encode_sbet, parse_sbet, read_sbet, read_sbet_window, write_sbet, SbetReader,
 };
@@ -1001,4 +1002,181 @@ fn exposure_event_from_exif_of_an_image_file() {
     std::fs::write(&bare, [0xFF, 0xD8, 0xFF, 0xD9]).expect("write");
     let err = event_from_exif(&bare, &CameraClock::default(), 0.0).expect_err("no EXIF");
     assert!(err.to_string().contains("bare.jpg"), "{err}");
+}
+
+// ---------------------------------------------------------------- projection
+
+/// Meridian arc length from the equator, by composite Simpson quadrature of the meridian
+/// radius of curvature a(1 − e²)/(1 − e² sin²φ)^{3/2} (independent of the Krüger series).
+fn meridian_arc_m(lat_rad: f64) -> f64 {
+    use boresight::geom::{WGS84_A_M, WGS84_E2};
+    let m = |p: f64| WGS84_A_M * (1.0 - WGS84_E2) / (1.0 - WGS84_E2 * p.sin().powi(2)).powf(1.5);
+    let n = 20_000;
+    let h = lat_rad / f64::from(n);
+    let mut sum = m(0.0) + m(lat_rad);
+    for i in 1..n {
+        sum += if i % 2 == 1 { 4.0 } else { 2.0 } * m(h * f64::from(i));
+    }
+    sum * h / 3.0
+}
+
+#[test]
+fn utm_on_the_central_meridian_is_the_scaled_meridian_arc() {
+    let tm = TransverseMercator::utm(32, true).expect("zone");
+    for lat in [0.0, 10.0, 33.3, 45.3, 60.0, 80.0] {
+        let (e, n) = tm.forward(&Geodetic::new(f64::to_radians(lat), 9f64.to_radians(), 0.0));
+        assert!((e - 500_000.0).abs() < 1e-6, "lat {lat}: e {e}");
+        let expect = 0.9996 * meridian_arc_m(f64::to_radians(lat));
+        assert!((n - expect).abs() < 1e-4, "lat {lat}: {n} vs {expect}");
+    }
+    let south = TransverseMercator::utm(32, false).expect("zone");
+    let (_, n) = south.forward(&Geodetic::new(-30f64.to_radians(), 9f64.to_radians(), 0.0));
+    assert!((n - (10_000_000.0 - 0.9996 * meridian_arc_m(30f64.to_radians()))).abs() < 1e-4);
+    assert!(TransverseMercator::utm(61, true).is_err());
+}
+
+#[test]
+fn utm_is_conformal_and_its_convergence_matches_the_grid() {
+    // Conformal: the image of a small north step and a small east step (equal ground length)
+    // are equal in length and perpendicular.
+    let tm = TransverseMercator::utm(33, true).expect("zone");
+    let g = Geodetic::new(52.0f64.to_radians(), 17.5f64.to_radians(), 0.0);
+    let (e0, n0) = tm.forward(&g);
+    let d = 1e-6;
+    let (en, nn) = tm.forward(&Geodetic::new(g.lat_rad + d, g.lon_rad, 0.0));
+    let (ee, ne) = tm.forward(&Geodetic::new(g.lat_rad, g.lon_rad + d, 0.0));
+    use boresight::geom::{WGS84_A_M, WGS84_E2};
+    let w = (1.0 - WGS84_E2 * g.lat_rad.sin().powi(2)).sqrt();
+    let m_radius = WGS84_A_M * (1.0 - WGS84_E2) / w.powi(3);
+    let n_radius = WGS84_A_M / w;
+    let north = Vector3::new(en - e0, nn - n0, 0.0) / (m_radius * d);
+    let east = Vector3::new(ee - e0, ne - n0, 0.0) / (n_radius * g.lat_rad.cos() * d);
+    assert!(
+        (north.norm() - east.norm()).abs() < 1e-6,
+        "{} {}",
+        north.norm(),
+        east.norm()
+    );
+    assert!(north.dot(&east).abs() < 1e-6);
+    // Convergence: the east step makes the angle γ with grid east, the north step with grid
+    // north; and γ ≈ Δλ sin φ.
+    let gamma = tm.meridian_convergence_rad(&g);
+    assert!((gamma - (-north.x).atan2(north.y)).abs() < 1e-6);
+    assert!((gamma - (2.5f64.to_radians() * g.lat_rad.sin())).abs() < 1e-3);
+    assert!(gamma > 0.0);
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig { cases: 64, ..ProptestConfig::default() })]
+    #[test]
+    fn utm_inverse_undoes_forward(lat in -80.0..84.0f64, dlon in -4.0..4.0f64, zone in 1u32..=60) {
+        let tm = TransverseMercator::utm(zone, lat >= 0.0).expect("zone");
+        let g = Geodetic::new(lat.to_radians(), tm.central_meridian_rad + dlon.to_radians(), 12.5);
+        let (e, n) = tm.forward(&g);
+        let back = tm.inverse(e, n, 12.5);
+        prop_assert!((back.lat_rad - g.lat_rad).abs() < 1e-11);
+        prop_assert!(ang_diff(back.lon_rad, g.lon_rad).abs() < 1e-11);
+        prop_assert_eq!(back.h_m, 12.5);
+    }
+}
+
+/// Live cross-check against PROJ's `cs2cs` (installed on the development machine; the test
+/// says so and checks nothing more when it is missing).
+#[test]
+fn utm_agrees_with_proj_cs2cs_when_available() {
+    let pts = [
+        (7.5, 45.3),
+        (11.9, 47.1),
+        (6.1, 36.0),
+        (9.0, 70.0),
+        (10.3, 0.5),
+    ];
+    let input: String = pts
+        .iter()
+        .map(|(lon, lat)| format!("{lon} {lat}\n"))
+        .collect();
+    let child = std::process::Command::new("cs2cs")
+        .args([
+            "-f",
+            "%.6f",
+            "+proj=longlat",
+            "+datum=WGS84",
+            "+to",
+            "+proj=utm",
+            "+zone=32",
+            "+datum=WGS84",
+        ])
+        .stdin(std::process::Stdio::piped())
+        .stdout(std::process::Stdio::piped())
+        .spawn();
+    let Ok(mut child) = child else {
+        eprintln!("cs2cs not found: PROJ cross-check skipped");
+        return;
+    };
+    {
+        use std::io::Write;
+        let mut stdin = child.stdin.take().expect("stdin");
+        stdin.write_all(input.as_bytes()).expect("write");
+    }
+    let out = child.wait_with_output().expect("cs2cs runs");
+    let text = String::from_utf8(out.stdout).expect("utf8");
+    let tm = TransverseMercator::utm(32, true).expect("zone");
+    let mut n_lines = 0;
+    for (line, (lon, lat)) in text.lines().zip(pts) {
+        let v: Vec<f64> = line
+            .split_whitespace()
+            .map(|x| x.parse().expect("number"))
+            .collect();
+        let (e, n) = tm.forward(&Geodetic::new(
+            f64::to_radians(lat),
+            f64::to_radians(lon),
+            0.0,
+        ));
+        assert!(
+            (e - v[0]).abs() < 1e-5 && (n - v[1]).abs() < 1e-5,
+            "{lon} {lat}: ours {e} {n}, PROJ {} {}",
+            v[0],
+            v[1]
+        );
+        n_lines += 1;
+    }
+    assert_eq!(n_lines, pts.len());
+}
+
+#[test]
+fn csv_projected_trajectory_with_grid_heading() {
+    let tm = TransverseMercator::utm(32, true).expect("zone");
+    let g0 = Geodetic::new(45.3f64.to_radians(), 11.0f64.to_radians(), 300.0);
+    let g1 = Geodetic::new(45.3005f64.to_radians(), 11.0f64.to_radians(), 301.0);
+    let (e0, n0) = tm.forward(&g0);
+    let (e1, n1) = tm.forward(&g1);
+    let text =
+        format!("t,e,n,h,r,p,y\n0,{e0:.4},{n0:.4},300,0,0,10\n1,{e1:.4},{n1:.4},301,0,0,10\n");
+    let cols = CsvColumns {
+        position: CsvPositionColumns::Projected {
+            easting: "e".into(),
+            northing: "n".into(),
+        },
+        ..CsvColumns::geodetic_default(AngleUnit::Degrees)
+    };
+    let t = parse_csv_trajectory(
+        text.as_bytes(),
+        Path::new("p.csv"),
+        &CsvFormat::default(),
+        &cols,
+    )
+    .expect("parses");
+    assert!(t.to_trajectory_in(None).is_err());
+    let traj = t.to_trajectory_projected(&tm, true).expect("trajectory");
+    let s = &traj.samples()[0];
+    assert!((s.geodetic.lat_rad - g0.lat_rad).abs() < 1e-10);
+    assert!((s.geodetic.lon_rad - g0.lon_rad).abs() < 1e-10);
+    let gamma = tm.meridian_convergence_rad(&g0);
+    assert!(
+        gamma.to_degrees() > 1.0,
+        "2° east of the central meridian at 45°: γ ≈ 1.4°"
+    );
+    assert!((s.heading_rad - (10f64.to_radians() + gamma)).abs() < 1e-9);
+    let plain = t.to_trajectory_projected(&tm, false).expect("trajectory");
+    assert_eq!(plain.samples()[0].heading_rad, 10f64.to_radians());
 }

@@ -7,16 +7,19 @@
 //!
 //! Positions may be geodetic (latitude/longitude in degrees or radians, ellipsoidal height),
 //! projected (easting/northing, height) or local (x east, y north, z up in a project
-//! [`LocalTangentFrame`]); [`CsvTrajectory::to_trajectory`] turns them into WGS84 geodetic
-//! positions (projected ones through a caller-supplied inverse projection, since `boresight`
-//! does not ship map projections). Angles are roll, pitch and **true** heading of the body frame
+//! [`LocalTangentFrame`]); [`CsvTrajectory::to_trajectory_in`] and
+//! [`CsvTrajectory::to_trajectory_projected`] (transverse Mercator / UTM) turn them into WGS84
+//! geodetic positions, [`CsvTrajectory::to_trajectory`] takes any caller-supplied conversion
+//! (another map projection). Angles are roll, pitch and **true** heading of the body frame
 //! (x forward, y right, z down) in the local NED frame at the vehicle; a grid heading from a
-//! projected trajectory must be corrected by the meridian convergence before use.
+//! projected trajectory is corrected by the meridian convergence with
+//! [`CsvTrajectory::to_trajectory_projected`].
 
 use std::path::{Path, PathBuf};
 
 use nalgebra::Vector3;
 
+use super::projection::TransverseMercator;
 use super::smrmsg::{PosSigma, SigmaTrack, SmrmsgRecord};
 use super::trajectory::{Trajectory, TrajectorySample};
 use super::PosError;
@@ -566,24 +569,63 @@ impl CsvTrajectory {
         &self,
         to_geodetic: impl Fn(&CsvPosition) -> Result<Geodetic, String>,
     ) -> Result<Trajectory, PosError> {
+        self.build(|p| to_geodetic(p).map(|g| (g, 0.0)))
+    }
+
+    /// The trajectory of projected positions through the transverse Mercator projection
+    /// `projection` (e.g. [`TransverseMercator::utm`]). With `grid_heading`, the heading column
+    /// is a grid heading (from grid north) and is turned into the true heading by adding the
+    /// meridian convergence; otherwise it is taken as true heading.
+    ///
+    /// # Errors
+    /// [`PosError::Text`] for non-projected positions; otherwise as
+    /// [`CsvTrajectory::to_trajectory`].
+    pub fn to_trajectory_projected(
+        &self,
+        projection: &TransverseMercator,
+        grid_heading: bool,
+    ) -> Result<Trajectory, PosError> {
+        self.build(|p| match p {
+            CsvPosition::Projected {
+                easting_m,
+                northing_m,
+                height_m,
+            } => {
+                let g = projection.inverse(*easting_m, *northing_m, *height_m);
+                let gamma = if grid_heading {
+                    projection.meridian_convergence_rad(&g)
+                } else {
+                    0.0
+                };
+                Ok((g, gamma))
+            }
+            _ => Err("expected projected easting/northing".into()),
+        })
+    }
+
+    fn build(
+        &self,
+        convert: impl Fn(&CsvPosition) -> Result<(Geodetic, f64), String>,
+    ) -> Result<Trajectory, PosError> {
         let name = self.path.display().to_string();
         let mut samples = Vec::with_capacity(self.records.len());
         let mut sigmas = Vec::new();
         for r in &self.records {
-            let geodetic = to_geodetic(&r.position).map_err(|message| PosError::Text {
-                path: self.path.clone(),
-                line: r.line,
-                column: 0,
-                field: "position".into(),
-                message,
-            })?;
+            let (geodetic, heading_correction) =
+                convert(&r.position).map_err(|message| PosError::Text {
+                    path: self.path.clone(),
+                    line: r.line,
+                    column: 0,
+                    field: "position".into(),
+                    message,
+                })?;
             samples.push(TrajectorySample {
                 time_s: r.time_s,
                 geodetic,
                 velocity_enu_m_s: r.velocity_enu_m_s,
                 roll_rad: r.roll_rad,
                 pitch_rad: r.pitch_rad,
-                heading_rad: r.heading_rad,
+                heading_rad: r.heading_rad + heading_correction,
             });
             if let Some(sigma) = r.sigma {
                 sigmas.push(SmrmsgRecord {
@@ -603,8 +645,8 @@ impl CsvTrajectory {
     /// [`CsvTrajectory::to_trajectory`] for geodetic positions, or local ones in `frame`.
     ///
     /// # Errors
-    /// [`PosError::Text`] for projected positions (they need an inverse projection: use
-    /// [`CsvTrajectory::to_trajectory`]) or local ones without `frame`; otherwise as
+    /// [`PosError::Text`] for projected positions (they need a projection: use
+    /// [`CsvTrajectory::to_trajectory_projected`]) or local ones without `frame`; otherwise as
     /// [`CsvTrajectory::to_trajectory`].
     pub fn to_trajectory_in(
         &self,
@@ -619,7 +661,7 @@ impl CsvTrajectory {
                 Err("local coordinates need the project's tangent frame".into())
             }
             (CsvPosition::Projected { .. }, _) => Err(
-                "projected coordinates need an inverse map projection (CsvTrajectory::to_trajectory)"
+                "projected coordinates need a map projection (CsvTrajectory::to_trajectory_projected)"
                     .into(),
             ),
         })

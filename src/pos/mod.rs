@@ -6,6 +6,7 @@
 //! | [`sbet`] | Applanix SBET (smoothed best estimate of trajectory), 17 little-endian `f64` per record |
 //! | [`smrmsg`] | Applanix SMRMSG accuracy file, 10 little-endian `f64` per record (attitude σ in arc-minutes on disk) |
 //! | [`csv`] | delimited text trajectories with a configurable column mapping |
+//! | [`projection`] | transverse Mercator / UTM (inverse for projected trajectories, meridian convergence) |
 //! | [`time`] | civil date-time arithmetic, UTC ↔ GPS time (weeks, seconds of week, leap seconds), EXIF time strings |
 //! | [`events`] | exposure times from an event CSV or from EXIF |
 //! | [`trajectory`] | the in-memory trajectory and its interpolation at an exposure time ([`PosSample`]) |
@@ -65,6 +66,7 @@ use std::path::PathBuf;
 mod binary;
 pub mod csv;
 pub mod events;
+pub mod projection;
 pub mod sbet;
 pub mod smrmsg;
 pub mod time;
