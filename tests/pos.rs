@@ -477,6 +477,17 @@ fn gps_week_and_seconds_of_a_known_date() {
 
 #[test]
 fn bad_exif_strings_name_the_field() {
+    // Absurd clock corrections give errors, not panics or overflow.
+    for correction_s in [1e300, -1e300, f64::NAN, f64::INFINITY] {
+        let c = CameraClock {
+            correction_s,
+            ..CameraClock::default()
+        };
+        assert!(
+            gps_time_from_exif("2026:02:01 10:00:00", None, None, &c).is_err(),
+            "{correction_s}"
+        );
+    }
     let c = CameraClock::default();
     let e = gps_time_from_exif("2026:13:01 10:00:00", None, None, &c).expect_err("month 13");
     assert!(

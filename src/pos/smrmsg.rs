@@ -208,8 +208,9 @@ pub fn write_smrmsg(path: &Path, records: &[SmrmsgRecord], force: bool) -> Resul
     Ok(())
 }
 
-/// A time series of σ (SMRMSG records), for looking up the σ at an exposure time.
-#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+/// A time series of σ (SMRMSG records), for looking up the σ at an exposure time. Built only
+/// through [`SigmaTrack::new`], which checks the invariants.
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
 pub struct SigmaTrack {
     records: Vec<SmrmsgRecord>,
 }
@@ -264,8 +265,12 @@ impl SigmaTrack {
     /// [`PosError::OutOfRange`] for a time further outside, or a non-finite time.
     pub fn sigma_at(&self, time_s: f64, image: &str) -> Result<PosSigma, PosError> {
         let r = &self.records;
-        let first = r[0];
-        let last = r[r.len() - 1];
+        let (Some(&first), Some(&last)) = (r.first(), r.last()) else {
+            return Err(PosError::TooFewSamples {
+                source_name: image.to_string(),
+                count: 0,
+            });
+        };
         let (lead, trail) = if r.len() >= 2 {
             (
                 r[1].time_s - first.time_s,

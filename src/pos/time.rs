@@ -57,7 +57,7 @@ pub fn days_from_civil(year: i32, month: u32, day: u32) -> i64 {
 /// The date `(year, month, day)` of `days` since 1970-01-01; inverse of [`days_from_civil`].
 #[must_use]
 pub fn civil_from_days(days: i64) -> (i32, u32, u32) {
-    let z = days + 719_468;
+    let z = days.clamp(i64::MIN / 2, i64::MAX / 2) + 719_468;
     let era = z.div_euclid(146_097);
     let doe = z - era * 146_097;
     let yoe = (doe - doe / 1460 + doe / 36_524 - doe / 146_096) / 365;
@@ -66,7 +66,11 @@ pub fn civil_from_days(days: i64) -> (i32, u32, u32) {
     let d = doy - (153 * mp + 2) / 5 + 1;
     let m = if mp < 10 { mp + 3 } else { mp - 9 };
     let y = yoe + era * 400 + i64::from(m <= 2);
-    (y as i32, m as u32, d as u32)
+    (
+        y.clamp(i64::from(i32::MIN), i64::from(i32::MAX)) as i32,
+        m as u32,
+        d as u32,
+    )
 }
 
 /// Whether `year` is a Gregorian leap year.
@@ -235,10 +239,12 @@ impl CivilDateTime {
 
 fn normalise(days: i64, seconds: f64) -> (i64, f64) {
     let extra = (seconds / SECONDS_PER_DAY).floor();
-    let mut d = days + extra as i64;
+    // `as` saturates for huge or NaN values; saturating adds keep absurd inputs panic-free
+    // (they then fail validation).
+    let mut d = days.saturating_add(extra as i64);
     let mut s = seconds - extra * SECONDS_PER_DAY;
     if s >= SECONDS_PER_DAY {
-        d += 1;
+        d = d.saturating_add(1);
         s -= SECONDS_PER_DAY;
     }
     if s < 0.0 {
@@ -382,7 +388,10 @@ impl GpsTime {
     /// [`gps_seconds_of_week_from_utc`].
     #[must_use]
     pub fn to_utc(&self, leap_s: i32) -> CivilDateTime {
-        let days = GPS_EPOCH_DAYS_FROM_UNIX + self.week * 7;
+        let days = self
+            .week
+            .saturating_mul(7)
+            .saturating_add(GPS_EPOCH_DAYS_FROM_UNIX);
         CivilDateTime::from_days_and_seconds(days, self.seconds_of_week - f64::from(leap_s))
     }
 }
@@ -397,7 +406,10 @@ impl GpsTime {
 pub fn gps_seconds_of_week_from_utc(utc: &CivilDateTime, leap_s: i32) -> Result<GpsTime, PosError> {
     utc.validate()?;
     let (days, sod) = utc.to_days_and_seconds();
-    let (days, sod) = normalise(days - GPS_EPOCH_DAYS_FROM_UNIX, sod + f64::from(leap_s));
+    let (days, sod) = normalise(
+        days.saturating_sub(GPS_EPOCH_DAYS_FROM_UNIX),
+        sod + f64::from(leap_s),
+    );
     if days < 0 {
         return Err(PosError::BeforeGpsEpoch {
             what: format!("UTC {utc:?}"),
@@ -408,6 +420,9 @@ pub fn gps_seconds_of_week_from_utc(utc: &CivilDateTime, leap_s: i32) -> Result<
         seconds_of_week: days.rem_euclid(7) as f64 * SECONDS_PER_DAY + sod,
     })
 }
+
+/// Largest accepted |clock correction − UTC offset| of a [`CameraClock`], s (about 31 years).
+pub const MAX_CLOCK_SHIFT_S: f64 = 1e9;
 
 /// How the camera's clock relates to UTC.
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
@@ -442,7 +457,8 @@ impl CameraClock {
     /// is `exif_offset_s` if known.
     ///
     /// # Errors
-    /// As [`gps_seconds_of_week_from_utc`].
+    /// [`PosError::Config`] when the total shift is not finite or exceeds
+    /// [`MAX_CLOCK_SHIFT_S`]; as [`gps_seconds_of_week_from_utc`].
     pub fn gps_time(
         &self,
         camera: &CivilDateTime,
@@ -453,7 +469,14 @@ impl CameraClock {
             (true, Some(o)) => f64::from(o),
             _ => self.utc_offset_s,
         };
-        let utc = camera.plus_seconds(self.correction_s - offset);
+        let shift_s = self.correction_s - offset;
+        if !(shift_s.abs() <= MAX_CLOCK_SHIFT_S) {
+            return Err(PosError::Config {
+                field: "camera clock (correction_s − UTC offset)".into(),
+                message: format!("{shift_s} s is not a plausible clock shift"),
+            });
+        }
+        let utc = camera.plus_seconds(shift_s);
         let leap = self.leap_s.unwrap_or_else(|| gps_minus_utc_s(&utc));
         gps_seconds_of_week_from_utc(&utc, leap)
     }

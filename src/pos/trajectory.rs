@@ -100,8 +100,10 @@ impl PosSample {
     }
 }
 
-/// A time-ordered trajectory ready for interpolation.
-#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+/// A time-ordered trajectory ready for interpolation. Built only through [`Trajectory::new`]
+/// (or [`Trajectory::from_sbet`]), which checks the invariants (≥ 2 samples, strictly
+/// increasing finite times, finite values).
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
 pub struct Trajectory {
     source_name: String,
     samples: Vec<TrajectorySample>,
