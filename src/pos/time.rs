@@ -470,7 +470,7 @@ impl CameraClock {
             _ => self.utc_offset_s,
         };
         let shift_s = self.correction_s - offset;
-        if !(shift_s.abs() <= MAX_CLOCK_SHIFT_S) {
+        if !shift_s.is_finite() || shift_s.abs() > MAX_CLOCK_SHIFT_S {
             return Err(PosError::Config {
                 field: "camera clock (correction_s − UTC offset)".into(),
                 message: format!("{shift_s} s is not a plausible clock shift"),
