@@ -38,8 +38,8 @@
 //!
 //! **Gimbal lock.** Every angle extraction (boresight, roll-pitch-heading, ω-φ-κ) sets the
 //! angle of the right-most factor to 0 when the middle angle is ±90° (its cosine below
-//! [`GIMBAL_LOCK_COS`]): Θz = 0, roll = 0, κ = 0 respectively. The rebuilt matrix still equals
-//! the input to rounding, also just next to the lock.
+//! [`GIMBAL_LOCK_COS`]): Θz = 0, roll = 0, κ = 0 respectively. The matrix rebuilt from the
+//! angles equals the input to within 4e-15, also just next to the lock.
 //!
 //! **Geodesy.** WGS84; [`Geodetic`] is (φ, λ, ellipsoidal h); ECEF metres; ENU
 //! at a point = (east, north, up along the ellipsoid normal); NED = (north, east, down). The
@@ -59,6 +59,14 @@
 //! ([`rotation_from_angle_axis`], [`angle_axis_from_rotation`]), θ in [0, π]; quaternions are
 //! Hamilton, `w = cos(θ/2)`, and **w first** in every serialised form
 //! ([`quaternion_to_wxyz`]).
+//!
+//! **Derivatives** for the adjustment: [`rotation_from_angle_axis_jacobian`] (OpenCV's 3×9
+//! layout) and [`boresight_rcb_jacobian`] (∂R_c^b/∂Θ).
+//!
+//! **Accuracy** (measured in tests/geom.rs, stated in `docs/conventions.md`): geodetic ↔ ECEF
+//! round trip ≤ 3e-9 m (a few ulps of ECEF coordinates) at every latitude from −500 m to
+//! 20 km; Rodrigues both ways to rounding at every angle, including near 0 and π where
+//! OpenCV's `cv::Rodrigues` loses up to |r| (near 0) or ε/sin θ (near π).
 //!
 //! # Example
 //! ```
@@ -84,9 +92,12 @@ mod rotation;
 pub use angle_axis::{
     angle_axis_from_rotation, is_rotation, nearest_rotation, quaternion_from_rotation,
     quaternion_from_wxyz, quaternion_to_wxyz, rotation3, rotation_from_angle_axis,
-    rotation_from_quaternion, skew,
+    rotation_from_angle_axis_jacobian, rotation_from_quaternion, skew,
 };
-pub use boresight::{body_from_cam, boresight_angles_from_rcb, boresight_rcb, BoresightAngles};
+pub use boresight::{
+    body_from_cam, boresight_angles_from_rcb, boresight_rcb, boresight_rcb_jacobian,
+    BoresightAngles,
+};
 pub use geodesy::{
     camera_position, ecef_from_enu_rotation, ecef_from_geodetic, ecef_from_ned_rotation,
     enu_from_ned_same_point, geodetic_from_ecef, prime_vertical_radius_m, Geodetic,
@@ -109,6 +120,14 @@ pub enum GeomError {
         wxyz: [f64; 4],
         /// Its norm.
         norm: f64,
+    },
+    /// A geodetic position with a non-finite field or a latitude beyond ±90°.
+    #[error("invalid geodetic position: {field} = {value}")]
+    BadGeodetic {
+        /// The field (`lat_rad`, `lon_rad` or `h_m`).
+        field: &'static str,
+        /// Its value.
+        value: f64,
     },
     /// A matrix that cannot be turned into a rotation.
     #[error("matrix is not usable as a rotation: {reason}")]
