@@ -1191,3 +1191,32 @@ fn csv_projected_trajectory_with_grid_heading() {
     let plain = t.to_trajectory_projected(&tm, false).expect("trajectory");
     assert_eq!(plain.samples()[0].heading_rad, 10f64.to_radians());
 }
+
+#[test]
+fn trajectory_rejects_bad_samples_by_record() {
+    let mut recs = read_sbet(&data("sbet_excerpt.out")).expect("excerpt");
+    recs[4].lat_rad = 2.0;
+    let err = Trajectory::from_sbet(&recs, "sbet_excerpt.out").expect_err("latitude");
+    assert!(
+        matches!(
+            err,
+            PosError::BadValue {
+                record: 4,
+                field: "lat_rad",
+                ..
+            }
+        ),
+        "{err:?}"
+    );
+    recs[4].lat_rad = recs[3].lat_rad;
+    recs[9].time_s = recs[8].time_s;
+    let err = Trajectory::from_sbet(&recs, "sbet_excerpt.out").expect_err("time");
+    assert!(
+        matches!(err, PosError::NotIncreasing { record: 9, .. }),
+        "{err:?}"
+    );
+    assert!(matches!(
+        Trajectory::from_sbet(&recs[..1], "one"),
+        Err(PosError::TooFewSamples { count: 1, .. })
+    ));
+}

@@ -127,6 +127,20 @@ pub enum PosError {
         /// The value found.
         value: f64,
     },
+    /// A finite value outside its domain (e.g. a latitude beyond ±90°).
+    #[error("{source_name}: record {record}: {field} = {value} is outside {expected}")]
+    BadValue {
+        /// The file or data set.
+        source_name: String,
+        /// 0-based index of the record.
+        record: usize,
+        /// The field name.
+        field: &'static str,
+        /// The value found.
+        value: f64,
+        /// The accepted range.
+        expected: &'static str,
+    },
     /// A text file has a bad value.
     #[error("{path}:{line}: column {column} ({field}): {message}")]
     Text {

@@ -128,6 +128,15 @@ fn finite_check(s: &TrajectorySample, i: usize, name: &str) -> Result<(), PosErr
             ("vel_up_m_s", v.z),
         ]);
     }
+    if s.geodetic.lat_rad.abs() > std::f64::consts::FRAC_PI_2 + 1e-12 {
+        return Err(PosError::BadValue {
+            source_name: name.to_string(),
+            record: i,
+            field: "lat_rad",
+            value: s.geodetic.lat_rad,
+            expected: "[-π/2, π/2]",
+        });
+    }
     for (field, value) in vals {
         if !value.is_finite() {
             return Err(PosError::NonFinite {
@@ -160,7 +169,7 @@ impl Trajectory {
     /// # Errors
     /// [`PosError::TooFewSamples`] for fewer than two samples; [`PosError::NotIncreasing`] when
     /// a time is not after the previous one; [`PosError::NonFinite`] for a NaN or infinite
-    /// value (naming the sample and field).
+    /// value (naming the sample and field); [`PosError::BadValue`] for a latitude beyond ±π/2.
     pub fn new(samples: Vec<TrajectorySample>, source_name: &str) -> Result<Self, PosError> {
         if samples.len() < 2 {
             return Err(PosError::TooFewSamples {
