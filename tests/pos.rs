@@ -7,7 +7,7 @@ use std::path::{Path, PathBuf};
 use boresight::geom::{enu_from_ned_same_point, Geodetic, LocalTangentFrame};
 use boresight::pos::csv::{parse_csv_trajectory, CsvPosition};
 use boresight::pos::events::{
-    event_from_exif, parse_event_csv, read_exif_time_strings, EventColumns,
+    event_from_exif, event_from_exif_in_week, parse_event_csv, read_exif_time_strings, EventColumns,
 };
 use boresight::pos::projection::TransverseMercator;
 use boresight::pos::sbet::{
@@ -1008,6 +1008,10 @@ fn exposure_event_from_exif_of_an_image_file() {
     assert_eq!(gps.week, days / 7);
     assert_eq!(ev.image, "IMG_0100.JPG");
     assert!((ev.time_s - (36000.125 + 18.0)).abs() < 1e-9);
+    // Counted from the previous week (a trajectory that began before Sunday 00:00 GPS).
+    let ev_prev =
+        event_from_exif_in_week(&img, &CameraClock::default(), 0.0, gps.week - 1).expect("event");
+    assert!((ev_prev.time_s - (604_800.0 + 36000.125 + 18.0)).abs() < 1e-9);
     // An image without EXIF is a named error.
     let bare = dir.path().join("bare.jpg");
     std::fs::write(&bare, [0xFF, 0xD8, 0xFF, 0xD9]).expect("write");

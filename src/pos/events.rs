@@ -191,3 +191,21 @@ pub fn event_from_exif(
         gps,
     ))
 }
+
+/// [`event_from_exif`] with the exposure time counted from the start of GPS week `base_week`
+/// (the week of the trajectory): `time_s = (week − base_week)·604 800 + seconds of week +
+/// time_shift_s`, so images taken after the end of the trajectory's first week get times
+/// above 604 800 s instead of wrapping to 0 ([`GpsTime::seconds_from_week`]).
+///
+/// # Errors
+/// As [`event_from_exif`].
+pub fn event_from_exif_in_week(
+    image: &Path,
+    clock: &CameraClock,
+    time_shift_s: f64,
+    base_week: i64,
+) -> Result<ExposureEvent, PosError> {
+    let (mut ev, gps) = event_from_exif(image, clock, time_shift_s)?;
+    ev.time_s = gps.seconds_from_week(base_week) + time_shift_s;
+    Ok(ev)
+}

@@ -159,6 +159,20 @@ impl<R: Read> SmrmsgReader<R> {
     }
 }
 
+impl SmrmsgReader<std::io::BufReader<std::fs::File>> {
+    /// Opens `path` for streaming.
+    ///
+    /// # Errors
+    /// [`PosError::Io`] when the file cannot be opened.
+    pub fn open(path: &Path) -> Result<Self, PosError> {
+        let f = std::fs::File::open(path).map_err(|source| PosError::Io {
+            path: path.to_path_buf(),
+            source,
+        })?;
+        Ok(Self::new(std::io::BufReader::new(f), path))
+    }
+}
+
 impl<R: Read> Iterator for SmrmsgReader<R> {
     type Item = Result<SmrmsgRecord, PosError>;
 
