@@ -19,7 +19,7 @@ use boresight::pos::smrmsg::{
 };
 use boresight::pos::time::{
     civil_from_days, days_from_civil, gps_minus_utc_s, gps_seconds_of_week_from_utc,
-    gps_time_from_exif, parse_utc_offset, CameraClock,
+    gps_time_from_exif, parse_utc_offset, subsec_fraction, CameraClock,
 };
 use boresight::pos::{
     AngleUnit, CivilDateTime, CsvColumn, CsvColumns, CsvFormat, CsvPositionColumns, Delimiter,
@@ -488,6 +488,9 @@ fn bad_exif_strings_name_the_field() {
             "{correction_s}"
         );
     }
+    assert_eq!(subsec_fraction("050", "s").expect("digits"), 0.05);
+    assert_eq!(subsec_fraction(" 5\0", "s").expect("digits"), 0.5);
+    assert_eq!(subsec_fraction("", "s").expect("empty"), 0.0);
     let c = CameraClock::default();
     let e = gps_time_from_exif("2026:13:01 10:00:00", None, None, &c).expect_err("month 13");
     assert!(

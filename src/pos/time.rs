@@ -268,19 +268,15 @@ pub fn subsec_fraction(digits: &str, field: &'static str) -> Result<f64, PosErro
             message: "expected decimal digits only".into(),
         });
     }
-    // Exact for the usual ≤ 9 digits; each further digit only refines the value.
-    let mut v = 0.0;
-    let mut scale = 0.1;
-    for c in d.bytes() {
-        v += f64::from(c - b'0') * scale;
-        scale *= 0.1;
-    }
-    if d.len() <= 15 && !d.is_empty() {
-        // Re-derive through one division for correct rounding.
-        if let Ok(n) = d.parse::<u64>() {
-            v = n as f64 / 10f64.powi(d.len() as i32);
-        }
-    }
+    // Up to 15 digits: one correctly rounded division; beyond, further digits are below the
+    // resolution of an f64 second and are ignored.
+    let kept = &d[..d.len().min(15)];
+    let v = if kept.is_empty() {
+        0.0
+    } else {
+        let n: u64 = kept.parse().unwrap_or(0);
+        n as f64 / 10f64.powi(kept.len() as i32)
+    };
     Ok(v)
 }
 
