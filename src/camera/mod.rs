@@ -21,7 +21,9 @@ mod kannala_brandt;
 mod opencv;
 mod pinhole;
 
-use nalgebra::{DMatrix, Matrix2x3, Point2, Vector3};
+pub use opencv::OPENCV_DIST_COUNTS;
+
+use nalgebra::{DMatrix, Matrix2, Matrix2x3, Point2, Vector2, Vector3};
 use serde::{Deserialize, Serialize};
 
 /// Unit of a lens parameter.
@@ -86,6 +88,15 @@ pub enum ProjectError {
     /// A coordinate is NaN or infinite.
     #[error("point has a non-finite coordinate")]
     NonFinite,
+    /// The iterative projection (Brown–Fraser) converged to a point where the distortion folds
+    /// over: the point lies outside the model's valid region.
+    #[error(
+        "point projects outside the valid (monotonic) region of the lens model (radius {radius})"
+    )]
+    OutsideValidRegion {
+        /// The normalised radius of the point.
+        radius: f64,
+    },
     /// An iterative projection (Brown–Fraser) did not converge.
     #[error("projection did not converge after {iterations} iterations (residual {residual})")]
     NotConverged {
@@ -110,6 +121,14 @@ pub enum UnprojectError {
         iterations: usize,
         /// Last residual in normalised coordinates.
         residual: f64,
+    },
+    /// The iteration converged to a point where the distortion folds over (the Jacobian
+    /// determinant of the projection is not positive): the pixel lies outside the model's
+    /// valid region, where preimages are not unique.
+    #[error("pixel maps outside the valid (monotonic) region of the lens model (radius {radius})")]
+    OutsideValidRegion {
+        /// The radius of the solution found, in normalised coordinates.
+        radius: f64,
     },
 }
 
@@ -293,4 +312,208 @@ pub struct Camera {
     pub width_px: u32,
     /// Image height, px.
     pub height_px: u32,
+}
+
+impl AnyLens {
+    /// The model as a trait object.
+    #[must_use]
+    pub fn as_lens(&self) -> &dyn LensModel {
+        match self {
+            Self::Pinhole(m) => m,
+            Self::OpenCv(m) => m,
+            Self::BrownFraser(m) => m,
+            Self::KannalaBrandt(m) => m,
+        }
+    }
+}
+
+impl LensModel for AnyLens {
+    fn model_name(&self) -> &'static str {
+        self.as_lens().model_name()
+    }
+    fn param_specs(&self) -> &'static [ParamSpec] {
+        self.as_lens().param_specs()
+    }
+    fn params(&self) -> Vec<f64> {
+        self.as_lens().params()
+    }
+    fn set_params(&mut self, params: &[f64]) -> Result<(), ModelError> {
+        match self {
+            Self::Pinhole(m) => m.set_params(params),
+            Self::OpenCv(m) => m.set_params(params),
+            Self::BrownFraser(m) => m.set_params(params),
+            Self::KannalaBrandt(m) => m.set_params(params),
+        }
+    }
+    fn project(&self, p_cam: &Vector3<f64>) -> Result<Point2<f64>, ProjectError> {
+        self.as_lens().project(p_cam)
+    }
+    fn project_jacobians(&self, p_cam: &Vector3<f64>) -> Result<ProjectionJacobians, ProjectError> {
+        self.as_lens().project_jacobians(p_cam)
+    }
+    fn unproject(&self, q_px: &Point2<f64>) -> Result<Point2<f64>, UnprojectError> {
+        self.as_lens().unproject(q_px)
+    }
+    fn monotonic_radius(&self) -> Option<f64> {
+        self.as_lens().monotonic_radius()
+    }
+}
+
+/// Tolerance of every unprojection: the Newton step in normalised coordinates.
+pub(crate) const UNPROJECT_TOL: f64 = 1e-12;
+
+/// Iteration limit of the Newton solvers.
+pub(crate) const MAX_NEWTON_ITERATIONS: usize = 100;
+
+/// Outcome of a failed [`newton_2d`] solve.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct NewtonFailure {
+    pub iterations: usize,
+    pub residual: f64,
+}
+
+/// Solves `f(x) = 0` for x in R² by Newton's method with step halving on |f|.
+///
+/// `f` returns the residual and its 2×2 Jacobian. Converged when the full Newton step
+/// `|J⁻¹ f|` (max-norm, in the units of x) is at most `tol`. Returns the solution and the
+/// Jacobian there.
+pub(crate) fn newton_2d<F>(
+    f: F,
+    x0: Vector2<f64>,
+    tol: f64,
+) -> Result<(Vector2<f64>, Matrix2<f64>), NewtonFailure>
+where
+    F: Fn(&Vector2<f64>) -> Option<(Vector2<f64>, Matrix2<f64>)>,
+{
+    let fail = |iterations: usize, residual: f64| NewtonFailure {
+        iterations,
+        residual,
+    };
+    let mut x = x0;
+    let Some((mut r, mut j)) = f(&x) else {
+        return Err(fail(0, f64::INFINITY));
+    };
+    for it in 0..MAX_NEWTON_ITERATIONS {
+        let Some(step) = j.lu().solve(&r) else {
+            return Err(fail(it, f64::INFINITY));
+        };
+        let step_size = step.amax();
+        if !step_size.is_finite() {
+            return Err(fail(it, f64::INFINITY));
+        }
+        if step_size <= tol {
+            // One more full step polishes the last bits; keep it only if it does not hurt.
+            let x_new = x - step;
+            if let Some((r_new, j_new)) = f(&x_new) {
+                if r_new.amax() <= r.amax() {
+                    return Ok((x_new, j_new));
+                }
+            }
+            return Ok((x, j));
+        }
+        // Step halving: accept the first step that reduces |f|.
+        let norm0 = r.norm();
+        let mut t = 1.0;
+        let mut accepted = None;
+        for _ in 0..30 {
+            let x_try = x - step * t;
+            if let Some((r_try, j_try)) = f(&x_try) {
+                if r_try.norm() < norm0 || (t == 1.0 && r_try.norm() <= norm0) {
+                    accepted = Some((x_try, r_try, j_try));
+                    break;
+                }
+            }
+            t *= 0.5;
+        }
+        match accepted {
+            Some((xn, rn, jn)) => {
+                x = xn;
+                r = rn;
+                j = jn;
+            }
+            None => return Err(fail(it + 1, step_size)),
+        }
+        if r.amax() == 0.0 {
+            return Ok((x, j));
+        }
+    }
+    let residual = j
+        .lu()
+        .solve(&r)
+        .map_or(f64::INFINITY, |s: Vector2<f64>| s.amax());
+    Err(fail(MAX_NEWTON_ITERATIONS, residual))
+}
+
+/// The first radius in `(0, r_max]` where the derivative `d(r)` of a radial mapping is not
+/// positive, located by a fine scan and bisection; `None` if it stays positive.
+pub(crate) fn first_nonpositive(d: impl Fn(f64) -> f64, r_max: f64) -> Option<f64> {
+    const STEPS: usize = 20_000;
+    let mut prev = 0.0;
+    for i in 1..=STEPS {
+        let r = r_max * (i as f64) / (STEPS as f64);
+        let v = d(r);
+        if not_positive(v) {
+            // bisection on (prev, r]
+            let (mut lo, mut hi) = (prev, r);
+            for _ in 0..80 {
+                let mid = 0.5 * (lo + hi);
+                if d(mid) > 0.0 {
+                    lo = mid;
+                } else {
+                    hi = mid;
+                }
+            }
+            return Some(hi);
+        }
+        prev = r;
+    }
+    None
+}
+
+/// Checks a point of the camera frame: finite coordinates and z > 0.
+pub(crate) fn check_point(p: &Vector3<f64>) -> Result<(), ProjectError> {
+    if !p.iter().all(|v| v.is_finite()) {
+        return Err(ProjectError::NonFinite);
+    }
+    if p.z <= 0.0 {
+        return Err(ProjectError::BehindCamera { z: p.z });
+    }
+    Ok(())
+}
+
+/// d(x/z, y/z)/d(x, y, z).
+pub(crate) fn dnormalised_dpoint(p: &Vector3<f64>) -> Matrix2x3<f64> {
+    let iz = 1.0 / p.z;
+    Matrix2x3::new(iz, 0.0, -p.x * iz * iz, 0.0, iz, -p.y * iz * iz)
+}
+
+/// Validates a parameter: finite, and positive when `positive` is set.
+pub(crate) fn check_param(
+    model: &'static str,
+    name: &'static str,
+    value: f64,
+    positive: bool,
+) -> Result<(), ModelError> {
+    if !value.is_finite() {
+        return Err(ModelError::BadParam {
+            model,
+            name,
+            value,
+            why: "not finite",
+        });
+    }
+    if positive && not_positive(value) {
+        return Err(ModelError::BadParam {
+            model,
+            name,
+            value,
+            why: "must be positive",
+        });
+    }
+    Ok(())
+}
+
+/// True when `v` is NaN or not greater than zero.
+pub(crate) fn not_positive(v: f64) -> bool {
+    v.is_nan() || v <= 0.0
 }
