@@ -620,7 +620,7 @@ fn unproject_refuses_pixels_without_a_valid_preimage() {
 /// principal point, divided by c, with the y flip undone for our y-down camera frame.
 fn dbat_unproject(p: &[f64; 10], pitch: (f64, f64), q: Point2<f64>) -> Point2<f64> {
     let [c, xp, yp, k1, k2, k3, p1, p2, _, _] = *p;
-    let m = ((q.x + 0.5) * pitch.0, -(q.y + 0.5) * pitch.1);
+    let m = (q.x * pitch.0, -q.y * pitch.1);
     let pp = (xp, -yp);
     let (ki, pi) = ([-k1, -k2, -k3], [-p1, -p2]);
     let (x, y) = (m.0 - pp.0, m.1 - pp.1);
@@ -725,4 +725,118 @@ proptest! {
         let lens = AnyLens::BrownFraser(random_brown(&mut rng));
         round_trip(&lens, Point2::new(x, y))?;
     }
+}
+
+// ---------------------------------------------------------------- Brown–Fraser vs DBAT residuals
+
+fn dbat_rows(rel: &str) -> Vec<Vec<String>> {
+    let path = format!(
+        "{}/tests/data/dbat_camcal/{rel}",
+        env!("CARGO_MANIFEST_DIR")
+    );
+    let text = std::fs::read_to_string(&path).unwrap_or_else(|e| panic!("{path}: {e}"));
+    text.lines()
+        .filter(|l| !l.trim().is_empty() && !l.starts_with('#'))
+        .map(|l| l.split(',').map(|f| f.trim().to_string()).collect())
+        .collect()
+}
+
+fn num(s: &str) -> f64 {
+    s.parse().unwrap_or_else(|e| panic!("{s}: {e}"))
+}
+
+/// DBAT 0.9.2.0's residuals of the fixed control points (top-50 list of its camcal result)
+/// recomputed from its camera, exterior orientations and marks with our Brown–Fraser model:
+/// this pins down the mm frame (origin, y direction), the signs of K and P, the aspect
+/// parameter and DBAT's ω-φ-κ rotation (world to camera `(Rx(ω)·Ry(φ)·Rz(κ))ᵀ`, camera frame
+/// x right, y up, z backward).
+#[test]
+fn brown_fraser_reproduces_dbat_control_point_residuals() {
+    let xml_path = format!(
+        "{}/tests/data/dbat_camcal/camcal_script/result/c4040z.xml",
+        env!("CARGO_MANIFEST_DIR")
+    );
+    let xml = std::fs::read_to_string(&xml_path).expect("xml");
+    let doc = roxmltree::Document::parse(&xml).expect("xml");
+    let field = |tag: &str| -> Vec<f64> {
+        let node = doc.descendants().find(|n| n.has_tag_name(tag)).expect(tag);
+        node.text().expect(tag).split(',').map(num).collect()
+    };
+    let (c, pp, k, p) = (field("cc")[0], field("pp"), field("K"), field("P"));
+    let (sensor, image, aspect) = (field("sensor"), field("image"), field("aspect")[0]);
+    let pitch = sensor[1] / image[1]; // DBAT's pixel size is the pixel height
+    let lens = BrownFraser::new(
+        [
+            c,
+            pp[0],
+            pp[1],
+            k[0],
+            k[1],
+            k[2],
+            p[0],
+            p[1],
+            1.0 / aspect - 1.0,
+            0.0,
+        ],
+        pitch,
+        pitch,
+        image[0] as u32,
+        image[1] as u32,
+    )
+    .expect("lens");
+
+    let mut eo = std::collections::HashMap::new();
+    for r in dbat_rows("camcal_script/result/camera_stations.txt") {
+        let v: Vec<f64> = r[2..8].iter().map(|s| num(s)).collect();
+        eo.insert(r[1].parse::<u32>().expect("id"), v);
+    }
+    let mut marks = std::collections::HashMap::new();
+    for r in dbat_rows("camcal_script/measurements/markpts.txt") {
+        let key = (
+            r[0].parse::<u32>().expect("img"),
+            r[1].parse::<u32>().expect("pt"),
+        );
+        marks.insert(key, Point2::new(num(&r[2]), num(&r[3])));
+    }
+    let mut ctrl = std::collections::HashMap::new();
+    for r in dbat_rows("camcal_script/reference/camcal-fixed.txt") {
+        ctrl.insert(
+            r[0].parse::<u32>().expect("id"),
+            Vector3::new(num(&r[2]), num(&r[3]), num(&r[4])),
+        );
+    }
+    let mut n = 0;
+    let mut worst: f64 = 0.0;
+    for r in dbat_rows("camcal_script/result/top_residuals.txt") {
+        let (op, im) = (
+            r[0].parse::<u32>().expect("op"),
+            r[1].parse::<u32>().expect("img"),
+        );
+        let Some(x_world) = ctrl.get(&op) else {
+            continue;
+        };
+        let e = &eo[&im];
+        let map_from_cam_photo = Rotation3::from_axis_angle(&Vector3::x_axis(), e[3])
+            * Rotation3::from_axis_angle(&Vector3::y_axis(), e[4])
+            * Rotation3::from_axis_angle(&Vector3::z_axis(), e[5]);
+        let p_photo = map_from_cam_photo.inverse() * (x_world - Vector3::new(e[0], e[1], e[2]));
+        // Photogrammetric camera frame (y up, z back) to ours (y down, z forward).
+        let p_cam = Vector3::new(p_photo.x, -p_photo.y, -p_photo.z);
+        let n_proj = Point2::new(p_cam.x / p_cam.z, p_cam.y / p_cam.z);
+        let n_meas = lens.unproject(&marks[&(im, op)]).expect("unproject");
+        // DBAT's residual: projected minus corrected, in the y-up ideal plane, in pixel heights.
+        let res = (
+            c * (n_proj.x - n_meas.x) / pitch,
+            -c * (n_proj.y - n_meas.y) / pitch,
+        );
+        let (rx, ry) = (num(&r[4]), num(&r[5]));
+        worst = worst.max((res.0 - rx).abs()).max((res.1 - ry).abs());
+        n += 1;
+    }
+    assert!(n >= 30, "only {n} control-point residuals");
+    // Marks are printed with 4 decimals, DBAT's residuals with 6 significant digits.
+    assert!(
+        worst < 3e-4,
+        "largest difference from DBAT's residuals: {worst} px"
+    );
 }

@@ -2,10 +2,11 @@
 //! define it: a *correction* of measured image coordinates, in millimetres.
 //!
 //! # Image coordinate frame
-//! - A pixel `(u, v)` in the OpenCV convention (centre of the top-left pixel at (0, 0)) is at
-//!   `x_m = (u + 0.5)·pitch_x`, `y_m = (v + 0.5)·pitch_y` millimetres: the mm frame has its
-//!   origin at the outer corner of the top-left pixel (the image corner), x to the right and
-//!   y_m **down**, as DBAT's mark coordinates (pixels scaled by the pixel pitch).
+//! - A pixel `(u, v)` (OpenCV convention, centre of the top-left pixel at (0, 0)) is at
+//!   `x_m = u·pitch_x`, `y_m = v·pitch_y` millimetres, x to the right and y_m **down**: DBAT
+//!   scales mark coordinates by the pixel pitch as they are (`multiscalepts.m`), so the mm
+//!   origin is pixel coordinate (0, 0). Marks from a tool with the (0.5, 0.5) convention must be
+//!   converted at the boundary, like every other pixel in the crate.
 //! - The principal point `(xp, yp)` is given in that frame, as DBAT and PhotoModeler print it
 //!   (for the Olympus C4040Z of the DBAT camcal data, xp ≈ 3.615 mm, yp ≈ 2.613 mm on a
 //!   7.25 × 5.44 mm sensor).
@@ -27,6 +28,12 @@
 //! `prob2dbatstruct.m`); the formula above is the same correction written with the values its
 //! reports print. K1, K2, K3 are in mm⁻², mm⁻⁴, mm⁻⁶ (the reports label them mm⁻³, mm⁻⁵,
 //! mm⁻⁷, the unit of the coefficient times r³), P1, P2 in mm⁻¹, B1, B2 unitless.
+//!
+//! DBAT's "model 3" aspect parameter `a` (`<aspect>` in its camera XML, "off-unit aspect"
+//! `1 − a` in its reports) scales x after the principal point is subtracted, with the pixel
+//! height as the pitch in both directions: it is this model with `pitch_x = pitch_y` = the pixel
+//! height and `B1 = 1/a − 1` (checked against DBAT's own residuals of the camcal control
+//! points in `tests/camera_models.rs`).
 //!
 //! # Directions
 //! Unprojection (pixel → normalised ray) is the closed-form correction. Projection solves
@@ -55,14 +62,14 @@ static BROWN_SPECS: [ParamSpec; 10] = [
         unit: ParamUnit::Millimetre,
         group: ParamGroup::PrincipalPoint,
         default: 0.0,
-        description: "principal point x, mm from the image corner, x right",
+        description: "principal point x, mm from pixel (0, 0), x right",
     },
     ParamSpec {
         name: "yp",
         unit: ParamUnit::Millimetre,
         group: ParamGroup::PrincipalPoint,
         default: 0.0,
-        description: "principal point y, mm from the image corner, y down",
+        description: "principal point y, mm from pixel (0, 0), y down",
     },
     ParamSpec {
         name: "K1",
@@ -166,8 +173,8 @@ impl BrownFraser {
     /// The correction: pixel → normalised coordinates, with derivatives.
     fn correct(&self, q: &Vector2<f64>, want_params: bool) -> Corrected {
         let (px, py) = (self.pixel_pitch_x_mm, self.pixel_pitch_y_mm);
-        let xb = (q.x + 0.5) * px - self.xp_mm;
-        let yb = self.yp_mm - (q.y + 0.5) * py;
+        let xb = q.x * px - self.xp_mm;
+        let yb = self.yp_mm - q.y * py;
         let ax = (1.0 + self.b1) * xb + self.b2 * yb;
         let ay = yb;
         let r2 = ax * ax + ay * ay;
@@ -225,8 +232,8 @@ impl BrownFraser {
         let ay = -c * n.y;
         let xb = (c * n.x - self.b2 * ay) / (1.0 + self.b1);
         let q0 = Vector2::new(
-            (xb + self.xp_mm) / self.pixel_pitch_x_mm - 0.5,
-            (self.yp_mm - ay) / self.pixel_pitch_y_mm - 0.5,
+            (xb + self.xp_mm) / self.pixel_pitch_x_mm,
+            (self.yp_mm - ay) / self.pixel_pitch_y_mm,
         );
         let f = |q: &Vector2<f64>| {
             let k = self.correct(q, false);

@@ -268,7 +268,7 @@ pub struct BrownFraser {
     pub pixel_pitch_x_mm: f64,
     /// Pixel pitch in y, mm (fixed, not estimated).
     pub pixel_pitch_y_mm: f64,
-    /// Image width, px (fixes the mm frame origin).
+    /// Image width, px (informational: the mm frame origin is pixel (0, 0), see `brown.rs`).
     pub width_px: u32,
     /// Image height, px.
     pub height_px: u32,
