@@ -840,3 +840,54 @@ fn brown_fraser_reproduces_dbat_control_point_residuals() {
         "largest difference from DBAT's residuals: {worst} px"
     );
 }
+
+// ---------------------------------------------------------------- parameter tables
+
+#[test]
+fn parameter_tables_names_order_and_construction_by_name() {
+    let names = |l: &AnyLens| l.param_specs().iter().map(|s| s.name).collect::<Vec<_>>();
+    let d14: Vec<f64> = (0..14).map(|i| 1e-3 * f64::from(i)).collect();
+    let mut all = vec![1000.0, 1001.0, 500.0, 400.0];
+    all.extend_from_slice(&d14);
+    let expected = [
+        "fx", "fy", "cx", "cy", "k1", "k2", "p1", "p2", "k3", "k4", "k5", "k6", "s1", "s2", "s3",
+        "s4", "tau_x", "tau_y",
+    ];
+    for n in [4usize, 5, 8, 12, 14] {
+        let name = format!("opencv{n}");
+        let lens = AnyLens::from_name_and_params(&name, &all[..4 + n]).expect("lens");
+        assert_eq!(lens.model_name(), name);
+        assert_eq!(names(&lens), expected[..4 + n].to_vec());
+        assert_eq!(lens.params(), all[..4 + n].to_vec());
+        let again = AnyLens::from_name_and_params(lens.model_name(), &lens.params()).expect("lens");
+        assert_eq!(again, lens);
+    }
+    let kb = AnyLens::from_name_and_params("kannala_brandt", &all[..8]).expect("kb");
+    assert_eq!(names(&kb), ["fx", "fy", "cx", "cy", "k1", "k2", "k3", "k4"]);
+    let ph = AnyLens::from_name_and_params("pinhole", &all[..4]).expect("pinhole");
+    assert_eq!(names(&ph), ["fx", "fy", "cx", "cy"]);
+    let br = random_brown(&mut Lcg(3));
+    assert_eq!(
+        br.param_specs().iter().map(|s| s.name).collect::<Vec<_>>(),
+        ["c", "xp", "yp", "K1", "K2", "K3", "P1", "P2", "B1", "B2"]
+    );
+    // Errors name what is wrong.
+    assert!(matches!(
+        AnyLens::from_name_and_params("opencv6", &all[..10]),
+        Err(boresight::camera::ModelError::UnknownModel { .. })
+    ));
+    assert!(matches!(
+        AnyLens::from_name_and_params("opencv8", &all[..9]),
+        Err(boresight::camera::ModelError::ParamCount { got: 9, .. })
+    ));
+    assert!(matches!(
+        OpenCv::new(-1.0, 1.0, 0.0, 0.0, vec![0.0; 4]),
+        Err(boresight::camera::ModelError::BadParam { name: "fx", .. })
+    ));
+    assert!(OpenCv::new(1.0, 1.0, 0.0, 0.0, vec![0.0; 6]).is_err());
+    let mut l = AnyLens::from_name_and_params("opencv5", &all[..9]).expect("lens");
+    assert!(l.set_params(&all[..8]).is_err());
+    let mut bad = all[..9].to_vec();
+    bad[5] = f64::NAN;
+    assert!(l.set_params(&bad).is_err());
+}

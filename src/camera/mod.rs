@@ -146,6 +146,12 @@ pub enum ModelError {
         /// What was given.
         got: usize,
     },
+    /// The model name is not known (or needs more than its parameters, like `brown_fraser`).
+    #[error("unknown lens model {name:?}")]
+    UnknownModel {
+        /// The name given.
+        name: String,
+    },
     /// A parameter value is not acceptable (non-finite, zero focal length, …).
     #[error("{model}: parameter {name} = {value} is invalid: {why}")]
     BadParam {
@@ -209,6 +215,18 @@ pub trait LensModel {
 }
 
 /// The pinhole model: `u = fx·x/z + cx`, `v = fy·y/z + cy`.
+///
+/// Camera frame x right, y down, z forward (z > 0); pixels in the OpenCV convention (centre of
+/// the top-left pixel at (0, 0)). The inverse is `((u − cx)/fx, (v − cy)/fy)`.
+///
+/// ```
+/// use boresight::camera::{LensModel, Pinhole};
+/// use nalgebra::{Point2, Vector3};
+/// let cam = Pinhole::new(800.0, 800.0, 320.0, 240.0).unwrap();
+/// let q = cam.project(&Vector3::new(0.1, -0.2, 2.0)).unwrap();
+/// assert_eq!(q, Point2::new(360.0, 160.0));
+/// assert_eq!(cam.unproject(&q).unwrap(), Point2::new(0.05, -0.1));
+/// ```
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Pinhole {
     /// Focal length in x, px.
@@ -221,7 +239,24 @@ pub struct Pinhole {
     pub cy: f64,
 }
 
-/// OpenCV's radial-tangential model (with rational, thin-prism and tilt terms).
+/// OpenCV's radial-tangential model (with rational, thin-prism and tilt terms), exactly as
+/// `cv::projectPoints` computes it.
+///
+/// With `x' = x/z`, `y' = y/z`, `r² = x'² + y'²` (camera frame x right, y down, z forward):
+/// ```text
+/// R   = (1 + k1 r² + k2 r⁴ + k3 r⁶) / (1 + k4 r² + k5 r⁴ + k6 r⁶)
+/// x'' = x' R + 2 p1 x' y' + p2 (r² + 2 x'²) + s1 r² + s2 r⁴
+/// y'' = y' R + p1 (r² + 2 y'²) + 2 p2 x' y' + s3 r² + s4 r⁴
+/// (X, Y, Z)ᵀ = T(τx, τy)·(x'', y'', 1)ᵀ,  u = fx X/Z + cx,  v = fy Y/Z + cy
+/// ```
+/// `T` is OpenCV's `computeTiltProjectionMatrix`: `Rxy = Ry(τy)·Rx(τx)` and
+/// `T = [[Rxy₂₂, 0, −Rxy₀₂], [0, Rxy₂₂, −Rxy₁₂], [0, 0, 1]]·Rxy`, identity without tilt.
+/// Missing coefficients (4, 5, 8, 12 given) are zero. Pixels in the OpenCV convention.
+///
+/// [`LensModel::unproject`] solves this by Newton's method to 1e-12 in normalised coordinates
+/// and refuses pixels whose only preimages lie beyond the fold of the radial distortion
+/// ([`UnprojectError::OutsideValidRegion`]); [`LensModel::monotonic_radius`] is that fold,
+/// searched out to r = 20 (87°).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct OpenCv {
     /// Focal length in x, px.
@@ -237,11 +272,23 @@ pub struct OpenCv {
     pub dist: Vec<f64>,
 }
 
-/// The photogrammetric Brown–Fraser model as DBAT and Australis define it.
+/// The photogrammetric Brown–Fraser model as DBAT defines it: a correction of *measured*
+/// image coordinates in millimetres, so unprojection is closed-form and projection iterates.
 ///
-/// Image coordinates in millimetres; the correction applies to measured image coordinates, so
-/// unprojection is closed-form and projection iterates. See `brown.rs` for the exact formula
-/// and the image-coordinate frame.
+/// Frame: a pixel `(u, v)` (OpenCV convention) is at `x_m = u·pitch_x`, `y_m = v·pitch_y` mm
+/// (origin at pixel (0, 0), y down, as DBAT scales its marks); `(xp, yp)` is in that frame.
+/// With `x̄ = x_m − xp`, `ȳ = yp − y_m` (y up):
+/// ```text
+/// (a_x, a_y) = ((1 + B1) x̄ + B2 ȳ, ȳ),   r² = a_x² + a_y²
+/// x_c = a_x (1 + K1 r² + K2 r⁴ + K3 r⁶) + P1 (r² + 2 a_x²) + 2 P2 a_x a_y
+/// y_c = a_y (1 + K1 r² + K2 r⁴ + K3 r⁶) + 2 P1 a_x a_y + P2 (r² + 2 a_y²)
+/// x/z = x_c / c,   y/z = −y_c / c          (camera frame x right, y down, z forward)
+/// ```
+/// Signs are those printed by DBAT and PhotoModeler reports. DBAT's model-3 aspect `a` is
+/// `B1 = 1/a − 1` with both pitches equal to the pixel height. Projection solves the
+/// correction by Newton's method; its Jacobians follow from the implicit function theorem.
+/// [`LensModel::monotonic_radius`] is `r_c/c` at the first measured radius (searched to 20·c)
+/// where `r (1 + K1 r² + K2 r⁴ + K3 r⁶)` stops increasing.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct BrownFraser {
     /// Principal distance, mm.
@@ -275,6 +322,11 @@ pub struct BrownFraser {
 }
 
 /// Kannala–Brandt, as OpenCV's `fisheye` module: θ_d = θ(1 + k1θ² + k2θ⁴ + k3θ⁶ + k4θ⁸).
+///
+/// With `a = x/z`, `b = y/z`, `r = √(a² + b²)`, `θ = atan r` (z > 0):
+/// `u = fx·(θ_d/r)·a + cx`, `v = fy·(θ_d/r)·b + cy` (θ_d/r → 1 on the axis). No skew term
+/// (OpenCV's `alpha` = 0). [`LensModel::monotonic_radius`] returns the *angle* θ (rad, searched
+/// to π) where dθ_d/dθ stops being positive. Pixels in the OpenCV convention.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct KannalaBrandt {
     /// Focal length in x, px.
@@ -315,6 +367,60 @@ pub struct Camera {
 }
 
 impl AnyLens {
+    /// Builds a model from its name ([`LensModel::model_name`]: `pinhole`, `opencv4`, `opencv5`,
+    /// `opencv8`, `opencv12`, `opencv14`, `kannala_brandt`) and its parameters in
+    /// [`LensModel::param_specs`] order. `brown_fraser` also needs the pixel pitch and image
+    /// size: use [`BrownFraser::new`].
+    ///
+    /// # Errors
+    /// [`ModelError::UnknownModel`], [`ModelError::ParamCount`] or [`ModelError::BadParam`].
+    pub fn from_name_and_params(name: &str, params: &[f64]) -> Result<Self, ModelError> {
+        let count = |expected: usize| {
+            if params.len() == expected {
+                Ok(())
+            } else {
+                Err(ModelError::ParamCount {
+                    model: "lens",
+                    expected: format!("{expected} for {name}"),
+                    got: params.len(),
+                })
+            }
+        };
+        let dist_count = match name {
+            "pinhole" => {
+                count(4)?;
+                return Ok(Self::Pinhole(Pinhole::new(
+                    params[0], params[1], params[2], params[3],
+                )?));
+            }
+            "kannala_brandt" => {
+                count(8)?;
+                let k = [params[4], params[5], params[6], params[7]];
+                return Ok(Self::KannalaBrandt(KannalaBrandt::new(
+                    params[0], params[1], params[2], params[3], k,
+                )?));
+            }
+            "opencv4" => 4,
+            "opencv5" => 5,
+            "opencv8" => 8,
+            "opencv12" => 12,
+            "opencv14" => 14,
+            _ => {
+                return Err(ModelError::UnknownModel {
+                    name: name.to_string(),
+                })
+            }
+        };
+        count(4 + dist_count)?;
+        Ok(Self::OpenCv(OpenCv::new(
+            params[0],
+            params[1],
+            params[2],
+            params[3],
+            params[4..].to_vec(),
+        )?))
+    }
+
     /// The model as a trait object.
     #[must_use]
     pub fn as_lens(&self) -> &dyn LensModel {

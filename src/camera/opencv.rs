@@ -340,6 +340,11 @@ impl OpenCv {
         Ok(xd * (0.5 * (lo + hi) / rd))
     }
 
+    /// Whether the radial part is increasing on (0, r], checked on 256 points and at r.
+    fn monotonic_up_to(&self, r: f64) -> bool {
+        (1..=256).all(|i| self.radial_slope(r * f64::from(i) / 256.0) > 0.0)
+    }
+
     /// d r_d / d r along a ray for the radial part: `r R(r²)` differentiated in r.
     fn radial_slope(&self, r: f64) -> f64 {
         let d = self.coefs();
@@ -433,7 +438,7 @@ impl LensModel for OpenCv {
             residual: e.residual,
         })?;
         let radius = n.norm();
-        if not_positive(j.determinant()) || self.radial_slope(radius) <= 0.0 {
+        if not_positive(j.determinant()) || !self.monotonic_up_to(radius) {
             return Err(UnprojectError::OutsideValidRegion { radius });
         }
         Ok(Point2::new(n.x, n.y))
