@@ -128,6 +128,7 @@ fn project_points_all_coefficient_counts_match_live_opencv() {
 fn undistort_points_iter_matches_our_unprojection() {
     let mut rng = Lcg(0x5eed_0002);
     let mut n_cmp = 0;
+    let mut n_refused = 0;
     for _ in 0..10 {
         for n in [4, 5, 8, 12, 14] {
             let lens = random_lens(&mut rng, n);
@@ -155,7 +156,19 @@ fn undistort_points_iter_matches_our_unprojection() {
                 let cv = dst.get(i).expect("point");
                 let ours = match lens.unproject(q) {
                     Ok(n) => n,
-                    Err(UnprojectError::OutsideValidRegion { .. }) => continue,
+                    Err(UnprojectError::OutsideValidRegion { .. }) => {
+                        // Then OpenCV's answer must not be a valid preimage either.
+                        let cv_back = lens.project(&Vector3::new(cv.x, cv.y, 1.0));
+                        let monotonic = lens.monotonic_radius().unwrap_or(f64::INFINITY);
+                        if let Ok(b) = cv_back {
+                            assert!(
+                                (b - q).norm() > 1e-6 || cv.x.hypot(cv.y) > monotonic,
+                                "n {n} pixel {i}: refused, but OpenCV found a valid ray"
+                            );
+                        }
+                        n_refused += 1;
+                        continue;
+                    }
                     Err(e) => panic!("n {n} pixel {i}: {e}"),
                 };
                 let back = lens
@@ -179,6 +192,7 @@ fn undistort_points_iter_matches_our_unprojection() {
         }
     }
     assert!(n_cmp > 1500, "only {n_cmp} converged OpenCV references");
+    assert!(n_refused < 100, "{n_refused} pixels refused");
 }
 
 #[test]
