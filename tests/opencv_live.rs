@@ -1,8 +1,10 @@
 //! Live cross-checks against the OpenCV library (feature `opencv`): fresh random lenses and
 //! points (seeded), compared with `projectPoints`, `fisheye::projectPoints`,
-//! `undistortPointsIter` / `fisheye::undistortPoints` run to full convergence, and `Rodrigues`.
+//! `undistortPointsIter` / `fisheye::undistortPoints` run to full convergence, and `Rodrigues`
+//! (against `geom::rotation_from_angle_axis`).
 
 use boresight::camera::{KannalaBrandt, LensModel, OpenCv, UnprojectError};
+use boresight::geom::{rotation_from_angle_axis, rotation_from_angle_axis_jacobian};
 use nalgebra::{Point2, Rotation3, Vector3};
 use opencv::calib3d;
 use opencv::core::{self, Mat, Point2d, Point3d, TermCriteria, Vector};
@@ -289,8 +291,8 @@ fn fisheye_project_and_undistort_match_live_opencv() {
     );
 }
 
-/// `cv::Rodrigues` against nalgebra's `Rotation3::from_scaled_axis` (the crate's own
-/// `geom::rotation_from_angle_axis` is written on another branch; switch when merged).
+/// `cv::Rodrigues` (vector to matrix, with its 3×9 Jacobian) against the crate's
+/// `geom::rotation_from_angle_axis` and its Jacobian, and against nalgebra.
 #[test]
 fn rodrigues_matches_live_opencv() {
     let mut rng = Lcg(0x5eed_0004);
@@ -303,7 +305,8 @@ fn rodrigues_matches_live_opencv() {
         let angle = match i {
             0 => 0.0,
             1 => 1e-9,
-            2 => std::f64::consts::PI - 1e-7,
+            2 => 1e-5,
+            3 => std::f64::consts::PI - 1e-7,
             _ => rng.range(0.0, std::f64::consts::PI),
         };
         let r = if axis.norm() > 0.0 {
@@ -319,11 +322,26 @@ fn rodrigues_matches_live_opencv() {
             &mut jac,
         )
         .expect("cv::Rodrigues");
-        let ours = Rotation3::from_scaled_axis(r);
+        let ours = rotation_from_angle_axis(&r);
+        let na = Rotation3::from_scaled_axis(r);
         for a in 0..3 {
             for b in 0..3 {
                 let cv = *m.at_2d::<f64>(a as i32, b as i32).expect("R");
                 assert!((ours[(a, b)] - cv).abs() <= 1e-14, "case {i} R[{a}][{b}]");
+                assert!(
+                    (na[(a, b)] - cv).abs() <= 1e-14,
+                    "case {i} nalgebra R[{a}][{b}]"
+                );
+            }
+        }
+        let dj = rotation_from_angle_axis_jacobian(&r);
+        // OpenCV's Jacobian loses digits near r = 0 (cancellation in its closed form: 1.9e-10
+        // off at |r| = 1e-9, where the exact value is ~1e-27); ours uses series there.
+        let tol = if angle < 1e-4 { 1e-9 } else { 1e-12 };
+        for (k, row) in dj.iter().enumerate() {
+            for (j, v) in row.iter().enumerate() {
+                let cv = *jac.at_2d::<f64>(k as i32, j as i32).expect("J");
+                assert!((v - cv).abs() <= tol, "case {i} dR{j}/dr{k}: {v} vs {cv}");
             }
         }
     }
