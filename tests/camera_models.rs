@@ -610,6 +610,30 @@ fn unproject_refuses_pixels_without_a_valid_preimage() {
         cv.unproject(&Point2::new(f64::NAN, 0.0)),
         Err(UnprojectError::NonFinite)
     ));
+    // Brown–Fraser projects iteratively: r_c = r (1 − 1e-3 r²) peaks at r_c = 12.17 mm
+    // (normalised 1.217 with c = 10 mm); farther points have no pixel.
+    let br = BrownFraser::new(
+        [10.0, 3.6, 2.6, -1e-3, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+        0.003,
+        0.003,
+        2272,
+        1704,
+    )
+    .expect("lens");
+    for x in [1.3, 1.6, 3.0] {
+        match br.project(&Vector3::new(x, 0.0, 1.0)) {
+            Err(ProjectError::NotConverged { .. } | ProjectError::OutsideValidRegion { .. }) => {}
+            other => panic!("x {x}: expected an error, got {other:?}"),
+        }
+    }
+    // Inside, the pixel is on the increasing branch (measured radius below 18.26 mm).
+    let q = br.project(&Vector3::new(1.0, 0.0, 1.0)).expect("valid");
+    let r_m = q.x * 0.003 - 3.6;
+    assert!(
+        r_m > 0.0 && r_m < (1.0f64 / 3e-3).sqrt(),
+        "measured radius {r_m}"
+    );
+    assert!(close(r_m * (1.0 - 1e-3 * r_m * r_m), 10.0, 1e-9));
 }
 
 // ---------------------------------------------------------------- Brown–Fraser vs DBAT

@@ -225,6 +225,12 @@ impl BrownFraser {
         }
     }
 
+    /// d/dr of the radial correction `r (1 + K1 r² + K2 r⁴ + K3 r⁶)`, r in mm.
+    fn radial_slope(&self, r: f64) -> f64 {
+        let r2 = r * r;
+        1.0 + r2 * (3.0 * self.k1 + r2 * (5.0 * self.k2 + r2 * 7.0 * self.k3))
+    }
+
     /// Solves the correction for the pixel of normalised coordinates `n`.
     fn solve_pixel(&self, n: &Vector2<f64>) -> Result<(Vector2<f64>, Matrix2<f64>), ProjectError> {
         let c = self.c_mm;
@@ -244,7 +250,12 @@ impl BrownFraser {
             iterations: e.iterations,
             residual: e.residual,
         })?;
-        if not_positive(j.determinant()) {
+        // The measured radius must lie on the increasing branch of the radial correction.
+        let xb = q.x * self.pixel_pitch_x_mm - self.xp_mm;
+        let yb = self.yp_mm - q.y * self.pixel_pitch_y_mm;
+        let r = ((1.0 + self.b1) * xb + self.b2 * yb).hypot(yb);
+        let folded = (1..=256).any(|i| not_positive(self.radial_slope(r * f64::from(i) / 256.0)));
+        if not_positive(j.determinant()) || folded {
             return Err(ProjectError::OutsideValidRegion { radius: n.norm() });
         }
         Ok((q, j))
@@ -336,11 +347,7 @@ impl LensModel for BrownFraser {
     /// The normalised ideal radius `r_c / c` at the first measured radius `r` (mm, searched to
     /// 20·c) where the radial correction `r (1 + K1 r² + K2 r⁴ + K3 r⁶)` stops increasing.
     fn monotonic_radius(&self) -> Option<f64> {
-        let slope = |r: f64| {
-            let r2 = r * r;
-            1.0 + r2 * (3.0 * self.k1 + r2 * (5.0 * self.k2 + r2 * 7.0 * self.k3))
-        };
-        first_nonpositive(slope, 20.0 * self.c_mm).map(|r| {
+        first_nonpositive(|r| self.radial_slope(r), 20.0 * self.c_mm).map(|r| {
             let r2 = r * r;
             r * (1.0 + r2 * (self.k1 + r2 * (self.k2 + r2 * self.k3))) / self.c_mm
         })

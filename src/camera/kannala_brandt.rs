@@ -199,8 +199,8 @@ impl LensModel for KannalaBrandt {
             let err = step.abs() * (1.0 + r_next * r_next);
             theta = next;
             if err <= UNPROJECT_TOL {
-                let (_, dtd) = self.theta_d(theta);
-                if not_positive(dtd) {
+                // The solution must lie on the increasing branch all the way from the axis.
+                if (1..=256).any(|i| not_positive(self.theta_d(theta * f64::from(i) / 256.0).1)) {
                     return Err(UnprojectError::OutsideValidRegion { radius: r_next });
                 }
                 let scale = r_next / td_target;
