@@ -1,1 +1,778 @@
 //! Tests: camera_io.
+//! Camera files: OpenCV FileStorage YAML/XML, mrcal `.cameramodel`, Metashape XML, COLMAP
+//! `cameras.txt`.
+//!
+//! References: `tests/data/format_references/` (hand-made files with values computed from the
+//! format owners' published formulas, see its README), `tests/data/mrcal/` (files written by
+//! mrcal 2.2 and mrcal's own reading of them in `mrcal_reference.json`), and OpenCV's tutorial
+//! output `opencv_tutorial_out_camera_data.yml`.
+
+use boresight::camera::io::{
+    read_camera, read_camera_str, read_cameras, read_cameras_bytes, read_cameras_str, write_camera,
+    write_camera_file, CameraFile, CameraFileError, CameraFormat, ReadOptions, WriteOptions,
+};
+use boresight::camera::{AnyLens, BrownFraser, Camera, KannalaBrandt, OpenCv, Pinhole};
+use proptest::prelude::*;
+use std::path::{Path, PathBuf};
+
+fn data(rel: &str) -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("tests/data")
+        .join(rel)
+}
+
+fn json(rel: &str) -> serde_json::Value {
+    let text = std::fs::read_to_string(data(rel)).expect("reference file");
+    serde_json::from_str(&text).expect("reference json")
+}
+
+fn f(v: &serde_json::Value) -> f64 {
+    v.as_f64().expect("number")
+}
+
+fn lossy() -> ReadOptions {
+    ReadOptions {
+        allow_lossy: true,
+        camera_id: None,
+    }
+}
+
+/// (fx, fy, cx, cy, OpenCV coefficients padded to 14) of an OpenCV-family lens.
+fn opencv_parts(lens: &AnyLens) -> (f64, f64, f64, f64, Vec<f64>) {
+    match lens {
+        AnyLens::Pinhole(p) => (p.fx, p.fy, p.cx, p.cy, vec![0.0; 14]),
+        AnyLens::OpenCv(o) => {
+            let mut d = o.dist.clone();
+            d.resize(14, 0.0);
+            (o.fx, o.fy, o.cx, o.cy, d)
+        }
+        other => panic!("not an OpenCV-family lens: {other:?}"),
+    }
+}
+
+fn close(a: f64, b: f64, tol: f64) -> bool {
+    (a - b).abs() <= tol * (1.0 + a.abs().max(b.abs()))
+}
+
+/// Same camera up to zero coefficients a format adds or drops (OpenCV 4 ↔ 5 ↔ 8) and the
+/// rounding of a format's arithmetic conversion (relative `tol`).
+fn equivalent(a: &Camera, b: &Camera, tol: f64) -> bool {
+    if a.width_px != b.width_px || a.height_px != b.height_px {
+        return false;
+    }
+    match (&a.lens, &b.lens) {
+        (AnyLens::KannalaBrandt(x), AnyLens::KannalaBrandt(y)) => [x.fx, x.fy, x.cx, x.cy]
+            .iter()
+            .chain(&x.k)
+            .zip([y.fx, y.fy, y.cx, y.cy].iter().chain(&y.k))
+            .all(|(p, q)| close(*p, *q, tol)),
+        (AnyLens::BrownFraser(x), AnyLens::BrownFraser(y)) => x == y,
+        (AnyLens::Pinhole(_) | AnyLens::OpenCv(_), AnyLens::Pinhole(_) | AnyLens::OpenCv(_)) => {
+            let (p, q) = (opencv_parts(&a.lens), opencv_parts(&b.lens));
+            [p.0, p.1, p.2, p.3]
+                .iter()
+                .chain(&p.4)
+                .zip([q.0, q.1, q.2, q.3].iter().chain(&q.4))
+                .all(|(u, v)| close(*u, *v, tol))
+        }
+        _ => false,
+    }
+}
+
+// ------------------------------------------------------------------------------------------
+// Pinned conventions: hand-made reference files.
+
+#[test]
+fn metashape_reference_gives_the_expected_opencv_parameters() {
+    let exp = json("format_references/metashape_expected.json");
+    let e = &exp["opencv_equivalent"];
+    let path = data("format_references/metashape_calibration.xml");
+    // The file has B2 (skew) ≠ 0, which the OpenCV model cannot hold: refused by default…
+    let err = read_camera(&path, &ReadOptions::default()).unwrap_err();
+    let msg = err.to_string();
+    assert!(matches!(err, CameraFileError::Lossy { .. }), "{msg}");
+    assert!(msg.contains("B2 (skew) = -4.25145544487403"), "{msg}");
+    // …and read with the skew dropped and reported when allowed.
+    let file = read_camera(&path, &lossy()).unwrap();
+    assert_eq!(file.lost, vec!["B2 (skew) = -4.25145544487403".to_string()]);
+    assert_eq!((file.camera.width_px, file.camera.height_px), (1920, 1080));
+    let AnyLens::OpenCv(o) = &file.camera.lens else {
+        panic!("expected OpenCV, got {:?}", file.camera.lens)
+    };
+    for (got, key) in [(o.fx, "fx"), (o.fy, "fy"), (o.cx, "cx"), (o.cy, "cy")] {
+        assert!(
+            (got - f(&e[key])).abs() < 1e-9,
+            "{key}: {got} vs {}",
+            e[key]
+        );
+    }
+    assert_eq!(o.dist.len(), 5);
+    for (i, key) in ["k1", "k2", "p1", "p2", "k3"].iter().enumerate() {
+        assert!((o.dist[i] - f(&e[*key])).abs() < 1e-15, "{key}");
+    }
+}
+
+#[test]
+fn colmap_reference_gives_the_expected_opencv_parameters() {
+    let cams = read_cameras(
+        &data("format_references/colmap_cameras.txt"),
+        &ReadOptions::default(),
+    )
+    .unwrap();
+    assert_eq!(
+        cams.iter().map(|c| c.id).collect::<Vec<_>>(),
+        vec![Some(1), Some(2), Some(3), Some(4)]
+    );
+    // The first point of the reference is on the optical axis: its pixel is the principal
+    // point in OpenCV's convention, computed by gen.py as COLMAP's cx − 0.5.
+    let exp = json("format_references/colmap_expected.json");
+    for c in &cams {
+        let id = c.id.unwrap().to_string();
+        let pp = &exp["pixels_opencv_convention"][id.as_str()][0];
+        let (_, _, cx, cy, _) = opencv_parts(&c.camera.lens);
+        assert!(
+            (cx - f(&pp[0])).abs() < 1e-9 && (cy - f(&pp[1])).abs() < 1e-9,
+            "camera {id}"
+        );
+    }
+    assert!(
+        matches!(cams[0].camera.lens, AnyLens::Pinhole(Pinhole { fx, fy, .. }) if fx == 2559.81 && fy == 2559.81)
+    );
+    let AnyLens::OpenCv(o) = &cams[2].camera.lens else {
+        panic!()
+    };
+    assert_eq!(o.dist, vec![-0.0218531, 0.0, 0.0, 0.0]);
+    let AnyLens::OpenCv(o) = &cams[3].camera.lens else {
+        panic!()
+    };
+    assert_eq!(o.dist, vec![-0.1, 0.02, 0.001, -0.0005]);
+    // Several cameras: read_camera needs an id.
+    let path = data("format_references/colmap_cameras.txt");
+    let err = read_camera(&path, &ReadOptions::default())
+        .unwrap_err()
+        .to_string();
+    assert!(
+        err.contains("choose one with --id") && err.contains("1, 2, 3, 4"),
+        "{err}"
+    );
+    let one = read_camera(
+        &path,
+        &ReadOptions {
+            allow_lossy: false,
+            camera_id: Some(2),
+        },
+    )
+    .unwrap();
+    assert_eq!(one.id, Some(2));
+    let err = read_camera(
+        &path,
+        &ReadOptions {
+            allow_lossy: false,
+            camera_id: Some(9),
+        },
+    )
+    .unwrap_err()
+    .to_string();
+    assert!(err.contains("no camera with id 9"), "{err}");
+}
+
+#[test]
+#[allow(clippy::excessive_precision)] // the 17 digits exactly as written in the file
+fn opencv_tutorial_yaml_is_read() {
+    // OpenCV's own calibration-tutorial output (keys `Camera_Matrix`, `image_Width`, a 5x1
+    // distortion matrix, many other keys and matrices to skip).
+    let file = read_camera(
+        &data("format_references/opencv_tutorial_out_camera_data.yml"),
+        &ReadOptions::default(),
+    )
+    .unwrap();
+    assert_eq!((file.camera.width_px, file.camera.height_px), (640, 480));
+    let AnyLens::OpenCv(o) = &file.camera.lens else {
+        panic!()
+    };
+    assert_eq!(
+        (o.fx, o.fy, o.cx, o.cy),
+        (657.46697810243404, 657.46697810243404, 319.5, 239.5)
+    );
+    assert_eq!(
+        o.dist,
+        vec![
+            -4.1802327018241026e-01,
+            5.0715243805833121e-01,
+            0.0,
+            0.0,
+            -5.7843596847939704e-01
+        ]
+    );
+}
+
+#[test]
+fn mrcal_files_read_as_mrcal_reads_them() {
+    let reference = json("mrcal/mrcal_reference.json");
+    let fig = &reference["figueroa_opencv8"];
+    let check = |rel: &str, m: &serde_json::Value, rt_key: &str| {
+        let file = read_camera(&data(rel), &ReadOptions::default())
+            .unwrap_or_else(|e| panic!("{rel}: {e}"));
+        let intr: Vec<f64> = m["intrinsics"].as_array().unwrap().iter().map(f).collect();
+        let (fx, fy, cx, cy, d) = opencv_parts(&file.camera.lens);
+        let mut got = vec![fx, fy, cx, cy];
+        got.extend(&d[..intr.len() - 4]);
+        assert_eq!(got, intr, "{rel}");
+        if intr.len() == 4 {
+            assert!(matches!(file.camera.lens, AnyLens::Pinhole(_)), "{rel}");
+        } else {
+            let AnyLens::OpenCv(o) = &file.camera.lens else {
+                panic!()
+            };
+            assert_eq!(o.dist.len(), intr.len() - 4, "{rel}");
+        }
+        let size = &m["imagersize"];
+        assert_eq!(
+            (file.camera.width_px, file.camera.height_px),
+            (
+                size[0].as_u64().unwrap() as u32,
+                size[1].as_u64().unwrap() as u32
+            )
+        );
+        let rt: Vec<f64> = m[rt_key].as_array().unwrap().iter().map(f).collect();
+        assert_eq!(file.cam_from_ref_rt.unwrap().to_vec(), rt, "{rel}");
+    };
+    check("mrcal/opencv8-0.cameramodel", fig, "extrinsics_rt_fromref");
+    check(
+        "mrcal/figueroa-opencv8-0.mrcal22.cameramodel",
+        fig,
+        "extrinsics_rt_fromref",
+    );
+    check(
+        "mrcal/figueroa-opencv8-0.full.mrcal22.cameramodel",
+        fig,
+        "extrinsics_rt_fromref",
+    );
+    for b in reference["built_models"].as_array().unwrap() {
+        let name = b["written_file"].as_str().unwrap();
+        check(&format!("mrcal/{name}"), b, "written_extrinsics_rt_fromref");
+    }
+}
+
+// ------------------------------------------------------------------------------------------
+// Lossy conversions are refused, naming what would be lost.
+
+fn opencv(dist: Vec<f64>) -> Camera {
+    Camera {
+        lens: AnyLens::OpenCv(OpenCv {
+            fx: 1000.0,
+            fy: 1001.0,
+            cx: 640.25,
+            cy: 479.75,
+            dist,
+        }),
+        width_px: 1280,
+        height_px: 960,
+    }
+}
+
+fn brown() -> Camera {
+    Camera {
+        lens: AnyLens::BrownFraser(BrownFraser {
+            c_mm: 7.5,
+            xp_mm: 0.01,
+            yp_mm: -0.02,
+            k1: 1e-3,
+            k2: -1e-5,
+            k3: 0.0,
+            p1: 1e-5,
+            p2: 0.0,
+            b1: 1e-4,
+            b2: 0.0,
+            pixel_pitch_x_mm: 0.0034,
+            pixel_pitch_y_mm: 0.0034,
+            width_px: 2272,
+            height_px: 1704,
+        }),
+        width_px: 2272,
+        height_px: 1704,
+    }
+}
+
+#[test]
+fn lossy_writes_are_refused_unless_allowed() {
+    let rational = opencv(vec![0.1, -0.02, 1e-4, 2e-4, 0.003, 0.5, 0.0, 0.0]);
+    let allow = WriteOptions { allow_lossy: true };
+    // Metashape has k1..k4 radial with K4 an r⁸ term, no rational denominator.
+    let err = write_camera(&rational, CameraFormat::Metashape, &WriteOptions::default())
+        .unwrap_err()
+        .to_string();
+    assert!(err.contains("would lose k4 = 0.5"), "{err}");
+    let w = write_camera(&rational, CameraFormat::Metashape, &allow).unwrap();
+    assert_eq!(w.lost, vec!["k4 = 0.5".to_string()]);
+    // COLMAP FULL_OPENCV holds 8 coefficients but no thin prism.
+    let prism = opencv(vec![
+        0.1, -0.02, 1e-4, 2e-4, 0.003, 0.5, 0.0, 0.0, 1e-3, 0.0, 0.0, -2e-3,
+    ]);
+    let err = write_camera(&prism, CameraFormat::Colmap, &WriteOptions::default())
+        .unwrap_err()
+        .to_string();
+    assert!(
+        err.contains("COLMAP FULL_OPENCV") && err.contains("s1 = 0.001, s4 = -0.002"),
+        "{err}"
+    );
+    // mrcal has no tilt model.
+    let mut tilt = vec![0.0; 14];
+    tilt[12] = 0.01;
+    let err = write_camera(&opencv(tilt), CameraFormat::Mrcal, &WriteOptions::default())
+        .unwrap_err()
+        .to_string();
+    assert!(err.contains("tau_x = 0.01"), "{err}");
+    // Zero terms are not lost: OpenCV 8 with k3..k6 = 0 fits COLMAP OPENCV's slot count.
+    let w = write_camera(
+        &opencv(vec![0.1, -0.02, 1e-4, 2e-4, 0.0]),
+        CameraFormat::Colmap,
+        &WriteOptions::default(),
+    )
+    .unwrap();
+    assert!(w.text.contains(" OPENCV 1280 960 "), "{}", w.text);
+    // Brown–Fraser has no home but JSON.
+    for format in [
+        CameraFormat::Colmap,
+        CameraFormat::Metashape,
+        CameraFormat::Mrcal,
+        CameraFormat::OpenCvYaml,
+        CameraFormat::OpenCvXml,
+    ] {
+        let err = write_camera(&brown(), format, &allow).unwrap_err();
+        assert!(
+            matches!(err, CameraFileError::Unrepresentable { .. }),
+            "{format}: {err}"
+        );
+    }
+}
+
+// ------------------------------------------------------------------------------------------
+// Errors name the file, line, column or key.
+
+#[test]
+fn errors_name_file_line_and_key() {
+    let yaml = std::fs::read_to_string(data(
+        "format_references/opencv_tutorial_out_camera_data.yml",
+    ))
+    .unwrap();
+    // Truncated inside the first matrix's data list.
+    let cut = &yaml[..yaml.find("6.5746697810243404e+002, 0.").unwrap() + 10];
+    let e = read_camera_str(cut, CameraFormat::OpenCvYaml, &ReadOptions::default())
+        .unwrap_err()
+        .to_string();
+    assert!(e.starts_with("<string>:16:"), "{e}");
+    assert!(e.contains("expected `,` or `]`, found end of file"), "{e}");
+    // A wrong count of numbers names the key and the line.
+    let bad = yaml.replacen("cols: 3", "cols: 4", 1);
+    let e = read_camera_str(&bad, CameraFormat::OpenCvYaml, &ReadOptions::default())
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains(
+            ":16: key `Camera_Matrix.data`: expected rows × cols = 3 × 4 numbers, found 9 numbers"
+        ),
+        "{e}"
+    );
+    // Missing key.
+    let e = read_camera_str(
+        "%YAML:1.0\nimage_width: 4\n",
+        CameraFormat::OpenCvYaml,
+        &ReadOptions::default(),
+    )
+    .unwrap_err()
+    .to_string();
+    assert!(e.contains("missing key `camera_matrix`"), "{e}");
+    // mrcal: an unterminated list, with the line of the end of file.
+    let m = std::fs::read_to_string(data("mrcal/built-opencv4.mrcal22.cameramodel")).unwrap();
+    let cut = &m[..m.find("-0.2893").unwrap()];
+    let e = read_camera_str(cut, CameraFormat::Mrcal, &ReadOptions::default())
+        .unwrap_err()
+        .to_string();
+    assert!(e.starts_with("<string>:6:"), "{e}");
+    let e = read_camera_str(
+        &m.replace("'LENSMODEL_OPENCV4'", "'LENSMODEL_CAHVOR'"),
+        CameraFormat::Mrcal,
+        &ReadOptions::default(),
+    )
+    .unwrap_err()
+    .to_string();
+    assert!(
+        e.contains("unsupported lens model `LENSMODEL_CAHVOR`"),
+        "{e}"
+    );
+    // COLMAP: the column of the bad token.
+    let e = read_camera_str(
+        "1 PINHOLE 640 480 500 x 320 240\n",
+        CameraFormat::Colmap,
+        &ReadOptions::default(),
+    )
+    .unwrap_err()
+    .to_string();
+    assert_eq!(e, "<string>:1:23: expected a finite number, found `x`");
+    let e = read_camera_str(
+        "# c\n1 PINHOLE 640 480 500 500 320\n",
+        CameraFormat::Colmap,
+        &ReadOptions::default(),
+    )
+    .unwrap_err()
+    .to_string();
+    assert_eq!(
+        e,
+        "<string>:2:30: expected 4 parameters for PINHOLE, found end of line"
+    );
+    // Metashape: a non-number names the element and line.
+    let x = std::fs::read_to_string(data("format_references/metashape_calibration.xml")).unwrap();
+    let e = read_camera_str(
+        &x.replace("<k2>0.29", "<k2>x0.29"),
+        CameraFormat::Metashape,
+        &lossy(),
+    )
+    .unwrap_err()
+    .to_string();
+    assert!(
+        e.contains(":12: key `<k2>`: expected a finite number"),
+        "{e}"
+    );
+    let e = read_camera_str(&x[..200], CameraFormat::Metashape, &lossy()).unwrap_err();
+    assert!(matches!(e, CameraFileError::Syntax { .. }), "{e}");
+    // A file path is named.
+    let e = read_camera(
+        &data("format_references/README.md"),
+        &ReadOptions::default(),
+    )
+    .unwrap_err()
+    .to_string();
+    assert!(e.contains("README.md"), "{e}");
+}
+
+#[test]
+fn format_detection() {
+    for (rel, want) in [
+        (
+            "format_references/opencv_tutorial_out_camera_data.yml",
+            CameraFormat::OpenCvYaml,
+        ),
+        (
+            "format_references/metashape_calibration.xml",
+            CameraFormat::Metashape,
+        ),
+        ("format_references/colmap_cameras.txt", CameraFormat::Colmap),
+        ("mrcal/opencv8-0.cameramodel", CameraFormat::Mrcal),
+    ] {
+        let text = std::fs::read_to_string(data(rel)).unwrap();
+        assert_eq!(CameraFormat::detect(None, &text), Some(want), "{rel}");
+    }
+    let xml = write_camera(
+        &opencv(vec![0.0; 5]),
+        CameraFormat::OpenCvXml,
+        &WriteOptions::default(),
+    )
+    .unwrap();
+    assert_eq!(
+        CameraFormat::detect(None, &xml.text),
+        Some(CameraFormat::OpenCvXml)
+    );
+    let j = write_camera(&brown(), CameraFormat::Json, &WriteOptions::default()).unwrap();
+    assert_eq!(
+        CameraFormat::detect(None, &j.text),
+        Some(CameraFormat::Json)
+    );
+}
+
+#[test]
+fn ros_camera_info_yaml() {
+    let text = "image_width: 752\nimage_height: 480\ncamera_name: cam0\ncamera_matrix:\n  rows: 3\n  cols: 3\n  data: [461.6, 0, 363.0, 0, 460.3, 248.1, 0, 0, 1]\ndistortion_model: equidistant\ndistortion_coefficients:\n  rows: 1\n  cols: 4\n  data: [-0.01, 0.02, -0.003, 0.0004]\nrectification_matrix:\n  rows: 3\n  cols: 3\n  data: [1, 0, 0, 0, 1, 0, 0, 0, 1]\n";
+    let c = read_camera_str(text, CameraFormat::OpenCvYaml, &ReadOptions::default()).unwrap();
+    assert_eq!(
+        c.camera.lens,
+        AnyLens::KannalaBrandt(KannalaBrandt {
+            fx: 461.6,
+            fy: 460.3,
+            cx: 363.0,
+            cy: 248.1,
+            k: [-0.01, 0.02, -0.003, 0.0004]
+        })
+    );
+    let plumb = text.replace("equidistant", "plumb_bob").replace(
+        "cols: 4\n  data: [-0.01, 0.02, -0.003, 0.0004]",
+        "cols: 5\n  data: [-0.01, 0.02, -0.003, 0.0004, 0.0]",
+    );
+    let c = read_camera_str(&plumb, CameraFormat::OpenCvYaml, &ReadOptions::default()).unwrap();
+    assert!(matches!(&c.camera.lens, AnyLens::OpenCv(o) if o.dist.len() == 5));
+    let e = read_camera_str(
+        &text.replace("equidistant", "double_sphere"),
+        CameraFormat::OpenCvYaml,
+        &ReadOptions::default(),
+    )
+    .unwrap_err()
+    .to_string();
+    assert!(e.contains("unsupported lens model `double_sphere`"), "{e}");
+}
+
+// ------------------------------------------------------------------------------------------
+// Round trips: write → read gives the same camera, for every format and model it holds.
+
+fn arb_focal() -> impl Strategy<Value = (f64, f64)> {
+    (50.0..20000.0f64, 0.8..1.25f64).prop_map(|(f, r)| (f, f * r))
+}
+
+fn arb_camera() -> impl Strategy<Value = Camera> {
+    let size = (1u32..20000, 1u32..20000);
+    let pinhole = (arb_focal(), -100.0..5000.0f64, -100.0..5000.0f64)
+        .prop_map(|((fx, fy), cx, cy)| AnyLens::Pinhole(Pinhole { fx, fy, cx, cy }));
+    let ocv = (
+        arb_focal(),
+        -100.0..5000.0f64,
+        -100.0..5000.0f64,
+        prop::sample::select(vec![4usize, 5, 8, 12, 14]),
+        prop::collection::vec(-1.0..1.0f64, 14),
+    )
+        .prop_map(|((fx, fy), cx, cy, n, d)| {
+            AnyLens::OpenCv(OpenCv {
+                fx,
+                fy,
+                cx,
+                cy,
+                dist: d[..n].to_vec(),
+            })
+        });
+    let kb = (
+        arb_focal(),
+        -100.0..5000.0f64,
+        -100.0..5000.0f64,
+        prop::array::uniform4(-0.5..0.5f64),
+    )
+        .prop_map(|((fx, fy), cx, cy, k)| {
+            AnyLens::KannalaBrandt(KannalaBrandt { fx, fy, cx, cy, k })
+        });
+    (prop_oneof![pinhole, ocv, kb], size).prop_map(|(lens, (w, h))| Camera {
+        lens,
+        width_px: w,
+        height_px: h,
+    })
+}
+
+/// Whether a format holds a camera without loss, and with which tolerance it comes back
+/// (formats that shift the pixel origin or split fx into f + B1 round in the last bit).
+fn holds(format: CameraFormat, cam: &Camera) -> Option<f64> {
+    let dist = match &cam.lens {
+        AnyLens::Pinhole(_) => &[][..],
+        AnyLens::OpenCv(o) => &o.dist[..],
+        AnyLens::KannalaBrandt(_) => {
+            return match format {
+                CameraFormat::OpenCvYaml | CameraFormat::OpenCvXml | CameraFormat::Json => {
+                    Some(0.0)
+                }
+                CameraFormat::Colmap => Some(1e-10),
+                _ => None,
+            }
+        }
+        AnyLens::BrownFraser(_) => return (format == CameraFormat::Json).then_some(0.0),
+    };
+    let max = match format {
+        CameraFormat::Mrcal => 12,
+        CameraFormat::Metashape => 5,
+        CameraFormat::Colmap => 8,
+        _ => 14,
+    };
+    if dist.iter().skip(max).any(|v| *v != 0.0) {
+        return None;
+    }
+    Some(match format {
+        CameraFormat::Metashape | CameraFormat::Colmap => 1e-10,
+        _ => 0.0,
+    })
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(200))]
+
+    #[test]
+    fn round_trip_every_format(cam in arb_camera(), rt in prop::array::uniform6(-3.0..3.0f64), id in 1u32..1000) {
+        for format in CameraFormat::ALL {
+            let file = CameraFile { camera: cam.clone(), cam_from_ref_rt: Some(rt), id: Some(id), lost: vec![] };
+            let written = write_camera_file(&file, format, &WriteOptions::default());
+            match holds(format, &cam) {
+                None => prop_assert!(written.is_err(), "{format} should refuse {cam:?}"),
+                Some(tol) => {
+                    let written = written.map_err(|e| TestCaseError::fail(format!("{format}: {e}")))?;
+                    prop_assert!(written.lost.is_empty());
+                    let back = read_camera_str(&written.text, format, &ReadOptions::default())
+                        .map_err(|e| TestCaseError::fail(format!("{format}: {e}\n{}", written.text)))?;
+                    prop_assert_eq!(CameraFormat::detect(None, &written.text), Some(format));
+                    if tol == 0.0 && !matches!(format, CameraFormat::Metashape | CameraFormat::Colmap) {
+                        // Exact formats keep the model and coefficient count too (mrcal
+                        // turns OpenCV 14 with zero tilt into OPENCV12).
+                        if !(format == CameraFormat::Mrcal && matches!(&cam.lens, AnyLens::OpenCv(o) if o.dist.len() == 14)) {
+                            prop_assert_eq!(&back.camera, &cam, "{}", format);
+                        }
+                    }
+                    prop_assert!(equivalent(&back.camera, &cam, tol), "{format}: {:?} vs {:?}", back.camera, cam);
+                    if format == CameraFormat::Mrcal {
+                        prop_assert_eq!(back.cam_from_ref_rt, Some(rt));
+                    }
+                    if format == CameraFormat::Colmap {
+                        prop_assert_eq!(back.id, Some(id));
+                    }
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn colmap_many_cameras_round_trip(cams in prop::collection::vec(arb_camera(), 1..6)) {
+        let files: Vec<CameraFile> = cams.iter().enumerate().filter(|(_, c)| holds(CameraFormat::Colmap, c).is_some())
+            .map(|(i, c)| CameraFile { camera: c.clone(), cam_from_ref_rt: None, id: Some(i as u32 * 7 + 1), lost: vec![] })
+            .collect();
+        prop_assume!(!files.is_empty());
+        let w = boresight::camera::io::write_colmap_cameras(&files, &WriteOptions::default()).unwrap();
+        let back = read_cameras_str(&w.text, CameraFormat::Colmap, &ReadOptions::default()).unwrap();
+        prop_assert_eq!(back.len(), files.len());
+        for (a, b) in back.iter().zip(&files) {
+            prop_assert_eq!(a.id, b.id);
+            prop_assert!(equivalent(&a.camera, &b.camera, 1e-10));
+        }
+    }
+}
+
+// ------------------------------------------------------------------------------------------
+// No panic on any input: random bytes and mutated valid files, for every reader.
+
+fn valid_files() -> Vec<(CameraFormat, String)> {
+    let read = |rel: &str| std::fs::read_to_string(data(rel)).unwrap();
+    let kb = Camera {
+        lens: AnyLens::KannalaBrandt(KannalaBrandt {
+            fx: 300.0,
+            fy: 301.0,
+            cx: 320.0,
+            cy: 240.0,
+            k: [0.1, -0.01, 0.001, 0.0],
+        }),
+        width_px: 640,
+        height_px: 480,
+    };
+    let mut v = vec![
+        (
+            CameraFormat::OpenCvYaml,
+            read("format_references/opencv_tutorial_out_camera_data.yml"),
+        ),
+        (
+            CameraFormat::Metashape,
+            read("format_references/metashape_calibration.xml"),
+        ),
+        (
+            CameraFormat::Colmap,
+            read("format_references/colmap_cameras.txt"),
+        ),
+        (
+            CameraFormat::Mrcal,
+            read("mrcal/figueroa-opencv8-0.mrcal22.cameramodel"),
+        ),
+        (
+            CameraFormat::Mrcal,
+            read("mrcal/built-opencv4.mrcal22.cameramodel"),
+        ),
+        (
+            CameraFormat::OpenCvXml,
+            write_camera(&kb, CameraFormat::OpenCvXml, &WriteOptions::default())
+                .unwrap()
+                .text,
+        ),
+        (
+            CameraFormat::OpenCvYaml,
+            write_camera(&kb, CameraFormat::OpenCvYaml, &WriteOptions::default())
+                .unwrap()
+                .text,
+        ),
+        (
+            CameraFormat::Json,
+            write_camera(&brown(), CameraFormat::Json, &WriteOptions::default())
+                .unwrap()
+                .text,
+        ),
+    ];
+    // A ROS camera_info file with block sequences and flow mappings.
+    v.push((CameraFormat::OpenCvYaml, "image_width: 752\nimage_height: 480\nlist:\n- a: 1\n  b: [1, {c: 2}]\n- 'x'\ncamera_matrix: {rows: 3, cols: 3, data: [461.6, 0, 363.0, 0, 460.3, 248.1, 0, 0, 1]}\ndistortion_model: plumb_bob\ndistortion_coefficients:\n  rows: 1\n  cols: 5\n  data: [-0.01, 0.02, -0.003, 0.0004, 0]\n".into()));
+    v
+}
+
+fn any_reader(bytes: &[u8]) {
+    for format in CameraFormat::ALL {
+        let opts = ReadOptions {
+            allow_lossy: true,
+            camera_id: None,
+        };
+        let _ = read_cameras_bytes(bytes, Some(format), &opts);
+    }
+    let _ = read_cameras_bytes(bytes, None, &ReadOptions::default());
+}
+
+#[test]
+fn valid_fuzz_seeds_parse() {
+    for (format, text) in valid_files() {
+        read_cameras_str(&text, format, &lossy()).unwrap_or_else(|e| panic!("{format}: {e}"));
+    }
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(200))]
+
+    #[test]
+    fn fuzz_random_bytes(bytes in prop::collection::vec(any::<u8>(), 0..400)) {
+        any_reader(&bytes);
+    }
+
+    #[test]
+    fn fuzz_random_text_from_format_alphabet(s in "[-0-9a-z_ :,.\\[\\]{}<>/!#'\"\n ]{0,300}") {
+        any_reader(s.as_bytes());
+    }
+
+    #[test]
+    fn fuzz_mutated_valid_files(which in 0usize..9, cut in any::<prop::sample::Index>(),
+                                flips in prop::collection::vec((any::<prop::sample::Index>(), any::<u8>()), 0..4),
+                                del in any::<prop::sample::Index>()) {
+        let files = valid_files();
+        let (format, text) = &files[which % files.len()];
+        let bytes = text.as_bytes();
+        // Truncation.
+        let t = &bytes[..cut.index(bytes.len() + 1)];
+        let _ = read_cameras_bytes(t, Some(*format), &lossy());
+        // Byte flips.
+        let mut b = bytes.to_vec();
+        for (i, v) in &flips {
+            let k = i.index(b.len());
+            b[k] = *v;
+        }
+        let _ = read_cameras_bytes(&b, Some(*format), &lossy());
+        // A deleted line.
+        let lines: Vec<&str> = text.split_inclusive('\n').collect();
+        let k = del.index(lines.len());
+        let d: String = lines.iter().enumerate().filter(|(i, _)| *i != k).map(|(_, l)| *l).collect();
+        let _ = read_cameras_bytes(d.as_bytes(), Some(*format), &lossy());
+        let _ = read_cameras_bytes(d.as_bytes(), None, &lossy());
+    }
+}
+
+#[test]
+fn deep_nesting_is_an_error_not_a_crash() {
+    let deep = "[".repeat(100_000);
+    for format in [CameraFormat::Mrcal, CameraFormat::OpenCvYaml] {
+        let text = if format == CameraFormat::Mrcal {
+            deep.clone()
+        } else {
+            format!("a: {deep}")
+        };
+        let e = read_cameras_str(&text, format, &ReadOptions::default())
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("levels of nesting"), "{e}");
+    }
+    let indented: String = (0..10_000)
+        .map(|i| format!("{}k{i}:\n", " ".repeat(i)))
+        .collect();
+    let e = read_cameras_str(&indented, CameraFormat::OpenCvYaml, &ReadOptions::default())
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("levels of nesting"), "{e}");
+}
