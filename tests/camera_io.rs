@@ -776,3 +776,375 @@ fn deep_nesting_is_an_error_not_a_crash() {
         .to_string();
     assert!(e.contains("levels of nesting"), "{e}");
 }
+
+// ------------------------------------------------------------------------------------------
+// Pixels of the reference points: reader conventions + the lens models (camera-models).
+
+fn project(cam: &Camera, p: &serde_json::Value) -> (f64, f64) {
+    use boresight::camera::LensModel;
+    let v = nalgebra::Vector3::new(f(&p[0]), f(&p[1]), f(&p[2]));
+    let q = cam.lens.project(&v).expect("projectable");
+    (q.x, q.y)
+}
+
+#[test]
+fn metashape_reference_pixels() {
+    let exp = json("format_references/metashape_expected.json");
+    let file = read_camera(
+        &data("format_references/metashape_calibration.xml"),
+        &lossy(),
+    )
+    .unwrap();
+    let AnyLens::OpenCv(o) = &file.camera.lens else {
+        panic!()
+    };
+    // The expected pixels include B2 (OpenCV's K[0][1] skew), which boresight's OpenCV model
+    // drops on reading: add skew · y_distorted, y_distorted = (v − cy) / fy, back here.
+    let skew = f(&exp["opencv_equivalent"]["skew"]);
+    let mut worst: f64 = 0.0;
+    let mut skew_effect: f64 = 0.0;
+    for (p, q) in exp["points_cam"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .zip(exp["pixels_opencv_convention"].as_array().unwrap())
+    {
+        let (u, v) = project(&file.camera, p);
+        let u = u + skew * (v - o.cy) / o.fy;
+        worst = worst.max((u - f(&q[0])).abs()).max((v - f(&q[1])).abs());
+        skew_effect = skew_effect.max((skew * (v - o.cy) / o.fy).abs());
+    }
+    assert!(worst <= 1e-9, "worst pixel error {worst}");
+    assert!(skew_effect > 0.1, "the reference exercises the skew term");
+}
+
+#[test]
+fn colmap_reference_pixels() {
+    let exp = json("format_references/colmap_expected.json");
+    let cams = read_cameras(
+        &data("format_references/colmap_cameras.txt"),
+        &ReadOptions::default(),
+    )
+    .unwrap();
+    for c in &cams {
+        let id = c.id.unwrap().to_string();
+        for (p, q) in exp["points_cam"].as_array().unwrap().iter().zip(
+            exp["pixels_opencv_convention"][id.as_str()]
+                .as_array()
+                .unwrap(),
+        ) {
+            let (u, v) = project(&c.camera, p);
+            assert!(
+                (u - f(&q[0])).abs() <= 1e-9 && (v - f(&q[1])).abs() <= 1e-9,
+                "camera {id}: ({u}, {v}) vs {q}"
+            );
+        }
+    }
+}
+
+#[test]
+fn mrcal_models_project_as_mrcal() {
+    let reference = json("mrcal/mrcal_reference.json");
+    let mut cases = vec![(
+        "mrcal/figueroa-opencv8-0.full.mrcal22.cameramodel".to_string(),
+        &reference["figueroa_opencv8"],
+    )];
+    for b in reference["built_models"].as_array().unwrap() {
+        cases.push((format!("mrcal/{}", b["written_file"].as_str().unwrap()), b));
+    }
+    for (rel, m) in cases {
+        let cam = read_camera(&data(&rel), &ReadOptions::default())
+            .unwrap()
+            .camera;
+        let pr = &m["project"];
+        let mut worst: f64 = 0.0;
+        for (p, q) in pr["points"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .zip(pr["q"].as_array().unwrap())
+        {
+            let (u, v) = project(&cam, p);
+            worst = worst.max((u - f(&q[0])).abs()).max((v - f(&q[1])).abs());
+        }
+        assert!(
+            worst <= 1e-9,
+            "{rel}: worst {worst} px against mrcal.project"
+        );
+    }
+}
+
+// ------------------------------------------------------------------------------------------
+// The command line, end to end.
+
+fn bin() -> std::process::Command {
+    std::process::Command::new(env!("CARGO_BIN_EXE_boresight"))
+}
+
+fn run_with_stdin(args: &[&str], stdin: &str) -> std::process::Output {
+    use std::io::Write;
+    let mut child = bin()
+        .args(args)
+        .stdin(std::process::Stdio::piped())
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .expect("run boresight");
+    child
+        .stdin
+        .take()
+        .unwrap()
+        .write_all(stdin.as_bytes())
+        .unwrap();
+    child.wait_with_output().unwrap()
+}
+
+fn s(p: &Path) -> &str {
+    p.to_str().unwrap()
+}
+
+#[test]
+fn cli_show_text_and_json() {
+    let path = data("mrcal/built-pinhole.mrcal22.cameramodel");
+    let out = bin().args(["camera", "show", s(&path)]).output().unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let text = String::from_utf8(out.stdout).unwrap();
+    assert!(
+        text.contains("model:  pinhole") && text.contains("image:  1280 x 720 px"),
+        "{text}"
+    );
+    assert!(text.contains("field of view: horizontal"), "{text}");
+    let out = bin()
+        .args(["camera", "show", s(&path), "--json"])
+        .output()
+        .unwrap();
+    let j: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(j["width_px"], 1280);
+    let names: Vec<&str> = j["parameters"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|p| p["name"].as_str().unwrap())
+        .collect();
+    assert_eq!(names, ["fx", "fy", "cx", "cy"]);
+    assert_eq!(j["parameters"][0]["unit"], "px");
+    // Pinhole with cx = 639.5 in a 1280-wide image: the outer edges −0.5 and 1279.5 are
+    // 640 px either side, so the horizontal field of view is 2·atan(640 / fx).
+    let h = 2.0 * (640.0f64 / 1200.5).atan().to_degrees();
+    let v = 2.0 * (360.0f64 / 1210.25).atan().to_degrees();
+    assert!(
+        (f(&j["fov_deg"]["horizontal"]) - h).abs() < 1e-9,
+        "{}",
+        j["fov_deg"]
+    );
+    assert!(
+        (f(&j["fov_deg"]["vertical"]) - v).abs() < 1e-9,
+        "{}",
+        j["fov_deg"]
+    );
+    assert!(j["monotonic_radius"].is_null());
+    // A Metashape file with skew needs --allow-lossy, and says what it dropped.
+    let ms = data("format_references/metashape_calibration.xml");
+    let out = bin().args(["camera", "show", s(&ms)]).output().unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains("B2 (skew)") && err.contains("--allow-lossy"),
+        "{err}"
+    );
+    let out = bin()
+        .args(["camera", "show", s(&ms), "--allow-lossy"])
+        .output()
+        .unwrap();
+    assert!(out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("dropped B2 (skew)"));
+    // COLMAP with several cameras needs --id.
+    let colmap = data("format_references/colmap_cameras.txt");
+    let out = bin().args(["camera", "show", s(&colmap)]).output().unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("--id"));
+    let out = bin()
+        .args(["camera", "show", s(&colmap), "--id", "3", "--json"])
+        .output()
+        .unwrap();
+    let j: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(j["model"], "opencv4");
+    assert_eq!(j["id"], 3);
+}
+
+#[test]
+fn cli_convert_round_trip_force_and_lossy() {
+    let dir = tempfile::tempdir().unwrap();
+    let src = data("mrcal/opencv8-0.cameramodel");
+    let yml = dir.path().join("cam.yml");
+    let out = bin()
+        .args(["camera", "convert", s(&src), s(&yml)])
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let a = read_camera(&src, &ReadOptions::default()).unwrap().camera;
+    let b = read_camera(&yml, &ReadOptions::default()).unwrap().camera;
+    assert_eq!(a, b);
+    // No overwrite without --force; the file is untouched.
+    let before = std::fs::read(&yml).unwrap();
+    let pin = data("mrcal/built-pinhole.mrcal22.cameramodel");
+    let out = bin()
+        .args(["camera", "convert", s(&pin), s(&yml)])
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("--force"));
+    assert_eq!(std::fs::read(&yml).unwrap(), before);
+    let out = bin()
+        .args(["camera", "convert", s(&pin), s(&yml), "--force"])
+        .output()
+        .unwrap();
+    assert!(out.status.success());
+    assert!(matches!(
+        read_camera(&yml, &ReadOptions::default())
+            .unwrap()
+            .camera
+            .lens,
+        AnyLens::Pinhole(_)
+    ));
+    // OpenCV 8 → Metashape drops the rational terms: refused, then allowed.
+    let xml = dir.path().join("calib.xml");
+    let out = bin()
+        .args(["camera", "convert", s(&src), s(&xml), "--to", "metashape"])
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains("k4 = 0.7666912469") && err.contains("k6 = 0.001407513313"),
+        "{err}"
+    );
+    assert!(!xml.exists());
+    let out = bin()
+        .args([
+            "camera",
+            "convert",
+            s(&src),
+            s(&xml),
+            "--to",
+            "metashape",
+            "--allow-lossy",
+        ])
+        .output()
+        .unwrap();
+    assert!(out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("dropped k4"));
+    assert_eq!(
+        CameraFormat::detect(Some(&xml), &std::fs::read_to_string(&xml).unwrap()),
+        Some(CameraFormat::Metashape)
+    );
+    // COLMAP output keeps every coefficient (FULL_OPENCV) and shifts the pixel origin.
+    let txt = dir.path().join("cameras.txt");
+    let out = bin()
+        .args(["camera", "convert", s(&src), s(&txt)])
+        .output()
+        .unwrap();
+    assert!(out.status.success());
+    let text = std::fs::read_to_string(&txt).unwrap();
+    assert!(
+        text.contains("1 FULL_OPENCV 6016 4016 2073.872915 2077.452267 3005.186823 1997.877253 "),
+        "{text}"
+    );
+    // Unknown output extension.
+    let out = bin()
+        .args(["camera", "convert", s(&src), s(&dir.path().join("x.bin"))])
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("--to"));
+}
+
+#[test]
+fn cli_project_and_unproject() {
+    let exp = json("format_references/colmap_expected.json");
+    let colmap = data("format_references/colmap_cameras.txt");
+    let mut input = String::from("# points\n");
+    for p in exp["points_cam"].as_array().unwrap() {
+        input.push_str(&format!("{} {} {}\n", p[0], p[1], p[2]));
+    }
+    input.push('\n');
+    let out = run_with_stdin(&["camera", "project", s(&colmap), "--id", "4"], &input);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let text = String::from_utf8(out.stdout).unwrap();
+    let lines: Vec<&str> = text.lines().collect();
+    assert_eq!(
+        lines.len(),
+        input.lines().count(),
+        "one output line per input line"
+    );
+    assert_eq!(lines[0], "# points");
+    assert_eq!(lines[6], "");
+    let pix = exp["pixels_opencv_convention"]["4"].as_array().unwrap();
+    for (line, q) in lines[1..6].iter().zip(pix) {
+        let uv: Vec<f64> = line
+            .split_whitespace()
+            .map(|t| t.parse().unwrap())
+            .collect();
+        assert!(
+            (uv[0] - f(&q[0])).abs() <= 1e-9 && (uv[1] - f(&q[1])).abs() <= 1e-9,
+            "{line} vs {q}"
+        );
+    }
+    // Unproject the printed pixels: the rays are the points divided by z.
+    let out = run_with_stdin(
+        &["camera", "unproject", s(&colmap), "--id", "4", "--exp"],
+        &lines[1..6].join("\n"),
+    );
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let text = String::from_utf8(out.stdout).unwrap();
+    for (line, p) in text.lines().zip(exp["points_cam"].as_array().unwrap()) {
+        let r: Vec<f64> = line
+            .split_whitespace()
+            .map(|t| t.parse().unwrap())
+            .collect();
+        assert_eq!(r[2], 1.0);
+        assert!(
+            (r[0] - f(&p[0]) / f(&p[2])).abs() < 1e-9 && (r[1] - f(&p[1]) / f(&p[2])).abs() < 1e-9,
+            "{line}"
+        );
+        assert!(line.contains('e'), "--exp prints {{:.17e}}: {line}");
+    }
+    // A bad line names its number.
+    let out = run_with_stdin(
+        &["camera", "project", s(&colmap), "--id", "4"],
+        "0 0 1\n1 2\n",
+    );
+    assert_eq!(out.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains("<stdin>:2: expected a point `x y z` (3 numbers), found 2 fields"),
+        "{err}"
+    );
+    let out = run_with_stdin(&["camera", "unproject", s(&colmap), "--id", "4"], "1 x\n");
+    assert!(String::from_utf8_lossy(&out.stderr)
+        .contains("<stdin>:1: expected a pixel `u v`, found `x`"));
+    // Help has examples.
+    for sub in ["show", "convert", "project", "unproject"] {
+        let out = bin().args(["camera", sub, "--help"]).output().unwrap();
+        assert!(
+            String::from_utf8_lossy(&out.stdout).contains("Examples:"),
+            "{sub}"
+        );
+    }
+}
