@@ -564,7 +564,7 @@ fn holds(format: CameraFormat, cam: &Camera) -> Option<f64> {
                 CameraFormat::OpenCvYaml | CameraFormat::OpenCvXml | CameraFormat::Json => {
                     Some(0.0)
                 }
-                CameraFormat::Colmap => Some(1e-10),
+                CameraFormat::Colmap | CameraFormat::Metashape => Some(1e-10),
                 _ => None,
             }
         }
@@ -1145,6 +1145,119 @@ fn cli_project_and_unproject() {
         assert!(
             String::from_utf8_lossy(&out.stdout).contains("Examples:"),
             "{sub}"
+        );
+    }
+}
+
+/// Metashape's formulas (manual, Appendix C), written out independently of the reader: frame
+/// and fisheye, pixel origin at the top-left corner, returned in OpenCV's convention.
+#[allow(clippy::too_many_arguments)]
+fn metashape_pixel(
+    p: [f64; 3],
+    w: f64,
+    h: f64,
+    f_: f64,
+    cx: f64,
+    cy: f64,
+    b1: f64,
+    k: [f64; 4],
+    p1: f64,
+    p2: f64,
+    fisheye: bool,
+) -> (f64, f64) {
+    let (mut x, mut y) = (p[0] / p[2], p[1] / p[2]);
+    if fisheye {
+        let r0 = (x * x + y * y).sqrt();
+        if r0 > 0.0 {
+            x *= r0.atan() / r0;
+            y *= r0.atan() / r0;
+        }
+    }
+    let r2 = x * x + y * y;
+    let rad = 1.0 + k[0] * r2 + k[1] * r2 * r2 + k[2] * r2.powi(3) + k[3] * r2.powi(4);
+    let xd = x * rad + p1 * (r2 + 2.0 * x * x) + 2.0 * p2 * x * y;
+    let yd = y * rad + p2 * (r2 + 2.0 * y * y) + 2.0 * p1 * x * y;
+    (
+        w * 0.5 + cx + xd * (f_ + b1) - 0.5,
+        h * 0.5 + cy + yd * f_ - 0.5,
+    )
+}
+
+#[test]
+fn metashape_fisheye_and_old_photoscan() {
+    use boresight::camera::LensModel;
+    let pts = [
+        [0.0, 0.0, 1.0],
+        [0.31, -0.22, 1.0],
+        [-0.9, 0.7, 0.6],
+        [1.5, 0.4, 0.5],
+        [-0.12, -0.41, 2.0],
+    ];
+    let fish = "<?xml version=\"1.0\"?>\n<calibration>\n <projection>fisheye</projection>\n <width>2048</width>\n <height>1536</height>\n <f>700.25</f>\n <cx>3.5</cx>\n <cy>-2.25</cy>\n <b1>0.75</b1>\n <k1>0.05</k1>\n <k2>-0.01</k2>\n <k3>0.002</k3>\n <k4>-0.0003</k4>\n</calibration>\n";
+    let cam = read_camera_str(fish, CameraFormat::Metashape, &ReadOptions::default())
+        .unwrap()
+        .camera;
+    assert!(matches!(cam.lens, AnyLens::KannalaBrandt(_)), "{cam:?}");
+    for p in pts {
+        let q = cam
+            .lens
+            .project(&nalgebra::Vector3::new(p[0], p[1], p[2]))
+            .unwrap();
+        let e = metashape_pixel(
+            p,
+            2048.0,
+            1536.0,
+            700.25,
+            3.5,
+            -2.25,
+            0.75,
+            [0.05, -0.01, 0.002, -0.0003],
+            0.0,
+            0.0,
+            true,
+        );
+        assert!(
+            (q.x - e.0).abs() < 1e-9 && (q.y - e.1).abs() < 1e-9,
+            "{p:?}: {q} vs {e:?}"
+        );
+    }
+    // Tangential terms have no place in Kannala–Brandt.
+    let e = read_camera_str(
+        &fish.replace("<k4>", "<p1>0.001</p1>\n <k4>"),
+        CameraFormat::Metashape,
+        &ReadOptions::default(),
+    )
+    .unwrap_err()
+    .to_string();
+    assert!(e.contains("P1 = 0.001"), "{e}");
+    // Old PhotoScan / Agisoft Lens: absolute fx, fy, cx, cy; P1, P2 in OpenCV's order.
+    let old = "<?xml version=\"1.0\"?>\n<calibration>\n <projection>frame</projection>\n <width>1920</width>\n <height>1080</height>\n <fx>1431.4</fx>\n <fy>1430.15</fy>\n <cx>935.87</cx>\n <cy>557.55</cy>\n <skew>0</skew>\n <k1>-0.11</k1>\n <k2>0.29</k2>\n <k3>-0.015</k3>\n <p1>0.00033</p1>\n <p2>0.0018</p2>\n</calibration>\n";
+    let cam = read_camera_str(old, CameraFormat::Metashape, &ReadOptions::default())
+        .unwrap()
+        .camera;
+    for p in pts {
+        let q = cam
+            .lens
+            .project(&nalgebra::Vector3::new(p[0], p[1], p[2]))
+            .unwrap();
+        // Agisoft Lens: x' = x·radial + P2(r² + 2x²) + 2·P1·x·y, u = cx + x'·fx (corner origin),
+        // i.e. the Metashape formula with P1 and P2 exchanged.
+        let e = metashape_pixel(
+            p,
+            0.0,
+            0.0,
+            1430.15,
+            935.87,
+            557.55,
+            1431.4 - 1430.15,
+            [-0.11, 0.29, -0.015, 0.0],
+            0.0018,
+            0.00033,
+            false,
+        );
+        assert!(
+            (q.x - e.0).abs() < 1e-9 && (q.y - e.1).abs() < 1e-9,
+            "{p:?}: {q} vs {e:?}"
         );
     }
 }

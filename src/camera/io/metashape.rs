@@ -9,12 +9,23 @@
 //! cx_opencv = w/2 + cx − 0.5, cy_opencv = h/2 + cy − 0.5, OpenCV p1 = Metashape P2,
 //! OpenCV p2 = Metashape P1, k1..k3 unchanged. Metashape's K4 (an r⁸ term) and B2 (skew) have
 //! no place in boresight's OpenCV model: a file with either non-zero is refused unless
-//! `allow_lossy`. Older PhotoScan files carry absolute `fx`, `fy`, `cx`, `cy` (same pixel
-//! origin) and `skew`; they are read too. Only `projection` `frame` is supported.
+//! `allow_lossy`.
+//!
+//! `projection` `fisheye` (Metashape's equidistant fisheye, same appendix): the normalised
+//! point is first bent, x ← x·atan(r)/r, y ← y·atan(r)/r, then distorted and mapped to pixels
+//! as above. With P1 = P2 = B2 = 0 that is exactly OpenCV's fisheye (Kannala–Brandt) model with
+//! k1..k4 = K1..K4, fx = f + B1, fy = f; non-zero P1, P2 or B2 are refused unless
+//! `allow_lossy`. (Written from the manual's formula; no file written by Metashape was at hand
+//! to check it against, unlike the frame model.)
+//!
+//! Older PhotoScan / Agisoft Lens files carry absolute `fx`, `fy`, `cx`, `cy` (same pixel
+//! origin) and `skew`. Agisoft Lens' manual (0.4.0, as quoted on the Agisoft forum, topic
+//! 6437) writes their distortion with P2 multiplying (r² + 2x²), i.e. OpenCV's own order, so
+//! their P1, P2 are taken as OpenCV's p1, p2 without the swap.
 
 use super::{
-    check_lossy, dropped_dist, fmt_f64, model_label, opencv_lens, CameraFile, CameraFileError,
-    CameraFormat, ReadOptions, WriteOptions, WrittenCamera,
+    check_lossy, dropped_dist, fmt_f64, kb_lens, model_label, opencv_lens, CameraFile,
+    CameraFileError, CameraFormat, ReadOptions, WriteOptions, WrittenCamera,
 };
 use crate::camera::{AnyLens, Camera};
 
@@ -31,6 +42,7 @@ struct Calib {
     k: [f64; 4],
     p1: f64,
     p2: f64,
+    fisheye: bool,
 }
 
 pub(crate) fn read(
@@ -104,16 +116,17 @@ pub(crate) fn read(
             .parse::<u32>()
             .map_err(|_| bad(n, &format!("<{name}>"), "a non-negative integer"))
     };
-    if let Some(p) = child("projection") {
-        let proj = text_of(p);
-        if proj != "frame" {
+    let fisheye = match child("projection").map(text_of).as_deref() {
+        None | Some("frame") => false,
+        Some("fisheye") => true,
+        Some(proj) => {
             return Err(CameraFileError::UnsupportedModel {
                 file: file.to_string(),
                 model: format!("projection {proj}"),
-                supported: "projection frame".into(),
-            });
+                supported: "projection frame, fisheye".into(),
+            })
         }
-    }
+    };
     let width = int("width")?;
     let height = int("height")?;
     let z = |name: &str| num(name, false).map(|v| v.unwrap_or(0.0));
@@ -130,6 +143,7 @@ pub(crate) fn read(
             k: [z("k1")?, z("k2")?, z("k3")?, z("k4")?],
             p1: z("p1")?,
             p2: z("p2")?,
+            fisheye,
         }
     } else if child("fx").is_some() {
         // Old PhotoScan: absolute fx, fy, cx, cy (origin at the pixel corner) and skew.
@@ -144,8 +158,11 @@ pub(crate) fn read(
             b1: fx - fy,
             b2: z("skew")?,
             k: [z("k1")?, z("k2")?, z("k3")?, z("k4")?],
-            p1: z("p1")?,
-            p2: z("p2")?,
+            // Agisoft Lens order = OpenCV's: store swapped so that the common code below
+            // (OpenCV p1 = P2) gives OpenCV p1 = the file's P1.
+            p1: z("p2")?,
+            p2: z("p1")?,
+            fisheye,
         }
     } else {
         return Err(CameraFileError::MissingKey {
@@ -155,26 +172,40 @@ pub(crate) fn read(
         });
     };
     let mut lost = Vec::new();
-    if c.k[3] != 0.0 {
+    if c.k[3] != 0.0 && !c.fisheye {
         lost.push(format!("K4 = {}", c.k[3]));
     }
     if c.b2 != 0.0 {
         lost.push(format!("B2 (skew) = {}", c.b2));
     }
-    let lost = check_lossy(
-        "Metashape frame calibration",
-        "boresight's OpenCV model",
-        lost,
-        opts.allow_lossy,
-    )?;
+    if c.fisheye {
+        for (name, v) in [("P1", c.p1), ("P2", c.p2)] {
+            if v != 0.0 {
+                lost.push(format!("{name} = {v}"));
+            }
+        }
+    }
+    let (from, to) = if c.fisheye {
+        (
+            "Metashape fisheye calibration",
+            "boresight's Kannala–Brandt model",
+        )
+    } else {
+        ("Metashape frame calibration", "boresight's OpenCV model")
+    };
+    let lost = check_lossy(from, to, lost, opts.allow_lossy)?;
     let fx = c.f + c.b1;
     let fy = c.f;
     let cx = w2 + c.cx - 0.5;
     let cy = h2 + c.cy - 0.5;
-    let dist = vec![c.k[0], c.k[1], c.p2, c.p1, c.k[2]];
+    let lens = if c.fisheye {
+        kb_lens(fx, fy, cx, cy, c.k)
+    } else {
+        opencv_lens(fx, fy, cx, cy, vec![c.k[0], c.k[1], c.p2, c.p1, c.k[2]])
+    };
     Ok(CameraFile {
         camera: Camera {
-            lens: opencv_lens(fx, fy, cx, cy, dist),
+            lens,
             width_px: width,
             height_px: height,
         },
@@ -188,8 +219,16 @@ pub(crate) fn write(
     camera: &Camera,
     opts: &WriteOptions,
 ) -> Result<WrittenCamera, CameraFileError> {
+    let mut projection = "frame";
+    let mut k4 = 0.0;
     let (fx, fy, cx, cy, dist, lost) = match &camera.lens {
         AnyLens::Pinhole(p) => (p.fx, p.fy, p.cx, p.cy, vec![0.0; 5], Vec::new()),
+        AnyLens::KannalaBrandt(k) => {
+            projection = "fisheye";
+            k4 = k.k[3];
+            // [k1, k2, p1, p2, k3] with no tangential terms.
+            (k.fx, k.fy, k.cx, k.cy, vec![k.k[0], k.k[1], 0.0, 0.0, k.k[2]], Vec::new())
+        }
         AnyLens::OpenCv(o) => {
             let lost = check_lossy(
                 &model_label(&camera.lens),
@@ -202,11 +241,11 @@ pub(crate) fn write(
                 .collect();
             (o.fx, o.fy, o.cx, o.cy, d, lost)
         }
-        AnyLens::KannalaBrandt(_) | AnyLens::BrownFraser(_) => {
+        AnyLens::BrownFraser(_) => {
             return Err(CameraFileError::Unrepresentable {
                 model: model_label(&camera.lens),
                 format: CameraFormat::Metashape,
-                why: "only Metashape's frame projection is written; write JSON to keep it".into(),
+                why: "Metashape's model applies distortion to ideal coordinates, Brown–Fraser corrects measured ones; write JSON to keep it".into(),
             })
         }
     };
@@ -223,12 +262,12 @@ pub(crate) fn write(
         ("k1", dist[0]),
         ("k2", dist[1]),
         ("k3", dist[4]),
-        ("k4", 0.0),
+        ("k4", k4),
         ("p1", dist[3]),
         ("p2", dist[2]),
     ];
     let mut s = String::from("<?xml version=\"1.0\" encoding=\"UTF-8\"?>\n<calibration>\n");
-    s.push_str("  <projection>frame</projection>\n");
+    s.push_str(&format!("  <projection>{projection}</projection>\n"));
     s.push_str(&format!(
         "  <width>{}</width>\n  <height>{}</height>\n",
         camera.width_px, camera.height_px
