@@ -1261,3 +1261,220 @@ fn metashape_fisheye_and_old_photoscan() {
         );
     }
 }
+
+/// Live cross-checks with the peers' own readers and writers: OpenCV's `cv::FileStorage`
+/// (cv2 4.6) and mrcal 2.2, run with Debian's /usr/bin/python3. Feature `mrcal`.
+#[cfg(feature = "mrcal")]
+mod live {
+    use super::*;
+
+    const PY: &str = r#"
+import sys, json
+kind, path = sys.argv[1], sys.argv[2]
+if kind == 'read-cv':
+    import cv2
+    fs = cv2.FileStorage(path, cv2.FILE_STORAGE_READ)
+    d = fs.getNode('distortion_coefficients')
+    m = fs.getNode('distortion_model')
+    print(json.dumps({'K': fs.getNode('camera_matrix').mat().ravel().tolist(),
+                      'D': [] if d.empty() else d.mat().ravel().tolist(),
+                      'w': int(fs.getNode('image_width').real()), 'h': int(fs.getNode('image_height').real()),
+                      'model': None if m.empty() else m.string()}))
+elif kind == 'write-cv':
+    import cv2, numpy as np
+    v = json.loads(sys.argv[3])
+    fs = cv2.FileStorage(path, cv2.FILE_STORAGE_WRITE)
+    fs.write('image_width', v['w']); fs.write('image_height', v['h'])
+    fs.write('camera_matrix', np.array(v['K'], dtype=np.float64).reshape(3, 3))
+    fs.write('distortion_coefficients', np.array(v['D'], dtype=np.float64).reshape(len(v['D']), 1))
+    fs.release()
+elif kind == 'read-mrcal':
+    import mrcal
+    c = mrcal.cameramodel(path)
+    lm, intr = c.intrinsics()
+    print(json.dumps({'lensmodel': lm, 'intrinsics': intr.tolist(), 'imagersize': [int(x) for x in c.imagersize()],
+                      'rt': c.extrinsics_rt_fromref().tolist()}))
+"#;
+
+    fn py(args: &[&str]) -> String {
+        let out = std::process::Command::new("/usr/bin/python3")
+            .arg("-c")
+            .arg(PY)
+            .args(args)
+            .output()
+            .expect("run /usr/bin/python3");
+        assert!(
+            out.status.success(),
+            "python: {}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        String::from_utf8(out.stdout).unwrap()
+    }
+
+    fn nums(v: &serde_json::Value) -> Vec<f64> {
+        v.as_array().unwrap().iter().map(f).collect()
+    }
+
+    #[test]
+    fn opencv_filestorage_reads_what_we_write() {
+        let dir = tempfile::tempdir().unwrap();
+        let ocv8 = opencv(vec![
+            0.41, 0.027, 4.4e-5, -1.2e-5, 9e-5, 0.77, 0.096, 0.0014,
+        ]);
+        let kb = Camera {
+            lens: AnyLens::KannalaBrandt(KannalaBrandt {
+                fx: 300.5,
+                fy: 301.25,
+                cx: 319.75,
+                cy: 240.125,
+                k: [0.1, -0.01, 1e-3, -1e-4],
+            }),
+            width_px: 640,
+            height_px: 480,
+        };
+        for cam in [ocv8, kb] {
+            for (format, ext) in [
+                (CameraFormat::OpenCvYaml, "yml"),
+                (CameraFormat::OpenCvXml, "xml"),
+            ] {
+                let path = dir.path().join(format!("c.{ext}"));
+                std::fs::write(
+                    &path,
+                    write_camera(&cam, format, &WriteOptions::default())
+                        .unwrap()
+                        .text,
+                )
+                .unwrap();
+                let j: serde_json::Value =
+                    serde_json::from_str(&py(&["read-cv", s(&path)])).unwrap();
+                let (fx, fy, cx, cy, d, model) = match &cam.lens {
+                    AnyLens::OpenCv(o) => (o.fx, o.fy, o.cx, o.cy, o.dist.clone(), None),
+                    AnyLens::KannalaBrandt(k) => {
+                        (k.fx, k.fy, k.cx, k.cy, k.k.to_vec(), Some("equidistant"))
+                    }
+                    _ => unreachable!(),
+                };
+                assert_eq!(
+                    nums(&j["K"]),
+                    vec![fx, 0.0, cx, 0.0, fy, cy, 0.0, 0.0, 1.0],
+                    "{format}"
+                );
+                assert_eq!(nums(&j["D"]), d, "{format}");
+                assert_eq!(
+                    (j["w"].as_u64(), j["h"].as_u64()),
+                    (
+                        Some(u64::from(cam.width_px)),
+                        Some(u64::from(cam.height_px))
+                    )
+                );
+                assert_eq!(j["model"].as_str(), model, "{format}");
+            }
+        }
+    }
+
+    #[test]
+    fn we_read_what_opencv_filestorage_writes() {
+        let dir = tempfile::tempdir().unwrap();
+        let k = [
+            1450.3000000000002,
+            0.0,
+            962.4,
+            0.0,
+            1448.7,
+            541.9,
+            0.0,
+            0.0,
+            1.0,
+        ];
+        for d in [
+            vec![-0.2893, 0.1071, 0.00061, -0.00042],
+            vec![
+                0.1, -0.2, 1e-3, 2e-3, 0.03, 0.5, 1e-17, -3.25, 1e-3, 2e-3, 3e-3, 4e-3, 0.01, -0.02,
+            ],
+        ] {
+            for ext in ["yml", "xml", "yaml"] {
+                let path = dir.path().join(format!("cv.{ext}"));
+                let v = serde_json::json!({"w": 1920, "h": 1080, "K": k, "D": d});
+                py(&["write-cv", s(&path), &v.to_string()]);
+                let cam = read_camera(&path, &ReadOptions::default())
+                    .unwrap_or_else(|e| panic!("{e}"))
+                    .camera;
+                assert_eq!(
+                    cam.lens,
+                    AnyLens::OpenCv(OpenCv {
+                        fx: k[0],
+                        fy: k[4],
+                        cx: k[2],
+                        cy: k[5],
+                        dist: d.clone()
+                    }),
+                    "{ext}"
+                );
+                assert_eq!((cam.width_px, cam.height_px), (1920, 1080));
+            }
+        }
+    }
+
+    #[test]
+    fn mrcal_reads_what_we_write() {
+        let dir = tempfile::tempdir().unwrap();
+        let rt = [0.01, -0.02, 0.03, 0.1, 0.2, -0.3];
+        let cams = [
+            opencv(vec![
+                0.41, 0.027, 4.4e-5, -1.2e-5, 9e-5, 0.77, 0.096, 0.0014,
+            ]),
+            opencv(vec![-0.2893, 0.1071, 0.00061, -0.00042]),
+            opencv(vec![-0.2893, 0.1071, 0.00061, -0.00042, 0.012]),
+            opencv(vec![
+                0.1, -0.2, 1e-3, 2e-3, 0.03, 0.5, 0.0, -3.25, 1e-3, 2e-3, 3e-3, 4e-3,
+            ]),
+            Camera {
+                lens: AnyLens::Pinhole(Pinhole {
+                    fx: 1200.5,
+                    fy: 1210.25,
+                    cx: 639.5,
+                    cy: 359.5,
+                }),
+                width_px: 1280,
+                height_px: 720,
+            },
+        ];
+        for cam in cams {
+            let path = dir.path().join("m.cameramodel");
+            let file = CameraFile {
+                camera: cam.clone(),
+                cam_from_ref_rt: Some(rt),
+                id: None,
+                lost: vec![],
+            };
+            std::fs::write(
+                &path,
+                write_camera_file(&file, CameraFormat::Mrcal, &WriteOptions::default())
+                    .unwrap()
+                    .text,
+            )
+            .unwrap();
+            let j: serde_json::Value =
+                serde_json::from_str(&py(&["read-mrcal", s(&path)])).unwrap();
+            let (fx, fy, cx, cy, d) = opencv_parts(&cam.lens);
+            let n = match &cam.lens {
+                AnyLens::OpenCv(o) => o.dist.len(),
+                _ => 0,
+            };
+            let mut want = vec![fx, fy, cx, cy];
+            want.extend(&d[..n]);
+            assert_eq!(nums(&j["intrinsics"]), want);
+            let model = if n == 0 {
+                "LENSMODEL_PINHOLE".to_string()
+            } else {
+                format!("LENSMODEL_OPENCV{n}")
+            };
+            assert_eq!(j["lensmodel"].as_str(), Some(model.as_str()));
+            assert_eq!(nums(&j["rt"]), rt.to_vec());
+            assert_eq!(
+                j["imagersize"],
+                serde_json::json!([cam.width_px, cam.height_px])
+            );
+        }
+    }
+}
