@@ -374,6 +374,22 @@ fn errors_name_file_line_and_key() {
         ),
         "{e}"
     );
+    // A camera matrix with skew is refused unless lossy reading is allowed.
+    let skewed = yaml.replacen(
+        "6.5746697810243404e+002, 0., 3.1950000000000000e+002",
+        "6.5746697810243404e+002, 2.5, 3.1950000000000000e+002",
+        1,
+    );
+    let e = read_camera_str(&skewed, CameraFormat::OpenCvYaml, &ReadOptions::default())
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("would lose skew K[0][1] = 2.5"), "{e}");
+    assert_eq!(
+        read_camera_str(&skewed, CameraFormat::OpenCvYaml, &lossy())
+            .unwrap()
+            .lost,
+        vec!["skew K[0][1] = 2.5".to_string()]
+    );
     // Missing key.
     let e = read_camera_str(
         "%YAML:1.0\nimage_width: 4\n",
@@ -652,49 +668,31 @@ fn valid_files() -> Vec<(CameraFormat, String)> {
         width_px: 640,
         height_px: 480,
     };
-    let mut v = vec![
-        (
-            CameraFormat::OpenCvYaml,
-            read("format_references/opencv_tutorial_out_camera_data.yml"),
-        ),
-        (
-            CameraFormat::Metashape,
-            read("format_references/metashape_calibration.xml"),
-        ),
-        (
-            CameraFormat::Colmap,
-            read("format_references/colmap_cameras.txt"),
-        ),
-        (
-            CameraFormat::Mrcal,
-            read("mrcal/figueroa-opencv8-0.mrcal22.cameramodel"),
-        ),
-        (
-            CameraFormat::Mrcal,
-            read("mrcal/built-opencv4.mrcal22.cameramodel"),
-        ),
-        (
-            CameraFormat::OpenCvXml,
-            write_camera(&kb, CameraFormat::OpenCvXml, &WriteOptions::default())
-                .unwrap()
-                .text,
-        ),
-        (
-            CameraFormat::OpenCvYaml,
-            write_camera(&kb, CameraFormat::OpenCvYaml, &WriteOptions::default())
-                .unwrap()
-                .text,
-        ),
-        (
-            CameraFormat::Json,
-            write_camera(&brown(), CameraFormat::Json, &WriteOptions::default())
-                .unwrap()
-                .text,
-        ),
-    ];
-    // A ROS camera_info file with block sequences and flow mappings.
-    v.push((CameraFormat::OpenCvYaml, "image_width: 752\nimage_height: 480\nlist:\n- a: 1\n  b: [1, {c: 2}]\n- 'x'\ncamera_matrix: {rows: 3, cols: 3, data: [461.6, 0, 363.0, 0, 460.3, 248.1, 0, 0, 1]}\ndistortion_model: plumb_bob\ndistortion_coefficients:\n  rows: 1\n  cols: 5\n  data: [-0.01, 0.02, -0.003, 0.0004, 0]\n".into()));
-    v
+    let w = |cam: &Camera, format| {
+        write_camera(cam, format, &WriteOptions::default())
+            .unwrap()
+            .text
+    };
+    let ocv = opencv(vec![0.1, -0.02, 1e-4, 2e-4, 0.003, 0.5, 0.0, 0.0]);
+    vec![
+        (CameraFormat::OpenCvYaml, read("format_references/opencv_tutorial_out_camera_data.yml")),
+        (CameraFormat::OpenCvYaml, w(&kb, CameraFormat::OpenCvYaml)),
+        // A ROS camera_info file with block sequences and flow mappings.
+        (CameraFormat::OpenCvYaml, "image_width: 752\nimage_height: 480\nlist:\n- a: 1\n  b: [1, {c: 2}]\n- 'x'\ncamera_matrix: {rows: 3, cols: 3, data: [461.6, 0, 363.0, 0, 460.3, 248.1, 0, 0, 1]}\ndistortion_model: plumb_bob\ndistortion_coefficients:\n  rows: 1\n  cols: 5\n  data: [-0.01, 0.02, -0.003, 0.0004, 0]\n".into()),
+        (CameraFormat::OpenCvXml, w(&kb, CameraFormat::OpenCvXml)),
+        (CameraFormat::OpenCvXml, w(&ocv, CameraFormat::OpenCvXml)),
+        // As cv2.FileStorage 4.6 writes it.
+        (CameraFormat::OpenCvXml, "<?xml version=\"1.0\"?>\n<opencv_storage>\n<image_width>640</image_width>\n<image_height>480</image_height>\n<camera_matrix type_id=\"opencv-matrix\">\n  <rows>3</rows>\n  <cols>3</cols>\n  <dt>d</dt>\n  <data>\n    500. 0. 320. 0. 501. 240. 0. 0. 1.</data></camera_matrix>\n</opencv_storage>\n".into()),
+        (CameraFormat::Mrcal, read("mrcal/figueroa-opencv8-0.mrcal22.cameramodel")),
+        (CameraFormat::Mrcal, read("mrcal/built-opencv4.mrcal22.cameramodel")),
+        (CameraFormat::Mrcal, read("mrcal/figueroa-opencv8-0.full.mrcal22.cameramodel")),
+        (CameraFormat::Metashape, read("format_references/metashape_calibration.xml")),
+        (CameraFormat::Metashape, w(&kb, CameraFormat::Metashape)),
+        (CameraFormat::Colmap, read("format_references/colmap_cameras.txt")),
+        (CameraFormat::Colmap, w(&kb, CameraFormat::Colmap)),
+        (CameraFormat::Json, w(&brown(), CameraFormat::Json)),
+        (CameraFormat::Json, w(&ocv, CameraFormat::Json)),
+    ]
 }
 
 fn any_reader(bytes: &[u8]) {
@@ -715,6 +713,67 @@ fn valid_fuzz_seeds_parse() {
     }
 }
 
+/// Truncates, flips bytes of, and deletes a line from a valid file of `format`, and reads
+/// each result with the format's reader and with detection. Only "no panic" is checked
+/// (and that the result of an untouched file is unchanged, in `valid_fuzz_seeds_parse`).
+fn mutate_and_read(
+    format: CameraFormat,
+    which: usize,
+    cut: prop::sample::Index,
+    flips: &[(prop::sample::Index, u8)],
+    del: prop::sample::Index,
+) {
+    let files: Vec<String> = valid_files()
+        .into_iter()
+        .filter(|(f, _)| *f == format)
+        .map(|(_, t)| t)
+        .collect();
+    let text = &files[which % files.len()];
+    let bytes = text.as_bytes();
+    let _ = read_cameras_bytes(&bytes[..cut.index(bytes.len() + 1)], Some(format), &lossy());
+    let mut b = bytes.to_vec();
+    for (i, v) in flips {
+        let k = i.index(b.len());
+        b[k] = *v;
+    }
+    let _ = read_cameras_bytes(&b, Some(format), &lossy());
+    let _ = read_cameras_bytes(&b, None, &lossy());
+    let lines: Vec<&str> = text.split_inclusive('\n').collect();
+    let k = del.index(lines.len());
+    let d: String = lines
+        .iter()
+        .enumerate()
+        .filter(|(i, _)| *i != k)
+        .map(|(_, l)| *l)
+        .collect();
+    let _ = read_cameras_bytes(d.as_bytes(), Some(format), &lossy());
+}
+
+macro_rules! fuzz_mutated {
+    ($($name:ident => $format:expr),* $(,)?) => {
+        proptest! {
+            #![proptest_config(ProptestConfig::with_cases(200))]
+            $(
+                #[test]
+                fn $name(which in 0usize..8, cut in any::<prop::sample::Index>(),
+                         flips in prop::collection::vec((any::<prop::sample::Index>(), any::<u8>()), 1..4),
+                         del in any::<prop::sample::Index>()) {
+                    mutate_and_read($format, which, cut, &flips, del);
+                }
+            )*
+        }
+    };
+}
+
+fuzz_mutated! {
+    fuzz_mutated_opencv_yaml => CameraFormat::OpenCvYaml,
+    fuzz_mutated_opencv_xml => CameraFormat::OpenCvXml,
+    fuzz_mutated_mrcal => CameraFormat::Mrcal,
+    fuzz_mutated_metashape => CameraFormat::Metashape,
+    fuzz_mutated_colmap => CameraFormat::Colmap,
+    fuzz_mutated_json => CameraFormat::Json,
+}
+
 proptest! {
     #![proptest_config(ProptestConfig::with_cases(200))]
 
@@ -726,31 +785,6 @@ proptest! {
     #[test]
     fn fuzz_random_text_from_format_alphabet(s in "[-0-9a-z_ :,.\\[\\]{}<>/!#'\"\n ]{0,300}") {
         any_reader(s.as_bytes());
-    }
-
-    #[test]
-    fn fuzz_mutated_valid_files(which in 0usize..9, cut in any::<prop::sample::Index>(),
-                                flips in prop::collection::vec((any::<prop::sample::Index>(), any::<u8>()), 0..4),
-                                del in any::<prop::sample::Index>()) {
-        let files = valid_files();
-        let (format, text) = &files[which % files.len()];
-        let bytes = text.as_bytes();
-        // Truncation.
-        let t = &bytes[..cut.index(bytes.len() + 1)];
-        let _ = read_cameras_bytes(t, Some(*format), &lossy());
-        // Byte flips.
-        let mut b = bytes.to_vec();
-        for (i, v) in &flips {
-            let k = i.index(b.len());
-            b[k] = *v;
-        }
-        let _ = read_cameras_bytes(&b, Some(*format), &lossy());
-        // A deleted line.
-        let lines: Vec<&str> = text.split_inclusive('\n').collect();
-        let k = del.index(lines.len());
-        let d: String = lines.iter().enumerate().filter(|(i, _)| *i != k).map(|(_, l)| *l).collect();
-        let _ = read_cameras_bytes(d.as_bytes(), Some(*format), &lossy());
-        let _ = read_cameras_bytes(d.as_bytes(), None, &lossy());
     }
 }
 
@@ -1476,5 +1510,69 @@ elif kind == 'read-mrcal':
                 serde_json::json!([cam.width_px, cam.height_px])
             );
         }
+    }
+}
+
+#[test]
+fn metashape_project_doc_xml_sensor() {
+    use boresight::camera::LensModel;
+    let doc = r#"<?xml version="1.0" encoding="UTF-8"?>
+<document version="1.5.0">
+  <chunk label="Chunk 1" enabled="true">
+    <sensors next_id="1">
+      <sensor id="0" label="unknown" type="frame">
+        <resolution width="6000" height="4000"/>
+        <property name="pixel_width" value="0.0039"/>
+        <calibration type="frame" class="initial">
+          <resolution width="6000" height="4000"/>
+          <f>5000</f>
+        </calibration>
+        <calibration type="frame" class="adjusted">
+          <resolution width="6000" height="4000"/>
+          <f>5120.5</f>
+          <cx>12.25</cx>
+          <cy>-8.5</cy>
+          <b1>1.5</b1>
+          <k1>-0.05</k1>
+          <k2>0.1</k2>
+          <p1>0.0002</p1>
+          <p2>-0.0003</p2>
+        </calibration>
+        <covariance><params>f cx cy k1 k2 p1 p2</params><coeffs>1 0 0 0 0 0 0</coeffs></covariance>
+      </sensor>
+    </sensors>
+  </chunk>
+</document>
+"#;
+    assert_eq!(
+        CameraFormat::detect(None, doc),
+        Some(CameraFormat::Metashape)
+    );
+    let cam = read_camera_str(doc, CameraFormat::Metashape, &ReadOptions::default())
+        .unwrap()
+        .camera;
+    assert_eq!((cam.width_px, cam.height_px), (6000, 4000));
+    for p in [[0.0, 0.0, 1.0], [0.31, -0.22, 1.0], [-0.45, 0.27, 1.3]] {
+        let q = cam
+            .lens
+            .project(&nalgebra::Vector3::new(p[0], p[1], p[2]))
+            .unwrap();
+        let e = metashape_pixel(
+            p,
+            6000.0,
+            4000.0,
+            5120.5,
+            12.25,
+            -8.5,
+            1.5,
+            [-0.05, 0.1, 0.0, 0.0],
+            0.0002,
+            -0.0003,
+            false,
+        );
+        assert!(
+            (q.x - e.0).abs() < 1e-9 && (q.y - e.1).abs() < 1e-9,
+            "{p:?}: {q} vs {e:?}"
+        );
     }
 }

@@ -18,6 +18,10 @@
 //! `allow_lossy`. (Written from the manual's formula; no file written by Metashape was at hand
 //! to check it against, unlike the frame model.)
 //!
+//! A Metashape project's `doc.xml` (or any XML holding `<calibration>` elements) is read
+//! too: the `adjusted` calibration if there is one, else the first; there the size is
+//! `<resolution width=… height=…/>` and the projection the `type` attribute.
+//!
 //! Older PhotoScan / Agisoft Lens files carry absolute `fx`, `fy`, `cx`, `cy` (same pixel
 //! origin) and `skew`. Agisoft Lens' manual (0.4.0, as quoted on the Agisoft forum, topic
 //! 6437) writes their distortion with P2 multiplying (r² + 2x²), i.e. OpenCV's own order, so
@@ -65,8 +69,16 @@ pub(crate) fn read(
     let calib = if root.tag_name().name() == "calibration" {
         Some(root)
     } else {
-        root.descendants()
-            .find(|n| n.is_element() && n.tag_name().name() == "calibration")
+        // In a project's `doc.xml` a sensor may hold an `initial` and an `adjusted`
+        // calibration: prefer the adjusted one.
+        let all: Vec<_> = root
+            .descendants()
+            .filter(|n| n.is_element() && n.tag_name().name() == "calibration")
+            .collect();
+        all.iter()
+            .find(|n| n.attribute("class") == Some("adjusted"))
+            .or_else(|| all.first())
+            .copied()
     };
     let Some(calib) = calib else {
         let pos = doc.text_pos_at(root.range().start);
@@ -116,7 +128,11 @@ pub(crate) fn read(
             .parse::<u32>()
             .map_err(|_| bad(n, &format!("<{name}>"), "a non-negative integer"))
     };
-    let fisheye = match child("projection").map(text_of).as_deref() {
+    // `<projection>` in exported files, the `type` attribute in project files.
+    let projection = child("projection")
+        .map(text_of)
+        .or_else(|| calib.attribute("type").map(str::to_string));
+    let fisheye = match projection.as_deref() {
         None | Some("frame") => false,
         Some("fisheye") => true,
         Some(proj) => {
@@ -127,8 +143,25 @@ pub(crate) fn read(
             })
         }
     };
-    let width = int("width")?;
-    let height = int("height")?;
+    // `<width>`/`<height>` in exported files, `<resolution width= height=/>` in project files.
+    let resolution = child("resolution");
+    let (width, height) = match (resolution, child("width")) {
+        (Some(r), None) => {
+            let attr = |name: &str| -> Result<u32, CameraFileError> {
+                r.attribute(name)
+                    .and_then(|t| t.trim().parse::<u32>().ok())
+                    .ok_or_else(|| CameraFileError::BadValue {
+                        file: file.to_string(),
+                        line: Some(line_of(r)),
+                        key: format!("<resolution {name}=…>"),
+                        expected: "a non-negative integer".into(),
+                        found: format!("{:?}", r.attribute(name)),
+                    })
+            };
+            (attr("width")?, attr("height")?)
+        }
+        _ => (int("width")?, int("height")?),
+    };
     let z = |name: &str| num(name, false).map(|v| v.unwrap_or(0.0));
     let (w2, h2) = (f64::from(width) / 2.0, f64::from(height) / 2.0);
     let c = if child("f").is_some() {
