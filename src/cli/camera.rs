@@ -279,9 +279,10 @@ fn show(a: &ShowArgs) -> anyhow::Result<ExitCode> {
         )?;
     }
     let d = |x: Option<f64>| {
-        x.map_or("n/a (unprojection failed at the edge)".into(), |v| {
-            format!("{v:.3}°")
-        })
+        x.map_or(
+            "n/a (no ray: the edge is 90° or more off axis, or unprojection failed)".into(),
+            |v| format!("{v:.3}°"),
+        )
     };
     writeln!(
         o,

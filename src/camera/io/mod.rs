@@ -246,13 +246,14 @@ pub struct WrittenCamera {
 #[derive(Debug, thiserror::Error)]
 #[non_exhaustive]
 pub enum CameraFileError {
-    /// The file cannot be read.
-    #[error("cannot read {}: {source}", path.display())]
+    /// The file cannot be read. (The I/O error is part of the message, not a `source()`, so
+    /// that `{:#}` chains do not print it twice.)
+    #[error("cannot read {}: {error}", path.display())]
     Io {
         /// The file.
         path: PathBuf,
         /// The underlying error.
-        source: std::io::Error,
+        error: std::io::Error,
     },
     /// The file is not UTF-8 text.
     #[error("{file}:{line}:{column}: expected UTF-8 text, found an invalid byte")]
@@ -408,9 +409,9 @@ fn read_cameras_as(
     format: Option<CameraFormat>,
     opts: &ReadOptions,
 ) -> Result<Vec<CameraFile>, CameraFileError> {
-    let bytes = std::fs::read(path).map_err(|source| CameraFileError::Io {
+    let bytes = std::fs::read(path).map_err(|error| CameraFileError::Io {
         path: path.to_path_buf(),
-        source,
+        error,
     })?;
     let name = path.display().to_string();
     let text = utf8(&name, &bytes)?;
