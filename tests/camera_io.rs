@@ -1001,6 +1001,17 @@ fn cli_show_text_and_json() {
     let out = bin().args(["camera", "show", s(&colmap)]).output().unwrap();
     assert_eq!(out.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&out.stderr).contains("--id"));
+    // A missing file: exit code 2, the OS reason printed once.
+    let out = bin()
+        .args(["camera", "show", "no-such-camera.yml"])
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains("cannot read no-such-camera.yml") && err.matches("os error 2").count() == 1,
+        "{err}"
+    );
     let out = bin()
         .args(["camera", "show", s(&colmap), "--id", "3", "--json"])
         .output()
