@@ -28,6 +28,7 @@ const MODELS: &str = "SIMPLE_PINHOLE, PINHOLE, SIMPLE_RADIAL, RADIAL, OPENCV, FU
 
 pub(crate) fn read(text: &str, file: &str) -> Result<Vec<CameraFile>, CameraFileError> {
     let mut out: Vec<CameraFile> = Vec::new();
+    let mut seen = std::collections::HashSet::new();
     for (i, raw) in text.lines().enumerate() {
         let line = i + 1;
         let content = raw.trim_start_matches('\u{feff}');
@@ -144,7 +145,7 @@ pub(crate) fn read(text: &str, file: &str) -> Result<Vec<CameraFile>, CameraFile
             // RADIAL_FISHEYE: the only model left after the match on `n` above.
             _ => kb_lens(p[0], p[0], p[1] - 0.5, p[2] - 0.5, [p[3], p[4], 0.0, 0.0]),
         };
-        if out.iter().any(|c| c.id == Some(id)) {
+        if !seen.insert(id) {
             return Err(syntax(1, "each camera id once", format!("id {id} again")));
         }
         out.push(CameraFile {

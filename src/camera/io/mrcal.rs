@@ -33,13 +33,14 @@ pub(crate) fn read(text: &str, file: &str) -> Result<CameraFile, CameraFileError
         key: key.to_string(),
         expected: expected.to_string(),
     };
-    // Exact key names, as mrcal matches them (not normalised).
+    // Exact key names, as mrcal matches them (not normalised); the last of duplicate keys
+    // wins, as in Python.
     let get = |keys: &[&str]| -> Option<(&str, &Node)> {
         let Value::Map(entries) = &root.value else {
             return None;
         };
         keys.iter()
-            .find_map(|k| entries.iter().find(|(e, _)| e == k))
+            .find_map(|k| entries.iter().rev().find(|(e, _)| e == k))
             .map(|(k, n)| (k.as_str(), n))
     };
     let (mkey, mnode) = get(&["lensmodel", "distortion_model", "lens_model"])

@@ -196,6 +196,7 @@ impl Parser<'_> {
         self.enter()?;
         let (line, col) = (self.line, self.col);
         let mut entries: Vec<(String, Node)> = Vec::new();
+        let mut keys = std::collections::HashSet::new();
         let mut first = true;
         loop {
             if !first {
@@ -217,7 +218,7 @@ impl Parser<'_> {
             }
             first = false;
             let key = self.key()?;
-            if entries.iter().any(|(k, _)| *k == key) {
+            if !keys.insert(key.clone()) {
                 return Err(self.err("each key once", &format!("`{key}` again")));
             }
             let value = self.value_after_indicator(indent)?;
