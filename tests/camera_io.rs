@@ -562,7 +562,31 @@ fn arb_camera() -> impl Strategy<Value = Camera> {
         .prop_map(|((fx, fy), cx, cy, k)| {
             AnyLens::KannalaBrandt(KannalaBrandt { fx, fy, cx, cy, k })
         });
-    (prop_oneof![pinhole, ocv, kb], size).prop_map(|(lens, (w, h))| Camera {
+    let bf = (
+        prop::collection::vec(-1e-2..1e-2f64, 9),
+        2.0..50.0f64,
+        0.001..0.01f64,
+        0.9..1.1f64,
+    )
+        .prop_map(|(v, c_mm, pitch, aspect)| {
+            AnyLens::BrownFraser(BrownFraser {
+                c_mm,
+                xp_mm: v[0] * 100.0 + 3.0,
+                yp_mm: v[1] * 100.0 + 2.0,
+                k1: v[2],
+                k2: v[3] * 1e-2,
+                k3: v[4] * 1e-4,
+                p1: v[5] * 1e-2,
+                p2: v[6] * 1e-2,
+                b1: v[7],
+                b2: v[8],
+                pixel_pitch_x_mm: pitch,
+                pixel_pitch_y_mm: pitch * aspect,
+                width_px: 3000,
+                height_px: 2000,
+            })
+        });
+    (prop_oneof![pinhole, ocv, kb, bf], size).prop_map(|(lens, (w, h))| Camera {
         lens,
         width_px: w,
         height_px: h,
