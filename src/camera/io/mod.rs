@@ -778,7 +778,7 @@ fn validate(file: &str, cam: &Camera) -> Result<(), CameraFileError> {
     Ok(())
 }
 
-/// Appends `key: value` style lines; used by writers.
+/// Joins numbers formatted with [`fmt_f64`] (exact read-back) with `sep`; used by writers.
 pub(crate) fn join_f64(values: &[f64], sep: &str) -> String {
     let mut s = String::new();
     for (i, v) in values.iter().enumerate() {
