@@ -15,7 +15,7 @@ pub enum OutputError {
         path: PathBuf,
     },
     /// An I/O error while writing or renaming.
-    #[error("cannot write {path}: {source}")]
+    #[error("cannot write {path}")]
     Io {
         /// The file being written.
         path: PathBuf,
