@@ -716,7 +716,7 @@ fn html_report_renders_in_headless_chromium() {
     if let Ok(shot) = std::env::var("BORESIGHT_REPORT_SCREENSHOT") {
         let page = dir.path().join("svg.html");
         let out = chromium(
-            &[&format!("--screenshot={shot}"), "--window-size=1280,6000"],
+            &[&format!("--screenshot={shot}"), "--window-size=1280,10000"],
             &format!("file://{}", page.display()),
         );
         assert!(out.status.success());

@@ -143,6 +143,17 @@ pub fn diverging(t: f64) -> RGBColor {
     }
 }
 
+/// Diverging colour map on [−1, 1] with a mid grey dark enough for thin arrows on white.
+#[must_use]
+pub fn diverging_dark(t: f64) -> RGBColor {
+    let mid = RGBColor(130, 130, 130);
+    if t < 0.0 {
+        lerp(mid, RGBColor(33, 102, 172), -t)
+    } else {
+        lerp(mid, RGBColor(190, 20, 40), t)
+    }
+}
+
 /// Sequential colour map on [0, 1] (a viridis approximation by five stops).
 #[must_use]
 pub fn sequential(t: f64) -> RGBColor {
@@ -353,7 +364,7 @@ fn caption_text<DB: DrawingBackend>(
         text,
         title,
         ((width / 2) as i32, 8),
-        font(18.0).pos(Pos::new(HPos::Center, VPos::Top)),
+        font(20.0).pos(Pos::new(HPos::Center, VPos::Top)),
     )
 }
 
@@ -448,21 +459,21 @@ impl Plot for ResidualMap<'_> {
             .y_label_area_size(l.left)
             .build_cartesian_2d(x0..x1, y0..y1)?;
         let mut mesh = chart.configure_mesh();
-        mesh.light_line_style(GRID.mix(0.6))
+        mesh.light_line_style(TRANSPARENT)
             .bold_line_style(GRID)
             .axis_style(INK);
         if text {
             mesh.x_desc("Easting (m)")
                 .y_desc("Northing (m)")
-                .label_style(font(13.0))
-                .axis_desc_style(font(14.0));
+                .label_style(font(15.0))
+                .axis_desc_style(font(16.0));
         } else {
             mesh.x_labels(0).y_labels(0);
         }
         mesh.draw()?;
         let zr = if zmax > 0.0 { zmax } else { 1.0 };
         for p in &self.points {
-            let c = diverging(p.dz_m / zr);
+            let c = diverging_dark(p.dz_m / zr);
             let a = chart.backend_coord(&(p.x_m, p.y_m));
             let b = chart.backend_coord(&(p.x_m + scale * p.dx_m, p.y_m + scale * p.dy_m));
             let af = (f64::from(a.0), f64::from(a.1));
@@ -520,7 +531,7 @@ impl Plot for ResidualMap<'_> {
             root,
             text,
             (bar_x, bar_y, 18, bar_h),
-            |t| diverging(t / zr),
+            |t| diverging_dark(t / zr),
             -zr,
             zr,
             "dZ",
@@ -583,7 +594,7 @@ impl ImageResidualPanels<'_> {
     }
 
     /// Exaggeration (frame pixels per residual pixel) and scale-arrow length (px): the 95th
-    /// percentile of |e| is drawn at 6 % of the frame width.
+    /// percentile of |e| is drawn at 10 % of the frame width.
     #[must_use]
     pub fn scale(&self) -> (f64, f64) {
         residual_scale(
@@ -1046,14 +1057,14 @@ impl Plot for DistortionPlot<'_> {
             .y_label_area_size(80)
             .build_cartesian_2d(0.0..rmax * 1.02, (lo - pad)..(hi + pad))?;
         let mut mesh = chart.configure_mesh();
-        mesh.light_line_style(GRID.mix(0.6))
+        mesh.light_line_style(TRANSPARENT)
             .bold_line_style(GRID)
             .axis_style(INK);
         if text {
             mesh.x_desc("Radius (px)")
                 .y_desc("Radial distortion (px)")
-                .label_style(font(13.0))
-                .axis_desc_style(font(14.0));
+                .label_style(font(15.0))
+                .axis_desc_style(font(16.0));
         } else {
             mesh.x_labels(0).y_labels(0);
         }
@@ -1102,10 +1113,10 @@ impl Plot for DistortionPlot<'_> {
         if text && !self.curves.is_empty() {
             chart
                 .configure_series_labels()
-                .position(SeriesLabelPosition::UpperLeft)
+                .position(SeriesLabelPosition::LowerLeft)
                 .background_style(WHITE.mix(0.9))
                 .border_style(INK.mix(0.5))
-                .label_font(font(13.0))
+                .label_font(font(15.0))
                 .draw()?;
         }
         Ok(())
@@ -1172,7 +1183,7 @@ impl Plot for CorrelationHeatmap<'_> {
                     draw_text(
                         root,
                         text,
-                        &format!("{v:.2}"),
+                        &format!("{:.2}", if v.abs() < 0.005 { 0.0 } else { v }),
                         p(a.0 + cell / 2.0, a.1 + cell / 2.0),
                         font((cell / 3.6).min(13.0))
                             .color(&ink)
@@ -1279,14 +1290,14 @@ impl Plot for TrajectoryPlot<'_> {
             .y_label_area_size(l.left)
             .build_cartesian_2d(x0..x1, y0..y1)?;
         let mut mesh = chart.configure_mesh();
-        mesh.light_line_style(GRID.mix(0.6))
+        mesh.light_line_style(TRANSPARENT)
             .bold_line_style(GRID)
             .axis_style(INK);
         if text {
             mesh.x_desc("Easting (m)")
                 .y_desc("Northing (m)")
-                .label_style(font(13.0))
-                .axis_desc_style(font(14.0));
+                .label_style(font(15.0))
+                .axis_desc_style(font(16.0));
         } else {
             mesh.x_labels(0).y_labels(0);
         }
@@ -1369,7 +1380,7 @@ impl Plot for TrajectoryPlot<'_> {
                 .position(SeriesLabelPosition::UpperRight)
                 .background_style(WHITE.mix(0.9))
                 .border_style(INK.mix(0.5))
-                .label_font(font(13.0))
+                .label_font(font(15.0))
                 .draw()?;
         }
         Ok(())

@@ -82,11 +82,12 @@ h2 { font-size:20px; margin:0 0 12px; border-bottom:2px solid var(--accent); pad
 h3 { font-size:16px; margin:18px 0 8px; }
 .summary { display:grid; grid-template-columns:repeat(auto-fill,minmax(190px,1fr)); gap:12px; }
 .card { border:1px solid var(--line); border-radius:5px; padding:10px 14px; background:#fbfcfd; }
-.card .k { font-size:12px; color:var(--muted); text-transform:uppercase; letter-spacing:.04em; }
-.card .v { font-size:20px; font-weight:600; font-variant-numeric:tabular-nums; }
+.card .k { font-size:12px; color:var(--muted); letter-spacing:.02em; }
+.card .v { font-size:19px; font-weight:600; font-variant-numeric:tabular-nums; }
 .ok { color:#1b7f3b; } .bad { color:#b3261e; }
+.tables { display:flex; flex-wrap:wrap; gap:6px 28px; align-items:flex-start; }
 table { border-collapse:collapse; margin:6px 0 14px; font-variant-numeric:tabular-nums; font-size:14px; }
-caption { text-align:left; font-weight:600; padding:4px 0; }
+caption { text-align:left; font-weight:600; padding:4px 0; max-width:420px; }
 th, td { border-bottom:1px solid var(--line); padding:4px 12px; }
 th { background:#eef1f5; text-align:right; } th:first-child, td:first-child { text-align:left; }
 td { text-align:right; }
@@ -278,9 +279,11 @@ pub fn render_with(
              (dX east, dY north, dZ up), metres. Std Dev is the sample standard deviation \
              (divisor n − 1); RMS is √(Σd²/n).</p>\n",
         );
+        s.push_str("<div class=\"tables\">");
         for t in role_tables {
             s.push_str(&stats_table_html(t, d));
         }
+        s.push_str("</div>\n");
         let key = match role {
             PointRole::Check => "checkpoint_residuals",
             PointRole::Control => "control_residuals",

@@ -26,6 +26,8 @@
 //! assert!(table::to_text(&tables[0], 4).contains("RMS (m)"));
 //! ```
 
+#![deny(missing_docs)]
+
 pub mod data;
 pub mod figures;
 pub mod html;

@@ -133,8 +133,13 @@ pub fn checkpoint_tables(points: &[CheckpointResidual]) -> Vec<StatsTable> {
             let group = of_role.iter().copied().filter(|p| p.model.as_deref() == m);
             if let Some(stats) = ResidualStats::from_residuals(group) {
                 let name = m.unwrap_or("(none)");
+                let mut table_key = format!("{key}_model_{}", file_safe(name));
+                // Distinct names can map to one file-safe key ("a b", "a_b"): number them.
+                if tables.iter().any(|t| t.key == table_key) {
+                    table_key = format!("{table_key}_{}", tables.len());
+                }
                 tables.push(StatsTable {
-                    key: format!("{key}_model_{}", file_safe(name)),
+                    key: table_key,
                     title: format!("Statistics of {noun} for Model # {name}"),
                     role,
                     model: m.map(str::to_string),
