@@ -4,8 +4,8 @@ use boresight::report::figures::{bin_residuals, text_available};
 use boresight::report::stats::{checkpoint_tables, AxisStats};
 use boresight::report::{
     html, table, write_report, CheckpointResidual, CorrelationMatrix, DistortionCurve,
-    DistortionSample, Embed, ExposureStation, ImageResidual, PointRole, ReportData, ReportError,
-    ReportOptions, SensorSize, Summary, SummaryItem, TrajectoryPoint,
+    DistortionSample, Embed, ExposureStation, ImageResidual, ParameterEstimate, PointRole,
+    ReportData, ReportError, ReportOptions, SensorSize, Summary, SummaryItem, TrajectoryPoint,
 };
 use proptest::prelude::*;
 use std::path::Path;
@@ -159,6 +159,40 @@ fn synthetic(seed: u64) -> ReportData {
                 value: "0.0123° ± 0.0004°".into(),
             }],
         },
+        parameters: vec![
+            ParameterEstimate {
+                group: Some("camera".into()),
+                name: "f".into(),
+                value: 3456.789123,
+                sigma: Some(0.0421),
+                unit: "px".into(),
+                fixed: false,
+            },
+            ParameterEstimate {
+                group: Some("camera".into()),
+                name: "K1".into(),
+                value: -0.0812345,
+                sigma: Some(0.00013),
+                unit: String::new(),
+                fixed: false,
+            },
+            ParameterEstimate {
+                group: Some("camera".into()),
+                name: "P1".into(),
+                value: 0.0,
+                sigma: None,
+                unit: String::new(),
+                fixed: true,
+            },
+            ParameterEstimate {
+                group: Some("boresight".into()),
+                name: "Θx".into(),
+                value: 0.01234,
+                sigma: Some(0.00041),
+                unit: "deg".into(),
+                fixed: false,
+            },
+        ],
         checkpoints,
         sensor: Some(SensorSize {
             width_px: 3072,
@@ -313,6 +347,52 @@ fn text_table_follows_seed_table4_layout() {
         lines[2].contains("-0.0880") && lines[3].contains("0.0090"),
         "{text}"
     );
+}
+
+#[test]
+fn parameter_tables_round_to_sigma() {
+    let data = synthetic(31);
+    let text = table::parameters_to_text(&data.parameters);
+    let lines: Vec<&str> = text.lines().collect();
+    assert_eq!(lines[0], "camera");
+    assert!(lines[1].starts_with("Parameter") && lines[1].contains("Std Dev"));
+    // σ = 0.0421 → two significant digits, 0.042, value to the same place.
+    assert!(
+        lines[2].contains("3456.789")
+            && lines[2].contains("0.042")
+            && !lines[2].contains("3456.7891"),
+        "{text}"
+    );
+    assert!(
+        lines[3].contains("-0.08123") && lines[3].contains("0.00013"),
+        "{text}"
+    );
+    assert!(lines[4].contains("fixed"), "{text}");
+    assert!(text.contains("\nboresight\n"));
+    let csv = table::parameters_to_csv(&data.parameters);
+    assert!(
+        csv.lines().nth(1) == Some("camera,f,3456.789123,0.0421,px,false"),
+        "{csv}"
+    );
+    let md = table::parameters_to_markdown(&data.parameters);
+    assert!(md.contains("| Θx | 0.01234 | 0.00041 | deg |"), "{md}");
+}
+
+#[test]
+fn per_image_rms_is_opencv_definition() {
+    let data = synthetic(37);
+    let rms = html::image_rms(&data);
+    assert_eq!(rms.len(), 12);
+    for (name, n, r) in rms {
+        let e: Vec<f64> = data
+            .image_residuals
+            .iter()
+            .filter(|o| o.image == name)
+            .map(|o| o.ex_px.powi(2) + o.ey_px.powi(2))
+            .collect();
+        assert_eq!(n, e.len());
+        assert!((r - (e.iter().sum::<f64>() / e.len() as f64).sqrt()).abs() < 1e-12);
+    }
 }
 
 #[test]
@@ -563,7 +643,7 @@ fn write_report_refuses_to_overwrite_without_force() {
     ] {
         assert!(dir.path().join(name).is_file(), "{name}");
     }
-    assert_eq!(written.len(), 1 + 16 + 4 + 1);
+    assert_eq!(written.len(), 1 + 16 + 4 + 3 + 1);
     let err = write_report(dir.path(), &data, &ReportOptions::default(), false).unwrap_err();
     assert!(matches!(err, ReportError::Output(_)), "{err}");
     write_report(dir.path(), &data, &ReportOptions::default(), true).unwrap();
@@ -676,6 +756,7 @@ fn check_in_browser(page: &Path, data: &ReportData, n_figures: usize) {
         );
     }
     assert!(dom.contains("Model # 6-7"));
+    assert!(dom.contains("3456.789") && dom.contains("boresight"));
 }
 
 #[test]
@@ -721,4 +802,44 @@ fn html_report_renders_in_headless_chromium() {
         );
         assert!(out.status.success());
     }
+}
+
+/// On a machine without fonts (simulated with a fontconfig file that lists an empty font
+/// folder) the report is still written, with figures drawn without text.
+#[test]
+fn cli_report_without_fonts_draws_figures_without_text() {
+    let dir = tempfile::tempdir().unwrap();
+    let fonts = dir.path().join("fonts");
+    std::fs::create_dir_all(fonts.join("empty")).unwrap();
+    let conf = fonts.join("fonts.conf");
+    std::fs::write(
+        &conf,
+        format!(
+            "<?xml version=\"1.0\"?>\n<fontconfig><dir>{0}/empty</dir><cachedir>{0}/cache</cachedir></fontconfig>\n",
+            fonts.display()
+        ),
+    )
+    .unwrap();
+    let out_dir = dir.path().join("r");
+    std::fs::create_dir_all(&out_dir).unwrap();
+    std::fs::write(
+        out_dir.join("report.json"),
+        serde_json::to_string(&synthetic(29)).unwrap(),
+    )
+    .unwrap();
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_boresight"))
+        .args(["report", "-q"])
+        .arg(&out_dir)
+        .env("FONTCONFIG_FILE", &conf)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let svg = std::fs::read_to_string(out_dir.join("figures/trajectory.svg")).unwrap();
+    assert!(svg.contains("<svg") && !svg.contains("<text"));
+    let page = std::fs::read_to_string(out_dir.join("report.html")).unwrap();
+    assert_eq!(page.matches("<figure class=\"fig\"").count(), 8);
 }

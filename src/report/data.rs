@@ -18,6 +18,8 @@
 //!   "summary": {"sigma0": 1.02, "rms_reprojection_px": 0.31, "converged": true,
 //!               "iterations": 7, "termination": "relative cost change < 1e-10",
 //!               "n_observations": 5124, "items": [{"name": "Camera", "value": "3k x 2k"}]},
+//!   "parameters": [{"group": "boresight", "name": "Θx", "value": 0.0123, "sigma": 0.0004,
+//!                   "unit": "deg", "fixed": false}],
 //!   "checkpoints": [{"label": "T17", "role": "check", "model": "6-7",
 //!                    "x_m": 10.2, "y_m": 4.1, "z_m": 1.5,
 //!                    "dx_m": 0.002, "dy_m": -0.001, "dz_m": 0.0005}],
@@ -47,6 +49,9 @@ pub struct ReportData {
     /// The summary block at the top: σ0, RMS, convergence.
     #[serde(default)]
     pub summary: Summary,
+    /// Estimated parameters with their standard deviations (camera, boresight, lever arm).
+    #[serde(default)]
+    pub parameters: Vec<ParameterEstimate>,
     /// Control and checkpoint residuals in the mapping frame.
     #[serde(default)]
     pub checkpoints: Vec<CheckpointResidual>,
@@ -106,6 +111,29 @@ pub struct SummaryItem {
     pub name: String,
     /// The value as it should be shown, with its unit, e.g. `"0.0123° ± 0.0004°"`.
     pub value: String,
+}
+
+/// One estimated parameter with its a-posteriori standard deviation.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ParameterEstimate {
+    /// The parameter group, e.g. `"camera"`, `"boresight"`, `"lever arm"`; one table per
+    /// group, in order of first appearance.
+    #[serde(default)]
+    pub group: Option<String>,
+    /// The parameter name, e.g. `"f"`, `"Θx"`.
+    pub name: String,
+    /// The estimate, in `unit`.
+    pub value: f64,
+    /// Its standard deviation, in `unit`; `None` when fixed or not computed.
+    #[serde(default)]
+    pub sigma: Option<f64>,
+    /// The unit as shown, e.g. `"px"`, `"deg"`, `"m"`, or empty.
+    #[serde(default)]
+    pub unit: String,
+    /// Whether the parameter was held fixed.
+    #[serde(default)]
+    pub fixed: bool,
 }
 
 /// Whether a ground point was used in the adjustment or only to check it.
@@ -266,6 +294,14 @@ impl ReportData {
             field,
             reason: reason.to_string(),
         };
+        for (i, p) in self.parameters.iter().enumerate() {
+            if !p.value.is_finite() || p.sigma.is_some_and(|s| !s.is_finite() || s < 0.0) {
+                return Err(bad(
+                    format!("parameters[{i}] ({})", p.name),
+                    "value and sigma must be finite, sigma not negative",
+                ));
+            }
+        }
         for (i, c) in self.checkpoints.iter().enumerate() {
             for (k, v) in [
                 ("x_m", c.x_m),

@@ -90,7 +90,7 @@ table { border-collapse:collapse; margin:6px 0 14px; font-variant-numeric:tabula
 caption { text-align:left; font-weight:600; padding:4px 0; max-width:420px; }
 th, td { border-bottom:1px solid var(--line); padding:4px 12px; }
 th { background:#eef1f5; text-align:right; } th:first-child, td:first-child { text-align:left; }
-td { text-align:right; }
+td { text-align:right; } td.unit { text-align:left; }
 figure { margin:14px 0 22px; }
 figure svg, figure img { display:block; max-width:100%; height:auto; border:1px solid var(--line); border-radius:4px; background:#fff; }
 figcaption { color:var(--muted); font-size:13px; margin-top:6px; max-width:900px; }
@@ -265,6 +265,35 @@ pub fn render_with(
     let d = options.decimals;
     let fig = |key: &str| figures.iter().find(|f| f.key == key);
     let mut sections: Vec<(&str, &str, String)> = Vec::new();
+
+    if !data.parameters.is_empty() {
+        let mut s = String::from("<div class=\"tables\">");
+        for (group, ps) in table::parameter_groups(&data.parameters) {
+            let _ = write!(
+                s,
+                "<table class=\"params\"><caption>{}</caption><thead><tr>",
+                escape(&group)
+            );
+            for h in table::PARAMETER_HEADER {
+                let _ = write!(s, "<th>{}</th>", escape(h));
+            }
+            s.push_str("</tr></thead><tbody>");
+            for p in ps {
+                let (v, sg) = table::format_value_sigma(p);
+                let _ = write!(
+                    s,
+                    "<tr><td>{}</td><td>{}</td><td>{}</td><td class=\"unit\">{}</td></tr>",
+                    escape(&p.name),
+                    escape(&v),
+                    escape(&sg),
+                    escape(&p.unit)
+                );
+            }
+            s.push_str("</tbody></table>\n");
+        }
+        s.push_str("</div>\n<p class=\"note\">Std Dev: a-posteriori standard deviation from the covariance of the adjustment.</p>\n");
+        sections.push(("parameters", "Parameters", s));
+    }
 
     for (role, id, name) in [
         (PointRole::Check, "checkpoints", "Checkpoints"),

@@ -36,7 +36,8 @@ pub mod table;
 
 pub use data::{
     CheckpointResidual, CorrelationMatrix, DistortionCurve, DistortionSample, ExposureStation,
-    ImageResidual, PointRole, ReportData, SensorSize, Summary, SummaryItem, TrajectoryPoint,
+    ImageResidual, ParameterEstimate, PointRole, ReportData, SensorSize, Summary, SummaryItem,
+    TrajectoryPoint,
 };
 
 use crate::io_util::{write_atomic, OutputError};
@@ -336,7 +337,7 @@ pub fn render_report(
 
 /// Renders the report and writes, below `dir`: `report.html`; `figures/KEY.svg` and
 /// `figures/KEY.png` per figure; `tables/checkpoint_stats.{csv,md,txt,json}` (all statistics
-/// tables in one file each) and `tables/image_rms.csv`. Every file is written atomically;
+/// tables in one file each), `tables/parameters.{csv,md,txt}` and `tables/image_rms.csv`. Every file is written atomically;
 /// existing files are replaced only with `force`. Returns the written paths.
 ///
 /// # Errors
@@ -378,6 +379,22 @@ pub fn write_report(
         files.push((
             t.join("checkpoint_stats.json"),
             table::tables_to_json(&r.tables).into_bytes(),
+        ));
+    }
+    if !data.parameters.is_empty() {
+        let t = dir.join("tables");
+        let ps = &data.parameters;
+        files.push((
+            t.join("parameters.csv"),
+            table::parameters_to_csv(ps).into_bytes(),
+        ));
+        files.push((
+            t.join("parameters.md"),
+            table::parameters_to_markdown(ps).into_bytes(),
+        ));
+        files.push((
+            t.join("parameters.txt"),
+            table::parameters_to_text(ps).into_bytes(),
         ));
     }
     if !data.image_residuals.is_empty() {

@@ -171,3 +171,136 @@ pub fn tables_to_json(tables: &[StatsTable]) -> String {
     // list rather than panic.
     serde_json::to_string_pretty(tables).unwrap_or_else(|_| "[]".to_string())
 }
+
+// ---------------------------------------------------------------------------------------------
+// Parameter tables
+// ---------------------------------------------------------------------------------------------
+
+use super::data::ParameterEstimate;
+
+/// Header of the parameter tables.
+pub const PARAMETER_HEADER: [&str; 4] = ["Parameter", "Value", "Std Dev", "Unit"];
+
+/// Value and σ as shown: σ with two significant digits and the value to the same decimal
+/// place; without σ, the value with six significant digits. A fixed parameter shows `fixed`.
+#[must_use]
+pub fn format_value_sigma(p: &ParameterEstimate) -> (String, String) {
+    match p.sigma {
+        Some(s) if s > 0.0 && s.is_finite() && !p.fixed => {
+            let decimals = (1 - s.log10().floor() as i64).clamp(0, 12) as usize;
+            (format!("{:.decimals$}", p.value), format!("{s:.decimals$}"))
+        }
+        _ => {
+            let mag = if p.value == 0.0 {
+                0
+            } else {
+                p.value.abs().log10().floor() as i64
+            };
+            let decimals = (5 - mag).clamp(0, 12) as usize;
+            let sigma = if p.fixed { "fixed" } else { "-" };
+            (format!("{:.decimals$}", p.value), sigma.to_string())
+        }
+    }
+}
+
+/// The parameters grouped by [`ParameterEstimate::group`] in order of first appearance
+/// (`None` is the group "Parameters").
+#[must_use]
+pub fn parameter_groups(params: &[ParameterEstimate]) -> Vec<(String, Vec<&ParameterEstimate>)> {
+    let mut groups: Vec<(String, Vec<&ParameterEstimate>)> = Vec::new();
+    for p in params {
+        let g = p.group.clone().unwrap_or_else(|| "Parameters".to_string());
+        match groups.iter_mut().find(|(name, _)| *name == g) {
+            Some((_, v)) => v.push(p),
+            None => groups.push((g, vec![p])),
+        }
+    }
+    groups
+}
+
+/// The parameter tables as aligned text, one block per group (a caption line, a header, one
+/// row per parameter, numbers right-aligned).
+#[must_use]
+pub fn parameters_to_text(params: &[ParameterEstimate]) -> String {
+    let mut out = Vec::new();
+    for (group, ps) in parameter_groups(params) {
+        let rows: Vec<[String; 4]> = ps
+            .iter()
+            .map(|p| {
+                let (v, s) = format_value_sigma(p);
+                [p.name.clone(), v, s, p.unit.clone()]
+            })
+            .collect();
+        let mut w = PARAMETER_HEADER.map(|h| h.chars().count());
+        for r in &rows {
+            for (wi, c) in w.iter_mut().zip(r) {
+                *wi = (*wi).max(c.chars().count());
+            }
+        }
+        let line = |c: [&str; 4]| {
+            format!(
+                "{:<w0$}  {:>w1$}  {:>w2$}  {:<w3$}",
+                c[0],
+                c[1],
+                c[2],
+                c[3],
+                w0 = w[0],
+                w1 = w[1],
+                w2 = w[2],
+                w3 = w[3]
+            )
+            .trim_end()
+            .to_string()
+                + "\n"
+        };
+        let mut s = format!("{group}\n");
+        s.push_str(&line(PARAMETER_HEADER));
+        for r in &rows {
+            s.push_str(&line([&r[0], &r[1], &r[2], &r[3]]));
+        }
+        out.push(s);
+    }
+    out.join("\n")
+}
+
+/// The parameter tables as Markdown, one table per group under a bold caption.
+#[must_use]
+pub fn parameters_to_markdown(params: &[ParameterEstimate]) -> String {
+    let mut out = Vec::new();
+    for (group, ps) in parameter_groups(params) {
+        let mut s = format!(
+            "**{}**\n\n| {} |\n| :--- | ---: | ---: | :--- |\n",
+            group.replace('|', "\\|"),
+            PARAMETER_HEADER.join(" | ")
+        );
+        for p in ps {
+            let (v, sg) = format_value_sigma(p);
+            s.push_str(&format!(
+                "| {} | {v} | {sg} | {} |\n",
+                p.name.replace('|', "\\|"),
+                p.unit.replace('|', "\\|")
+            ));
+        }
+        out.push(s);
+    }
+    out.join("\n")
+}
+
+/// The parameters as CSV: `group,name,value,sigma,unit,fixed`, full precision, empty `sigma`
+/// when not given.
+#[must_use]
+pub fn parameters_to_csv(params: &[ParameterEstimate]) -> String {
+    let mut out = String::from("group,name,value,sigma,unit,fixed\n");
+    for p in params {
+        out.push_str(&format!(
+            "{},{},{},{},{},{}\n",
+            csv_field(p.group.as_deref().unwrap_or("")),
+            csv_field(&p.name),
+            p.value,
+            p.sigma.map(|s| s.to_string()).unwrap_or_default(),
+            csv_field(&p.unit),
+            p.fixed
+        ));
+    }
+    out
+}
