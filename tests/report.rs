@@ -527,7 +527,7 @@ fn figures_without_text_have_no_text_elements() {
 }
 
 /// The residual map scale: the scale arrow is a 1-2-5 number not above the largest horizontal
-/// residual, and the checkpoint arrows in the SVG have the predicted exaggeration.
+/// residual; the SVG has one marker and one arrow head per point plus the legend arrow.
 #[test]
 fn residual_map_scale_is_nice_and_bounded() {
     let data = synthetic(9);
