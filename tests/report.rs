@@ -503,6 +503,29 @@ fn figures_render_svg_and_png() {
         );
     }
     if text {
+        // Glyphs really reach the PNG: the title strip differs from the text-free drawing.
+        let bare = boresight::report::build_figures(
+            &data,
+            &ReportOptions {
+                figure_text: Some(false),
+                ..ReportOptions::default()
+            },
+        )
+        .unwrap();
+        for (a, b) in figs.iter().zip(&bare) {
+            let (a, b) = (
+                image::load_from_memory(&a.png).unwrap().to_rgb8(),
+                image::load_from_memory(&b.png).unwrap().to_rgb8(),
+            );
+            let differing = (0..a.width())
+                .flat_map(|x| (0..36).map(move |y| (x, y)))
+                .filter(|&(x, y)| a.get_pixel(x, y) != b.get_pixel(x, y))
+                .count();
+            assert!(
+                differing > 200,
+                "no title text drawn in the PNG ({differing} px)"
+            );
+        }
         assert!(figs[0].svg.contains("Easting (m)"));
         assert!(figs[6].svg.contains("K1") && figs[6].svg.contains("Θz"));
         assert!(figs[2].svg.contains("img_0012.png (40)"));
@@ -842,4 +865,61 @@ fn cli_report_without_fonts_draws_figures_without_text() {
     assert!(svg.contains("<svg") && !svg.contains("<text"));
     let page = std::fs::read_to_string(out_dir.join("report.html")).unwrap();
     assert_eq!(page.matches("<figure class=\"fig\"").count(), 8);
+}
+
+/// Degenerate inputs still render: one point with zero residual, zero image residuals, a
+/// 1 × 1 correlation matrix, a one-sample distortion curve, a single trajectory point.
+#[test]
+fn degenerate_inputs_render() {
+    let data = ReportData {
+        title: "edge".into(),
+        checkpoints: vec![CheckpointResidual {
+            label: "only".into(),
+            role: PointRole::Check,
+            model: Some("1-2".into()),
+            x_m: 5.0,
+            y_m: 5.0,
+            z_m: 0.0,
+            dx_m: 0.0,
+            dy_m: 0.0,
+            dz_m: 0.0,
+        }],
+        image_residuals: vec![ImageResidual {
+            image: "a".into(),
+            x_px: 10.0,
+            y_px: 10.0,
+            ex_px: 0.0,
+            ey_px: 0.0,
+        }],
+        distortion: vec![DistortionCurve {
+            label: "d".into(),
+            valid_radius_px: None,
+            samples: vec![DistortionSample {
+                radius_px: 0.0,
+                radial_px: 0.0,
+            }],
+        }],
+        correlation: Some(CorrelationMatrix {
+            names: vec!["f".into()],
+            values: vec![vec![1.0]],
+        }),
+        trajectory: vec![TrajectoryPoint {
+            t_s: None,
+            x_m: 1.0,
+            y_m: 1.0,
+            z_m: 0.0,
+        }],
+        ..ReportData::default()
+    };
+    let r = boresight::report::render_report(&data, &ReportOptions::default()).unwrap();
+    assert_eq!(r.figures.len(), 7);
+    let text = table::to_text(&r.tables[0], 4);
+    let sd_line = text.lines().find(|l| l.starts_with("Std Dev")).unwrap();
+    assert_eq!(
+        sd_line.split_whitespace().skip(3).collect::<Vec<_>>(),
+        ["-", "-", "-"]
+    );
+    assert!(!text.contains("-0.0000"));
+    let csv = table::tables_to_csv(&r.tables);
+    assert!(csv.contains(",std_dev,,,\n"), "{csv}");
 }
