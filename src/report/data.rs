@@ -278,7 +278,14 @@ impl ReportData {
             path: source_name.to_string(),
             line: e.line(),
             column: e.column(),
-            message: e.to_string(),
+            // serde_json appends " at line L column C", which the error already carries.
+            message: {
+                let m = e.to_string();
+                match m.rfind(" at line ") {
+                    Some(i) => m[..i].to_string(),
+                    None => m,
+                }
+            },
         })?;
         data.validate()?;
         Ok(data)

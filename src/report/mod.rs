@@ -80,7 +80,7 @@ pub enum ReportError {
         message: String,
     },
     /// An input file could not be read.
-    #[error("cannot read {path}: {source}")]
+    #[error("cannot read {path}")]
     Read {
         /// The file.
         path: PathBuf,
