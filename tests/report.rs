@@ -923,3 +923,29 @@ fn degenerate_inputs_render() {
     let csv = table::tables_to_csv(&r.tables);
     assert!(csv.contains(",std_dev,,,\n"), "{csv}");
 }
+
+/// Per-image panels: the 95th percentile of |e| is drawn at 10 % of the frame width, and the
+/// legend arrow is a 1-2-5 number.
+#[test]
+fn image_panel_scale_follows_the_95th_percentile() {
+    let data = synthetic(41);
+    let panels = boresight::report::figures::ImageResidualPanels {
+        obs: &data.image_residuals,
+        sensor: data.sensor,
+    };
+    let (scale, len) = panels.scale();
+    let mut m: Vec<f64> = data
+        .image_residuals
+        .iter()
+        .map(|o| o.ex_px.hypot(o.ey_px))
+        .collect();
+    m.sort_by(f64::total_cmp);
+    let p95 = m[(m.len() as f64 * 0.95) as usize];
+    assert!((scale * p95 - 0.1 * 3072.0).abs() < 1e-9, "{scale} {p95}");
+    let mantissa = len / 10_f64.powf(len.log10().floor());
+    assert!(
+        [1.0, 2.0, 5.0].iter().any(|v| (mantissa - v).abs() < 1e-9)
+            && len <= 2.5 * p95
+            && len > 0.5 * p95
+    );
+}

@@ -600,7 +600,7 @@ impl ImageResidualPanels<'_> {
         residual_scale(
             self.obs.iter().map(|o| o.ex_px.hypot(o.ey_px)),
             frame(self.sensor, self.obs).0,
-            0.06,
+            0.10,
         )
     }
 }
@@ -616,7 +616,9 @@ fn residual_scale(mags: impl Iterator<Item = f64>, extent: f64, frac: f64) -> (f
     if r <= 0.0 {
         return (1.0, 0.0);
     }
-    (frac * extent / r, nice_floor(r))
+    // The legend arrow: a 1-2-5 length up to 2.5 × the reference magnitude, so that it is
+    // long enough to read in small panels.
+    (frac * extent / r, nice_floor(2.5 * r))
 }
 
 const TOP_STRIP: u32 = 70;
