@@ -1,1 +1,344 @@
-//! `detect`: not implemented yet (see the open issues).
+//! Image → measurements: ring-coded targets, uncoded dots and chessboard corners, to subpixel
+//! precision.
+//!
+//! ## Conventions
+//! - **Pixels**: OpenCV's convention, the centre of the top-left pixel is (0, 0), x right,
+//!   y down. Every coordinate in this module (detections, ellipses, chessboard corners) uses it.
+//! - **Intensities**: `f32` on the 8-bit scale 0–255 ([`GrayImageF32`]); contrast thresholds
+//!   in [`DetectOptions`] are in those units.
+//! - **Ring codes**: sector `s` of the code ring spans `[s·360°/N, (s+1)·360°/N)`
+//!   *counter-clockwise as seen on the print*, starting at 3 o'clock, filled iff bit `s` is set.
+//!   Because the image y axis points down, counter-clockwise on the print is *clockwise on the
+//!   screen* (decreasing `atan2(y, x)` in pixel coordinates) for a frontal, non-mirrored view.
+//!   The reader therefore walks the ring with the orientation-reversing parametrisation
+//!   `c + A·(cos φ, −sin φ)` of the fitted dot ellipse (`A` with positive determinant, see
+//!   [`Ellipse::affine`]); a mirrored image reads the mirror code (another valid id or none),
+//!   which no detector can tell apart from a genuine target.
+//!
+//! ## Pipeline (coded targets and dots, [`detect_coded_targets`])
+//! 1. Candidates: a tile min/max adaptive threshold and connected components of dark and
+//!    bright pixels in one linear pass (`candidates`), rows in parallel.
+//! 2. Dot edge: subpixel edge points along rays from the blob centre (maximum of the
+//!    directional derivative of the bicubic-interpolated image, parabolic peak), a
+//!    gradient-weighted direct least-squares ellipse fit with iterative rejection of edge points
+//!    by their Sampson distance (`ellipse`).
+//! 3. Code: the ring is sampled at several radii between the inner and the outer ring radius
+//!    along the dot ellipse, normalised by the dot and background intensities, aligned to the
+//!    sector grid, and voted per sector; ambiguous sectors, a non-uniform gap between dot and
+//!    ring, a disturbed quiet zone, a code that is not in the family, or any sample outside the
+//!    image reject the candidate (never a guess).
+//! 4. Centre: the ring's inner and outer boundaries are fitted on the filled sectors; the image
+//!    of the true centre is the singular point of the degenerate member of the pencil of the
+//!    dot conic and a ring conic ([`ellipse::concentric_centre`]), which removes the
+//!    perspective (eccentricity) bias of the plain ellipse centre.
+//! 5. `sigma_px` = RMS Sampson residual of the dot's edge points × √(2/n), the standard error of
+//!    a circle centre from `n` evenly spread edge points.
+
+mod candidates;
+mod coded;
+pub mod ellipse;
+mod image;
+
+pub use self::coded::detect_coded_targets;
+pub use self::ellipse::Ellipse;
+pub use self::image::{GrayImageF32, ImageView};
+
+use serde::{Deserialize, Serialize};
+use std::collections::HashMap;
+
+/// Errors of the detectors.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum DetectError {
+    /// An image buffer does not match its declared size.
+    #[error("image buffer of {len} elements does not hold {width}x{height} pixels with stride {stride}")]
+    BadImageBuffer {
+        /// Declared width, px.
+        width: usize,
+        /// Declared height, px.
+        height: usize,
+        /// Declared row stride, elements.
+        stride: usize,
+        /// Actual buffer length, elements.
+        len: usize,
+    },
+    /// An option is out of range.
+    #[error("detect option {key} = {value} is invalid: expected {expected}")]
+    BadOption {
+        /// Option name.
+        key: &'static str,
+        /// Value given.
+        value: f64,
+        /// What was expected.
+        expected: &'static str,
+    },
+    /// A code book is inconsistent.
+    #[error("code book {name}: {problem}")]
+    BadCodeBook {
+        /// Code book name.
+        name: String,
+        /// What is wrong.
+        problem: String,
+    },
+}
+
+/// Contrast of a target: dark marks on a bright background or the inverse.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Polarity {
+    /// Black dot and ring on white (the usual print).
+    BlackOnWhite,
+    /// White dot and ring on black (inverted print, retro-reflective targets).
+    WhiteOnBlack,
+}
+
+/// What a detection is.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum DetectionKind {
+    /// A ring-coded target with a decoded id.
+    Coded,
+    /// A dot without a code ring.
+    Uncoded,
+    /// A chessboard inner corner (id = row-major corner index).
+    Chessboard,
+}
+
+/// The code book of a ring-coded target family, as the detector needs it: the number of bits,
+/// the ring radii in units of the dot radius, and the map from canonical code (minimum over
+/// cyclic rotations) to target id.
+#[derive(Debug, Clone, PartialEq)]
+pub struct CodeBook {
+    name: String,
+    bits: u32,
+    ring_inner: f64,
+    ring_outer: f64,
+    ids: HashMap<u32, u32>,
+}
+
+/// The canonical form of an `bits`-bit ring code: the minimum over its cyclic rotations.
+#[must_use]
+pub fn canonical_code(code: u32, bits: u32) -> u32 {
+    let mask = if bits >= 32 { u32::MAX } else { (1u32 << bits) - 1 };
+    let mut c = code & mask;
+    let mut best = c;
+    for _ in 1..bits {
+        c = ((c >> 1) | ((c & 1) << (bits - 1))) & mask;
+        best = best.min(c);
+    }
+    best
+}
+
+impl CodeBook {
+    /// Builds a code book. `codes[i]` is the canonical code of target id `first_id + i`
+    /// (ids are 1-based as printed for all supported families, so `first_id` is normally 1).
+    /// `ring_inner`, `ring_outer` are the code ring's radii in dot radii (Metashape 2.25 and
+    /// 3.5, AICON 2.0 and 3.0).
+    ///
+    /// # Errors
+    /// [`DetectError::BadCodeBook`] for `bits` outside 8..=24, radii not `1 < inner < outer`,
+    /// a code that is not canonical, or a duplicate code.
+    pub fn new(
+        name: &str,
+        bits: u32,
+        ring_inner: f64,
+        ring_outer: f64,
+        codes: &[u32],
+        first_id: u32,
+    ) -> Result<Self, DetectError> {
+        let bad = |problem: String| DetectError::BadCodeBook {
+            name: name.to_string(),
+            problem,
+        };
+        if !(8..=24).contains(&bits) {
+            return Err(bad(format!("bits = {bits}, expected 8..=24")));
+        }
+        if !(ring_inner > 1.0 && ring_outer > ring_inner && ring_outer.is_finite()) {
+            return Err(bad(format!(
+                "ring radii {ring_inner}..{ring_outer}, expected 1 < inner < outer"
+            )));
+        }
+        let mut ids = HashMap::with_capacity(codes.len());
+        for (i, &c) in codes.iter().enumerate() {
+            if canonical_code(c, bits) != c {
+                return Err(bad(format!("code {c} (index {i}) is not canonical")));
+            }
+            if ids.insert(c, first_id + i as u32).is_some() {
+                return Err(bad(format!("code {c} appears twice")));
+            }
+        }
+        Ok(Self {
+            name: name.to_string(),
+            bits,
+            ring_inner,
+            ring_outer,
+            ids,
+        })
+    }
+
+    /// Family name, as written into detections (`metashape12`, `aicon14`, …).
+    #[must_use]
+    pub fn name(&self) -> &str {
+        &self.name
+    }
+
+    /// Number of code sectors.
+    #[must_use]
+    pub fn bits(&self) -> u32 {
+        self.bits
+    }
+
+    /// Ring radii (inner, outer) in dot radii.
+    #[must_use]
+    pub fn ring_radii(&self) -> (f64, f64) {
+        (self.ring_inner, self.ring_outer)
+    }
+
+    /// The id of a code read in any rotation; `None` if it is not in the family.
+    #[must_use]
+    pub fn id_of(&self, code: u32) -> Option<u32> {
+        self.ids.get(&canonical_code(code, self.bits)).copied()
+    }
+}
+
+/// Options of [`detect_coded_targets`].
+#[derive(Debug, Clone)]
+pub struct DetectOptions {
+    /// The coded target family; `None` detects dots only (every dot is `uncoded`).
+    pub codebook: Option<CodeBook>,
+    /// Which contrast to look for; `None` for both.
+    pub polarity: Option<Polarity>,
+    /// Smallest dot radius to detect, px (≥ 2).
+    pub min_dot_radius_px: f64,
+    /// Largest dot radius to detect, px.
+    pub max_dot_radius_px: f64,
+    /// Minimum local contrast between dot and background, 8-bit intensity units.
+    pub min_contrast: f32,
+    /// Report dots without a code ring (`kind: uncoded`).
+    pub report_uncoded: bool,
+    /// Correct the perspective (eccentricity) bias of coded targets from the ring boundaries.
+    pub eccentricity_correction: bool,
+    /// Largest RMS edge residual accepted for the dot ellipse, in units of the semi-minor axis.
+    pub max_relative_edge_rms: f64,
+}
+
+impl Default for DetectOptions {
+    fn default() -> Self {
+        Self {
+            codebook: None,
+            polarity: None,
+            min_dot_radius_px: 3.0,
+            max_dot_radius_px: 80.0,
+            min_contrast: 12.0,
+            report_uncoded: true,
+            eccentricity_correction: true,
+            max_relative_edge_rms: 0.08,
+        }
+    }
+}
+
+impl DetectOptions {
+    /// Checks the options.
+    ///
+    /// # Errors
+    /// [`DetectError::BadOption`] naming the first invalid option.
+    pub fn validate(&self) -> Result<(), DetectError> {
+        let bad = |key, value: f64, expected| Err(DetectError::BadOption {
+            key,
+            value,
+            expected,
+        });
+        if !(self.min_dot_radius_px >= 2.0) {
+            return bad("min_dot_radius_px", self.min_dot_radius_px, ">= 2");
+        }
+        if !(self.max_dot_radius_px >= self.min_dot_radius_px && self.max_dot_radius_px <= 1000.0)
+        {
+            return bad(
+                "max_dot_radius_px",
+                self.max_dot_radius_px,
+                "min_dot_radius_px ..= 1000",
+            );
+        }
+        if !(self.min_contrast > 0.0 && self.min_contrast < 255.0) {
+            return bad("min_contrast", f64::from(self.min_contrast), "0 < c < 255");
+        }
+        if !(self.max_relative_edge_rms > 0.0) {
+            return bad("max_relative_edge_rms", self.max_relative_edge_rms, "> 0");
+        }
+        Ok(())
+    }
+}
+
+/// One detected target or corner.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Detection {
+    /// Target id (1-based as printed) for coded targets, row-major corner index for chessboard
+    /// corners, `None` for unlabelled dots.
+    pub id: Option<u32>,
+    /// Family name (`aicon14`, …) for coded targets, `None` otherwise.
+    pub family: Option<String>,
+    /// What was detected.
+    pub kind: DetectionKind,
+    /// Best estimate of the image of the target centre (eccentricity-corrected for coded
+    /// targets), px, OpenCV convention.
+    pub x: f64,
+    /// See `x`.
+    pub y: f64,
+    /// Standard error of (x, y) per coordinate, px.
+    pub sigma_px: f64,
+    /// Dot radius, px (geometric mean of the ellipse semi-axes); 0 for chessboard corners.
+    pub radius_px: f64,
+    /// Confidence in 0..1 (1 = clean code, sharp edge fit).
+    pub confidence: f64,
+    /// Contrast of the target.
+    #[serde(skip_serializing_if = "Option::is_none", default)]
+    pub polarity: Option<Polarity>,
+    /// The fitted dot ellipse (its centre is not eccentricity-corrected).
+    #[serde(skip_serializing_if = "Option::is_none", default)]
+    pub ellipse: Option<Ellipse>,
+    /// The code as read, canonical (minimum over rotations), for coded targets.
+    #[serde(skip_serializing_if = "Option::is_none", default)]
+    pub code: Option<u32>,
+}
+
+/// Why a candidate was rejected.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum RejectReason {
+    /// Too few edge points or a poor ellipse fit (not a dot).
+    BadEdgeFit,
+    /// The target (dot, ring or quiet zone) reaches beyond the image border.
+    BorderCut,
+    /// Dot and background differ by less than `min_contrast`.
+    LowContrast,
+    /// The gap between dot and ring is not uniform background (occlusion, clutter).
+    GapNotClean,
+    /// The zone outside the ring is not uniform background (occlusion, clutter).
+    QuietZoneNotClean,
+    /// A sector is neither clearly filled nor clearly empty, or the radii disagree.
+    AmbiguousSector,
+    /// The code read is not in the family (parity or other rule failed).
+    UnknownCode,
+    /// A ring was seen but no code book was given.
+    NoCodeBook,
+}
+
+/// A rejected candidate, for diagnostics and overlays.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Rejected {
+    /// Candidate centre, px, OpenCV convention.
+    pub x: f64,
+    /// Candidate centre, px.
+    pub y: f64,
+    /// Why it was rejected.
+    pub reason: RejectReason,
+}
+
+/// The detections of one image.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct DetectionResult {
+    /// Accepted detections.
+    pub targets: Vec<Detection>,
+    /// Candidates that looked like dots with a ring but were rejected.
+    pub rejected: Vec<Rejected>,
+}

@@ -1,0 +1,585 @@
+//! Ring-coded targets and uncoded dots: dot ellipse, code reading, eccentricity correction.
+//! See the module documentation of [`crate::detect`] for the pipeline and the conventions.
+
+use super::candidates::{find_blobs, Blob};
+use super::ellipse::{
+    concentric_centre, conic_to_ellipse, fit_ellipse_weighted, sampson_distance, Ellipse,
+};
+use super::image::GrayImageF32;
+use super::{
+    DetectError, DetectOptions, Detection, DetectionKind, DetectionResult, Polarity,
+    RejectReason, Rejected,
+};
+use rayon::prelude::*;
+use std::f64::consts::TAU;
+
+/// Samples per code sector when reading the ring.
+const SAMPLES_PER_SECTOR: usize = 12;
+/// Samples at each end of a sector that are not used for the vote (blur, phase).
+const SECTOR_MARGIN: usize = 3;
+
+/// Detects ring-coded targets of `options.codebook` and uncoded dots in `img`.
+///
+/// Every detection's (x, y) is in the OpenCV pixel convention (centre of the top-left pixel at
+/// (0, 0)). Coded targets are reported only when every sector of the ring is read unambiguously
+/// and the code is in the family; a target cut by the image border, partly occluded or with an
+/// unreadable ring goes to [`DetectionResult::rejected`] with the reason, never to `targets`.
+/// Candidates are processed in parallel (rayon).
+///
+/// # Errors
+/// [`DetectError::BadOption`] if the options are invalid ([`DetectOptions::validate`]).
+pub fn detect_coded_targets(
+    img: &GrayImageF32,
+    options: &DetectOptions,
+) -> Result<DetectionResult, DetectError> {
+    options.validate()?;
+    let rmin = options.min_dot_radius_px;
+    let rmax = options.max_dot_radius_px;
+    let tile = 8;
+    let k = 2;
+    let min_area = (0.9 * rmin * rmin).max(4.0) as u32;
+    let min_extent = ((0.6 * rmin).floor() as u32).max(2);
+    let max_extent = (2.0 * rmax * 1.3 + 6.0) as u32;
+    let blobs = find_blobs(
+        img,
+        tile,
+        k,
+        options.min_contrast,
+        min_area,
+        min_extent,
+        max_extent,
+    );
+    let outcomes: Vec<Outcome> = blobs
+        .par_iter()
+        .filter(|b| match options.polarity {
+            Some(Polarity::BlackOnWhite) => b.dark,
+            Some(Polarity::WhiteOnBlack) => !b.dark,
+            None => true,
+        })
+        .filter_map(|b| process_candidate(img, b, options))
+        .collect();
+    Ok(merge(outcomes, options))
+}
+
+enum Outcome {
+    Accept(Detection, f64),
+    Reject(Rejected, f64),
+}
+
+/// Suppresses duplicates: a coded target owns everything within its outer ring radius.
+fn merge(outcomes: Vec<Outcome>, options: &DetectOptions) -> DetectionResult {
+    let mut acc: Vec<(Detection, f64)> = Vec::new();
+    let mut rej: Vec<(Rejected, f64)> = Vec::new();
+    for o in outcomes {
+        match o {
+            Outcome::Accept(d, r) => acc.push((d, r)),
+            Outcome::Reject(r, rad) => rej.push((r, rad)),
+        }
+    }
+    // Coded first, then by confidence.
+    acc.sort_by(|a, b| {
+        let ka = a.0.kind != DetectionKind::Coded;
+        let kb = b.0.kind != DetectionKind::Coded;
+        ka.cmp(&kb)
+            .then(b.0.confidence.total_cmp(&a.0.confidence))
+            .then(a.0.x.total_cmp(&b.0.x))
+            .then(a.0.y.total_cmp(&b.0.y))
+    });
+    let mut kept: Vec<(Detection, f64)> = Vec::new();
+    for (d, reach) in acc {
+        let clash = kept.iter().any(|(k, kreach)| {
+            let dist = ((k.x - d.x).powi(2) + (k.y - d.y).powi(2)).sqrt();
+            dist < kreach.max(reach) || dist < 0.5 * (k.radius_px + d.radius_px)
+        });
+        if !clash {
+            kept.push((d, reach));
+        }
+    }
+    let mut rejected: Vec<Rejected> = Vec::new();
+    for (r, reach) in rej {
+        let owned = kept.iter().any(|(k, kreach)| {
+            let dist = ((k.x - r.x).powi(2) + (k.y - r.y).powi(2)).sqrt();
+            dist < kreach.max(reach)
+        });
+        let dup = rejected
+            .iter()
+            .any(|q| ((q.x - r.x).powi(2) + (q.y - r.y).powi(2)).sqrt() < 2.0);
+        if !owned && !dup {
+            rejected.push(r);
+        }
+    }
+    let mut targets: Vec<Detection> = kept.into_iter().map(|(d, _)| d).collect();
+    if !options.report_uncoded {
+        targets.retain(|d| d.kind != DetectionKind::Uncoded);
+    }
+    targets.sort_by(|a, b| a.y.total_cmp(&b.y).then(a.x.total_cmp(&b.x)));
+    rejected.sort_by(|a, b| a.y.total_cmp(&b.y).then(a.x.total_cmp(&b.x)));
+    DetectionResult { targets, rejected }
+}
+
+/// Result of the edge-point ellipse fit.
+struct DotFit {
+    ellipse: Ellipse,
+    conic: [f64; 6],
+    rms: f64,
+    n: usize,
+}
+
+/// Finds the subpixel edge along the ray `c + t·u`, t in [t0, t1], where the intensity
+/// changes in the direction `sign` (+1: increasing outward). Returns t.
+fn edge_along_ray(
+    img: &GrayImageF32,
+    c: (f64, f64),
+    u: (f64, f64),
+    t0: f64,
+    t1: f64,
+    sign: f64,
+    min_grad: f64,
+    buf: &mut Vec<f64>,
+) -> Option<f64> {
+    let h = 0.5;
+    let n = ((t1 - t0) / h).ceil() as usize + 3;
+    if n < 5 {
+        return None;
+    }
+    buf.clear();
+    for j in 0..n {
+        let t = t0 - h + j as f64 * h;
+        let v = img.sample_cubic(c.0 + t * u.0, c.1 + t * u.1)?;
+        buf.push(f64::from(v));
+    }
+    // Signed central derivative at samples 1..n-1.
+    let mut best = (0usize, f64::NEG_INFINITY);
+    for j in 1..n - 1 {
+        let g = sign * (buf[j + 1] - buf[j - 1]) / (2.0 * h);
+        if g > best.1 {
+            best = (j, g);
+        }
+    }
+    let (j, g) = best;
+    if g < min_grad || j < 2 || j + 2 >= n {
+        return None;
+    }
+    let gm = sign * (buf[j] - buf[j - 2]) / (2.0 * h);
+    let gp = sign * (buf[j + 2] - buf[j]) / (2.0 * h);
+    let den = gm - 2.0 * g + gp;
+    let delta = if den < 0.0 {
+        (0.5 * (gm - gp) / den).clamp(-0.5, 0.5)
+    } else {
+        0.0
+    };
+    Some(t0 - h + (j as f64 + delta) * h)
+}
+
+/// Edge points of an ellipse-shaped boundary: rays from `c` in the directions `A·(cos φ, sin φ)`
+/// for the given parameters φ, searching t·|A(cos φ, sin φ)| with t in [lo, hi].
+#[allow(clippy::too_many_arguments)]
+fn ray_edges(
+    img: &GrayImageF32,
+    c: (f64, f64),
+    a: &[[f64; 2]; 2],
+    phis: &[f64],
+    lo: f64,
+    hi: f64,
+    sign: f64,
+    min_grad: f64,
+) -> Vec<(f64, f64)> {
+    let mut buf = Vec::with_capacity(64);
+    let mut pts = Vec::with_capacity(phis.len());
+    for &phi in phis {
+        let (s, co) = phi.sin_cos();
+        let dx = a[0][0] * co + a[0][1] * s;
+        let dy = a[1][0] * co + a[1][1] * s;
+        let len = (dx * dx + dy * dy).sqrt();
+        if len <= 0.0 {
+            continue;
+        }
+        let u = (dx / len, dy / len);
+        if let Some(t) = edge_along_ray(img, c, u, lo * len, hi * len, sign, min_grad, &mut buf) {
+            pts.push((c.0 + t * u.0, c.1 + t * u.1));
+        }
+    }
+    pts
+}
+
+/// Robust ellipse fit: direct fit, then gradient-weighted refits with rejection of points by
+/// their Sampson distance (> 3 robust σ, at least 0.15 px).
+fn robust_fit(pts: &[(f64, f64)]) -> Option<DotFit> {
+    if pts.len() < 8 {
+        return None;
+    }
+    let mut inl: Vec<(f64, f64)> = pts.to_vec();
+    let mut w = vec![1.0; inl.len()];
+    let mut conic = fit_ellipse_weighted(&inl, &w)?;
+    for _ in 0..4 {
+        let d: Vec<f64> = pts.iter().map(|p| sampson_distance(&conic, p.0, p.1)).collect();
+        let mut ad: Vec<f64> = d.iter().map(|v| v.abs()).collect();
+        ad.sort_by(f64::total_cmp);
+        let med = ad[ad.len() / 2];
+        let thr = (3.0 * 1.4826 * med).max(0.15);
+        inl = pts
+            .iter()
+            .zip(&d)
+            .filter(|(_, di)| di.abs() <= thr)
+            .map(|(p, _)| *p)
+            .collect();
+        if inl.len() < 8 {
+            return None;
+        }
+        w = inl
+            .iter()
+            .map(|p| {
+                let [a, b, c, dd, e, _] = conic;
+                let gx = 2.0 * a * p.0 + b * p.1 + dd;
+                let gy = b * p.0 + 2.0 * c * p.1 + e;
+                1.0 / (gx * gx + gy * gy).max(1e-300)
+            })
+            .collect();
+        let sw: f64 = w.iter().sum();
+        w.iter_mut().for_each(|v| *v *= inl.len() as f64 / sw);
+        conic = fit_ellipse_weighted(&inl, &w)?;
+    }
+    let ellipse = conic_to_ellipse(&conic)?;
+    let n = inl.len();
+    let rms = (inl
+        .iter()
+        .map(|p| sampson_distance(&conic, p.0, p.1).powi(2))
+        .sum::<f64>()
+        / n as f64)
+        .sqrt();
+    Some(DotFit {
+        ellipse,
+        conic,
+        rms,
+        n,
+    })
+}
+
+fn median(v: &mut [f64]) -> f64 {
+    v.sort_by(f64::total_cmp);
+    let n = v.len();
+    if n == 0 {
+        return f64::NAN;
+    }
+    if n % 2 == 1 {
+        v[n / 2]
+    } else {
+        0.5 * (v[n / 2 - 1] + v[n / 2])
+    }
+}
+
+/// Samples the ellipse-normalised circle of radius `rho` at print angles `phis` (counter-
+/// clockwise on the print): image point `c + rho·A·(cos φ, −sin φ)`. `None` if any sample
+/// falls outside the image.
+fn sample_circle(
+    img: &GrayImageF32,
+    c: (f64, f64),
+    a: &[[f64; 2]; 2],
+    rho: f64,
+    phis: &[f64],
+    out: &mut Vec<f64>,
+) -> Option<()> {
+    out.clear();
+    for &phi in phis {
+        let (s, co) = phi.sin_cos();
+        // Print (cos φ, sin φ) with y up -> image y down: (cos φ, −sin φ).
+        let (ux, uy) = (co, -s);
+        let x = c.0 + rho * (a[0][0] * ux + a[0][1] * uy);
+        let y = c.1 + rho * (a[1][0] * ux + a[1][1] * uy);
+        out.push(f64::from(img.sample(x, y)?));
+    }
+    Some(())
+}
+
+fn process_candidate(img: &GrayImageF32, b: &Blob, opts: &DetectOptions) -> Option<Outcome> {
+    // Initial ellipse from the blob moments (2σ semi-axes; an annulus component gives up to
+    // √2 times the true radius, covered by the search range).
+    let tr = b.sxx + b.syy;
+    let disc = ((b.sxx - b.syy).powi(2) + 4.0 * b.sxy * b.sxy).sqrt();
+    let l1 = 0.5 * (tr + disc);
+    let l2 = 0.5 * (tr - disc);
+    if !(l2 > 0.0) || l2 / l1 < 0.04 {
+        return None;
+    }
+    let angle = 0.5 * (2.0 * b.sxy).atan2(b.sxx - b.syy);
+    let e0 = Ellipse {
+        cx: b.cx,
+        cy: b.cy,
+        semi_major_px: (2.0 * l1.sqrt()).max(1.0),
+        semi_minor_px: (2.0 * l2.sqrt()).max(1.0),
+        angle_rad: angle,
+    };
+    if e0.semi_major_px > 1.6 * opts.max_dot_radius_px + 3.0 {
+        return None;
+    }
+    let sign = if b.dark { 1.0 } else { -1.0 };
+    let min_grad = f64::from(opts.min_contrast) * 0.15;
+    let n_rays = |e: &Ellipse| -> usize {
+        let perim = TAU * (0.5 * (e.semi_major_px.powi(2) + e.semi_minor_px.powi(2))).sqrt();
+        (perim * 1.5).clamp(32.0, 360.0) as usize
+    };
+    let phis_for = |n: usize| -> Vec<f64> { (0..n).map(|i| TAU * i as f64 / n as f64).collect() };
+    // Pass 1: generous range around the moment ellipse.
+    let phis = phis_for(n_rays(&e0));
+    let pts = ray_edges(
+        img,
+        (e0.cx, e0.cy),
+        &e0.affine(),
+        &phis,
+        0.3,
+        1.45,
+        sign,
+        min_grad,
+    );
+    if (pts.len() as f64) < 0.6 * phis.len() as f64 {
+        return None;
+    }
+    let fit1 = robust_fit(&pts)?;
+    // Pass 2 (twice): rays from the fitted centre, narrow range.
+    let mut fit = fit1;
+    for _ in 0..2 {
+        let e = fit.ellipse;
+        let phis = phis_for(n_rays(&e));
+        let span = (2.0 / e.semi_minor_px).clamp(0.15, 0.5);
+        let pts = ray_edges(
+            img,
+            (e.cx, e.cy),
+            &e.affine(),
+            &phis,
+            1.0 - span,
+            1.0 + span,
+            sign,
+            min_grad,
+        );
+        if (pts.len() as f64) < 0.75 * phis.len() as f64 {
+            return None;
+        }
+        fit = robust_fit(&pts)?;
+        if (fit.n as f64) < 0.7 * phis.len() as f64 {
+            return None;
+        }
+    }
+    let e = fit.ellipse;
+    let radius = (e.semi_major_px * e.semi_minor_px).sqrt();
+    if e.semi_major_px < opts.min_dot_radius_px * 0.9
+        || e.semi_major_px > opts.max_dot_radius_px * 1.1
+        || e.semi_minor_px < 1.0
+        || e.semi_minor_px / e.semi_major_px < 0.25
+    {
+        return None;
+    }
+    if fit.rms > (opts.max_relative_edge_rms * e.semi_minor_px).max(0.12) {
+        return None;
+    }
+    let c = (e.cx, e.cy);
+    let a = e.affine();
+    let polarity = if b.dark {
+        Polarity::BlackOnWhite
+    } else {
+        Polarity::WhiteOnBlack
+    };
+    let sigma_dot = fit.rms * (2.0 / fit.n as f64).sqrt();
+    let fit_quality = (1.0 - fit.rms / (opts.max_relative_edge_rms * e.semi_minor_px).max(0.12))
+        .clamp(0.0, 1.0);
+    let reject = |reason: RejectReason, reach: f64| {
+        Some(Outcome::Reject(
+            Rejected {
+                x: e.cx,
+                y: e.cy,
+                reason,
+            },
+            reach,
+        ))
+    };
+    // Dot and background intensities.
+    let mut buf = Vec::new();
+    let mut fg_s = Vec::new();
+    for rho in [0.0, 0.25, 0.5] {
+        let n = if rho == 0.0 { 1 } else { 16 };
+        let ph: Vec<f64> = (0..n).map(|i| TAU * i as f64 / n as f64).collect();
+        sample_circle(img, c, &a, rho, &ph, &mut buf)?;
+        fg_s.extend_from_slice(&buf);
+    }
+    let fg = median(&mut fg_s);
+    let (gap_rho, ring) = match &opts.codebook {
+        Some(cb) => {
+            let (ri, ro) = cb.ring_radii();
+            (0.5 * (1.0 + ri), Some((cb, ri, ro)))
+        }
+        None => (1.6, None),
+    };
+    let n_gap = (SAMPLES_PER_SECTOR * 16).max(64);
+    let gap_phis: Vec<f64> = (0..n_gap).map(|i| TAU * (i as f64 + 0.5) / n_gap as f64).collect();
+    if sample_circle(img, c, &a, gap_rho, &gap_phis, &mut buf).is_none() {
+        return if ring.is_some() {
+            reject(RejectReason::BorderCut, radius * gap_rho)
+        } else {
+            None
+        };
+    }
+    let mut gap_vals = buf.clone();
+    let bg = median(&mut gap_vals);
+    let contrast = (bg - fg) * sign;
+    if contrast < f64::from(opts.min_contrast) {
+        return None;
+    }
+    let norm = |v: f64| (v - fg) / (bg - fg); // 0 = dot colour, 1 = background
+    let gap_ok = buf.iter().filter(|&&v| norm(v) > 0.5).count() as f64 >= 0.97 * buf.len() as f64;
+
+    let uncoded = |conf: f64| {
+        Some(Outcome::Accept(
+            Detection {
+                id: None,
+                family: None,
+                kind: DetectionKind::Uncoded,
+                x: e.cx,
+                y: e.cy,
+                sigma_px: sigma_dot,
+                radius_px: radius,
+                confidence: conf,
+                polarity: Some(polarity),
+                ellipse: Some(e),
+                code: None,
+            },
+            radius * 1.2,
+        ))
+    };
+    let Some((cb, ri, ro)) = ring else {
+        return uncoded(fit_quality);
+    };
+    if !gap_ok {
+        // Not a clean dot: a blob in clutter or a ring segment.
+        return None;
+    }
+    // Read the ring.
+    let nbits = cb.bits() as usize;
+    let m = nbits * SAMPLES_PER_SECTOR;
+    let phis: Vec<f64> = (0..m).map(|i| TAU * (i as f64 + 0.5) / m as f64).collect();
+    let fracs = [0.25, 0.5, 0.75];
+    let mut q = vec![[0f64; 3]; m];
+    for (j, f) in fracs.iter().enumerate() {
+        let rho = ri + (ro - ri) * f;
+        if sample_circle(img, c, &a, rho, &phis, &mut buf).is_none() {
+            return reject(RejectReason::BorderCut, radius * ro);
+        }
+        for (i, v) in buf.iter().enumerate() {
+            q[i][j] = norm(*v);
+        }
+    }
+    let qm: Vec<f64> = q.iter().map(|r| (r[0] + r[1] + r[2]) / 3.0).collect();
+    let filled_any = q.iter().flatten().filter(|&&v| v < 0.5).count();
+    if filled_any == 0 {
+        return uncoded(fit_quality);
+    }
+    // Quiet zone outside the ring.
+    let quiet_rho = ro + 0.35 * (ro - ri);
+    if sample_circle(img, c, &a, quiet_rho, &phis, &mut buf).is_none() {
+        return reject(RejectReason::BorderCut, radius * ro);
+    }
+    let quiet_ok = buf.iter().filter(|&&v| norm(v) > 0.5).count() as f64 >= 0.9 * buf.len() as f64;
+    // Sector alignment: the phase that makes sectors most uniform.
+    let mut best = (0usize, f64::NEG_INFINITY);
+    for off in 0..SAMPLES_PER_SECTOR {
+        let mut score = 0.0;
+        for s in 0..nbits {
+            let mut sum = 0.0;
+            for i in SECTOR_MARGIN..SAMPLES_PER_SECTOR - SECTOR_MARGIN {
+                sum += qm[(off + s * SAMPLES_PER_SECTOR + i) % m];
+            }
+            let mu = sum / (SAMPLES_PER_SECTOR - 2 * SECTOR_MARGIN) as f64;
+            score += (mu - 0.5).abs();
+        }
+        if score > best.1 {
+            best = (off, score);
+        }
+    }
+    let off = best.0;
+    let mut code = 0u32;
+    let mut min_margin = f64::INFINITY;
+    let mut ambiguous = false;
+    for s in 0..nbits {
+        let idx: Vec<usize> = (SECTOR_MARGIN..SAMPLES_PER_SECTOR - SECTOR_MARGIN)
+            .map(|i| (off + s * SAMPLES_PER_SECTOR + i) % m)
+            .collect();
+        let mu = idx.iter().map(|&i| qm[i]).sum::<f64>() / idx.len() as f64;
+        let filled = mu < 0.5;
+        let disagree = idx
+            .iter()
+            .flat_map(|&i| q[i].iter())
+            .filter(|&&v| (v < 0.5) != filled)
+            .count();
+        let margin = 2.0 * (mu - 0.5).abs();
+        min_margin = min_margin.min(margin);
+        if margin < 0.4 || disagree > 0 {
+            ambiguous = true;
+        }
+        if filled {
+            code |= 1 << s;
+        }
+    }
+    if !quiet_ok {
+        return reject(RejectReason::QuietZoneNotClean, radius * ro);
+    }
+    if ambiguous {
+        return reject(RejectReason::AmbiguousSector, radius * ro);
+    }
+    let Some(id) = cb.id_of(code) else {
+        return reject(RejectReason::UnknownCode, radius * ro);
+    };
+    // Eccentricity correction from the ring boundaries on the filled sectors.
+    let mut x = e.cx;
+    let mut y = e.cy;
+    let mut sigma = sigma_dot;
+    if opts.eccentricity_correction {
+        let sector = TAU / nbits as f64;
+        let phase = TAU * off as f64 / m as f64;
+        let rays_per = 8usize;
+        let mut outer_phis = Vec::new();
+        for s in 0..nbits {
+            if code & (1 << s) == 0 {
+                continue;
+            }
+            for r in 0..rays_per {
+                let f = 0.15 + 0.7 * (r as f64 + 0.5) / rays_per as f64;
+                // Print angle -> parameter of A·(cos, sin): image uses (cos φ, −sin φ).
+                outer_phis.push(-(phase + (s as f64 + f) * sector));
+            }
+        }
+        let w = 0.3 * (ro - ri);
+        let outer_pts = ray_edges(img, c, &a, &outer_phis, ro - w, ro + w, sign, min_grad);
+        if let Some(of) = robust_fit(&outer_pts) {
+            let k2 = (ro * ro) / (ro * ro - 1.0);
+            if (of.n as f64) >= 0.6 * outer_phis.len() as f64
+                && of.rms < (0.1 * radius).max(0.25)
+            {
+                if let Some((ux, uy)) = concentric_centre(&fit.conic, &of.conic, 1.0 / ro) {
+                    let shift = ((ux - e.cx).powi(2) + (uy - e.cy).powi(2)).sqrt();
+                    if shift < 0.05 * radius + 0.2 {
+                        x = ux;
+                        y = uy;
+                        let sigma_out = of.rms * (2.0 / of.n as f64).sqrt() * 3.0;
+                        sigma = ((k2 * sigma_dot).powi(2) + (sigma_out / (ro * ro - 1.0)).powi(2))
+                            .sqrt();
+                    }
+                }
+            }
+        }
+    }
+    let confidence = (min_margin.clamp(0.0, 1.0) * (0.5 + 0.5 * fit_quality)).clamp(0.0, 1.0);
+    Some(Outcome::Accept(
+        Detection {
+            id: Some(id),
+            family: Some(cb.name().to_string()),
+            kind: DetectionKind::Coded,
+            x,
+            y,
+            sigma_px: sigma,
+            radius_px: radius,
+            confidence,
+            polarity: Some(polarity),
+            ellipse: Some(e),
+            code: Some(super::canonical_code(code, cb.bits())),
+        },
+        radius * ro,
+    ))
+}

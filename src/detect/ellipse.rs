@@ -1,0 +1,315 @@
+//! Ellipses and conics: the direct least-squares ellipse fit (Fitzgibbon, Pilu & Fisher 1999,
+//! in the numerically stable form of Halíř & Flusser 1998) with gradient weights (an
+//! approximation of the geometric fit), geometric (Sampson) residuals, and the image of the
+//! common centre of two concentric circles from their two image conics.
+//!
+//! A conic is `A x² + B x y + C y² + D x + E y + F = 0` in pixel coordinates (OpenCV
+//! convention), stored as `[A, B, C, D, E, F]`.
+
+use nalgebra::{Matrix3, Vector3};
+use serde::{Deserialize, Serialize};
+
+/// An ellipse in pixel coordinates (OpenCV convention: centre of the top-left pixel at (0, 0),
+/// x right, y down).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Ellipse {
+    /// Centre x, px.
+    pub cx: f64,
+    /// Centre y, px.
+    pub cy: f64,
+    /// Semi-major axis, px.
+    pub semi_major_px: f64,
+    /// Semi-minor axis, px.
+    pub semi_minor_px: f64,
+    /// Angle of the major axis from the image +x axis towards +y (clockwise on screen), rad.
+    pub angle_rad: f64,
+}
+
+impl Ellipse {
+    /// The point of the ellipse at parameter `t`: `c + R(angle)·(a cos t, b sin t)`.
+    #[must_use]
+    pub fn point(&self, t: f64) -> (f64, f64) {
+        let (s, c) = self.angle_rad.sin_cos();
+        let (x, y) = (self.semi_major_px * t.cos(), self.semi_minor_px * t.sin());
+        (self.cx + c * x - s * y, self.cy + s * x + c * y)
+    }
+
+    /// The affine map `u ↦ A u` taking the unit circle onto this ellipse (centre excluded),
+    /// as `[[a00, a01], [a10, a11]]`, with a positive determinant.
+    #[must_use]
+    pub fn affine(&self) -> [[f64; 2]; 2] {
+        let (s, c) = self.angle_rad.sin_cos();
+        [
+            [c * self.semi_major_px, -s * self.semi_minor_px],
+            [s * self.semi_major_px, c * self.semi_minor_px],
+        ]
+    }
+
+    /// The conic `[A, B, C, D, E, F]` of this ellipse, scaled so that `F` is the value at the
+    /// centre = −1.
+    #[must_use]
+    pub fn conic(&self) -> [f64; 6] {
+        let (s, c) = self.angle_rad.sin_cos();
+        let ia = 1.0 / (self.semi_major_px * self.semi_major_px);
+        let ib = 1.0 / (self.semi_minor_px * self.semi_minor_px);
+        let a = c * c * ia + s * s * ib;
+        let b = 2.0 * c * s * (ia - ib);
+        let cc = s * s * ia + c * c * ib;
+        let d = -2.0 * a * self.cx - b * self.cy;
+        let e = -b * self.cx - 2.0 * cc * self.cy;
+        let f = a * self.cx * self.cx + b * self.cx * self.cy + cc * self.cy * self.cy - 1.0;
+        [a, b, cc, d, e, f]
+    }
+}
+
+/// Converts a conic to an ellipse; `None` if it is not a real ellipse.
+#[must_use]
+pub fn conic_to_ellipse(q: &[f64; 6]) -> Option<Ellipse> {
+    let [a, b, c, d, e, f] = *q;
+    let det = 4.0 * a * c - b * b;
+    if det <= 0.0 || !det.is_finite() {
+        return None;
+    }
+    let cx = (b * e - 2.0 * c * d) / det;
+    let cy = (b * d - 2.0 * a * e) / det;
+    let fc = a * cx * cx + b * cx * cy + c * cy * cy + d * cx + e * cy + f;
+    // Eigen-decomposition of [[a, b/2], [b/2, c]].
+    let tr = a + c;
+    let disc = ((a - c) * (a - c) + b * b).sqrt();
+    let l1 = 0.5 * (tr - disc); // smaller eigenvalue -> major axis
+    let l2 = 0.5 * (tr + disc);
+    if fc == 0.0 || -fc / l1 <= 0.0 || -fc / l2 <= 0.0 {
+        return None;
+    }
+    let semi_major = (-fc / l1).sqrt();
+    let semi_minor = (-fc / l2).sqrt();
+    // Eigenvector of l1: (b/2, l1 - a) or (l1 - c, b/2).
+    let (vx, vy) = if (l1 - a).abs() + b.abs() > (l1 - c).abs() + b.abs() {
+        (0.5 * b, l1 - a)
+    } else {
+        (l1 - c, 0.5 * b)
+    };
+    let angle = if vx == 0.0 && vy == 0.0 { 0.0 } else { vy.atan2(vx) };
+    let mut angle = angle.rem_euclid(std::f64::consts::PI);
+    if angle >= std::f64::consts::PI {
+        angle = 0.0;
+    }
+    if !(semi_major.is_finite() && semi_minor.is_finite() && cx.is_finite() && cy.is_finite()) {
+        return None;
+    }
+    Some(Ellipse {
+        cx,
+        cy,
+        semi_major_px: semi_major,
+        semi_minor_px: semi_minor,
+        angle_rad: angle,
+    })
+}
+
+/// Sampson (first-order geometric) distance of a point to a conic, px.
+#[inline]
+#[must_use]
+pub fn sampson_distance(q: &[f64; 6], x: f64, y: f64) -> f64 {
+    let [a, b, c, d, e, f] = *q;
+    let v = a * x * x + b * x * y + c * y * y + d * x + e * y + f;
+    let gx = 2.0 * a * x + b * y + d;
+    let gy = b * x + 2.0 * c * y + e;
+    let g = (gx * gx + gy * gy).sqrt();
+    if g > 0.0 {
+        v / g
+    } else {
+        f64::INFINITY
+    }
+}
+
+/// Direct least-squares ellipse fit (Halíř–Flusser) with per-point weights; `None` for fewer
+/// than 6 points or a degenerate configuration.
+#[must_use]
+pub fn fit_ellipse_weighted(pts: &[(f64, f64)], w: &[f64]) -> Option<[f64; 6]> {
+    if pts.len() < 6 || w.len() != pts.len() {
+        return None;
+    }
+    // Normalise.
+    let sw: f64 = w.iter().sum();
+    if sw <= 0.0 {
+        return None;
+    }
+    let mx = pts.iter().zip(w).map(|(p, wi)| p.0 * wi).sum::<f64>() / sw;
+    let my = pts.iter().zip(w).map(|(p, wi)| p.1 * wi).sum::<f64>() / sw;
+    let s = (pts
+        .iter()
+        .zip(w)
+        .map(|(p, wi)| wi * ((p.0 - mx).powi(2) + (p.1 - my).powi(2)))
+        .sum::<f64>()
+        / sw)
+        .sqrt();
+    if s <= 0.0 || !s.is_finite() {
+        return None;
+    }
+    let mut s1 = Matrix3::<f64>::zeros();
+    let mut s2 = Matrix3::<f64>::zeros();
+    let mut s3 = Matrix3::<f64>::zeros();
+    for (p, &wi) in pts.iter().zip(w) {
+        let x = (p.0 - mx) / s;
+        let y = (p.1 - my) / s;
+        let d1 = Vector3::new(x * x, x * y, y * y);
+        let d2 = Vector3::new(x, y, 1.0);
+        s1 += wi * d1 * d1.transpose();
+        s2 += wi * d1 * d2.transpose();
+        s3 += wi * d2 * d2.transpose();
+    }
+    let s3i = s3.try_inverse()?;
+    let t = -s3i * s2.transpose();
+    let m = s1 + s2 * t;
+    // C1^-1 * M, with C1 = [[0,0,2],[0,-1,0],[2,0,0]].
+    let m = Matrix3::new(
+        m[(2, 0)] / 2.0,
+        m[(2, 1)] / 2.0,
+        m[(2, 2)] / 2.0,
+        -m[(1, 0)],
+        -m[(1, 1)],
+        -m[(1, 2)],
+        m[(0, 0)] / 2.0,
+        m[(0, 1)] / 2.0,
+        m[(0, 2)] / 2.0,
+    );
+    let mut best: Option<Vector3<f64>> = None;
+    for lambda in real_eigenvalues(&m) {
+        let Some(v) = null_vector(&(m - Matrix3::identity() * lambda)) else {
+            continue;
+        };
+        let cond = 4.0 * v[0] * v[2] - v[1] * v[1];
+        if cond > 0.0 {
+            best = Some(v);
+            break;
+        }
+    }
+    let a1 = best?;
+    let a2 = t * a1;
+    // Denormalise: x' = (x - mx)/s.
+    let (a, b, c, d, e, f) = (a1[0], a1[1], a1[2], a2[0], a2[1], a2[2]);
+    let s2i = 1.0 / (s * s);
+    let (aa, bb, cc) = (a * s2i, b * s2i, c * s2i);
+    let (dd, ee) = (d / s, e / s);
+    let q = [
+        aa,
+        bb,
+        cc,
+        -2.0 * aa * mx - bb * my + dd,
+        -2.0 * cc * my - bb * mx + ee,
+        aa * mx * mx + bb * mx * my + cc * my * my - dd * mx - ee * my + f,
+    ];
+    if q.iter().all(|v| v.is_finite()) {
+        Some(q)
+    } else {
+        None
+    }
+}
+
+/// Real eigenvalues of a general 3 × 3 matrix (roots of the characteristic cubic).
+fn real_eigenvalues(m: &Matrix3<f64>) -> Vec<f64> {
+    let tr = m.trace();
+    let minors = m[(0, 0)] * m[(1, 1)] - m[(0, 1)] * m[(1, 0)] + m[(0, 0)] * m[(2, 2)]
+        - m[(0, 2)] * m[(2, 0)]
+        + m[(1, 1)] * m[(2, 2)]
+        - m[(1, 2)] * m[(2, 1)];
+    let det = m.determinant();
+    // λ³ - tr λ² + minors λ - det = 0
+    solve_cubic(-tr, minors, -det)
+}
+
+/// Real roots of x³ + a x² + b x + c.
+fn solve_cubic(a: f64, b: f64, c: f64) -> Vec<f64> {
+    let q = (a * a - 3.0 * b) / 9.0;
+    let r = (2.0 * a * a * a - 9.0 * a * b + 27.0 * c) / 54.0;
+    let q3 = q * q * q;
+    if r * r < q3 {
+        let th = (r / q3.sqrt()).clamp(-1.0, 1.0).acos();
+        let sq = -2.0 * q.sqrt();
+        let tau = 2.0 * std::f64::consts::PI;
+        vec![
+            sq * (th / 3.0).cos() - a / 3.0,
+            sq * ((th + tau) / 3.0).cos() - a / 3.0,
+            sq * ((th - tau) / 3.0).cos() - a / 3.0,
+        ]
+    } else {
+        let aa = -r.signum() * (r.abs() + (r * r - q3).sqrt()).cbrt();
+        let bb = if aa != 0.0 { q / aa } else { 0.0 };
+        vec![aa + bb - a / 3.0]
+    }
+}
+
+/// A unit null vector of a (near-)singular 3 × 3 matrix: the largest cross product of two rows.
+fn null_vector(m: &Matrix3<f64>) -> Option<Vector3<f64>> {
+    let r0 = m.row(0).transpose();
+    let r1 = m.row(1).transpose();
+    let r2 = m.row(2).transpose();
+    let cands = [r0.cross(&r1), r0.cross(&r2), r1.cross(&r2)];
+    let best = cands
+        .iter()
+        .max_by(|a, b| a.norm_squared().total_cmp(&b.norm_squared()))?;
+    let n = best.norm();
+    if n > 0.0 && n.is_finite() {
+        Some(best / n)
+    } else {
+        None
+    }
+}
+
+fn conic_matrix(q: &[f64; 6]) -> Matrix3<f64> {
+    Matrix3::new(
+        q[0],
+        q[1] / 2.0,
+        q[3] / 2.0,
+        q[1] / 2.0,
+        q[2],
+        q[4] / 2.0,
+        q[3] / 2.0,
+        q[4] / 2.0,
+        q[5],
+    )
+}
+
+/// The image of the common centre of two concentric circles, from the images `inner` and
+/// `outer` of the circles (radius ratio `inner/outer = ratio` < 1 on the object).
+///
+/// For concentric circles `C_i = diag(1, 1, −r_i²)` the pencil `C_in − λ C_out` degenerates at
+/// `λ = r_in²/r_out²` into `x² + y² = 0`, two lines through the centre, whose singular point is
+/// the centre; at the double root λ = 1 it is the line at infinity. The pencil is invariant
+/// under a homography (up to a common scale of λ), so the centre's image is the eigenvector of
+/// `C_out⁻¹ C_in` for the *simple* eigenvalue. The known `ratio` picks that eigenvalue when
+/// noise splits the double one. `None` if the configuration is degenerate.
+#[must_use]
+pub fn concentric_centre(inner: &[f64; 6], outer: &[f64; 6], ratio: f64) -> Option<(f64, f64)> {
+    let ci = conic_matrix(inner);
+    let co = conic_matrix(outer);
+    let m = co.try_inverse()? * ci;
+    let tr = m.trace();
+    let expect = ratio * ratio;
+    // For each real root λ the other two average (tr − λ)/2; the simple root is the one whose
+    // ratio to that average is the known ratio² (the double root gives ≈ (1 + ratio²)/2).
+    let mut best: Option<(f64, f64)> = None;
+    for lambda in real_eigenvalues(&m) {
+        let double = 0.5 * (tr - lambda);
+        if double == 0.0 {
+            continue;
+        }
+        let r2 = lambda / double;
+        if !(r2 > 0.0) {
+            continue;
+        }
+        let err = (r2 / expect).ln().abs();
+        if best.is_none_or(|(_, e)| err < e) {
+            best = Some((lambda, err));
+        }
+    }
+    let (simple, err) = best?;
+    if err > 0.7 {
+        return None;
+    }
+    let v = null_vector(&(m - Matrix3::identity() * simple))?;
+    if v[2].abs() < 1e-12 {
+        return None;
+    }
+    Some((v[0] / v[2], v[1] / v[2]))
+}
