@@ -3,12 +3,13 @@
 
 use super::candidates::{find_blobs, Blob};
 use super::ellipse::{
-    concentric_centre, conic_to_ellipse, fit_ellipse_weighted, sampson_distance, Ellipse,
+    concentric_centre, conic_to_ellipse, fit_dual_conic, fit_ellipse_weighted, sampson_distance,
+    Ellipse,
 };
 use super::image::GrayImageF32;
 use super::{
-    DetectError, DetectOptions, Detection, DetectionKind, DetectionResult, Polarity,
-    RejectReason, Rejected,
+    DetectError, DetectOptions, Detection, DetectionKind, DetectionResult, Polarity, RejectReason,
+    Rejected,
 };
 use rayon::prelude::*;
 use std::f64::consts::TAU;
@@ -127,6 +128,7 @@ struct DotFit {
 
 /// Finds the subpixel edge along the ray `c + t·u`, t in [t0, t1], where the intensity
 /// changes in the direction `sign` (+1: increasing outward). Returns t.
+#[allow(clippy::too_many_arguments)]
 fn edge_along_ray(
     img: &GrayImageF32,
     c: (f64, f64),
@@ -212,7 +214,10 @@ fn robust_fit(pts: &[(f64, f64)]) -> Option<DotFit> {
     let mut w = vec![1.0; inl.len()];
     let mut conic = fit_ellipse_weighted(&inl, &w)?;
     for _ in 0..4 {
-        let d: Vec<f64> = pts.iter().map(|p| sampson_distance(&conic, p.0, p.1)).collect();
+        let d: Vec<f64> = pts
+            .iter()
+            .map(|p| sampson_distance(&conic, p.0, p.1))
+            .collect();
         let mut ad: Vec<f64> = d.iter().map(|v| v.abs()).collect();
         ad.sort_by(f64::total_cmp);
         let med = ad[ad.len() / 2];
@@ -253,6 +258,179 @@ fn robust_fit(pts: &[(f64, f64)]) -> Option<DotFit> {
         rms,
         n,
     })
+}
+
+/// Scales a conic so that it is negative inside (at `centre`) and positive outside.
+fn orient(q: [f64; 6], centre: (f64, f64)) -> [f64; 6] {
+    let (x, y) = centre;
+    let v = q[0] * x * x + q[1] * x * y + q[2] * y * y + q[3] * x + q[4] * y + q[5];
+    if v > 0.0 {
+        q.map(|c| -c)
+    } else {
+        q
+    }
+}
+
+/// Pixels within `band` px (Sampson distance) of the conic `guess` whose Sobel gradient points
+/// along the outward normal (`sign` = +1: intensity increasing outward) within ~35°, and that
+/// pass `keep(x, y)`: (x, y, gx, gy) for [`fit_dual_conic`].
+fn gradient_band(
+    img: &GrayImageF32,
+    guess: &[f64; 6],
+    e: &Ellipse,
+    band: f64,
+    sign: f64,
+    keep: &dyn Fn(f64, f64) -> bool,
+) -> Vec<(f64, f64, f64, f64)> {
+    let w = img.width();
+    let h = img.height();
+    let d = img.data();
+    let reach = e.semi_major_px + band + 1.0;
+    let x0 = ((e.cx - reach).floor().max(1.0)) as usize;
+    let y0 = ((e.cy - reach).floor().max(1.0)) as usize;
+    let x1 = ((e.cx + reach).ceil() as usize).min(w.saturating_sub(2));
+    let y1 = ((e.cy + reach).ceil() as usize).min(h.saturating_sub(2));
+    let mut out = Vec::new();
+    let [a, b, c, dd, ee, _] = *guess;
+    for y in y0..=y1 {
+        for x in x0..=x1 {
+            let (xf, yf) = (x as f64, y as f64);
+            let dist = sampson_distance(guess, xf, yf);
+            if !(dist.abs() <= band) {
+                continue;
+            }
+            let i = y * w + x;
+            let gx = f64::from(
+                (d[i - w + 1] + 2.0 * d[i + 1] + d[i + w + 1])
+                    - (d[i - w - 1] + 2.0 * d[i - 1] + d[i + w - 1]),
+            ) / 8.0;
+            let gy = f64::from(
+                (d[i + w - 1] + 2.0 * d[i + w] + d[i + w + 1])
+                    - (d[i - w - 1] + 2.0 * d[i - w] + d[i - w + 1]),
+            ) / 8.0;
+            let nx = 2.0 * a * xf + b * yf + dd;
+            let ny = b * xf + 2.0 * c * yf + ee;
+            let gn = (gx * gx + gy * gy).sqrt();
+            let nn = (nx * nx + ny * ny).sqrt();
+            if gn == 0.0 || nn == 0.0 {
+                continue;
+            }
+            let cosang = sign * (gx * nx + gy * ny) / (gn * nn);
+            if cosang < 0.8 || !keep(xf, yf) {
+                continue;
+            }
+            out.push((xf, yf, gx, gy));
+        }
+    }
+    out
+}
+
+/// Refines an ellipse with the gradient dual-conic fit (two passes); `None` if the fit fails or
+/// moves implausibly far from `e`.
+fn refine_dual(
+    img: &GrayImageF32,
+    e: &Ellipse,
+    band: f64,
+    sign: f64,
+    keep: &dyn Fn(f64, f64) -> bool,
+) -> Option<([f64; 6], Ellipse, usize)> {
+    let mut cur = *e;
+    let mut q = cur.conic();
+    let mut n = 0;
+    for _ in 0..2 {
+        let samples = gradient_band(img, &q, &cur, band, sign, keep);
+        n = samples.len();
+        if n < 12 {
+            return None;
+        }
+        let fitted = fit_dual_conic(&samples, (cur.cx, cur.cy), cur.semi_major_px)?;
+        let ne = conic_to_ellipse(&fitted)?;
+        let moved = ((ne.cx - e.cx).powi(2) + (ne.cy - e.cy).powi(2)).sqrt();
+        if moved > 0.1 * e.semi_major_px + 0.5
+            || (ne.semi_major_px / e.semi_major_px - 1.0).abs() > 0.15
+            || (ne.semi_minor_px / e.semi_minor_px - 1.0).abs() > 0.15
+        {
+            return None;
+        }
+        q = orient(fitted, (ne.cx, ne.cy));
+        cur = ne;
+    }
+    Some((q, cur, n))
+}
+
+/// Fits the outer ring boundary as the dot ellipse `e` scaled by `k·s` about a shifted centre
+/// `c + t`, from image gradients: each band pixel `p` with outward unit gradient `n` gives the
+/// tangent line `n·x = n·p`, and for an ellipse with shape `S = A Aᵀ` the tangent with normal
+/// `n` satisfies `n·x = n·(c + t) + s·√(nᵀ S n)` (support function). The residual is linear in
+/// (t, s): weighted least squares with weights |g|², two passes re-selecting the band.
+/// To first order in the perspective, the image of a concentric circle has the dot ellipse's
+/// shape and only its centre moves, so this constrained fit stays well-posed on the partial
+/// arcs of the filled sectors. Returns the fitted ellipse, the pixel count, and the standard
+/// error of the shift (px), the residual σ floored at 0.05 px so that poorly spread arcs (e.g.
+/// two opposite sectors) show as poorly determined.
+fn fit_support_scaled_shifted(
+    img: &GrayImageF32,
+    e: &Ellipse,
+    k: f64,
+    band_units: f64,
+    sign: f64,
+    keep: &dyn Fn(f64, f64) -> bool,
+) -> Option<(Ellipse, usize, f64)> {
+    let mut cur = Ellipse {
+        semi_major_px: e.semi_major_px * k,
+        semi_minor_px: e.semi_minor_px * k,
+        ..*e
+    };
+    let band = band_units * e.semi_minor_px;
+    let mut result = None;
+    for _ in 0..2 {
+        let q = orient(cur.conic(), (cur.cx, cur.cy));
+        let px = gradient_band(img, &q, &cur, band, sign, keep);
+        if px.len() < 12 {
+            return None;
+        }
+        let am = cur.affine();
+        let mut ata = nalgebra::Matrix3::<f64>::zeros();
+        let mut atb = nalgebra::Vector3::<f64>::zeros();
+        let mut rows = Vec::with_capacity(px.len());
+        for &(x, y, gx, gy) in &px {
+            let g2 = gx * gx + gy * gy;
+            let gn = g2.sqrt();
+            let (nx, ny) = (sign * gx / gn, sign * gy / gn);
+            // √(nᵀ A Aᵀ n) = |Aᵀ n|.
+            let hx = am[0][0] * nx + am[1][0] * ny;
+            let hy = am[0][1] * nx + am[1][1] * ny;
+            let h0 = (hx * hx + hy * hy).sqrt();
+            // n·p − n·c = n·t + s·h0
+            let rhs = nx * (x - cur.cx) + ny * (y - cur.cy);
+            let j = nalgebra::Vector3::new(nx, ny, h0);
+            ata += g2 * j * j.transpose();
+            atb += g2 * j * rhs;
+            rows.push((j, rhs, g2));
+        }
+        let chol = ata.cholesky()?;
+        let sol = chol.solve(&atb);
+        let sw: f64 = rows.iter().map(|r| r.2).sum();
+        let rss: f64 = rows
+            .iter()
+            .map(|(j, rhs, w)| w * (rhs - j.dot(&sol)).powi(2))
+            .sum();
+        let s2 = (rss / sw).max(0.05 * 0.05);
+        let cov = chol.inverse() * (sw / rows.len() as f64);
+        let sigma_t = (s2 * (cov[(0, 0)] + cov[(1, 1)])).sqrt();
+        if !(sol[2] > 0.7 && sol[2] < 1.4) {
+            return None;
+        }
+        cur = Ellipse {
+            cx: cur.cx + sol[0],
+            cy: cur.cy + sol[1],
+            semi_major_px: cur.semi_major_px * sol[2],
+            semi_minor_px: cur.semi_minor_px * sol[2],
+            angle_rad: cur.angle_rad,
+        };
+        result = Some((cur, px.len(), sigma_t));
+    }
+    result
 }
 
 fn median(v: &mut [f64]) -> f64 {
@@ -360,7 +538,6 @@ fn process_candidate(img: &GrayImageF32, b: &Blob, opts: &DetectOptions) -> Opti
         }
     }
     let e = fit.ellipse;
-    let radius = (e.semi_major_px * e.semi_minor_px).sqrt();
     if e.semi_major_px < opts.min_dot_radius_px * 0.9
         || e.semi_major_px > opts.max_dot_radius_px * 1.1
         || e.semi_minor_px < 1.0
@@ -371,6 +548,19 @@ fn process_candidate(img: &GrayImageF32, b: &Blob, opts: &DetectOptions) -> Opti
     if fit.rms > (opts.max_relative_edge_rms * e.semi_minor_px).max(0.12) {
         return None;
     }
+    // Gradient (dual-conic) refinement of the dot ellipse; the band stays inside the gap.
+    let gap_units = opts
+        .codebook
+        .as_ref()
+        .map_or(1.0, |cb| cb.ring_radii().0 - 1.0);
+    let band = (2.5 + 0.05 * e.semi_major_px)
+        .min(0.8 * e.semi_minor_px)
+        .min(0.45 * gap_units * e.semi_minor_px);
+    let (dot_conic, e) = match refine_dual(img, &e, band, sign, &|_, _| true) {
+        Some((q, ne, _)) => (q, ne),
+        None => (orient(fit.conic, (e.cx, e.cy)), e),
+    };
+    let radius = (e.semi_major_px * e.semi_minor_px).sqrt();
     let c = (e.cx, e.cy);
     let a = e.affine();
     let polarity = if b.dark {
@@ -379,8 +569,8 @@ fn process_candidate(img: &GrayImageF32, b: &Blob, opts: &DetectOptions) -> Opti
         Polarity::WhiteOnBlack
     };
     let sigma_dot = fit.rms * (2.0 / fit.n as f64).sqrt();
-    let fit_quality = (1.0 - fit.rms / (opts.max_relative_edge_rms * e.semi_minor_px).max(0.12))
-        .clamp(0.0, 1.0);
+    let fit_quality =
+        (1.0 - fit.rms / (opts.max_relative_edge_rms * e.semi_minor_px).max(0.12)).clamp(0.0, 1.0);
     let reject = |reason: RejectReason, reach: f64| {
         Some(Outcome::Reject(
             Rejected {
@@ -409,7 +599,9 @@ fn process_candidate(img: &GrayImageF32, b: &Blob, opts: &DetectOptions) -> Opti
         None => (1.6, None),
     };
     let n_gap = (SAMPLES_PER_SECTOR * 16).max(64);
-    let gap_phis: Vec<f64> = (0..n_gap).map(|i| TAU * (i as f64 + 0.5) / n_gap as f64).collect();
+    let gap_phis: Vec<f64> = (0..n_gap)
+        .map(|i| TAU * (i as f64 + 0.5) / n_gap as f64)
+        .collect();
     if sample_circle(img, c, &a, gap_rho, &gap_phis, &mut buf).is_none() {
         return if ring.is_some() {
             reject(RejectReason::BorderCut, radius * gap_rho)
@@ -477,22 +669,39 @@ fn process_candidate(img: &GrayImageF32, b: &Blob, opts: &DetectOptions) -> Opti
         return reject(RejectReason::BorderCut, radius * ro);
     }
     let quiet_ok = buf.iter().filter(|&&v| norm(v) > 0.5).count() as f64 >= 0.9 * buf.len() as f64;
-    // Sector alignment: the phase that makes sectors most uniform.
+    // Sector alignment: the phase whose whole-sector means are most decided (a misaligned
+    // grid mixes neighbouring sectors at every transition), refined to a fraction of a sample.
+    let sector_score = |off: usize| -> f64 {
+        (0..nbits)
+            .map(|s| {
+                let sum: f64 = (0..SAMPLES_PER_SECTOR)
+                    .map(|i| qm[(off + s * SAMPLES_PER_SECTOR + i) % m])
+                    .sum();
+                (sum / SAMPLES_PER_SECTOR as f64 - 0.5).abs()
+            })
+            .sum()
+    };
+    let scores: Vec<f64> = (0..SAMPLES_PER_SECTOR).map(sector_score).collect();
     let mut best = (0usize, f64::NEG_INFINITY);
-    for off in 0..SAMPLES_PER_SECTOR {
-        let mut score = 0.0;
-        for s in 0..nbits {
-            let mut sum = 0.0;
-            for i in SECTOR_MARGIN..SAMPLES_PER_SECTOR - SECTOR_MARGIN {
-                sum += qm[(off + s * SAMPLES_PER_SECTOR + i) % m];
-            }
-            let mu = sum / (SAMPLES_PER_SECTOR - 2 * SECTOR_MARGIN) as f64;
-            score += (mu - 0.5).abs();
-        }
-        if score > best.1 {
-            best = (off, score);
+    for (off, &sc) in scores.iter().enumerate() {
+        if sc > best.1 {
+            best = (off, sc);
         }
     }
+    let frac_off = {
+        let k = SAMPLES_PER_SECTOR;
+        let (sm, s0, sp) = (
+            scores[(best.0 + k - 1) % k],
+            scores[best.0],
+            scores[(best.0 + 1) % k],
+        );
+        let den = sm - 2.0 * s0 + sp;
+        if den < 0.0 {
+            (0.5 * (sm - sp) / den).clamp(-0.5, 0.5)
+        } else {
+            0.0
+        }
+    };
     let off = best.0;
     let mut code = 0u32;
     let mut min_margin = f64::INFINITY;
@@ -510,7 +719,7 @@ fn process_candidate(img: &GrayImageF32, b: &Blob, opts: &DetectOptions) -> Opti
             .count();
         let margin = 2.0 * (mu - 0.5).abs();
         min_margin = min_margin.min(margin);
-        if margin < 0.4 || disagree > 0 {
+        if margin < 0.3 || disagree * 10 > 3 * idx.len() {
             ambiguous = true;
         }
         if filled {
@@ -532,34 +741,39 @@ fn process_candidate(img: &GrayImageF32, b: &Blob, opts: &DetectOptions) -> Opti
     let mut sigma = sigma_dot;
     if opts.eccentricity_correction {
         let sector = TAU / nbits as f64;
-        let phase = TAU * off as f64 / m as f64;
-        let rays_per = 8usize;
-        let mut outer_phis = Vec::new();
-        for s in 0..nbits {
-            if code & (1 << s) == 0 {
-                continue;
-            }
-            for r in 0..rays_per {
-                let f = 0.15 + 0.7 * (r as f64 + 0.5) / rays_per as f64;
-                // Print angle -> parameter of A·(cos, sin): image uses (cos φ, −sin φ).
-                outer_phis.push(-(phase + (s as f64 + f) * sector));
-            }
-        }
-        let w = 0.3 * (ro - ri);
-        let outer_pts = ray_edges(img, c, &a, &outer_phis, ro - w, ro + w, sign, min_grad);
-        if let Some(of) = robust_fit(&outer_pts) {
-            let k2 = (ro * ro) / (ro * ro - 1.0);
-            if (of.n as f64) >= 0.6 * outer_phis.len() as f64
-                && of.rms < (0.1 * radius).max(0.25)
-            {
-                if let Some((ux, uy)) = concentric_centre(&fit.conic, &of.conic, 1.0 / ro) {
+        let phase = TAU * (off as f64 + frac_off) / m as f64;
+        let det = a[0][0] * a[1][1] - a[0][1] * a[1][0];
+        let ainv = [
+            [a[1][1] / det, -a[0][1] / det],
+            [-a[1][0] / det, a[0][0] / det],
+        ];
+        let keep = |x: f64, y: f64| -> bool {
+            let (dx, dy) = (x - c.0, y - c.1);
+            let ux = ainv[0][0] * dx + ainv[0][1] * dy;
+            let uy = ainv[1][0] * dx + ainv[1][1] * dy;
+            let print_angle = (-uy).atan2(ux);
+            let pos = ((print_angle - phase) / sector).rem_euclid(nbits as f64);
+            let s = (pos.floor() as usize).min(nbits - 1);
+            let frac = pos - pos.floor();
+            code & (1 << s) != 0 && frac > 0.2 && frac < 0.8
+        };
+        let outer_fit = fit_support_scaled_shifted(img, &e, ro, 0.45 * (ro - ri), sign, &keep);
+        if let Some((oe, n_out, sigma_t)) = outer_fit {
+            let k2 = ro * ro;
+            let sigma_corr = sigma_t / (k2 - 1.0);
+            if n_out >= 12 {
+                if let Some((ux, uy)) = concentric_centre(&dot_conic, &oe.conic(), 1.0 / ro) {
                     let shift = ((ux - e.cx).powi(2) + (uy - e.cy).powi(2)).sqrt();
-                    if shift < 0.05 * radius + 0.2 {
+                    // Apply only when the arcs determine the shift: σ ≤ 0.01 px, or the shift is
+                    // significant (> 5σ).
+                    if shift < 0.05 * radius + 0.2
+                        && (sigma_corr <= 0.01 || shift > 5.0 * sigma_corr)
+                    {
                         x = ux;
                         y = uy;
-                        let sigma_out = of.rms * (2.0 / of.n as f64).sqrt() * 3.0;
-                        sigma = ((k2 * sigma_dot).powi(2) + (sigma_out / (ro * ro - 1.0)).powi(2))
-                            .sqrt();
+                        // The outer centre enters with weight 1/(k²−1), the dot's with
+                        // k²/(k²−1) (first-order eccentricity model e ∝ R²).
+                        sigma = ((k2 / (k2 - 1.0) * sigma_dot).powi(2) + sigma_corr.powi(2)).sqrt();
                     }
                 }
             }

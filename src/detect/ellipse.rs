@@ -89,7 +89,11 @@ pub fn conic_to_ellipse(q: &[f64; 6]) -> Option<Ellipse> {
     } else {
         (l1 - c, 0.5 * b)
     };
-    let angle = if vx == 0.0 && vy == 0.0 { 0.0 } else { vy.atan2(vx) };
+    let angle = if vx == 0.0 && vy == 0.0 {
+        0.0
+    } else {
+        vy.atan2(vx)
+    };
     let mut angle = angle.rem_euclid(std::f64::consts::PI);
     if angle >= std::f64::consts::PI {
         angle = 0.0;
@@ -312,4 +316,78 @@ pub fn concentric_centre(inner: &[f64; 6], outer: &[f64; 6], ratio: f64) -> Opti
         return None;
     }
     Some((v[0] / v[2], v[1] / v[2]))
+}
+
+/// Ellipse fit from image gradients without edge points (Ouellet & Hébert, "Precise ellipse
+/// estimation without contour point extraction", MVA 2009): every pixel `p` with gradient `g`
+/// in the edge band defines the line through `p` normal to `g`, which is (nearly) tangent to
+/// the ellipse; the dual conic `C*` with `lᵀ C* l = 0` is fitted by weighted linear least
+/// squares (weights `|g|²`). The pixels are integrated over the whole blurred edge, so there is
+/// neither an edge-localisation nor an interpolation step (no pixel-locking).
+///
+/// `samples` holds (x, y, gx, gy) per pixel; `(c0, s)` is a normalisation (centre guess and
+/// scale, px). Returns the point conic `[A..F]` in pixel coordinates.
+#[must_use]
+pub fn fit_dual_conic(
+    samples: &[(f64, f64, f64, f64)],
+    c0: (f64, f64),
+    s: f64,
+) -> Option<[f64; 6]> {
+    if samples.len() < 6 || !(s > 0.0) {
+        return None;
+    }
+    let mut ata = nalgebra::Matrix5::<f64>::zeros();
+    let mut atb = nalgebra::Vector5::<f64>::zeros();
+    for &(x, y, gx, gy) in samples {
+        let g2 = gx * gx + gy * gy;
+        if g2 <= 0.0 {
+            continue;
+        }
+        let gn = g2.sqrt();
+        let (a, b) = (gx / gn, gy / gn);
+        let (xn, yn) = ((x - c0.0) / s, (y - c0.1) / s);
+        let c = -(a * xn + b * yn);
+        let row = nalgebra::Vector5::new(a * a, a * b, b * b, a * c, b * c);
+        ata += g2 * row * row.transpose();
+        atb += g2 * row * (-c * c);
+    }
+    let sol = ata.cholesky()?.solve(&atb);
+    let dual = Matrix3::new(
+        sol[0],
+        sol[1] / 2.0,
+        sol[3] / 2.0,
+        sol[1] / 2.0,
+        sol[2],
+        sol[4] / 2.0,
+        sol[3] / 2.0,
+        sol[4] / 2.0,
+        1.0,
+    );
+    let cn = dual.try_inverse()?;
+    // Back to pixels: x_n = T x_px with T = [[1/s, 0, −c0x/s], [0, 1/s, −c0y/s], [0, 0, 1]].
+    let t = Matrix3::new(
+        1.0 / s,
+        0.0,
+        -c0.0 / s,
+        0.0,
+        1.0 / s,
+        -c0.1 / s,
+        0.0,
+        0.0,
+        1.0,
+    );
+    let cp = t.transpose() * cn * t;
+    let q = [
+        cp[(0, 0)],
+        2.0 * cp[(0, 1)],
+        cp[(1, 1)],
+        2.0 * cp[(0, 2)],
+        2.0 * cp[(1, 2)],
+        cp[(2, 2)],
+    ];
+    if q.iter().all(|v| v.is_finite()) {
+        Some(q)
+    } else {
+        None
+    }
 }

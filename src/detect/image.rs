@@ -92,7 +92,11 @@ impl ImageView<'_> {
                 check_len(data.len(), width, height, stride)?;
                 let mut out = Vec::with_capacity(width * height);
                 for r in 0..height {
-                    out.extend(data[r * stride..r * stride + width].iter().map(|&v| f32::from(v)));
+                    out.extend(
+                        data[r * stride..r * stride + width]
+                            .iter()
+                            .map(|&v| f32::from(v)),
+                    );
                 }
                 GrayImageF32::new(width, height, out)
             }
@@ -158,7 +162,9 @@ impl GrayImageF32 {
         let width = img.width() as usize;
         let height = img.height() as usize;
         let data: Vec<f32> = match img {
-            image::DynamicImage::ImageLuma8(g) => g.as_raw().iter().map(|&v| f32::from(v)).collect(),
+            image::DynamicImage::ImageLuma8(g) => {
+                g.as_raw().iter().map(|&v| f32::from(v)).collect()
+            }
             image::DynamicImage::ImageLuma16(g) => {
                 g.as_raw().iter().map(|&v| f32::from(v) / 257.0).collect()
             }

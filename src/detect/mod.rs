@@ -34,6 +34,9 @@
 //! 5. `sigma_px` = RMS Sampson residual of the dot's edge points × √(2/n), the standard error of
 //!    a circle centre from `n` evenly spread edge points.
 
+// `!(x > 0.0)` is used on purpose: it also rejects NaN.
+#![allow(clippy::neg_cmp_op_on_partial_ord)]
+
 mod candidates;
 mod coded;
 pub mod ellipse;
@@ -51,7 +54,9 @@ use std::collections::HashMap;
 #[non_exhaustive]
 pub enum DetectError {
     /// An image buffer does not match its declared size.
-    #[error("image buffer of {len} elements does not hold {width}x{height} pixels with stride {stride}")]
+    #[error(
+        "image buffer of {len} elements does not hold {width}x{height} pixels with stride {stride}"
+    )]
     BadImageBuffer {
         /// Declared width, px.
         width: usize,
@@ -119,7 +124,11 @@ pub struct CodeBook {
 /// The canonical form of an `bits`-bit ring code: the minimum over its cyclic rotations.
 #[must_use]
 pub fn canonical_code(code: u32, bits: u32) -> u32 {
-    let mask = if bits >= 32 { u32::MAX } else { (1u32 << bits) - 1 };
+    let mask = if bits >= 32 {
+        u32::MAX
+    } else {
+        (1u32 << bits) - 1
+    };
     let mut c = code & mask;
     let mut best = c;
     for _ in 1..bits {
@@ -243,16 +252,17 @@ impl DetectOptions {
     /// # Errors
     /// [`DetectError::BadOption`] naming the first invalid option.
     pub fn validate(&self) -> Result<(), DetectError> {
-        let bad = |key, value: f64, expected| Err(DetectError::BadOption {
-            key,
-            value,
-            expected,
-        });
+        let bad = |key, value: f64, expected| {
+            Err(DetectError::BadOption {
+                key,
+                value,
+                expected,
+            })
+        };
         if !(self.min_dot_radius_px >= 2.0) {
             return bad("min_dot_radius_px", self.min_dot_radius_px, ">= 2");
         }
-        if !(self.max_dot_radius_px >= self.min_dot_radius_px && self.max_dot_radius_px <= 1000.0)
-        {
+        if !(self.max_dot_radius_px >= self.min_dot_radius_px && self.max_dot_radius_px <= 1000.0) {
             return bad(
                 "max_dot_radius_px",
                 self.max_dot_radius_px,
