@@ -7,6 +7,7 @@ use boresight::detect::{
     detect_coded_targets, CodeBook, DetectOptions, Detection, DetectionKind, GrayImageF32,
     Polarity, RejectReason,
 };
+use boresight::targets::Family;
 use std::f64::consts::{PI, TAU};
 
 // ---------------------------------------------------------------------------------------------
@@ -72,20 +73,27 @@ fn aicon14() -> (CodeBook, Vec<u32>) {
     let codes = aicon_codes(14);
     assert_eq!(codes.len(), 516);
     assert_eq!(codes[0], 129);
-    (
-        CodeBook::new("aicon14", 14, 2.0, 3.0, &codes, 1).expect("code book"),
-        codes,
-    )
+    // The library's family table must agree with this independent enumeration.
+    assert_eq!(Family::Aicon14.codes(), &codes[..]);
+    let cb = CodeBook::from_family(Family::Aicon14);
+    assert_eq!(
+        cb,
+        CodeBook::new("aicon14", 14, 2.0, 3.0, &codes, 1).expect("code book")
+    );
+    (cb, codes)
 }
 
 fn metashape12() -> (CodeBook, Vec<u32>) {
     let codes = metashape_codes(12);
     assert_eq!(codes.len(), 161);
     assert_eq!((codes[0], codes[1], codes[160]), (71, 75, 2015));
-    (
-        CodeBook::new("metashape12", 12, 2.25, 3.5, &codes, 1).expect("code book"),
-        codes,
-    )
+    assert_eq!(Family::Metashape12.codes(), &codes[..]);
+    let cb = CodeBook::from_family(Family::Metashape12);
+    assert_eq!(
+        cb,
+        CodeBook::new("metashape12", 12, 2.25, 3.5, &codes, 1).expect("code book")
+    );
+    (cb, codes)
 }
 
 // ---------------------------------------------------------------------------------------------

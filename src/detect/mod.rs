@@ -46,6 +46,9 @@ pub use self::coded::detect_coded_targets;
 pub use self::ellipse::Ellipse;
 pub use self::image::{GrayImageF32, ImageView};
 
+pub use crate::targets::{canonical_code, Polarity};
+
+use crate::targets::Family;
 use serde::{Deserialize, Serialize};
 use std::collections::HashMap;
 
@@ -87,16 +90,6 @@ pub enum DetectError {
     },
 }
 
-/// Contrast of a target: dark marks on a bright background or the inverse.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum Polarity {
-    /// Black dot and ring on white (the usual print).
-    BlackOnWhite,
-    /// White dot and ring on black (inverted print, retro-reflective targets).
-    WhiteOnBlack,
-}
-
 /// What a detection is.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
@@ -121,24 +114,26 @@ pub struct CodeBook {
     ids: HashMap<u32, u32>,
 }
 
-/// The canonical form of an `bits`-bit ring code: the minimum over its cyclic rotations.
-#[must_use]
-pub fn canonical_code(code: u32, bits: u32) -> u32 {
-    let mask = if bits >= 32 {
-        u32::MAX
-    } else {
-        (1u32 << bits) - 1
-    };
-    let mut c = code & mask;
-    let mut best = c;
-    for _ in 1..bits {
-        c = ((c >> 1) | ((c & 1) << (bits - 1))) & mask;
-        best = best.min(c);
-    }
-    best
-}
-
 impl CodeBook {
+    /// The code book of a [`Family`] (its codes, numbering and ring radii).
+    #[must_use]
+    pub fn from_family(family: Family) -> Self {
+        let (ring_inner, ring_outer) = family.ring_radii();
+        let ids = family
+            .codes()
+            .iter()
+            .enumerate()
+            .map(|(i, &c)| (c, i as u32 + 1))
+            .collect();
+        Self {
+            name: family.name().to_string(),
+            bits: family.bits(),
+            ring_inner,
+            ring_outer,
+            ids,
+        }
+    }
+
     /// Builds a code book. `codes[i]` is the canonical code of target id `first_id + i`
     /// (ids are 1-based as printed for all supported families, so `first_id` is normally 1).
     /// `ring_inner`, `ring_outer` are the code ring's radii in dot radii (Metashape 2.25 and
