@@ -867,3 +867,126 @@ fn real_aicon14_targets() {
     eprintln!("found {} of 12: {found:?}", found.len());
     assert!(found.len() >= 10, "found only {found:?}");
 }
+
+// ---------------------------------------------------------------------------------------------
+// Chessboards (tests/data/opencv_calib).
+
+fn data(rel: &str) -> String {
+    format!(
+        "{}/tests/data/opencv_calib/{rel}",
+        env!("CARGO_MANIFEST_DIR")
+    )
+}
+
+fn load_gray(path: &str) -> GrayImageF32 {
+    GrayImageF32::from_dynamic(&image::open(path).unwrap_or_else(|e| panic!("{path}: {e}")))
+}
+
+/// All 13 left images: 54 corners each, in OpenCV's order, against OpenCV 4.6
+/// findChessboardCorners + cornerSubPix (frozen by gen_opencv_corners.py).
+#[test]
+fn chessboard_left_set_matches_opencv() {
+    let text = std::fs::read_to_string(data("opencv_left_corners.json")).expect("reference");
+    let v: serde_json::Value = serde_json::from_str(&text).expect("json");
+    let images = v["images"].as_object().expect("images");
+    assert_eq!(images.len(), 13);
+    let mut se = 0.0;
+    let mut n = 0usize;
+    let mut worst: f64 = 0.0;
+    for (name, corners) in images {
+        let img = load_gray(&data(&format!("stereo_chessboard_9x6/{name}")));
+        let found = boresight::detect::detect_chessboard(
+            &img,
+            &boresight::detect::ChessboardOptions::new(9, 6),
+        )
+        .expect("options")
+        .unwrap_or_else(|| panic!("{name}: board not found"));
+        let reference: Vec<(f64, f64)> = corners
+            .as_array()
+            .expect("corners")
+            .iter()
+            .map(|p| (p[0].as_f64().expect("x"), p[1].as_f64().expect("y")))
+            .collect();
+        assert_eq!(found.len(), 54);
+        let mut se_img = 0.0;
+        for (k, (a, b)) in found.iter().zip(&reference).enumerate() {
+            let d2 = (a.0 - b.0).powi(2) + (a.1 - b.1).powi(2);
+            assert!(d2.sqrt() < 0.2, "{name} corner {k}: {a:?} vs OpenCV {b:?}");
+            se_img += d2;
+            worst = worst.max(d2.sqrt());
+        }
+        eprintln!("{name}: rms vs OpenCV {:.4} px", (se_img / 54.0).sqrt());
+        se += se_img;
+        n += 54;
+    }
+    let rms = (se / n as f64).sqrt();
+    eprintln!("left set: {n} corners, rms difference to OpenCV cornerSubPix {rms:.4} px, worst {worst:.4} px");
+    assert!(rms < 0.03, "rms {rms}");
+}
+
+fn read_opencv_corner_dat(path: &str) -> (usize, usize, Vec<(f64, f64)>) {
+    let text = std::fs::read_to_string(path).expect("dat");
+    let field = |k: &str| -> usize {
+        text.lines()
+            .find_map(|l| l.trim().strip_prefix(k))
+            .and_then(|v| v.trim().parse().ok())
+            .expect("field")
+    };
+    let (rows, cols) = (field("rows:"), field("cols:"));
+    let data_start = text.find('[').expect("[") + 1;
+    let data_end = text.rfind(']').expect("]");
+    let vals: Vec<f64> = text[data_start..data_end]
+        .split([',', ' ', '\n'])
+        .filter(|s| !s.trim().is_empty())
+        .map(|s| s.trim().parse().expect("number"))
+        .collect();
+    let pts = vals.chunks(2).map(|c| (c[0], c[1])).collect();
+    (rows, cols, pts)
+}
+
+/// OpenCV's detector ground truth (test_chesscorners.cpp): pattern (cols, rows) of the stored
+/// matrix; max |dx|,|dy| over the corners ≤ 2 px after refinement, the reversed order allowed
+/// (as in OpenCV's test).
+#[test]
+fn chessboard_opencv_ground_truth() {
+    let mut ok = 0;
+    for i in 1..=9 {
+        let img = load_gray(&data(&format!("cameracalibration/chess{i}.jpg")));
+        let (rows, cols, truth) =
+            read_opencv_corner_dat(&data(&format!("cameracalibration/chess_corners{i}.dat")));
+        let found = boresight::detect::detect_chessboard(
+            &img,
+            &boresight::detect::ChessboardOptions::new(cols, rows),
+        )
+        .expect("options");
+        let Some(found) = found else {
+            eprintln!("chess{i}: not found ({cols}x{rows})");
+            continue;
+        };
+        let err = |rev: bool| -> f64 {
+            found
+                .iter()
+                .enumerate()
+                .map(|(k, a)| {
+                    let b = truth[if rev { truth.len() - 1 - k } else { k }];
+                    (a.0 - b.0).abs().max((a.1 - b.1).abs())
+                })
+                .fold(0.0, f64::max)
+        };
+        let e = err(false).min(err(true));
+        eprintln!("chess{i}: {cols}x{rows} max |d| {e:.3} px");
+        assert!(e <= 2.0, "chess{i}: {e}");
+        ok += 1;
+    }
+    assert_eq!(ok, 9, "boards found");
+    // OpenCV's negatives: images without a 6x7 board.
+    for i in 1..=3 {
+        let img = load_gray(&data(&format!("cameracalibration/negative_{i}.jpg")));
+        let found = boresight::detect::detect_chessboard(
+            &img,
+            &boresight::detect::ChessboardOptions::new(6, 7),
+        )
+        .expect("options");
+        assert!(found.is_none(), "negative_{i}: a board was reported");
+    }
+}

@@ -38,10 +38,12 @@
 #![allow(clippy::neg_cmp_op_on_partial_ord)]
 
 mod candidates;
+pub mod chessboard;
 mod coded;
 pub mod ellipse;
 mod image;
 
+pub use self::chessboard::{corner_subpix, detect_chessboard, ChessboardError, ChessboardOptions};
 pub use self::coded::detect_coded_targets;
 pub use self::ellipse::Ellipse;
 pub use self::image::{GrayImageF32, ImageView};
