@@ -531,9 +531,9 @@ fn coded_targets_frontal_and_tilted_accuracy() {
     for (r, tilt, tol) in [
         (5.0, 0.0, 0.02),
         (8.0, 0.0, 0.02),
-        (8.0, 45.0, 0.04),
+        (8.0, 45.0, 0.03),
         (8.0, 60.0, 0.05),
-        (12.0, 60.0, 0.06),
+        (12.0, 60.0, 0.045),
     ] {
         let s = run_grid(
             &cb,
@@ -559,7 +559,7 @@ fn coded_targets_metashape12_tilted() {
         let s = run_grid(&cb, &codes, &ids, r, tilt, 0.8, 2.0, 99);
         assert_eq!(s.wrong, 0);
         assert_eq!(s.found, ids.len());
-        let tol = if tilt == 0.0 { 0.02 } else { 0.06 };
+        let tol = if tilt == 0.0 { 0.02 } else { 0.04 };
         assert!(s.rms < tol, "centre rms {}", s.rms);
     }
 }

@@ -375,7 +375,7 @@ fn fit_support_scaled_shifted(
     band_units: f64,
     sign: f64,
     keep: &dyn Fn(f64, f64) -> bool,
-) -> Option<(Ellipse, usize, f64)> {
+) -> Option<(Ellipse, usize, f64, f64)> {
     let mut cur = Ellipse {
         semi_major_px: e.semi_major_px * k,
         semi_minor_px: e.semi_minor_px * k,
@@ -415,9 +415,13 @@ fn fit_support_scaled_shifted(
             .iter()
             .map(|(j, rhs, w)| w * (rhs - j.dot(&sol)).powi(2))
             .sum();
-        let s2 = (rss / sw).max(0.05 * 0.05);
+        let s2 = (rss / sw).max(0.02 * 0.02);
         let cov = chol.inverse() * (sw / rows.len() as f64);
-        let sigma_t = (s2 * (cov[(0, 0)] + cov[(1, 1)])).sqrt();
+        // Conditioning of the shift: eigenvalue ratio of its 2 × 2 covariance block.
+        let (cxx, cxy, cyy) = (cov[(0, 0)], cov[(0, 1)], cov[(1, 1)]);
+        let disc = ((cxx - cyy).powi(2) + 4.0 * cxy * cxy).sqrt();
+        let cond = (0.5 * (cxx + cyy - disc)) / (0.5 * (cxx + cyy + disc));
+        let sigma_t = (s2 * (cxx + cyy)).sqrt();
         if !(sol[2] > 0.7 && sol[2] < 1.4) {
             return None;
         }
@@ -428,7 +432,7 @@ fn fit_support_scaled_shifted(
             semi_minor_px: cur.semi_minor_px * sol[2],
             angle_rad: cur.angle_rad,
         };
-        result = Some((cur, px.len(), sigma_t));
+        result = Some((cur, px.len(), sigma_t, cond));
     }
     result
 }
@@ -758,22 +762,24 @@ fn process_candidate(img: &GrayImageF32, b: &Blob, opts: &DetectOptions) -> Opti
             code & (1 << s) != 0 && frac > 0.2 && frac < 0.8
         };
         let outer_fit = fit_support_scaled_shifted(img, &e, ro, 0.45 * (ro - ri), sign, &keep);
-        if let Some((oe, n_out, sigma_t)) = outer_fit {
+        if let Some((oe, n_out, sigma_t, cond)) = outer_fit {
             let k2 = ro * ro;
             let sigma_corr = sigma_t / (k2 - 1.0);
             if n_out >= 12 {
                 if let Some((ux, uy)) = concentric_centre(&dot_conic, &oe.conic(), 1.0 / ro) {
                     let shift = ((ux - e.cx).powi(2) + (uy - e.cy).powi(2)).sqrt();
-                    // Apply only when the arcs determine the shift: σ ≤ 0.01 px, or the shift is
-                    // significant (> 5σ).
-                    if shift < 0.05 * radius + 0.2
-                        && (sigma_corr <= 0.01 || shift > 5.0 * sigma_corr)
-                    {
+                    // Apply when the correction is plausibly small and significant against its
+                    // formal σ (which is pessimistic): > 5σ, or > 1.5σ when the arcs
+                    // determine the shift in every direction.
+                    let significant = sigma_corr <= 0.01
+                        || shift > 5.0 * sigma_corr
+                        || (cond >= 0.15 && shift > 1.5 * sigma_corr);
+                    if shift < 0.05 * radius + 0.2 && significant {
                         x = ux;
                         y = uy;
-                        // The outer centre enters with weight 1/(k²−1), the dot's with
-                        // k²/(k²−1) (first-order eccentricity model e ∝ R²).
-                        sigma = ((k2 / (k2 - 1.0) * sigma_dot).powi(2) + sigma_corr.powi(2)).sqrt();
+                        // The dot centre enters with weight k²/(k²−1); the ring fit's own
+                        // contribution (weight 1/(k²−1), many pixels) is not included.
+                        sigma = k2 / (k2 - 1.0) * sigma_dot;
                     }
                 }
             }

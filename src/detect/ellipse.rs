@@ -65,7 +65,10 @@ impl Ellipse {
 /// Converts a conic to an ellipse; `None` if it is not a real ellipse.
 #[must_use]
 pub fn conic_to_ellipse(q: &[f64; 6]) -> Option<Ellipse> {
-    let [a, b, c, d, e, f] = *q;
+    // The overall scale (and sign) of a conic is arbitrary: make the quadratic form positive
+    // definite so that the smaller eigenvalue belongs to the major axis.
+    let s = if q[0] + q[2] < 0.0 { -1.0 } else { 1.0 };
+    let [a, b, c, d, e, f] = q.map(|v| v * s);
     let det = 4.0 * a * c - b * b;
     if det <= 0.0 || !det.is_finite() {
         return None;
