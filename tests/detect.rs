@@ -990,3 +990,65 @@ fn chessboard_opencv_ground_truth() {
         assert!(found.is_none(), "negative_{i}: a board was reported");
     }
 }
+
+/// A real 3000 × 2000 photo with about 100 AICON 14-bit targets (no reference upstream): the
+/// image turned by 180° must give the same ids at the turned positions (a proper rotation
+/// keeps the reading direction; a detector reading the ring the wrong way or guessing would
+/// disagree with itself), and most targets must be found.
+#[test]
+fn real_photo_rotation_consistency() {
+    let path = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/tests/data/coded_targets_real/test_data_example.jpg"
+    );
+    let g = GrayImageF32::from_dynamic(&image::open(path).expect("image"));
+    let (w, h) = (g.width(), g.height());
+    let rot: Vec<f32> = g.data().iter().rev().copied().collect();
+    let g180 = GrayImageF32::new(w, h, rot).expect("rotated");
+    let o = DetectOptions {
+        min_dot_radius_px: 2.5,
+        min_contrast: 8.0,
+        ..opts(CodeBook::from_family(Family::Aicon14))
+    };
+    let a = detect_coded_targets(&g, &o).expect("detect");
+    let b = detect_coded_targets(&g180, &o).expect("detect");
+    let coded = |r: &boresight::detect::DetectionResult| -> Vec<Detection> {
+        r.targets
+            .iter()
+            .filter(|d| d.kind == DetectionKind::Coded)
+            .cloned()
+            .collect()
+    };
+    let (ca, cb) = (coded(&a), coded(&b));
+    eprintln!(
+        "coded {} / {} (turned), uncoded {}, rejected {}",
+        ca.len(),
+        cb.len(),
+        a.targets.len() - ca.len(),
+        a.rejected.len()
+    );
+    let mut matched = 0;
+    let mut se = 0.0;
+    for d in &ca {
+        let (xr, yr) = (w as f64 - 1.0 - d.x, h as f64 - 1.0 - d.y);
+        if let Some(e) = cb
+            .iter()
+            .find(|e| ((e.x - xr).powi(2) + (e.y - yr).powi(2)).sqrt() < 1.0)
+        {
+            assert_eq!(
+                d.id, e.id,
+                "id changed under a 180° turn at ({:.1}, {:.1})",
+                d.x, d.y
+            );
+            matched += 1;
+            se += (e.x - xr).powi(2) + (e.y - yr).powi(2);
+        }
+    }
+    let rms = (se / matched.max(1) as f64).sqrt();
+    eprintln!("matched {matched}, centre rms between the two runs {rms:.4} px");
+    // 55 are decoded at the time of writing; the rest are cut by the border, have the sheet
+    // edge inside their quiet zone, or are too blurred/small to read every sector.
+    assert!(ca.len() >= 50, "only {} coded targets", ca.len());
+    assert!(matched as f64 >= 0.9 * ca.len() as f64);
+    assert!(rms < 0.05, "rms {rms}");
+}
