@@ -916,6 +916,12 @@ fn chessboard_left_set_matches_opencv() {
             worst = worst.max(d2.sqrt());
         }
         eprintln!("{name}: rms vs OpenCV {:.4} px", (se_img / 54.0).sqrt());
+        let dets = boresight::detect::chessboard_detections(&found);
+        let j = serde_json::to_value(&dets[53]).expect("json");
+        assert_eq!(
+            (j["id"].as_u64(), j["kind"].as_str()),
+            (Some(53), Some("chessboard"))
+        );
         se += se_img;
         n += 54;
     }

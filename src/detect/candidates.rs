@@ -14,7 +14,6 @@ use rayon::prelude::*;
 
 /// A connected component of dark (`dark = true`) or bright pixels, with its moments.
 #[derive(Debug, Clone)]
-#[allow(dead_code)] // area and bounding box: diagnostics, not used by the fit yet
 pub(crate) struct Blob {
     /// Dark component (candidate of a black dot on white) or bright one.
     pub dark: bool,

@@ -484,3 +484,27 @@ fn order_like_opencv(
     }
     best.map(|b| b.1)
 }
+
+/// The corners of [`detect_chessboard`] as [`Detection`](super::Detection)s for the detection
+/// output contract: `kind: chessboard`, `id` = row-major corner index (OpenCV's order),
+/// `sigma_px`, `radius_px` and `confidence` left at 0, 0 and 1 (no per-corner estimate yet).
+#[must_use]
+pub fn chessboard_detections(corners: &[(f64, f64)]) -> Vec<super::Detection> {
+    corners
+        .iter()
+        .enumerate()
+        .map(|(i, &(x, y))| super::Detection {
+            id: Some(i as u32),
+            family: None,
+            kind: super::DetectionKind::Chessboard,
+            x,
+            y,
+            sigma_px: 0.0,
+            radius_px: 0.0,
+            confidence: 1.0,
+            polarity: None,
+            ellipse: None,
+            code: None,
+        })
+        .collect()
+}

@@ -483,6 +483,14 @@ fn process_candidate(img: &GrayImageF32, b: &Blob, opts: &DetectOptions) -> Opti
     if !(l2 > 0.0) || l2 / l1 < 0.04 {
         return None;
     }
+    // A filled ellipse has area 4π·√(λ1 λ2); components up to the threshold window size are
+    // filled (larger dots may be annuli, see `candidates`), so ragged or hollow small blobs
+    // (texture, text, noise) are dropped before any edge work.
+    let extent = (b.x1 - b.x0).max(b.y1 - b.y0) + 1;
+    let fill = f64::from(b.area) / (4.0 * std::f64::consts::PI * (l1 * l2).sqrt());
+    if extent <= 32 && !(0.6..=1.3).contains(&fill) {
+        return None;
+    }
     let angle = 0.5 * (2.0 * b.sxy).atan2(b.sxx - b.syy);
     let e0 = Ellipse {
         cx: b.cx,
@@ -495,6 +503,27 @@ fn process_candidate(img: &GrayImageF32, b: &Blob, opts: &DetectOptions) -> Opti
         return None;
     }
     let sign = if b.dark { 1.0 } else { -1.0 };
+    // Cheap contrast check before any edge work: the centre against 8 points just outside the
+    // moment ellipse must differ by the minimum contrast, with the blob's polarity, at ≥ 6.
+    {
+        let a0 = e0.affine();
+        let centre = f64::from(img.sample(e0.cx, e0.cy)?);
+        let mut ok = 0;
+        for k in 0..8 {
+            let t = TAU * k as f64 / 8.0;
+            let (c, s) = (1.7 * t.cos(), 1.7 * t.sin());
+            let x = e0.cx + a0[0][0] * c + a0[0][1] * s;
+            let y = e0.cy + a0[1][0] * c + a0[1][1] * s;
+            if let Some(v) = img.sample(x, y) {
+                if sign * (f64::from(v) - centre) >= f64::from(opts.min_contrast) {
+                    ok += 1;
+                }
+            }
+        }
+        if ok < 6 {
+            return None;
+        }
+    }
     let min_grad = f64::from(opts.min_contrast) * 0.15;
     let n_rays = |e: &Ellipse| -> usize {
         let perim = TAU * (0.5 * (e.semi_major_px.powi(2) + e.semi_minor_px.powi(2))).sqrt();

@@ -43,7 +43,9 @@ mod coded;
 pub mod ellipse;
 mod image;
 
-pub use self::chessboard::{corner_subpix, detect_chessboard, ChessboardError, ChessboardOptions};
+pub use self::chessboard::{
+    chessboard_detections, corner_subpix, detect_chessboard, ChessboardError, ChessboardOptions,
+};
 pub use self::coded::detect_coded_targets;
 pub use self::ellipse::Ellipse;
 pub use self::image::{GrayImageF32, ImageView};
