@@ -1058,3 +1058,40 @@ fn real_photo_rotation_consistency() {
     assert!(matched as f64 >= 0.9 * ca.len() as f64);
     assert!(rms < 0.05, "rms {rms}");
 }
+
+#[test]
+fn image_views_and_options_are_checked() {
+    use boresight::detect::{DetectError, ImageView};
+    let data = [0u8, 10, 20, 99, 30, 40, 50, 99];
+    let v = ImageView::U8 {
+        data: &data,
+        width: 3,
+        height: 2,
+        stride: 4,
+    };
+    let g = v.to_gray_f32().expect("view");
+    assert_eq!(g.data(), &[0.0, 10.0, 20.0, 30.0, 40.0, 50.0]);
+    // Bilinear sampling at a pixel centre and between centres (OpenCV convention).
+    assert_eq!(g.sample(1.0, 0.0), Some(10.0));
+    assert_eq!(g.sample(0.5, 0.5), Some(20.0));
+    let short = ImageView::U16 {
+        data: &[1, 2, 3],
+        width: 2,
+        height: 2,
+        stride: 2,
+    };
+    assert!(matches!(
+        short.to_gray_f32(),
+        Err(DetectError::BadImageBuffer { len: 3, .. })
+    ));
+    let o = DetectOptions {
+        min_dot_radius_px: f64::NAN,
+        ..DetectOptions::default()
+    };
+    let err = detect_coded_targets(&g, &o).expect_err("NaN radius");
+    assert!(err.to_string().contains("min_dot_radius_px"), "{err}");
+    assert!(
+        CodeBook::new("x", 12, 2.0, 3.0, &[72], 1).is_err(),
+        "72 is not canonical"
+    );
+}

@@ -17,22 +17,33 @@
 //!
 //! ## Pipeline (coded targets and dots, [`detect_coded_targets`])
 //! 1. Candidates: a tile min/max adaptive threshold and connected components of dark and
-//!    bright pixels in one linear pass (`candidates`), rows in parallel.
-//! 2. Dot edge: subpixel edge points along rays from the blob centre (maximum of the
-//!    directional derivative of the bicubic-interpolated image, parabolic peak), a
-//!    gradient-weighted direct least-squares ellipse fit with iterative rejection of edge points
-//!    by their Sampson distance (`ellipse`).
-//! 3. Code: the ring is sampled at several radii between the inner and the outer ring radius
-//!    along the dot ellipse, normalised by the dot and background intensities, aligned to the
-//!    sector grid, and voted per sector; ambiguous sectors, a non-uniform gap between dot and
-//!    ring, a disturbed quiet zone, a code that is not in the family, or any sample outside the
-//!    image reject the candidate (never a guess).
-//! 4. Centre: the ring's inner and outer boundaries are fitted on the filled sectors; the image
-//!    of the true centre is the singular point of the degenerate member of the pencil of the
-//!    dot conic and a ring conic ([`ellipse::concentric_centre`]), which removes the
-//!    perspective (eccentricity) bias of the plain ellipse centre.
-//! 5. `sigma_px` = RMS Sampson residual of the dot's edge points × √(2/n), the standard error of
-//!    a circle centre from `n` evenly spread edge points.
+//!    bright pixels in one linear pass over run-length encoded rows (`candidates`), rows in
+//!    parallel; cheap fill-ratio and contrast checks drop texture before any edge work.
+//!    Candidates are then processed in parallel (rayon).
+//! 2. Dot ellipse: subpixel edge points along rays from the blob centre (maximum of the
+//!    directional derivative of the bicubic-interpolated image, parabolic peak) and a
+//!    gradient-weighted direct least-squares fit (Halíř–Flusser) with rejection of edge points
+//!    by their Sampson distance; then the final ellipse from image gradients without edge
+//!    points, the dual-conic fit of Ouellet & Hébert ([`ellipse::fit_dual_conic`]) over a band
+//!    around the edge that stays inside the gap between dot and ring.
+//! 3. Code: the ring is sampled at three radii between the inner and the outer ring radius
+//!    along the dot ellipse, normalised by the dot and background (gap) intensities, aligned to
+//!    the sector grid (phase refined to a fraction of a sample) and voted per sector; a sector
+//!    that is not clearly filled or empty, a non-uniform gap between dot and ring, a disturbed
+//!    quiet zone, a code that is not in the family, or any sample outside the image rejects the
+//!    candidate (never a guess). A dot whose ring band is empty is an `uncoded` dot.
+//! 4. Centre: the outer ring boundary is fitted on the filled sectors from image gradients as
+//!    the dot ellipse scaled and shifted (support-function least squares, well posed on partial
+//!    arcs); the image of the true centre is the singular point of the degenerate member of the
+//!    pencil of the dot conic and that ring conic ([`ellipse::concentric_centre`]), which
+//!    removes the perspective (eccentricity) bias of the plain ellipse centre. The correction
+//!    is applied when it is significant and plausibly small; [`Detection::ellipse`] keeps the
+//!    plain dot ellipse.
+//! 5. `sigma_px` = RMS Sampson residual of the dot's ray edge points × √(2/n) (the standard
+//!    error of a circle centre from `n` evenly spread edge points), × k²/(k²−1) when the
+//!    eccentricity correction (ring radius k dot radii) was applied.
+//!
+//! Chessboards: [`detect_chessboard`] (see [`chessboard`] for the corner order).
 
 // `!(x > 0.0)` is used on purpose: it also rejects NaN.
 #![allow(clippy::neg_cmp_op_on_partial_ord)]
