@@ -386,6 +386,8 @@ fn grid_scene(
 }
 
 struct Score {
+    /// RMS over found targets of the reported `sigma_px` (per coordinate).
+    sigma: f64,
     found: usize,
     wrong: usize,
     rms: f64,
@@ -397,6 +399,7 @@ fn score(dets: &[Detection], truth: &[(u32, f64, f64)], max_dist: f64) -> Score 
     let mut wrong = 0;
     let mut se = 0.0;
     let mut se_plain = 0.0;
+    let mut ss = 0.0;
     for d in dets.iter().filter(|d| d.kind == DetectionKind::Coded) {
         let near = truth
             .iter()
@@ -404,6 +407,7 @@ fn score(dets: &[Detection], truth: &[(u32, f64, f64)], max_dist: f64) -> Score 
         match near {
             Some(t) if Some(t.0) == d.id => {
                 found += 1;
+                ss += d.sigma_px * d.sigma_px;
                 se += (t.1 - d.x).powi(2) + (t.2 - d.y).powi(2);
                 let e = d.ellipse.expect("ellipse");
                 se_plain += (t.1 - e.cx).powi(2) + (t.2 - e.cy).powi(2);
@@ -413,6 +417,7 @@ fn score(dets: &[Detection], truth: &[(u32, f64, f64)], max_dist: f64) -> Score 
     }
     let n = found.max(1) as f64;
     Score {
+        sigma: (ss / n).sqrt(),
         found,
         wrong,
         rms: (se / n).sqrt(),
@@ -509,13 +514,14 @@ fn run_grid(
     let res = detect_coded_targets(&img, &opts(cb.clone())).expect("detect");
     let s = score(&res.targets, &truth, r_px);
     eprintln!(
-        "{} r={r_px} tilt={tilt_deg} blur={blur} noise={noise}: found {}/{} wrong {} rms {:.4} px (plain ellipse {:.4})",
+        "{} r={r_px} tilt={tilt_deg} blur={blur} noise={noise}: found {}/{} wrong {} rms {:.4} px (plain ellipse {:.4}), reported sigma {:.4} px/coord",
         cb.name(),
         s.found,
         ids.len(),
         s.wrong,
         s.rms,
-        s.rms_plain
+        s.rms_plain,
+        s.sigma
     );
     s
 }
@@ -548,6 +554,14 @@ fn coded_targets_frontal_and_tilted_accuracy() {
         assert_eq!(s.wrong, 0, "wrong ids at r={r} tilt={tilt}");
         assert_eq!(s.found, ids.len(), "recall at r={r} tilt={tilt}");
         assert!(s.rms < tol, "centre rms {} px at r={r} tilt={tilt}", s.rms);
+        // The reported sigma_px (per coordinate) predicts the actual per-coordinate error
+        // within a factor 2.5 (it does not model the residual bias at strong tilt).
+        let per_coord = s.rms / std::f64::consts::SQRT_2;
+        assert!(
+            s.sigma > per_coord / 2.5 && s.sigma < per_coord * 2.5,
+            "sigma_px {} vs actual {per_coord} at r={r} tilt={tilt}",
+            s.sigma
+        );
     }
 }
 
