@@ -1109,3 +1109,42 @@ fn image_views_and_options_are_checked() {
         "72 is not canonical"
     );
 }
+
+/// Degenerate inputs never panic: tiny images, flat images, pure noise (no coded target may
+/// come out of noise), and boards larger than the image.
+#[test]
+fn degenerate_images_do_not_panic() {
+    let o = opts(CodeBook::from_family(Family::Metashape12));
+    for (w, h) in [(1, 1), (2, 3), (7, 5), (40, 1), (64, 64)] {
+        let flat = GrayImageF32::new(w, h, vec![128.0; w * h]).expect("image");
+        let r = detect_coded_targets(&flat, &o).expect("detect");
+        assert!(r.targets.is_empty());
+        let cb = boresight::detect::detect_chessboard(
+            &flat,
+            &boresight::detect::ChessboardOptions::new(9, 6),
+        )
+        .expect("options");
+        assert!(cb.is_none());
+    }
+    let mut rng = Rng(12345);
+    let (w, h) = (300, 200);
+    let noise: Vec<f32> = (0..w * h).map(|_| (rng.next() * 255.0) as f32).collect();
+    let img = GrayImageF32::new(w, h, noise).expect("image");
+    let r = detect_coded_targets(&img, &o).expect("detect");
+    assert!(
+        r.targets.iter().all(|d| d.kind != DetectionKind::Coded),
+        "{:?}",
+        r.targets
+    );
+    let cb = boresight::detect::detect_chessboard(
+        &img,
+        &boresight::detect::ChessboardOptions::new(4, 3),
+    )
+    .expect("options");
+    assert!(cb.is_none());
+    assert!(boresight::detect::detect_chessboard(
+        &img,
+        &boresight::detect::ChessboardOptions::new(1, 3)
+    )
+    .is_err());
+}

@@ -421,6 +421,9 @@ pub fn detect_chessboard(
             let Some(raw) = raw else {
                 continue;
             };
+            if !squares_alternate(&raw, pw, ph, blurred.as_ref()) {
+                continue;
+            }
             let Some(ordered) = order_like_opencv(&raw, pw, ph, blurred.as_ref()) else {
                 continue;
             };
@@ -440,6 +443,48 @@ pub fn detect_chessboard(
         }
     }
     Ok(None)
+}
+
+/// The squares between the corners must alternate dark and light like a chessboard: the two
+/// colour classes differ by ≥ 20 grey levels and every square lies clearly on its side.
+fn squares_alternate(raw: &[(f64, f64)], pw: usize, ph: usize, img: Option<&GrayImageF32>) -> bool {
+    let Some(img) = img else {
+        return false;
+    };
+    let mut vals = Vec::with_capacity((pw - 1) * (ph - 1));
+    for r in 0..ph - 1 {
+        for c in 0..pw - 1 {
+            let p = [
+                raw[r * pw + c],
+                raw[r * pw + c + 1],
+                raw[(r + 1) * pw + c],
+                raw[(r + 1) * pw + c + 1],
+            ];
+            let x = p.iter().map(|q| q.0).sum::<f64>() / 4.0;
+            let y = p.iter().map(|q| q.1).sum::<f64>() / 4.0;
+            let Some(v) = img.sample(x, y) else {
+                return false;
+            };
+            vals.push(((r + c) % 2, f64::from(v)));
+        }
+    }
+    let mean = |k: usize| {
+        let (s, n) = vals
+            .iter()
+            .filter(|v| v.0 == k)
+            .fold((0.0, 0usize), |(s, n), v| (s + v.1, n + 1));
+        s / n.max(1) as f64
+    };
+    let (m0, m1) = (mean(0), mean(1));
+    let d = (m0 - m1).abs();
+    if d < 20.0 {
+        return false;
+    }
+    let mid = 0.5 * (m0 + m1);
+    vals.iter().all(|&(k, v)| {
+        let m = if k == 0 { m0 } else { m1 };
+        (v - mid) * (m - mid) > 0.0 && (v - mid).abs() >= 0.25 * d
+    })
 }
 
 /// Chooses among the four row-major orderings with `pw` corners per row (flips of rows and
