@@ -1148,3 +1148,55 @@ fn degenerate_images_do_not_panic() {
     )
     .is_err());
 }
+
+/// Large dots (up to the 80 px design limit): the threshold leaves the interior of big dots
+/// unclassified, so their components are annuli; they must still be found and read.
+#[test]
+fn large_dots_are_read() {
+    let (cb, codes) = aicon14();
+    for (r, tilt, id) in [(40.0, 30.0, 77u32), (75.0, 0.0, 301)] {
+        let size = (2.0 * 3.0 * r * 1.4) as usize;
+        let c = size as f64 / 2.0 + 0.3;
+        let hm = target_homography(
+            2000.0,
+            (c, c),
+            c,
+            c,
+            2000.0 / r,
+            f64::to_radians(tilt),
+            0.4,
+            1.0,
+        );
+        let scene = Scene {
+            w: size,
+            h: size,
+            bg: 210.0,
+            fg: 35.0,
+            targets: vec![Target {
+                h: hm,
+                code: codes[(id - 1) as usize],
+                bits: 14,
+                ring: (2.0, 3.0),
+            }],
+            occluders: vec![],
+            ramp: 0.3,
+        };
+        let img = render(&scene, 1.0, 2.0, id.into());
+        let res = detect_coded_targets(&img, &opts(cb.clone())).expect("detect");
+        let (tx, ty) = apply(&hm, 0.0, 0.0);
+        let coded: Vec<&Detection> = res
+            .targets
+            .iter()
+            .filter(|d| d.kind == DetectionKind::Coded)
+            .collect();
+        assert_eq!(coded.len(), 1, "r={r}: {:?}", res.targets);
+        let d = coded[0];
+        let err = ((d.x - tx).powi(2) + (d.y - ty).powi(2)).sqrt();
+        eprintln!(
+            "r={r} tilt={tilt}: id {:?} radius {:.2} error {err:.4} px",
+            d.id, d.radius_px
+        );
+        assert_eq!(d.id, Some(id));
+        assert!(err < 0.05, "r={r}: centre error {err}");
+    }
+}
