@@ -994,7 +994,12 @@ fn chessboard_opencv_ground_truth() {
                 .fold(0.0, f64::max)
         };
         let e = err(false).min(err(true));
-        eprintln!("chess{i}: {cols}x{rows} max |d| {e:.3} px");
+        let order = if err(false) <= err(true) {
+            "same order"
+        } else {
+            "reversed order"
+        };
+        eprintln!("chess{i}: {cols}x{rows} max |d| {e:.3} px ({order} as the ground truth)");
         assert!(e <= 2.0, "chess{i}: {e}");
         ok += 1;
     }

@@ -7,9 +7,12 @@
 //! `tests/data/opencv_calib/README.md`): row-major with `pattern_width` corners per row; corner 0
 //! is the board corner whose diagonal neighbour square (between corners 0, 1, W and W+1) is
 //! dark, and rows advance so that `(c1 − c0) × (cW − c0) > 0` in pixel coordinates (clockwise on
-//! the screen). When the colours cannot decide (both board dimensions of the same parity, the
-//! pattern is symmetric under a half turn), the first row is the upper one, as OpenCV does for
-//! even×even patterns. Pixel convention: OpenCV's (centre of the top-left pixel at (0, 0)).
+//! the screen). When the colours cannot decide (the colouring is symmetric under a half turn:
+//! both pattern dimensions even, or both odd), the first row is the upper one. For even×even
+//! patterns that is OpenCV's rule too; for odd×odd patterns (e.g. 5×7) OpenCV's choice comes
+//! from its internal contour order and is not reproduced: on OpenCV's `chess1..7.jpg` our
+//! order is the reverse of OpenCV's on 6 of 7 images (OpenCV's own test accepts either).
+//! Pixel convention: OpenCV's (centre of the top-left pixel at (0, 0)).
 
 use super::image::GrayImageF32;
 
