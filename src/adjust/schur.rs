@@ -1,0 +1,948 @@
+//! Block structure of the normal equations and the Schur-complement linear solver.
+//!
+//! Unknowns are split into *cameras* (every free non-point block, plus point blocks that share
+//! a residual with another point block) and *points* (eliminated). With H = JᵀJ and g = Jᵀr in
+//! Jacobi-scaled variables, the damped system
+//! ```text
+//! [U + μD_c   W      ] [δc]   [−g_c]
+//! [Wᵀ         V + μD_p] [δp] = [−g_p]
+//! ```
+//! is reduced to S δc = −g_c + W V⁻¹ g_p with S = U + μD_c − W V⁻¹ Wᵀ; then
+//! δp = −V⁻¹(g_p + Wᵀ δc). V is block diagonal (one small block per point, inverted by
+//! Cholesky), S is stored as the lower triangle of a block-sparse CSC matrix whose pattern
+//! comes from co-observation, factorised densely (faer LLT) or sparsely (faer sparse
+//! Cholesky, AMD ordering; symbolic analysis once per solve, numeric factorisation per step).
+
+// Index loops are the clearest form of these small dense kernels.
+#![allow(clippy::needless_range_loop)]
+
+use super::error::AdjustError;
+use super::problem::{BlockKind, Problem};
+use super::summary::LinearSolverType;
+use faer::dyn_stack::{MemBuffer, MemStack};
+use faer::sparse::linalg::cholesky::{
+    factorize_symbolic_cholesky, CholeskySymbolicParams, SymbolicCholesky, SymmetricOrdering,
+};
+use faer::sparse::{SparseColMatRef, SymbolicSparseColMat};
+use faer::{Conj, Mat, MatMut, Par, Side};
+use rayon::prelude::*;
+
+/// Role of a parameter block.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub(crate) enum Role {
+    Cam(usize),
+    Point(usize),
+    Const,
+}
+
+/// One block slot of one residual.
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct Slot {
+    pub role: Role,
+    /// Offset of this slot's Jacobian block in the residual's Jacobian buffer.
+    pub joff: usize,
+    /// Block size.
+    pub n: usize,
+    /// Camera–point pair (for camera slots of residuals with a point), else `usize::MAX`.
+    pub pair: usize,
+}
+
+/// A pointer that may be shared between threads writing disjoint ranges.
+#[derive(Clone, Copy)]
+struct SyncPtr(*mut f64);
+// SAFETY: only used to hand disjoint sub-slices of one buffer to parallel tasks.
+unsafe impl Send for SyncPtr {}
+unsafe impl Sync for SyncPtr {}
+impl SyncPtr {
+    /// # Safety
+    /// `off..off+len` must be in bounds and not accessed by any other task concurrently.
+    #[allow(clippy::mut_from_ref)]
+    unsafe fn slice<'a>(self, off: usize, len: usize) -> &'a mut [f64] {
+        std::slice::from_raw_parts_mut(self.0.add(off), len)
+    }
+}
+
+/// Static structure of a problem for the Schur solver (built once per solve).
+pub(crate) struct Structure {
+    pub roles: Vec<Role>,
+    pub cam_block: Vec<usize>,
+    pub cam_off: Vec<usize>,
+    pub cam_size: Vec<usize>,
+    pub nc: usize,
+    pub pt_block: Vec<usize>,
+    pub pt_off: Vec<usize>,
+    pub pt_size: Vec<usize>,
+    pub np: usize,
+    pub v_off: Vec<usize>,
+    pub v_len: usize,
+    pub pair_cam: Vec<usize>,
+    pub w_off: Vec<usize>,
+    pub w_len: usize,
+    /// Pairs of point p: `pt_pair_start[p]..pt_pair_start[p+1]`.
+    pub pt_pair_start: Vec<usize>,
+    /// Active residuals (indices into the problem).
+    pub active: Vec<usize>,
+    /// Slots per residual (empty for inactive residuals).
+    pub slots: Vec<Vec<Slot>>,
+    /// Residual components per residual.
+    pub m: Vec<usize>,
+    /// Point residuals: CSR over points of (residual, point slot).
+    pub pt_res_start: Vec<usize>,
+    pub pt_res: Vec<(usize, usize)>,
+    /// Camera residuals: CSR over cameras of (residual, slot).
+    pub cam_res_start: Vec<usize>,
+    pub cam_res: Vec<(usize, usize)>,
+    /// Camera points: CSR over cameras of (point, pair).
+    pub cam_pts_start: Vec<usize>,
+    pub cam_pts: Vec<(usize, usize)>,
+    /// Row blocks of each column block (sorted, first is the diagonal) and their prefix.
+    pub col_rows: Vec<Vec<usize>>,
+    pub col_pref: Vec<Vec<usize>>,
+    pub col_ptr: Vec<usize>,
+    pub row_idx: Vec<usize>,
+    pub cam_fixed: Vec<bool>,
+    pub pt_fixed: Vec<bool>,
+    pub num_residual_components: usize,
+}
+
+impl Structure {
+    pub(crate) fn new(problem: &Problem) -> Self {
+        let nb = problem.blocks.len();
+        let active: Vec<usize> = (0..problem.residuals.len())
+            .filter(|&i| problem.residuals[i].active)
+            .collect();
+        // A point block sharing a residual with another point block is kept as a camera.
+        let mut demote = vec![false; nb];
+        for &r in &active {
+            let pts: Vec<usize> = problem.residuals[r]
+                .blocks
+                .iter()
+                .map(|b| b.0)
+                .filter(|&b| {
+                    problem.blocks[b].kind == BlockKind::Point && !problem.blocks[b].constant
+                })
+                .collect();
+            if pts.len() > 1 {
+                pts.iter().for_each(|&b| demote[b] = true);
+            }
+        }
+        let mut roles = vec![Role::Const; nb];
+        let (mut cam_block, mut cam_off, mut cam_size, mut cam_fixed) =
+            (vec![], vec![], vec![], vec![]);
+        let (mut pt_block, mut pt_off, mut pt_size, mut pt_fixed) =
+            (vec![], vec![], vec![], vec![]);
+        let (mut nc, mut np) = (0, 0);
+        let (mut v_off, mut v_len) = (vec![], 0);
+        for (b, blk) in problem.blocks.iter().enumerate() {
+            let n = blk.values.len();
+            if blk.constant || n == 0 {
+                continue;
+            }
+            if blk.kind == BlockKind::Point && !demote[b] {
+                roles[b] = Role::Point(pt_block.len());
+                pt_block.push(b);
+                pt_off.push(np);
+                pt_size.push(n);
+                pt_fixed.extend_from_slice(&blk.fixed);
+                v_off.push(v_len);
+                v_len += n * n;
+                np += n;
+            } else {
+                roles[b] = Role::Cam(cam_block.len());
+                cam_block.push(b);
+                cam_off.push(nc);
+                cam_size.push(n);
+                cam_fixed.extend_from_slice(&blk.fixed);
+                nc += n;
+            }
+        }
+        let ncam = cam_block.len();
+        let npt = pt_block.len();
+        // Residual slots and point/camera incidence.
+        let mut slots = vec![Vec::new(); problem.residuals.len()];
+        let mut m = vec![0; problem.residuals.len()];
+        let mut pt_res_lists: Vec<Vec<(usize, usize)>> = vec![Vec::new(); npt];
+        let mut cam_res_lists: Vec<Vec<(usize, usize)>> = vec![Vec::new(); ncam];
+        let mut num_residual_components = 0;
+        for &r in &active {
+            let rb = &problem.residuals[r];
+            m[r] = rb.inv_sigma.len();
+            num_residual_components += m[r];
+            let mut joff = 0;
+            let mut sl = Vec::with_capacity(rb.blocks.len());
+            for (s, (b, &n)) in rb.blocks.iter().zip(&rb.sizes).enumerate() {
+                let role = roles[b.0];
+                match role {
+                    Role::Point(p) => pt_res_lists[p].push((r, s)),
+                    Role::Cam(c) => cam_res_lists[c].push((r, s)),
+                    Role::Const => {}
+                }
+                sl.push(Slot {
+                    role,
+                    joff,
+                    n,
+                    pair: usize::MAX,
+                });
+                joff += m[r] * n;
+            }
+            slots[r] = sl;
+        }
+        // Camera-point pairs, grouped by point.
+        let mut pair_cam = vec![];
+        let mut w_off = vec![];
+        let mut w_len = 0;
+        let mut pt_pair_start = vec![0];
+        let mut cam_pts_lists: Vec<Vec<(usize, usize)>> = vec![Vec::new(); ncam];
+        for p in 0..npt {
+            let mut cams: Vec<usize> = vec![];
+            for &(r, _) in &pt_res_lists[p] {
+                for s in &slots[r] {
+                    if let Role::Cam(c) = s.role {
+                        cams.push(c);
+                    }
+                }
+            }
+            cams.sort_unstable();
+            cams.dedup();
+            let first = pair_cam.len();
+            for &c in &cams {
+                cam_pts_lists[c].push((p, pair_cam.len()));
+                pair_cam.push(c);
+                w_off.push(w_len);
+                w_len += cam_size[c] * pt_size[p];
+            }
+            for &(r, _) in &pt_res_lists[p] {
+                for s in slots[r].iter_mut() {
+                    if let Role::Cam(c) = s.role {
+                        // cams is sorted: binary search for the pair.
+                        if let Ok(k) = cams.binary_search(&c) {
+                            s.pair = first + k;
+                        }
+                    }
+                }
+            }
+            pt_pair_start.push(pair_cam.len());
+        }
+        // Column row-block lists (lower triangle, i ≥ j).
+        let mut col_rows: Vec<Vec<usize>> = (0..ncam).map(|j| vec![j]).collect();
+        for &r in &active {
+            let cams: Vec<usize> = slots[r]
+                .iter()
+                .filter_map(|s| match s.role {
+                    Role::Cam(c) => Some(c),
+                    _ => None,
+                })
+                .collect();
+            for &a in &cams {
+                for &b in &cams {
+                    if a > b {
+                        col_rows[b].push(a);
+                    }
+                }
+            }
+        }
+        for p in 0..npt {
+            let cams = &pair_cam[pt_pair_start[p]..pt_pair_start[p + 1]];
+            for (k, &b) in cams.iter().enumerate() {
+                for &a in &cams[k + 1..] {
+                    col_rows[b].push(a);
+                }
+            }
+        }
+        let mut col_pref = Vec::with_capacity(ncam);
+        for rows in col_rows.iter_mut() {
+            rows[1..].sort_unstable();
+            rows.dedup();
+            let mut pref = vec![0; rows.len()];
+            let mut acc = 0;
+            for k in 1..rows.len() {
+                pref[k] = acc;
+                acc += cam_size[rows[k]];
+            }
+            col_pref.push(pref);
+        }
+        let mut col_ptr = vec![0];
+        let mut row_idx = vec![];
+        for j in 0..ncam {
+            let nj = cam_size[j];
+            for b in 0..nj {
+                for a in b..nj {
+                    row_idx.push(cam_off[j] + a);
+                }
+                for &i in &col_rows[j][1..] {
+                    for a in 0..cam_size[i] {
+                        row_idx.push(cam_off[i] + a);
+                    }
+                }
+                col_ptr.push(row_idx.len());
+            }
+        }
+        let csr = |lists: Vec<Vec<(usize, usize)>>| {
+            let mut start = vec![0];
+            let mut all = vec![];
+            for l in lists {
+                all.extend(l);
+                start.push(all.len());
+            }
+            (start, all)
+        };
+        let (pt_res_start, pt_res) = csr(pt_res_lists);
+        let (cam_res_start, cam_res) = csr(cam_res_lists);
+        let (cam_pts_start, cam_pts) = csr(cam_pts_lists);
+        Structure {
+            roles,
+            cam_block,
+            cam_off,
+            cam_size,
+            nc,
+            pt_block,
+            pt_off,
+            pt_size,
+            np,
+            v_off,
+            v_len,
+            pair_cam,
+            w_off,
+            w_len,
+            pt_pair_start,
+            active,
+            slots,
+            m,
+            pt_res_start,
+            pt_res,
+            cam_res_start,
+            cam_res,
+            cam_pts_start,
+            cam_pts,
+            col_rows,
+            col_pref,
+            col_ptr,
+            row_idx,
+            cam_fixed,
+            pt_fixed,
+            num_residual_components,
+        }
+    }
+
+    /// Position in the CSC value array of entry (row `a` of block `col_rows[j][k]`, column
+    /// `b` of block `j`); for the diagonal block (k = 0) only a ≥ b is stored.
+    #[inline]
+    pub(crate) fn pos(&self, j: usize, k: usize, a: usize, b: usize) -> usize {
+        let base = self.col_ptr[self.cam_off[j] + b];
+        if k == 0 {
+            base + a - b
+        } else {
+            base + (self.cam_size[j] - b) + self.col_pref[j][k] + a
+        }
+    }
+
+    /// Index of block `i` in `col_rows[j]`.
+    #[inline]
+    pub(crate) fn find_row(&self, j: usize, i: usize) -> Option<usize> {
+        if i == j {
+            return Some(0);
+        }
+        self.col_rows[j][1..].binary_search(&i).ok().map(|k| k + 1)
+    }
+
+    pub(crate) fn nnz(&self) -> usize {
+        self.row_idx.len()
+    }
+}
+
+/// Evaluated (whitened, loss-corrected) residuals and Jacobians, one per residual block.
+pub(crate) struct Evals {
+    pub r: Vec<Vec<f64>>,
+    pub j: Vec<Vec<f64>>,
+}
+
+#[allow(clippy::large_enum_variant)]
+enum Factor {
+    Dense(Mat<f64>),
+    Sparse {
+        symbolic: SymbolicCholesky<usize>,
+        l_values: Vec<f64>,
+        mem: MemBuffer,
+        pattern: SymbolicSparseColMat<usize>,
+    },
+}
+
+/// Normal-equation blocks and the workspaces of the Schur solver (allocated once).
+pub(crate) struct System {
+    pub v: Vec<f64>,
+    pub w: Vec<f64>,
+    pub gp: Vec<f64>,
+    pub gc: Vec<f64>,
+    pub u: Vec<f64>,
+    pub dc: Vec<f64>,
+    pub dp: Vec<f64>,
+    pub sc: Vec<f64>,
+    pub sp: Vec<f64>,
+    vinv: Vec<f64>,
+    e: Vec<f64>,
+    vg: Vec<f64>,
+    s: Vec<f64>,
+    rhs: Vec<f64>,
+    /// Scaled step, cameras then points.
+    pub xc: Vec<f64>,
+    pub xp: Vec<f64>,
+    factor: Factor,
+    par: Par,
+    pub used: LinearSolverType,
+    /// Unscaled ‖g‖∞ of the last assembly.
+    pub gradient_max_norm: f64,
+}
+
+/// Cholesky inverse of a small SPD n×n row-major matrix `a` into `out`; false if not PD.
+pub(crate) fn inv_spd(a: &mut [f64], n: usize, out: &mut [f64]) -> bool {
+    // In-place lower Cholesky.
+    for j in 0..n {
+        let mut d = a[j * n + j];
+        for k in 0..j {
+            d -= a[j * n + k] * a[j * n + k];
+        }
+        if d.is_nan() || d <= 0.0 || !d.is_finite() {
+            return false;
+        }
+        let d = d.sqrt();
+        a[j * n + j] = d;
+        for i in j + 1..n {
+            let mut s = a[i * n + j];
+            for k in 0..j {
+                s -= a[i * n + k] * a[j * n + k];
+            }
+            a[i * n + j] = s / d;
+        }
+    }
+    // Invert L (lower) in place into out's lower part, then out = L⁻ᵀ L⁻¹.
+    out.fill(0.0);
+    for j in 0..n {
+        out[j * n + j] = 1.0 / a[j * n + j];
+        for i in j + 1..n {
+            let mut s = 0.0;
+            for k in j..i {
+                s -= a[i * n + k] * out[k * n + j];
+            }
+            out[i * n + j] = s / a[i * n + i];
+        }
+    }
+    // out currently holds Linv (lower). Compute Linvᵀ Linv.
+    let linv: Vec<f64> = out.to_vec();
+    for i in 0..n {
+        for j in 0..=i {
+            let mut s = 0.0;
+            for k in i..n {
+                s += linv[k * n + i] * linv[k * n + j];
+            }
+            out[i * n + j] = s;
+            out[j * n + i] = s;
+        }
+    }
+    true
+}
+
+impl System {
+    pub(crate) fn new(
+        st: &Structure,
+        kind: LinearSolverType,
+        dense_max: usize,
+        threads: usize,
+    ) -> Result<Self, AdjustError> {
+        let used = match kind {
+            LinearSolverType::Auto => {
+                if st.nc <= dense_max {
+                    LinearSolverType::DenseSchur
+                } else {
+                    LinearSolverType::SparseSchur
+                }
+            }
+            k => k,
+        };
+        let par = if threads > 1 {
+            Par::rayon(threads)
+        } else {
+            Par::Seq
+        };
+        let factor = if used == LinearSolverType::DenseSchur {
+            Factor::Dense(Mat::zeros(st.nc, st.nc))
+        } else {
+            let pattern = SymbolicSparseColMat::new_checked(
+                st.nc,
+                st.nc,
+                st.col_ptr.clone(),
+                None,
+                st.row_idx.clone(),
+            );
+            let symbolic = factorize_symbolic_cholesky(
+                pattern.as_ref(),
+                Side::Lower,
+                SymmetricOrdering::Amd,
+                CholeskySymbolicParams::default(),
+            )
+            .map_err(|e| AdjustError::Symbolic {
+                reason: format!("{e:?}"),
+            })?;
+            let req = symbolic
+                .factorize_numeric_llt_scratch::<f64>(par, Default::default())
+                .or(symbolic.solve_in_place_scratch::<f64>(1, par));
+            let mem = MemBuffer::try_new(req).map_err(|e| AdjustError::Symbolic {
+                reason: format!("{e:?}"),
+            })?;
+            Factor::Sparse {
+                l_values: vec![0.0; symbolic.len_val()],
+                symbolic,
+                mem,
+                pattern,
+            }
+        };
+        let e_len: usize = st.w_len;
+        Ok(System {
+            v: vec![0.0; st.v_len],
+            w: vec![0.0; st.w_len],
+            gp: vec![0.0; st.np],
+            gc: vec![0.0; st.nc],
+            u: vec![0.0; st.nnz()],
+            dc: vec![0.0; st.nc],
+            dp: vec![0.0; st.np],
+            sc: vec![1.0; st.nc],
+            sp: vec![1.0; st.np],
+            vinv: vec![0.0; st.v_len],
+            e: vec![0.0; e_len],
+            vg: vec![0.0; st.np],
+            s: vec![0.0; st.nnz()],
+            rhs: vec![0.0; st.nc],
+            xc: vec![0.0; st.nc],
+            xp: vec![0.0; st.np],
+            factor,
+            par,
+            used,
+            gradient_max_norm: 0.0,
+        })
+    }
+
+    /// Builds U, W, V, g from the evaluated Jacobians, applies Jacobi scaling (if `scale`)
+    /// and the LM diagonal clamp.
+    pub(crate) fn assemble(
+        &mut self,
+        st: &Structure,
+        ev: &Evals,
+        scale: bool,
+        dmin: f64,
+        dmax: f64,
+    ) {
+        let uptr = SyncPtr(self.u.as_mut_ptr());
+        let gcptr = SyncPtr(self.gc.as_mut_ptr());
+        // Cameras: U (lower) and g_c, per column block (disjoint column ranges).
+        let gmax_c = (0..st.cam_block.len())
+            .into_par_iter()
+            .map(|j| {
+                let nj = st.cam_size[j];
+                let c0 = st.cam_off[j];
+                let (lo, hi) = (st.col_ptr[c0], st.col_ptr[c0 + nj]);
+                // SAFETY: column block j owns u[lo..hi] and gc[c0..c0+nj].
+                let u = unsafe { uptr.slice(lo, hi - lo) };
+                let gc = unsafe { gcptr.slice(c0, nj) };
+                u.fill(0.0);
+                gc.fill(0.0);
+                for &(r, s) in &st.cam_res[st.cam_res_start[j]..st.cam_res_start[j + 1]] {
+                    let m = st.m[r];
+                    let jac = &ev.j[r];
+                    let res = &ev.r[r];
+                    let sj = st.slots[r][s];
+                    let jj = &jac[sj.joff..sj.joff + m * nj];
+                    for b in 0..nj {
+                        let mut acc = 0.0;
+                        for l in 0..m {
+                            acc += jj[l * nj + b] * res[l];
+                        }
+                        gc[b] += acc;
+                    }
+                    for t in &st.slots[r] {
+                        let Role::Cam(i) = t.role else { continue };
+                        if i < j {
+                            continue;
+                        }
+                        let Some(k) = st.find_row(j, i) else { continue };
+                        let ni = t.n;
+                        let ji = &jac[t.joff..t.joff + m * ni];
+                        for b in 0..nj {
+                            let a0 = if i == j { b } else { 0 };
+                            let base = st.pos(j, k, a0, b) - lo;
+                            for a in a0..ni {
+                                let mut acc = 0.0;
+                                for l in 0..m {
+                                    acc += ji[l * ni + a] * jj[l * nj + b];
+                                }
+                                u[base + a - a0] += acc;
+                            }
+                        }
+                    }
+                }
+                gc.iter().fold(0.0f64, |x, g| x.max(g.abs()))
+            })
+            .reduce(|| 0.0, f64::max);
+        // Camera scaling.
+        for c in 0..st.nc {
+            let d = self.u[st.col_ptr[c]];
+            self.sc[c] = if scale {
+                1.0 / (1.0 + d.max(0.0).sqrt())
+            } else {
+                1.0
+            };
+        }
+        let sc = &self.sc;
+        // Scale U and g_c.
+        {
+            let rows = &st.row_idx;
+            let cp = &st.col_ptr;
+            let uptr = SyncPtr(self.u.as_mut_ptr());
+            (0..st.nc).into_par_iter().for_each(|c| {
+                // SAFETY: column c owns u[cp[c]..cp[c+1]].
+                let u = unsafe { uptr.slice(cp[c], cp[c + 1] - cp[c]) };
+                for (x, &r) in u.iter_mut().zip(&rows[cp[c]..cp[c + 1]]) {
+                    *x *= sc[r] * sc[c];
+                }
+            });
+            for c in 0..st.nc {
+                self.gc[c] *= sc[c];
+                let d = self.u[st.col_ptr[c]];
+                self.dc[c] = d.clamp(dmin, dmax);
+            }
+        }
+        // Points: V, W, g_p, scaling.
+        let vptr = SyncPtr(self.v.as_mut_ptr());
+        let wptr = SyncPtr(self.w.as_mut_ptr());
+        let gpptr = SyncPtr(self.gp.as_mut_ptr());
+        let spptr = SyncPtr(self.sp.as_mut_ptr());
+        let dpptr = SyncPtr(self.dp.as_mut_ptr());
+        let gmax_p = (0..st.pt_block.len())
+            .into_par_iter()
+            .map(|p| {
+                let n = st.pt_size[p];
+                let o = st.pt_off[p];
+                let (q0, q1) = (st.pt_pair_start[p], st.pt_pair_start[p + 1]);
+                // SAFETY: point p owns its V block, its pairs' W blocks and its g_p range.
+                let v = unsafe { vptr.slice(st.v_off[p], n * n) };
+                let gp = unsafe { gpptr.slice(o, n) };
+                let spv = unsafe { spptr.slice(o, n) };
+                let dpv = unsafe { dpptr.slice(o, n) };
+                let wend = if q1 < st.w_off.len() {
+                    st.w_off[q1]
+                } else {
+                    st.w_len
+                };
+                let wstart = if q0 < st.w_off.len() {
+                    st.w_off[q0]
+                } else {
+                    st.w_len
+                };
+                let w = unsafe { wptr.slice(wstart, wend - wstart) };
+                v.fill(0.0);
+                gp.fill(0.0);
+                w.fill(0.0);
+                for &(r, s) in &st.pt_res[st.pt_res_start[p]..st.pt_res_start[p + 1]] {
+                    let m = st.m[r];
+                    let jac = &ev.j[r];
+                    let res = &ev.r[r];
+                    let sp = st.slots[r][s];
+                    let jp = &jac[sp.joff..sp.joff + m * n];
+                    for a in 0..n {
+                        let mut g = 0.0;
+                        for l in 0..m {
+                            g += jp[l * n + a] * res[l];
+                        }
+                        gp[a] += g;
+                        for b in 0..=a {
+                            let mut acc = 0.0;
+                            for l in 0..m {
+                                acc += jp[l * n + a] * jp[l * n + b];
+                            }
+                            v[a * n + b] += acc;
+                        }
+                    }
+                    for t in &st.slots[r] {
+                        let Role::Cam(_) = t.role else { continue };
+                        let nc = t.n;
+                        let jc = &jac[t.joff..t.joff + m * nc];
+                        let wq = &mut w[st.w_off[t.pair] - wstart..][..nc * n];
+                        for a in 0..nc {
+                            for b in 0..n {
+                                let mut acc = 0.0;
+                                for l in 0..m {
+                                    acc += jc[l * nc + a] * jp[l * n + b];
+                                }
+                                wq[a * n + b] += acc;
+                            }
+                        }
+                    }
+                }
+                for a in 0..n {
+                    for b in 0..a {
+                        v[b * n + a] = v[a * n + b];
+                    }
+                }
+                let gmax = gp.iter().fold(0.0f64, |x, g| x.max(g.abs()));
+                for a in 0..n {
+                    spv[a] = if scale {
+                        1.0 / (1.0 + v[a * n + a].max(0.0).sqrt())
+                    } else {
+                        1.0
+                    };
+                }
+                for a in 0..n {
+                    gp[a] *= spv[a];
+                    for b in 0..n {
+                        v[a * n + b] *= spv[a] * spv[b];
+                    }
+                    dpv[a] = v[a * n + a].clamp(dmin, dmax);
+                }
+                for q in q0..q1 {
+                    let c = st.pair_cam[q];
+                    let nc = st.cam_size[c];
+                    let co = st.cam_off[c];
+                    let wq = &mut w[st.w_off[q] - wstart..][..nc * n];
+                    for a in 0..nc {
+                        for b in 0..n {
+                            wq[a * n + b] *= sc[co + a] * spv[b];
+                        }
+                    }
+                }
+                gmax
+            })
+            .reduce(|| 0.0, f64::max);
+        self.gradient_max_norm = gmax_c.max(gmax_p);
+    }
+
+    /// Solves the damped system for λ = `mu`; the scaled step is left in `xc`, `xp`.
+    /// Returns `false` if a factorisation failed (not positive definite).
+    pub(crate) fn solve(&mut self, st: &Structure, mu: f64) -> bool {
+        // Points: (V + μD)⁻¹, E = V⁻¹Wᵀ, V⁻¹g.
+        let vinvp = SyncPtr(self.vinv.as_mut_ptr());
+        let ep = SyncPtr(self.e.as_mut_ptr());
+        let vgp = SyncPtr(self.vg.as_mut_ptr());
+        let (v, w, gp, dp) = (&self.v, &self.w, &self.gp, &self.dp);
+        let ok = (0..st.pt_block.len()).into_par_iter().all(|p| {
+            let n = st.pt_size[p];
+            let o = st.pt_off[p];
+            let mut vd = [0.0; 36];
+            let mut big;
+            let vd: &mut [f64] = if n <= 6 {
+                &mut vd[..n * n]
+            } else {
+                big = vec![0.0; n * n];
+                &mut big
+            };
+            vd.copy_from_slice(&v[st.v_off[p]..st.v_off[p] + n * n]);
+            for a in 0..n {
+                if st.pt_fixed[o + a] {
+                    for b in 0..n {
+                        vd[a * n + b] = 0.0;
+                        vd[b * n + a] = 0.0;
+                    }
+                    vd[a * n + a] = 1.0;
+                } else {
+                    vd[a * n + a] += mu * dp[o + a];
+                }
+            }
+            // SAFETY: point p owns its V⁻¹ block, its pairs' E blocks and its vg range.
+            let vinv = unsafe { vinvp.slice(st.v_off[p], n * n) };
+            if !inv_spd(vd, n, vinv) {
+                return false;
+            }
+            let vg = unsafe { vgp.slice(o, n) };
+            for a in 0..n {
+                vg[a] = (0..n).map(|b| vinv[a * n + b] * gp[o + b]).sum();
+            }
+            for q in st.pt_pair_start[p]..st.pt_pair_start[p + 1] {
+                let nc = st.cam_size[st.pair_cam[q]];
+                let wq = &w[st.w_off[q]..st.w_off[q] + nc * n];
+                let eq = unsafe { ep.slice(st.w_off[q], n * nc) };
+                for k in 0..n {
+                    for b in 0..nc {
+                        let mut acc = 0.0;
+                        for l in 0..n {
+                            acc += vinv[k * n + l] * wq[b * n + l];
+                        }
+                        eq[k * nc + b] = acc;
+                    }
+                }
+            }
+            true
+        });
+        if !ok {
+            return false;
+        }
+        // Cameras: S and the reduced right-hand side, per column block.
+        let sptr = SyncPtr(self.s.as_mut_ptr());
+        let rptr = SyncPtr(self.rhs.as_mut_ptr());
+        let (u, e, vg, gc, dc) = (&self.u, &self.e, &self.vg, &self.gc, &self.dc);
+        (0..st.cam_block.len()).into_par_iter().for_each(|j| {
+            let nj = st.cam_size[j];
+            let c0 = st.cam_off[j];
+            let (lo, hi) = (st.col_ptr[c0], st.col_ptr[c0 + nj]);
+            // SAFETY: column block j owns s[lo..hi] and rhs[c0..c0+nj].
+            let s = unsafe { sptr.slice(lo, hi - lo) };
+            let rhs = unsafe { rptr.slice(c0, nj) };
+            s.copy_from_slice(&u[lo..hi]);
+            for b in 0..nj {
+                rhs[b] = -gc[c0 + b];
+                s[st.col_ptr[c0 + b] - lo] += mu * dc[c0 + b];
+            }
+            for &(p, qj) in &st.cam_pts[st.cam_pts_start[j]..st.cam_pts_start[j + 1]] {
+                let n = st.pt_size[p];
+                let o = st.pt_off[p];
+                let wj = &w[st.w_off[qj]..st.w_off[qj] + nj * n];
+                for b in 0..nj {
+                    let mut acc = 0.0;
+                    for l in 0..n {
+                        acc += wj[b * n + l] * vg[o + l];
+                    }
+                    rhs[b] += acc;
+                }
+                let ej = &e[st.w_off[qj]..st.w_off[qj] + n * nj];
+                for qi in st.pt_pair_start[p]..st.pt_pair_start[p + 1] {
+                    let i = st.pair_cam[qi];
+                    if i < j {
+                        continue;
+                    }
+                    let Some(k) = st.find_row(j, i) else { continue };
+                    let ni = st.cam_size[i];
+                    let wi = &w[st.w_off[qi]..st.w_off[qi] + ni * n];
+                    for b in 0..nj {
+                        let a0 = if i == j { b } else { 0 };
+                        let base = st.pos(j, k, a0, b) - lo;
+                        for a in a0..ni {
+                            let mut acc = 0.0;
+                            for l in 0..n {
+                                acc += wi[a * n + l] * ej[l * nj + b];
+                            }
+                            s[base + a - a0] -= acc;
+                        }
+                    }
+                }
+            }
+            for b in 0..nj {
+                if st.cam_fixed[c0 + b] {
+                    let base = st.col_ptr[c0 + b] - lo;
+                    let end = st.col_ptr[c0 + b + 1] - lo;
+                    s[base..end].fill(0.0);
+                    s[base] = 1.0;
+                    rhs[b] = 0.0;
+                }
+            }
+        });
+        // Fixed camera rows inside other columns: zero them too.
+        if st.cam_fixed.iter().any(|&f| f) {
+            for c in 0..st.nc {
+                for k in st.col_ptr[c] + 1..st.col_ptr[c + 1] {
+                    if st.cam_fixed[st.row_idx[k]] {
+                        self.s[k] = 0.0;
+                    }
+                }
+            }
+        }
+        self.xc.copy_from_slice(&self.rhs);
+        if st.nc > 0 && !self.factor_and_solve(st) {
+            return false;
+        }
+        // Back-substitution: δp = −V⁻¹g_p − E δc.
+        let xpp = SyncPtr(self.xp.as_mut_ptr());
+        let (e, vg, xc) = (&self.e, &self.vg, &self.xc);
+        (0..st.pt_block.len()).into_par_iter().for_each(|p| {
+            let n = st.pt_size[p];
+            let o = st.pt_off[p];
+            // SAFETY: point p owns xp[o..o+n].
+            let xp = unsafe { xpp.slice(o, n) };
+            for a in 0..n {
+                xp[a] = -vg[o + a];
+            }
+            for q in st.pt_pair_start[p]..st.pt_pair_start[p + 1] {
+                let c = st.pair_cam[q];
+                let nc = st.cam_size[c];
+                let co = st.cam_off[c];
+                let eq = &e[st.w_off[q]..st.w_off[q] + n * nc];
+                for a in 0..n {
+                    let mut acc = 0.0;
+                    for b in 0..nc {
+                        acc += eq[a * nc + b] * xc[co + b];
+                    }
+                    xp[a] -= acc;
+                }
+            }
+        });
+        self.xc.iter().chain(&self.xp).all(|x| x.is_finite())
+    }
+
+    fn factor_and_solve(&mut self, st: &Structure) -> bool {
+        let nc = st.nc;
+        match &mut self.factor {
+            Factor::Dense(m) => {
+                for c in 0..nc {
+                    for k in st.col_ptr[c]..st.col_ptr[c + 1] {
+                        let r = st.row_idx[k];
+                        m[(r, c)] = self.s[k];
+                        m[(c, r)] = self.s[k];
+                    }
+                }
+                let Ok(llt) = m.llt(Side::Lower) else {
+                    return false;
+                };
+                let mut x = MatMut::from_column_major_slice_mut(&mut self.xc, nc, 1);
+                use faer::linalg::solvers::SolveCore;
+                llt.solve_in_place_with_conj(Conj::No, x.as_mut());
+                true
+            }
+            Factor::Sparse {
+                symbolic,
+                l_values,
+                mem,
+                pattern,
+            } => {
+                let a = SparseColMatRef::new(pattern.as_ref(), &self.s);
+                let stack = MemStack::new(mem);
+                let Ok(llt) = symbolic.factorize_numeric_llt(
+                    l_values,
+                    a,
+                    Side::Lower,
+                    Default::default(),
+                    self.par,
+                    stack,
+                    Default::default(),
+                ) else {
+                    return false;
+                };
+                let x = MatMut::from_column_major_slice_mut(&mut self.xc, nc, 1);
+                llt.solve_in_place_with_conj(Conj::No, x, self.par, MemStack::new(mem));
+                true
+            }
+        }
+    }
+
+    /// The undamped scaled reduced matrix S(μ=0) as a dense symmetric matrix, after a call to
+    /// [`System::solve`] with `mu = 0`.
+    pub(crate) fn dense_s(&self, st: &Structure) -> Mat<f64> {
+        let mut m = Mat::zeros(st.nc, st.nc);
+        for c in 0..st.nc {
+            for k in st.col_ptr[c]..st.col_ptr[c + 1] {
+                let r = st.row_idx[k];
+                m[(r, c)] = self.s[k];
+                m[(c, r)] = self.s[k];
+            }
+        }
+        m
+    }
+
+    /// (V + μD)⁻¹ block of point p (scaled), valid after [`System::solve`].
+    pub(crate) fn vinv(&self, st: &Structure, p: usize) -> &[f64] {
+        let n = st.pt_size[p];
+        &self.vinv[st.v_off[p]..st.v_off[p] + n * n]
+    }
+}
+
+impl System {
+    /// E block of pair q given its sizes (n_p × n_c row-major, unscaled when assembled with
+    /// scaling off), valid after [`System::solve`].
+    pub(crate) fn e_of(&self, st: &Structure, q: usize, np: usize, nc: usize) -> &[f64] {
+        &self.e[st.w_off[q]..st.w_off[q] + np * nc]
+    }
+}
