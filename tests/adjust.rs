@@ -568,3 +568,24 @@ fn solver_options_validate_themselves() {
     assert!(p.add_prior(x, &[0], &[1.0], &[0.0]).is_err()); // σ = 0
     assert!(Loss::Huber { a: -1.0 }.validate().is_err());
 }
+
+#[test]
+fn scale_bar_between_points_keeps_them_in_the_reduced_system() {
+    let n = network();
+    let mut rng = Rng(31);
+    let (mut p, _, points, _) = build_network(&n, &mut rng, None);
+    let d = dist(&n.points_true[0], &n.points_true[1]);
+    p.add_distance(points[0], points[1], d, 1e-4).unwrap();
+    let sol = solve(&mut p, &SolverOptions::default()).unwrap();
+    assert!(sol.summary.converged());
+    // The two points of the scale bar are no longer eliminated.
+    assert_eq!(sol.summary.num_eliminated_points, 18);
+    assert_eq!(sol.summary.reduced_system_size, 15 + 6);
+    let a: Vec<f64> = p.values(points[0]).unwrap().to_vec();
+    let b: Vec<f64> = p.values(points[1]).unwrap().to_vec();
+    let got = dist(&[a[0], a[1], a[2]], &[b[0], b[1], b[2]]);
+    assert!((got - d).abs() < 5e-4, "scale bar {got} vs {d}");
+    // Same solution as the sparse path.
+    let s = statistics(&p, &StatisticsOptions::default()).unwrap();
+    assert_eq!(s.redundancy, 100 + 15 + 1 - 75);
+}

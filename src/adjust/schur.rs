@@ -62,6 +62,94 @@ impl SyncPtr {
     }
 }
 
+/// Largest number of camera blocks for the dense row lookup table.
+const ROW_LOOKUP_MAX: usize = 2048;
+
+/// out (na × nb, row-major) += xᵀ y with x: m × na and y: m × nb (row-major).
+#[inline(always)]
+fn atb_add_fixed<const M: usize, const NA: usize, const NB: usize>(
+    x: &[f64],
+    y: &[f64],
+    out: &mut [f64],
+) {
+    let (x, y, out) = (&x[..M * NA], &y[..M * NB], &mut out[..NA * NB]);
+    for l in 0..M {
+        for a in 0..NA {
+            let xa = x[l * NA + a];
+            let row = &mut out[a * NB..a * NB + NB];
+            let yl = &y[l * NB..l * NB + NB];
+            for b in 0..NB {
+                row[b] += xa * yl[b];
+            }
+        }
+    }
+}
+
+/// out (na × nb) += xᵀ y (dynamic sizes, with fast paths for BAL-like shapes).
+#[inline]
+pub(crate) fn atb_add(x: &[f64], y: &[f64], m: usize, na: usize, nb: usize, out: &mut [f64]) {
+    match (m, na, nb) {
+        (2, 9, 9) => atb_add_fixed::<2, 9, 9>(x, y, out),
+        (2, 9, 3) => atb_add_fixed::<2, 9, 3>(x, y, out),
+        (2, 3, 3) => atb_add_fixed::<2, 3, 3>(x, y, out),
+        (2, 6, 3) => atb_add_fixed::<2, 6, 3>(x, y, out),
+        (2, 6, 6) => atb_add_fixed::<2, 6, 6>(x, y, out),
+        _ => {
+            for l in 0..m {
+                for a in 0..na {
+                    let xa = x[l * na + a];
+                    for b in 0..nb {
+                        out[a * nb + b] += xa * y[l * nb + b];
+                    }
+                }
+            }
+        }
+    }
+}
+
+/// out (na × nb) = x y with x: na × nl and y: nl × nb (row-major).
+#[inline(always)]
+fn ab_fixed<const NA: usize, const NL: usize, const NB: usize>(
+    x: &[f64],
+    y: &[f64],
+    out: &mut [f64],
+) {
+    let (x, y, out) = (&x[..NA * NL], &y[..NL * NB], &mut out[..NA * NB]);
+    for a in 0..NA {
+        let row = &mut out[a * NB..a * NB + NB];
+        row.fill(0.0);
+        for l in 0..NL {
+            let xa = x[a * NL + l];
+            let yl = &y[l * NB..l * NB + NB];
+            for b in 0..NB {
+                row[b] += xa * yl[b];
+            }
+        }
+    }
+}
+
+/// out = x y (dynamic sizes, fast paths for BAL-like shapes).
+#[inline]
+pub(crate) fn ab(x: &[f64], y: &[f64], na: usize, nl: usize, nb: usize, out: &mut [f64]) {
+    match (na, nl, nb) {
+        (9, 3, 9) => ab_fixed::<9, 3, 9>(x, y, out),
+        (6, 3, 6) => ab_fixed::<6, 3, 6>(x, y, out),
+        _ => {
+            for a in 0..na {
+                for b in 0..nb {
+                    out[a * nb + b] = 0.0;
+                }
+                for l in 0..nl {
+                    let xa = x[a * nl + l];
+                    for b in 0..nb {
+                        out[a * nb + b] += xa * y[l * nb + b];
+                    }
+                }
+            }
+        }
+    }
+}
+
 /// Static structure of a problem for the Schur solver (built once per solve).
 pub(crate) struct Structure {
     pub roles: Vec<Role>,
@@ -99,6 +187,9 @@ pub(crate) struct Structure {
     pub col_rows: Vec<Vec<usize>>,
     pub col_pref: Vec<Vec<usize>>,
     pub col_ptr: Vec<usize>,
+    /// Dense lookup `row_lookup[j * ncam + i]` = index of block i in `col_rows[j]` (or
+    /// `usize::MAX`), when ncam ≤ [`ROW_LOOKUP_MAX`]; empty otherwise.
+    pub row_lookup: Vec<usize>,
     pub row_idx: Vec<usize>,
     pub cam_fixed: Vec<bool>,
     pub pt_fixed: Vec<bool>,
@@ -289,6 +380,15 @@ impl Structure {
         let (pt_res_start, pt_res) = csr(pt_res_lists);
         let (cam_res_start, cam_res) = csr(cam_res_lists);
         let (cam_pts_start, cam_pts) = csr(cam_pts_lists);
+        let mut row_lookup = vec![];
+        if ncam <= ROW_LOOKUP_MAX {
+            row_lookup = vec![usize::MAX; ncam * ncam];
+            for (j, rows) in col_rows.iter().enumerate() {
+                for (k, &i) in rows.iter().enumerate() {
+                    row_lookup[j * ncam + i] = k;
+                }
+            }
+        }
         Structure {
             roles,
             cam_block,
@@ -317,6 +417,7 @@ impl Structure {
             col_rows,
             col_pref,
             col_ptr,
+            row_lookup,
             row_idx,
             cam_fixed,
             pt_fixed,
@@ -341,6 +442,10 @@ impl Structure {
     pub(crate) fn find_row(&self, j: usize, i: usize) -> Option<usize> {
         if i == j {
             return Some(0);
+        }
+        if !self.row_lookup.is_empty() {
+            let k = self.row_lookup[j * self.cam_block.len() + i];
+            return (k != usize::MAX).then_some(k);
         }
         self.col_rows[j][1..].binary_search(&i).ok().map(|k| k + 1)
     }
@@ -544,6 +649,7 @@ impl System {
                 let gc = unsafe { gcptr.slice(c0, nj) };
                 u.fill(0.0);
                 gc.fill(0.0);
+                let mut tmp: Vec<f64> = Vec::with_capacity(81);
                 for &(r, s) in &st.cam_res[st.cam_res_start[j]..st.cam_res_start[j + 1]] {
                     let m = st.m[r];
                     let jac = &ev.j[r];
@@ -565,15 +671,14 @@ impl System {
                         let Some(k) = st.find_row(j, i) else { continue };
                         let ni = t.n;
                         let ji = &jac[t.joff..t.joff + m * ni];
+                        tmp.clear();
+                        tmp.resize(ni * nj, 0.0);
+                        atb_add(ji, jj, m, ni, nj, &mut tmp);
                         for b in 0..nj {
                             let a0 = if i == j { b } else { 0 };
                             let base = st.pos(j, k, a0, b) - lo;
                             for a in a0..ni {
-                                let mut acc = 0.0;
-                                for l in 0..m {
-                                    acc += ji[l * ni + a] * jj[l * nj + b];
-                                }
-                                u[base + a - a0] += acc;
+                                u[base + a - a0] += tmp[a * nj + b];
                             }
                         }
                     }
@@ -652,33 +757,14 @@ impl System {
                             g += jp[l * n + a] * res[l];
                         }
                         gp[a] += g;
-                        for b in 0..=a {
-                            let mut acc = 0.0;
-                            for l in 0..m {
-                                acc += jp[l * n + a] * jp[l * n + b];
-                            }
-                            v[a * n + b] += acc;
-                        }
                     }
+                    atb_add(jp, jp, m, n, n, v);
                     for t in &st.slots[r] {
                         let Role::Cam(_) = t.role else { continue };
                         let nc = t.n;
                         let jc = &jac[t.joff..t.joff + m * nc];
                         let wq = &mut w[st.w_off[t.pair] - wstart..][..nc * n];
-                        for a in 0..nc {
-                            for b in 0..n {
-                                let mut acc = 0.0;
-                                for l in 0..m {
-                                    acc += jc[l * nc + a] * jp[l * n + b];
-                                }
-                                wq[a * n + b] += acc;
-                            }
-                        }
-                    }
-                }
-                for a in 0..n {
-                    for b in 0..a {
-                        v[b * n + a] = v[a * n + b];
+                        atb_add(jc, jp, m, nc, n, wq);
                     }
                 }
                 let gmax = gp.iter().fold(0.0f64, |x, g| x.max(g.abs()));
@@ -788,6 +874,7 @@ impl System {
                 rhs[b] = -gc[c0 + b];
                 s[st.col_ptr[c0 + b] - lo] += mu * dc[c0 + b];
             }
+            let mut tmp: Vec<f64> = Vec::with_capacity(81);
             for &(p, qj) in &st.cam_pts[st.cam_pts_start[j]..st.cam_pts_start[j + 1]] {
                 let n = st.pt_size[p];
                 let o = st.pt_off[p];
@@ -808,15 +895,13 @@ impl System {
                     let Some(k) = st.find_row(j, i) else { continue };
                     let ni = st.cam_size[i];
                     let wi = &w[st.w_off[qi]..st.w_off[qi] + ni * n];
+                    tmp.resize(ni * nj, 0.0);
+                    ab(wi, ej, ni, n, nj, &mut tmp);
                     for b in 0..nj {
                         let a0 = if i == j { b } else { 0 };
                         let base = st.pos(j, k, a0, b) - lo;
                         for a in a0..ni {
-                            let mut acc = 0.0;
-                            for l in 0..n {
-                                acc += wi[a * n + l] * ej[l * nj + b];
-                            }
-                            s[base + a - a0] -= acc;
+                            s[base + a - a0] -= tmp[a * nj + b];
                         }
                     }
                 }

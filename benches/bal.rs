@@ -1,0 +1,69 @@
+//! BAL benchmark of the `adjust` engine (simple timing harness, `harness = false`): wall time
+//! of `solve` (file reading and problem construction excluded) on the three BAL problems of
+//! tests/data/bal, with 1 and 2 threads and the default linear solver (auto → dense Schur for
+//! these sizes). Prints, per configuration, the best and median of `BAL_REPEATS` runs
+//! (default 5), the final cost and the iterations. The best-of-N time is the figure compared
+//! with benches/ceres_bal (which prints the same) in BENCHMARKS.md, because the machine is
+//! shared and the minimum is the least disturbed run.
+//!
+//! `cargo bench --bench bal` (optionally `BAL_REPEATS=N`, `BAL_FILTER=16-22106`).
+
+use boresight::adjust::bal::BalProblem;
+use boresight::adjust::{solve, SolverOptions};
+use std::path::PathBuf;
+
+fn main() {
+    let dir = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("tests/data/bal");
+    let repeats: usize = std::env::var("BAL_REPEATS")
+        .ok()
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(5)
+        .max(1);
+    let filter = std::env::var("BAL_FILTER").unwrap_or_default();
+    for name in [
+        "problem-16-22106-pre.txt.bz2",
+        "problem-21-11315-pre.txt.bz2",
+        "problem-49-7776-pre.txt.bz2",
+    ] {
+        if !name.contains(&filter) {
+            continue;
+        }
+        let bal = match BalProblem::read(&dir.join(name)) {
+            Ok(b) => b,
+            Err(e) => {
+                eprintln!("{e}; skipped");
+                continue;
+            }
+        };
+        for threads in [1usize, 2] {
+            let options = SolverOptions {
+                num_threads: Some(threads),
+                ..SolverOptions::default()
+            };
+            let mut times = vec![];
+            let mut last = None;
+            for _ in 0..repeats {
+                let Ok((mut p, _, _)) = bal.to_problem() else {
+                    continue;
+                };
+                let t0 = std::time::Instant::now();
+                let sol = solve(&mut p, &options);
+                times.push(t0.elapsed().as_secs_f64());
+                last = sol.ok();
+            }
+            times.sort_by(f64::total_cmp);
+            if let (Some(s), Some(best)) = (last, times.first()) {
+                let s = s.summary;
+                println!(
+                    "adjust {name} {:?} threads {threads} initial {:.6e} final {:.6e} iterations {} best_s {best:.4} median_s {:.4} {:?}",
+                    s.linear_solver_used,
+                    s.initial_cost,
+                    s.final_cost,
+                    s.iterations,
+                    times[times.len() / 2],
+                    s.termination
+                );
+            }
+        }
+    }
+}
