@@ -2,7 +2,8 @@
 //! of `solve` (file reading and problem construction excluded) on the three BAL problems of
 //! tests/data/bal, with 1 and 2 threads and the default linear solver (auto → dense Schur for
 //! these sizes). Prints, per configuration, the best and median of `BAL_REPEATS` runs
-//! (default 5), the final cost and the iterations. The best-of-N time is the figure compared
+//! (default 5), the best process CPU time (user + system, which a loaded machine disturbs
+//! less than wall time), the final cost and the iterations. The best-of-N time is the figure compared
 //! with benches/ceres_bal (which prints the same) in BENCHMARKS.md, because the machine is
 //! shared and the minimum is the least disturbed run.
 //!
@@ -11,6 +12,21 @@
 use boresight::adjust::bal::BalProblem;
 use boresight::adjust::{solve, SolverOptions};
 use std::path::PathBuf;
+
+/// CPU time (user + system) of this process in seconds, from /proc/self/stat (Linux; 0 when
+/// unavailable). Less sensitive than wall time to other processes on a shared machine.
+fn cpu_time_s() -> f64 {
+    let Ok(stat) = std::fs::read_to_string("/proc/self/stat") else {
+        return 0.0;
+    };
+    // Fields after the parenthesised command name; utime and stime are fields 14 and 15.
+    let Some(rest) = stat.rsplit(')').next() else {
+        return 0.0;
+    };
+    let f: Vec<&str> = rest.split_whitespace().collect();
+    let ticks = |i: usize| f.get(i).and_then(|x| x.parse::<f64>().ok()).unwrap_or(0.0);
+    (ticks(11) + ticks(12)) / 100.0
+}
 
 fn main() {
     let dir = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("tests/data/bal");
@@ -41,26 +57,31 @@ fn main() {
                 ..SolverOptions::default()
             };
             let mut times = vec![];
+            let mut cpu = vec![];
             let mut last = None;
             for _ in 0..repeats {
                 let Ok((mut p, _, _)) = bal.to_problem() else {
                     continue;
                 };
+                let c0 = cpu_time_s();
                 let t0 = std::time::Instant::now();
                 let sol = solve(&mut p, &options);
                 times.push(t0.elapsed().as_secs_f64());
+                cpu.push(cpu_time_s() - c0);
                 last = sol.ok();
             }
             times.sort_by(f64::total_cmp);
+            cpu.sort_by(f64::total_cmp);
             if let (Some(s), Some(best)) = (last, times.first()) {
                 let s = s.summary;
                 println!(
-                    "adjust {name} {:?} threads {threads} initial {:.6e} final {:.6e} iterations {} best_s {best:.4} median_s {:.4} {:?}",
+                    "adjust {name} {:?} threads {threads} initial {:.6e} final {:.6e} iterations {} best_s {best:.4} median_s {:.4} best_cpu_s {:.2} {:?}",
                     s.linear_solver_used,
                     s.initial_cost,
                     s.final_cost,
                     s.iterations,
                     times[times.len() / 2],
+                    cpu.first().copied().unwrap_or(0.0),
                     s.termination
                 );
             }

@@ -4,12 +4,14 @@
 // autodiff, Levenberg-Marquardt, no loss, default tolerances, max 50 iterations), run with
 // SPARSE_SCHUR and DENSE_SCHUR on 1 and 2 threads. Reads plain or .bz2 files (via bzcat).
 // Prints one line per configuration: solver, threads, initial/final cost, iterations, and the
-// best and median wall time of Ceres::Solve over REPEATS runs (problem construction excluded).
+// best and median wall time and the best process CPU time of Ceres::Solve over REPEATS runs
+// (problem construction excluded).
 #include <ceres/ceres.h>
 #include <ceres/rotation.h>
 
 #include <algorithm>
 #include <chrono>
+#include <ctime>
 #include <cstdio>
 #include <cstring>
 #include <string>
@@ -75,7 +77,7 @@ int main(int argc, char** argv) {
   Config configs[] = {{ceres::DENSE_SCHUR, "DENSE_SCHUR", 1}, {ceres::DENSE_SCHUR, "DENSE_SCHUR", 2},
                       {ceres::SPARSE_SCHUR, "SPARSE_SCHUR", 1}, {ceres::SPARSE_SCHUR, "SPARSE_SCHUR", 2}};
   for (const Config& c : configs) {
-    std::vector<double> times;
+    std::vector<double> times, cpu;
     ceres::Solver::Summary summary;
     for (int rep = 0; rep < repeats; ++rep) {
       std::vector<double> params = bal.params;
@@ -91,15 +93,18 @@ int main(int argc, char** argv) {
       options.max_num_iterations = 50;
       options.minimizer_progress_to_stdout = false;
       summary = ceres::Solver::Summary();
+      std::clock_t c0 = std::clock();
       auto t0 = std::chrono::steady_clock::now();
       ceres::Solve(options, &problem, &summary);
       times.push_back(std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count());
+      cpu.push_back(double(std::clock() - c0) / CLOCKS_PER_SEC);
     }
     std::sort(times.begin(), times.end());
-    printf("ceres %s %-12s threads %d initial %.6e final %.6e iterations %d best_s %.4f median_s %.4f %s\n",
+    std::sort(cpu.begin(), cpu.end());
+    printf("ceres %s %-12s threads %d initial %.6e final %.6e iterations %d best_s %.4f median_s %.4f best_cpu_s %.2f %s\n",
            argv[1], c.name, c.threads, summary.initial_cost, summary.final_cost,
            (int)(summary.num_successful_steps + summary.num_unsuccessful_steps), times.front(),
-           times[times.size() / 2], ceres::TerminationTypeToString(summary.termination_type));
+           times[times.size() / 2], cpu.front(), ceres::TerminationTypeToString(summary.termination_type));
     fflush(stdout);
   }
   return 0;

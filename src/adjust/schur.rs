@@ -887,11 +887,9 @@ impl System {
                     rhs[b] += acc;
                 }
                 let ej = &e[st.w_off[qj]..st.w_off[qj] + n * nj];
-                for qi in st.pt_pair_start[p]..st.pt_pair_start[p + 1] {
+                // Pairs of a point are sorted by camera, so i ≥ j ⇔ qi ≥ qj.
+                for qi in qj..st.pt_pair_start[p + 1] {
                     let i = st.pair_cam[qi];
-                    if i < j {
-                        continue;
-                    }
                     let Some(k) = st.find_row(j, i) else { continue };
                     let ni = st.cam_size[i];
                     let wi = &w[st.w_off[qi]..st.w_off[qi] + ni * n];
