@@ -589,3 +589,48 @@ fn scale_bar_between_points_keeps_them_in_the_reduced_system() {
     let s = statistics(&p, &StatisticsOptions::default()).unwrap();
     assert_eq!(s.redundancy, 100 + 15 + 1 - 75);
 }
+
+#[test]
+fn two_priors_on_one_parameter_give_their_mean() {
+    // No point block at all: the reduced system is the whole problem.
+    let mut p = Problem::new();
+    let x = p.add_block(vec![0.0]);
+    p.add_prior(x, &[0], &[1.0], &[1.0]).unwrap();
+    p.add_prior(x, &[0], &[3.0], &[1.0]).unwrap();
+    let sol = solve(&mut p, &SolverOptions::default()).unwrap();
+    let v = p.values(x).unwrap()[0];
+    // Converges by the function tolerance (1e-6 relative), so x is within ~1e-8 of 2.
+    assert!((v - 2.0).abs() < 1e-6, "x = {v}, {:#?}", sol.summary);
+    assert!(sol.summary.converged());
+    assert!((sol.summary.final_cost - 1.0).abs() < 1e-9);
+}
+
+#[test]
+fn bal_command_prints_json_and_exit_codes() {
+    let exe = env!("CARGO_BIN_EXE_boresight");
+    let out = std::process::Command::new(exe)
+        .args(["bal", "--json", "--threads", "1", "--max-iterations", "2"])
+        .arg(bal_path("problem-49-7776-pre.txt.bz2"))
+        .output()
+        .unwrap();
+    // Not converged in 2 iterations: exit code 1, JSON still printed.
+    assert_eq!(out.status.code(), Some(1));
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert!(relative(v["initial_cost"].as_f64().unwrap(), 8.509125e5) < 1e-6);
+    assert!(v["final_cost"].as_f64().unwrap() < 8.509125e5);
+    assert_eq!(v["iterations"].as_u64(), Some(2));
+    assert!(v["time_s"].as_f64().unwrap() > 0.0);
+    assert_eq!(v["termination"], "no_convergence");
+    // A bad file: exit code 2 and the line number in the message.
+    let dir = tempfile::tempdir().unwrap();
+    let bad = dir.path().join("bad.txt");
+    std::fs::write(&bad, "1 1 1\n0 0 1.0 2.0\n1\n2\nfoo\n").unwrap();
+    let out = std::process::Command::new(exe)
+        .args(["bal"])
+        .arg(&bad)
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("bad.txt:5"), "{err}");
+}

@@ -50,7 +50,7 @@
 //! p.add_prior(x, &[0], &[1.0], &[1.0]).unwrap();
 //! p.add_prior(x, &[0], &[3.0], &[1.0]).unwrap();
 //! let sol = solve(&mut p, &SolverOptions::default()).unwrap();
-//! assert!((p.values(x).unwrap()[0] - 2.0).abs() < 1e-9);
+//! assert!((p.values(x).unwrap()[0] - 2.0).abs() < 1e-6); // function tolerance 1e-6
 //! assert!((sol.summary.final_cost - 1.0).abs() < 1e-9);
 //! ```
 
