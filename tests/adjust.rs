@@ -634,3 +634,26 @@ fn bal_command_prints_json_and_exit_codes() {
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(err.contains("bad.txt:5"), "{err}");
 }
+
+#[test]
+fn loss_derivatives_match_finite_differences() {
+    for loss in [Loss::Huber { a: 1.5 }, Loss::Cauchy { a: 0.7 }] {
+        for &s in &[0.01, 0.5, 1.0, 2.0, 2.3, 10.0, 100.0] {
+            let [rho, d1, d2] = loss.evaluate(s);
+            let h = 1e-6 * s;
+            let [rp, d1p, _] = loss.evaluate(s + h);
+            let [rm, d1m, _] = loss.evaluate(s - h);
+            assert!(
+                ((rp - rm) / (2.0 * h) - d1).abs() < 1e-6,
+                "{loss:?} ρ' at {s}"
+            );
+            assert!(
+                ((d1p - d1m) / (2.0 * h) - d2).abs() < 1e-5,
+                "{loss:?} ρ'' at {s}"
+            );
+            assert!(rho <= s + 1e-12, "robust losses never exceed the quadratic");
+        }
+        assert_eq!(loss.evaluate(0.0)[0], 0.0);
+        assert_eq!(loss.evaluate(0.0)[1], 1.0);
+    }
+}

@@ -70,7 +70,7 @@ pub trait Residual: Send + Sync {
     ) -> bool;
 }
 
-/// A prior (pseudo-observation) on some parameters of one block: r_k = x[index_k] − value_k.
+/// A prior (pseudo-observation) on some parameters of one block: `r_k = x[index_k] − value_k`.
 ///
 /// Added by [`super::Problem::add_prior`], with one σ per prior component.
 #[derive(Clone, Debug)]
