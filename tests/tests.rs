@@ -5,6 +5,7 @@ mod camera_io;
 mod camera_models;
 mod detect;
 mod geom;
+mod georef;
 #[cfg(feature = "opencv")]
 mod opencv_live;
 mod pos;

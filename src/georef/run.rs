@@ -1,0 +1,375 @@
+//! Direct georeferencing of a campaign and the checkpoint residuals (the seed's Tables 2–6).
+//!
+//! Every image has an IMU pose and pixel measurements of labelled points. For each *model*
+//! (a stereo pair of images, "model # 6-7" in the seed, or all images together) every label
+//! seen by ≥ 2 of the model's images is intersected ([`intersect`]) with no ground control;
+//! labels that are surveyed checkpoints give a residual row `estimated − surveyed` in the map
+//! frame (ENU: dX = east, dY = north, dZ = up). The rows are a plain list; `report` turns them
+//! into the statistics tables.
+
+use super::intersect::{intersect, IntersectOptions, Intersection, Ray};
+use super::pose::{camera_pose_from_imu, CameraPose, ImuPose};
+use super::GeorefError;
+use crate::calib::result::SystemCalibration;
+use crate::geom::LocalTangentFrame;
+use nalgebra::{Point2, Vector3};
+use serde::{Deserialize, Serialize};
+use std::collections::{BTreeMap, BTreeSet};
+
+/// One pixel measurement of a labelled point (OpenCV pixel convention: the centre of the
+/// top-left pixel is (0, 0)).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct PointObs {
+    /// The point's label (target id, mark name), matched across images and checkpoints.
+    pub label: String,
+    /// Column coordinate, px.
+    pub x_px: f64,
+    /// Row coordinate, px.
+    pub y_px: f64,
+    /// σ of each coordinate, px.
+    pub sigma_px: f64,
+}
+
+/// One image of a campaign: its name, the camera that took it, the IMU pose at exposure and
+/// its measurements.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ImageObs {
+    /// Image name (used in model names, e.g. `"6-7"`).
+    pub image: String,
+    /// Index of the camera in the calibration list (0 for a single camera).
+    #[serde(default)]
+    pub camera: usize,
+    /// The IMU pose at exposure (with its σ if the POS gives one).
+    pub pose: ImuPose,
+    /// The measurements; a label at most once per image.
+    pub observations: Vec<PointObs>,
+}
+
+/// A surveyed checkpoint in the map frame (ENU at the project origin).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Checkpoint {
+    /// Label, as in the image measurements.
+    pub label: String,
+    /// Surveyed position, map frame, m.
+    pub position_map_m: Vector3<f64>,
+    /// σ of the survey per axis (east, north, up), m.
+    pub sigma_m: Vector3<f64>,
+}
+
+/// Which stereo pairs form models.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum PairSelection {
+    /// No pair models.
+    None,
+    /// Images `i` and `i + 1` in the campaign's order (the seed's "model # 6-7").
+    Consecutive,
+    /// Every pair `i < j` of images with at least one common label.
+    AllOverlapping,
+}
+
+/// Options of [`direct_georeference`].
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct GeorefOptions {
+    /// Pair models. Default [`PairSelection::Consecutive`].
+    pub pairs: PairSelection,
+    /// Also one model of all images (each point from every image that sees it). Default true.
+    pub all_images: bool,
+    /// Propagate the POS σ of the images into the point covariance. Default true.
+    pub use_pos_sigma: bool,
+    /// Intersection options.
+    pub intersect: IntersectOptions,
+}
+
+impl Default for GeorefOptions {
+    fn default() -> Self {
+        Self {
+            pairs: PairSelection::Consecutive,
+            all_images: true,
+            use_pos_sigma: true,
+            intersect: IntersectOptions::default(),
+        }
+    }
+}
+
+/// What a model is made of.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ModelKind {
+    /// A stereo pair of images.
+    Pair,
+    /// All images of the campaign.
+    AllImages,
+}
+
+/// Name of the all-images model.
+pub const ALL_IMAGES_MODEL: &str = "all";
+
+/// One intersected point of one model.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct PointEstimate {
+    /// The point's label.
+    pub label: String,
+    /// Model name: `"<image i>-<image j>"` for a pair, [`ALL_IMAGES_MODEL`] otherwise.
+    pub model: String,
+    /// Model kind.
+    pub kind: ModelKind,
+    /// The images whose rays were used.
+    pub images: Vec<String>,
+    /// The intersection (point, covariance, residuals, diagnostics).
+    pub intersection: Intersection,
+}
+
+/// A checkpoint residual row: estimated minus surveyed, map frame (ENU) metres.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct CheckpointResidual {
+    /// Checkpoint label.
+    pub label: String,
+    /// Model name (see [`PointEstimate::model`]).
+    pub model: String,
+    /// Model kind.
+    pub kind: ModelKind,
+    /// Rays used.
+    pub n_rays: usize,
+    /// Easting residual, m.
+    pub dx_m: f64,
+    /// Northing residual, m.
+    pub dy_m: f64,
+    /// Height residual, m.
+    pub dz_m: f64,
+    /// Predicted σ of the estimate per axis from its covariance (pixel σ, plus POS σ when
+    /// given), m.
+    pub sigma_pred_x_m: f64,
+    /// See `sigma_pred_x_m`.
+    pub sigma_pred_y_m: f64,
+    /// See `sigma_pred_x_m`.
+    pub sigma_pred_z_m: f64,
+    /// σ of the residual per axis, `sqrt(σ_pred² + σ_survey²)`, m.
+    pub sigma_resid_x_m: f64,
+    /// See `sigma_resid_x_m`.
+    pub sigma_resid_y_m: f64,
+    /// See `sigma_resid_x_m`.
+    pub sigma_resid_z_m: f64,
+    /// The largest intersection angle, degrees.
+    pub max_intersection_angle_deg: f64,
+}
+
+/// An intersection that failed in one model (the run goes on).
+#[derive(Debug, Serialize)]
+pub struct ModelFailure {
+    /// Label.
+    pub label: String,
+    /// Model name.
+    pub model: String,
+    /// Why.
+    #[serde(serialize_with = "serialize_display")]
+    pub error: GeorefError,
+}
+
+fn serialize_display<S: serde::Serializer>(e: &GeorefError, s: S) -> Result<S::Ok, S::Error> {
+    s.collect_str(e)
+}
+
+/// The result of [`direct_georeference`].
+#[derive(Debug, Serialize)]
+pub struct GeorefRun {
+    /// The camera poses, one per image in input order.
+    pub poses: Vec<CameraPose>,
+    /// Every intersected point, per model.
+    pub points: Vec<PointEstimate>,
+    /// Checkpoint residual rows, per model, in model order then label order.
+    pub residuals: Vec<CheckpointResidual>,
+    /// Intersections that failed (near-parallel rays, point behind a camera, …).
+    pub failures: Vec<ModelFailure>,
+}
+
+/// Directly georeferences a campaign: camera poses from the IMU poses and the calibration,
+/// intersection of every label per model (pairs and/or all images, [`GeorefOptions`]), and
+/// the residuals at the checkpoints.
+///
+/// `calibs[image.camera]` is the calibration of an image's camera; `frame` is the mapping
+/// frame of the checkpoints. Failed intersections are collected in
+/// [`GeorefRun::failures`]; bad input stops the run.
+///
+/// # Errors
+/// [`GeorefError::UnknownCamera`], [`GeorefError::DuplicateLabel`],
+/// [`GeorefError::BadObservation`], [`GeorefError::DuplicateCheckpoint`],
+/// [`GeorefError::BadCheckpoint`], [`GeorefError::Calibration`] (a calibration that does not
+/// validate), [`GeorefError::BadPose`] naming the image.
+pub fn direct_georeference(
+    frame: &LocalTangentFrame,
+    calibs: &[SystemCalibration],
+    images: &[ImageObs],
+    checkpoints: &[Checkpoint],
+    opts: &GeorefOptions,
+) -> Result<GeorefRun, GeorefError> {
+    for c in calibs {
+        c.validate()
+            .map_err(|source| GeorefError::Calibration { source })?;
+    }
+    let mut cps: BTreeMap<&str, &Checkpoint> = BTreeMap::new();
+    for c in checkpoints {
+        if !(c.position_map_m.iter().all(|v| v.is_finite())
+            && c.sigma_m.iter().all(|v| v.is_finite() && *v >= 0.0))
+        {
+            return Err(GeorefError::BadCheckpoint {
+                label: c.label.clone(),
+            });
+        }
+        if cps.insert(c.label.as_str(), c).is_some() {
+            return Err(GeorefError::DuplicateCheckpoint {
+                label: c.label.clone(),
+            });
+        }
+    }
+    // Poses and per-image label maps.
+    let mut poses = Vec::with_capacity(images.len());
+    let mut obs_maps: Vec<BTreeMap<&str, &PointObs>> = Vec::with_capacity(images.len());
+    for img in images {
+        let calib = calibs.get(img.camera).ok_or(GeorefError::UnknownCamera {
+            image: img.image.clone(),
+            camera: img.camera,
+            n_cameras: calibs.len(),
+        })?;
+        let mut imu = img.pose;
+        if !opts.use_pos_sigma {
+            imu.sigma = None;
+        }
+        let pose = camera_pose_from_imu(frame, &imu, calib).map_err(|e| match e {
+            GeorefError::BadPose { field, reason } => GeorefError::BadPose {
+                field,
+                reason: format!("image {}: {reason}", img.image),
+            },
+            other => other,
+        })?;
+        poses.push(pose);
+        let mut m = BTreeMap::new();
+        for o in &img.observations {
+            for (field, v) in [("x_px", o.x_px), ("y_px", o.y_px), ("sigma_px", o.sigma_px)] {
+                if !v.is_finite() || (field == "sigma_px" && v <= 0.0) {
+                    return Err(GeorefError::BadObservation {
+                        image: img.image.clone(),
+                        label: o.label.clone(),
+                        field,
+                        value: v,
+                    });
+                }
+            }
+            if m.insert(o.label.as_str(), o).is_some() {
+                return Err(GeorefError::DuplicateLabel {
+                    image: img.image.clone(),
+                    label: o.label.clone(),
+                });
+            }
+        }
+        obs_maps.push(m);
+    }
+
+    // Models: (name, kind, image indices).
+    let mut models: Vec<(String, ModelKind, Vec<usize>)> = Vec::new();
+    let pair = |i: usize, j: usize| {
+        (
+            format!("{}-{}", images[i].image, images[j].image),
+            ModelKind::Pair,
+            vec![i, j],
+        )
+    };
+    match opts.pairs {
+        PairSelection::None => {}
+        PairSelection::Consecutive => {
+            for i in 1..images.len() {
+                models.push(pair(i - 1, i));
+            }
+        }
+        PairSelection::AllOverlapping => {
+            for i in 0..images.len() {
+                for j in (i + 1)..images.len() {
+                    if obs_maps[i].keys().any(|k| obs_maps[j].contains_key(k)) {
+                        models.push(pair(i, j));
+                    }
+                }
+            }
+        }
+    }
+    if opts.all_images && images.len() >= 2 {
+        models.push((
+            ALL_IMAGES_MODEL.to_string(),
+            ModelKind::AllImages,
+            (0..images.len()).collect(),
+        ));
+    }
+
+    let mut run = GeorefRun {
+        poses: Vec::new(),
+        points: Vec::new(),
+        residuals: Vec::new(),
+        failures: Vec::new(),
+    };
+    for (name, kind, members) in &models {
+        let labels: BTreeSet<&str> = members
+            .iter()
+            .flat_map(|&i| obs_maps[i].keys().copied())
+            .collect();
+        for label in labels {
+            let seen: Vec<usize> = members
+                .iter()
+                .copied()
+                .filter(|&i| obs_maps[i].contains_key(label))
+                .collect();
+            if seen.len() < 2 {
+                continue;
+            }
+            let rays: Vec<Ray<'_>> = seen
+                .iter()
+                .filter_map(|&i| {
+                    let o = obs_maps[i].get(label)?;
+                    Some(Ray {
+                        lens: &calibs[images[i].camera].camera.lens,
+                        pose: &poses[i],
+                        pixel_px: Point2::new(o.x_px, o.y_px),
+                        sigma_px: o.sigma_px,
+                    })
+                })
+                .collect();
+            match intersect(&rays, &opts.intersect) {
+                Ok(x) => {
+                    if let Some(cp) = cps.get(label) {
+                        let d = x.point_map_m - cp.position_map_m;
+                        let sp = |k: usize| x.covariance_m2[(k, k)].max(0.0).sqrt();
+                        let sr = |k: usize| sp(k).hypot(cp.sigma_m[k]);
+                        run.residuals.push(CheckpointResidual {
+                            label: label.to_string(),
+                            model: name.clone(),
+                            kind: *kind,
+                            n_rays: rays.len(),
+                            dx_m: d.x,
+                            dy_m: d.y,
+                            dz_m: d.z,
+                            sigma_pred_x_m: sp(0),
+                            sigma_pred_y_m: sp(1),
+                            sigma_pred_z_m: sp(2),
+                            sigma_resid_x_m: sr(0),
+                            sigma_resid_y_m: sr(1),
+                            sigma_resid_z_m: sr(2),
+                            max_intersection_angle_deg: x.max_intersection_angle_rad.to_degrees(),
+                        });
+                    }
+                    run.points.push(PointEstimate {
+                        label: label.to_string(),
+                        model: name.clone(),
+                        kind: *kind,
+                        images: seen.iter().map(|&i| images[i].image.clone()).collect(),
+                        intersection: x,
+                    });
+                }
+                Err(error) => run.failures.push(ModelFailure {
+                    label: label.to_string(),
+                    model: name.clone(),
+                    error,
+                }),
+            }
+        }
+    }
+    run.poses = poses;
+    Ok(run)
+}
