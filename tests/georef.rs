@@ -516,6 +516,7 @@ fn intersection_recovers_exact_points() {
                     pose: p,
                     pixel_px: camera.lens.project(&p.point_in_cam(&truth)).unwrap(),
                     sigma_px: 0.3,
+                    calibration: None,
                 })
                 .collect();
             let x = intersect(&rays, &IntersectOptions::default()).unwrap();
@@ -559,6 +560,7 @@ fn intersection_pixel_covariance_matches_monte_carlo() {
                 pose: p,
                 pixel_px: Point2::new(q.x + sigma * rng.normal(), q.y + sigma * rng.normal()),
                 sigma_px: sigma,
+                calibration: None,
             })
             .collect();
         let x = intersect(&rays, &IntersectOptions::default()).unwrap();
@@ -588,6 +590,7 @@ fn intersection_pixel_covariance_matches_monte_carlo() {
                 pose: p,
                 pixel_px: *q,
                 sigma_px,
+                calibration: None,
             })
             .collect();
         intersect(&rays, &IntersectOptions::default())
@@ -673,6 +676,7 @@ fn intersection_pose_covariance_matches_monte_carlo() {
                 lens: &calib.camera.lens,
                 pose: p,
                 pixel_px: Point2::new(q.x + sigma_px * rng.normal(), q.y + sigma_px * rng.normal()),
+                calibration: None,
                 sigma_px,
             })
             .collect();
@@ -704,6 +708,7 @@ fn intersection_pose_covariance_matches_monte_carlo() {
             pose: p,
             pixel_px: *q,
             sigma_px,
+            calibration: None,
         })
         .collect();
     let no_pose = IntersectOptions {
@@ -728,6 +733,7 @@ fn intersection_error_cases() {
             pose: p,
             pixel_px: q,
             sigma_px: 0.5,
+            calibration: None,
         }
     }
     let ray = |p, q| ray(&camera, p, q);
@@ -1125,4 +1131,106 @@ fn georef_run_input_errors_and_failures() {
         json.contains("behind camera") || json.contains("parallel"),
         "{json}"
     );
+}
+
+#[test]
+fn georef_calibration_covariance_matches_monte_carlo() {
+    let c = campaign(2, 0.0, 31);
+    // Boresight σ 0.01°, 0.01°, 0.03° and lever arm σ 2-5 cm, with correlations.
+    let mut l = Matrix6::zeros();
+    let s = [
+        0.01f64.to_radians(),
+        0.01f64.to_radians(),
+        0.03f64.to_radians(),
+        0.02,
+        0.03,
+        0.05,
+    ];
+    for i in 0..6 {
+        l[(i, i)] = s[i];
+        if i > 0 {
+            l[(i, i - 1)] = 0.4 * s[i];
+        }
+    }
+    let cov = l * l.transpose();
+    let mut calib = c.calib.clone();
+    calib.covariance = Some(cov);
+    let opts = GeorefOptions {
+        all_images: false,
+        ..GeorefOptions::default()
+    };
+    let truth: std::collections::BTreeMap<&str, Vector3<f64>> = c
+        .checkpoints
+        .iter()
+        .map(|cp| (cp.label.as_str(), cp.position_map_m))
+        .collect();
+    let mut rng = Rng(77);
+    let (mut chi2_sum, mut n, mut share) = (0.0, 0usize, 0.0);
+    let trials = 400;
+    for _ in 0..trials {
+        // The true system is the calibration perturbed by its covariance; the pixels come
+        // from the truth (plus noise of their σ), the intersection uses the nominal
+        // calibration.
+        let noise = l * nalgebra::Vector6::from_fn(|_, _| rng.normal());
+        let mut true_calib = calib.clone();
+        true_calib.angles.theta_x_rad += noise[0];
+        true_calib.angles.theta_y_rad += noise[1];
+        true_calib.angles.theta_z_rad += noise[2];
+        true_calib.lever_arm_body_m += Vector3::new(noise[3], noise[4], noise[5]);
+        true_calib.refresh_body_from_cam();
+        let mut images = c.images.clone();
+        for img in &mut images {
+            let pose = camera_pose_from_imu(&c.frame, &img.pose, &true_calib).unwrap();
+            for o in &mut img.observations {
+                let q = true_calib
+                    .camera
+                    .lens
+                    .project(&pose.point_in_cam(&truth[o.label.as_str()]))
+                    .unwrap();
+                o.x_px = q.x + 0.05 * rng.normal();
+                o.y_px = q.y + 0.05 * rng.normal();
+                o.sigma_px = 0.05;
+            }
+        }
+        let run = direct_georeference(
+            &c.frame,
+            std::slice::from_ref(&calib),
+            &images,
+            &c.checkpoints,
+            &opts,
+        )
+        .unwrap();
+        for p in &run.points {
+            let e = p.intersection.point_map_m - truth[p.label.as_str()];
+            let cinv = p.intersection.covariance_m2.try_inverse().unwrap();
+            chi2_sum += (e.transpose() * cinv * e)[(0, 0)];
+            n += 1;
+            share = p.intersection.covariance_calibration_m2.unwrap().trace()
+                / p.intersection.covariance_m2.trace();
+        }
+    }
+    assert!(share > 0.8, "calibration share {share}");
+    let chi2_mean = chi2_sum / n as f64;
+    // Points of one trial share the perturbation: the mean is less certain than n suggests.
+    assert!(
+        (chi2_mean - 3.0).abs() < 0.4,
+        "mean chi2 {chi2_mean} over {n}"
+    );
+    // Off: the covariance is the pixel part only and far too small for these errors.
+    let off = GeorefOptions {
+        use_calibration_covariance: false,
+        ..opts
+    };
+    let run = direct_georeference(
+        &c.frame,
+        std::slice::from_ref(&calib),
+        &c.images,
+        &c.checkpoints,
+        &off,
+    )
+    .unwrap();
+    assert!(run
+        .points
+        .iter()
+        .all(|p| p.intersection.covariance_calibration_m2.is_none()));
 }

@@ -15,6 +15,10 @@
 //! the implicit-function theorem, `dX = N⁻¹ Aᵢᵀ (∂eᵢ/∂poseᵢ) / σᵢ² · dposeᵢ`, with the poses of
 //! different rays taken as independent (POS errors are in fact correlated in time along a
 //! strip; the figure is then optimistic for consecutive images).
+//!
+//! The calibration part (boresight angles and lever arm, [`RayCalibration`]) is common to all
+//! rays of one camera, hence fully correlated between them: `dX = Σ_g (Σ_{i∈g} Gᵢ Jᵢ) dψ_g`
+//! with `Gᵢ` as above, `Jᵢ = ∂poseᵢ/∂ψ` and `ψ_g` the calibration parameters of camera `g`.
 
 use super::pose::CameraPose;
 use super::GeorefError;
@@ -34,6 +38,22 @@ pub struct Ray<'a> {
     pub pixel_px: Point2<f64>,
     /// Its σ, pixels, the same in x and y.
     pub sigma_px: f64,
+    /// The calibration uncertainty to propagate, if any.
+    pub calibration: Option<RayCalibration<'a>>,
+}
+
+/// The link of a ray's pose to uncertain calibration parameters ψ (boresight angles and
+/// lever arm of its camera), shared by all rays of the same `group`.
+#[derive(Debug, Clone, Copy)]
+pub struct RayCalibration<'a> {
+    /// Which calibration (camera) the ray's pose depends on; rays with the same group share
+    /// the parameters (their errors are fully correlated).
+    pub group: usize,
+    /// `∂(δc, δθ)/∂ψ` (6×6) of this ray's pose
+    /// ([`camera_pose_calibration_jacobian`](super::camera_pose_calibration_jacobian)).
+    pub pose_from_params: nalgebra::Matrix6<f64>,
+    /// The covariance of ψ (the same for every ray of the group), units rad², rad·m, m².
+    pub covariance: &'a nalgebra::Matrix6<f64>,
 }
 
 /// Options of [`intersect`].
@@ -47,6 +67,8 @@ pub struct IntersectOptions {
     /// Add the pose covariance of the rays (when they have one) to the point covariance.
     /// Default true.
     pub include_pose_covariance: bool,
+    /// Add the calibration covariance of the rays (when they have one). Default true.
+    pub include_calibration_covariance: bool,
 }
 
 impl Default for IntersectOptions {
@@ -55,6 +77,7 @@ impl Default for IntersectOptions {
             min_intersection_angle_rad: 0.5f64.to_radians(),
             max_iterations: 50,
             include_pose_covariance: true,
+            include_calibration_covariance: true,
         }
     }
 }
@@ -64,13 +87,17 @@ impl Default for IntersectOptions {
 pub struct Intersection {
     /// The point in the map frame, m.
     pub point_map_m: Vector3<f64>,
-    /// Its covariance (m²): `covariance_pixel_m2` plus `covariance_pose_m2` when present.
+    /// Its covariance (m²): `covariance_pixel_m2` plus `covariance_pose_m2` and
+    /// `covariance_calibration_m2` when present.
     pub covariance_m2: Matrix3<f64>,
     /// The part due to the pixel σ, m².
     pub covariance_pixel_m2: Matrix3<f64>,
     /// The part due to the pose covariance of the rays, m² (`None` when no ray had one or
     /// the option is off).
     pub covariance_pose_m2: Option<Matrix3<f64>>,
+    /// The part due to the calibration covariance (boresight, lever arm), m² (`None` when no
+    /// ray had one or the option is off).
+    pub covariance_calibration_m2: Option<Matrix3<f64>>,
     /// Reprojection residuals `observed − projected`, px, one per ray in input order.
     pub residuals_px: Vec<Vector2<f64>>,
     /// `sqrt(Σ|e|² / n_rays)`, px.
@@ -224,6 +251,8 @@ pub fn intersect(rays: &[Ray<'_>], opts: &IntersectOptions) -> Result<Intersecti
     let mut residuals = Vec::with_capacity(rays.len());
     let mut cov_pose = Matrix3::zeros();
     let mut any_pose = false;
+    // Per calibration group: Σ Gᵢ Jᵢ (3×6) and the covariance.
+    let mut groups: Vec<(usize, Matrix3x6<f64>, &nalgebra::Matrix6<f64>)> = Vec::new();
     for (i, r) in rays.iter().enumerate() {
         let p = r.pose.point_in_cam(&x);
         let pj = r
@@ -231,8 +260,9 @@ pub fn intersect(rays: &[Ray<'_>], opts: &IntersectOptions) -> Result<Intersecti
             .project_jacobians(&p)
             .map_err(|source| GeorefError::Project { ray: i, source })?;
         residuals.push(r.pixel_px - pj.q_px);
-        if let (true, Some(sigma_pose)) = (opts.include_pose_covariance, &r.pose.covariance) {
-            any_pose = true;
+        let want_pose = opts.include_pose_covariance && r.pose.covariance.is_some();
+        let want_calib = opts.include_calibration_covariance && r.calibration.is_some();
+        if want_pose || want_calib {
             let w = 1.0 / (r.sigma_px * r.sigma_px);
             let aj = pj.dq_dp * r.pose.cam_from_world;
             // dp/d(δc, δθ) = [−R, R·[X − c]×]; de = −(∂q/∂p)·dp.
@@ -243,17 +273,34 @@ pub fn intersect(rays: &[Ray<'_>], opts: &IntersectOptions) -> Result<Intersecti
                 .copy_from(&(r.pose.cam_from_world * skew(&(x - r.pose.centre_map_m))));
             let de = -(pj.dq_dp * dp);
             let gmat = n_inv * aj.transpose() * de * w;
-            cov_pose += gmat * sigma_pose * gmat.transpose();
+            if let (true, Some(sigma_pose)) = (want_pose, &r.pose.covariance) {
+                any_pose = true;
+                cov_pose += gmat * sigma_pose * gmat.transpose();
+            }
+            if let (true, Some(c)) = (want_calib, &r.calibration) {
+                let gj = gmat * c.pose_from_params;
+                match groups.iter_mut().find(|g| g.0 == c.group) {
+                    Some(g) => g.1 += gj,
+                    None => groups.push((c.group, gj, c.covariance)),
+                }
+            }
         }
     }
     let cov_pose = any_pose.then(|| 0.5 * (cov_pose + cov_pose.transpose()));
+    let cov_calib = (!groups.is_empty()).then(|| {
+        let c: Matrix3<f64> = groups.iter().map(|(_, g, s)| g * *s * g.transpose()).sum();
+        0.5 * (c + c.transpose())
+    });
     let ss: f64 = residuals.iter().map(Vector2::norm_squared).sum();
     let dof = 2 * rays.len() - 3;
     Ok(Intersection {
         point_map_m: x,
-        covariance_m2: cov_pix + cov_pose.unwrap_or_else(Matrix3::zeros),
+        covariance_m2: cov_pix
+            + cov_pose.unwrap_or_else(Matrix3::zeros)
+            + cov_calib.unwrap_or_else(Matrix3::zeros),
         covariance_pixel_m2: cov_pix,
         covariance_pose_m2: cov_pose,
+        covariance_calibration_m2: cov_calib,
         rms_reprojection_px: (ss / rays.len() as f64).sqrt(),
         residuals_px: residuals,
         sigma0: (dof > 0).then(|| (cost / dof as f64).sqrt()),

@@ -16,7 +16,7 @@
 //!   `body_from_cam = R_c^b(Θ)·M` (seed Eq. (1)), lever arm in body axes from the IMU to the
 //!   perspective centre.
 //!
-//! The pose chain is in [`pose`]'s documentation, the intersection method in [`intersect`]'s,
+//! The pose chain is in [`pose`]'s documentation, the intersection method in [`intersect`](mod@intersect)'s,
 //! the campaign run in [`run`]'s.
 //!
 //! # Example
@@ -37,6 +37,7 @@
 //!         pose,
 //!         pixel_px: lens.project(&pose.point_in_cam(&truth)).unwrap(),
 //!         sigma_px: 0.5,
+//!         calibration: None,
 //!     })
 //!     .collect();
 //! let x = intersect(&rays, &IntersectOptions::default()).unwrap();
@@ -49,8 +50,11 @@ pub mod intersect;
 pub mod pose;
 pub mod run;
 
-pub use intersect::{intersect, IntersectOptions, Intersection, Ray};
-pub use pose::{camera_pose_from_imu, camera_pose_jacobian, CameraPose, ImuPose, PoseSigma};
+pub use intersect::{intersect, IntersectOptions, Intersection, Ray, RayCalibration};
+pub use pose::{
+    camera_pose_calibration_jacobian, camera_pose_from_imu, camera_pose_jacobian, CameraPose,
+    ImuPose, PoseSigma,
+};
 pub use run::{
     direct_georeference, Checkpoint, CheckpointResidual, GeorefOptions, GeorefRun, ImageObs,
     ModelFailure, ModelKind, PairSelection, PointEstimate, PointObs, ALL_IMAGES_MODEL,

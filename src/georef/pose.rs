@@ -15,7 +15,9 @@
 
 use super::GeorefError;
 use crate::calib::result::SystemCalibration;
-use crate::geom::{camera_position, ecef_from_ned_rotation, Geodetic, LocalTangentFrame};
+use crate::geom::{
+    boresight_rcb_jacobian, camera_position, ecef_from_ned_rotation, Geodetic, LocalTangentFrame,
+};
 use nalgebra::{Matrix3, Matrix6, SMatrix, Vector3};
 use serde::{Deserialize, Serialize};
 
@@ -233,6 +235,33 @@ pub fn camera_pose_jacobian(
         j.fixed_view_mut::<3, 1>(0, 3 + k).copy_from(&dc);
         j.fixed_view_mut::<3, 1>(3, 3 + k).copy_from(&dtheta);
     }
+    j
+}
+
+/// The Jacobian of the camera pose perturbation (δc, δθ) (see [`CameraPose`]) with respect
+/// to the calibration parameters in [`SystemCalibration::covariance`] order (Θx, Θy, Θz (rad),
+/// lever x, y, z (m, body axes)), analytic: `δc = map_from_body · δa`,
+/// `[δθ]× = map_from_body · ∂R_c^b/∂Θ · M · map_from_camᵀ`.
+#[must_use]
+pub fn camera_pose_calibration_jacobian(
+    frame: &LocalTangentFrame,
+    imu: &ImuPose,
+    calib: &SystemCalibration,
+) -> SMatrix<f64, 6, 6> {
+    let map_from_body =
+        frame.map_from_body(&imu.geodetic, imu.roll_rad, imu.pitch_rad, imu.heading_rad);
+    let map_from_cam = map_from_body * calib.body_from_cam;
+    let mut j = SMatrix::<f64, 6, 6>::zeros();
+    for (k, d) in boresight_rcb_jacobian(&calib.angles).iter().enumerate() {
+        let w = map_from_body * d * calib.mount * map_from_cam.transpose();
+        let dtheta = Vector3::new(
+            0.5 * (w[(2, 1)] - w[(1, 2)]),
+            0.5 * (w[(0, 2)] - w[(2, 0)]),
+            0.5 * (w[(1, 0)] - w[(0, 1)]),
+        );
+        j.fixed_view_mut::<3, 1>(3, k).copy_from(&dtheta);
+    }
+    j.fixed_view_mut::<3, 3>(0, 3).copy_from(&map_from_body);
     j
 }
 

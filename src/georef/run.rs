@@ -7,8 +7,8 @@
 //! frame (ENU: dX = east, dY = north, dZ = up). The rows are a plain list; `report` turns them
 //! into the statistics tables.
 
-use super::intersect::{intersect, IntersectOptions, Intersection, Ray};
-use super::pose::{camera_pose_from_imu, CameraPose, ImuPose};
+use super::intersect::{intersect, IntersectOptions, Intersection, Ray, RayCalibration};
+use super::pose::{camera_pose_calibration_jacobian, camera_pose_from_imu, CameraPose, ImuPose};
 use super::GeorefError;
 use crate::calib::result::SystemCalibration;
 use crate::geom::LocalTangentFrame;
@@ -77,6 +77,10 @@ pub struct GeorefOptions {
     pub all_images: bool,
     /// Propagate the POS σ of the images into the point covariance. Default true.
     pub use_pos_sigma: bool,
+    /// Propagate the calibration covariance (boresight angles and lever arm, when the
+    /// calibration has one) into the point covariance, correlated over all images of a
+    /// camera. Default true.
+    pub use_calibration_covariance: bool,
     /// Intersection options.
     pub intersect: IntersectOptions,
 }
@@ -87,6 +91,7 @@ impl Default for GeorefOptions {
             pairs: PairSelection::Consecutive,
             all_images: true,
             use_pos_sigma: true,
+            use_calibration_covariance: true,
             intersect: IntersectOptions::default(),
         }
     }
@@ -137,8 +142,8 @@ pub struct CheckpointResidual {
     pub dy_m: f64,
     /// Height residual, m.
     pub dz_m: f64,
-    /// Predicted σ of the estimate per axis from its covariance (pixel σ, plus POS σ when
-    /// given), m.
+    /// Predicted σ of the estimate per axis from its covariance (pixel σ, plus POS σ and the
+    /// calibration covariance when given and enabled), m.
     pub sigma_pred_x_m: f64,
     /// See `sigma_pred_x_m`.
     pub sigma_pred_y_m: f64,
@@ -224,6 +229,7 @@ pub fn direct_georeference(
     }
     // Poses and per-image label maps.
     let mut poses = Vec::with_capacity(images.len());
+    let mut calib_jac = Vec::with_capacity(images.len());
     let mut obs_maps: Vec<BTreeMap<&str, &PointObs>> = Vec::with_capacity(images.len());
     for img in images {
         let calib = calibs.get(img.camera).ok_or(GeorefError::UnknownCamera {
@@ -243,6 +249,10 @@ pub fn direct_georeference(
             other => other,
         })?;
         poses.push(pose);
+        calib_jac.push(
+            (opts.use_calibration_covariance && calib.covariance.is_some())
+                .then(|| camera_pose_calibration_jacobian(frame, &imu, calib)),
+        );
         let mut m = BTreeMap::new();
         for o in &img.observations {
             for (field, v) in [("x_px", o.x_px), ("y_px", o.y_px), ("sigma_px", o.sigma_px)] {
@@ -323,11 +333,21 @@ pub fn direct_georeference(
                 .iter()
                 .filter_map(|&i| {
                     let o = obs_maps[i].get(label)?;
+                    let cal = &calibs[images[i].camera];
+                    let calibration = match (calib_jac[i], &cal.covariance) {
+                        (Some(j), Some(covariance)) => Some(RayCalibration {
+                            group: images[i].camera,
+                            pose_from_params: j,
+                            covariance,
+                        }),
+                        _ => None,
+                    };
                     Some(Ray {
-                        lens: &calibs[images[i].camera].camera.lens,
+                        lens: &cal.camera.lens,
                         pose: &poses[i],
                         pixel_px: Point2::new(o.x_px, o.y_px),
                         sigma_px: o.sigma_px,
+                        calibration,
                     })
                 })
                 .collect();
