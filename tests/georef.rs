@@ -1234,3 +1234,174 @@ fn georef_calibration_covariance_matches_monte_carlo() {
         .iter()
         .all(|p| p.intersection.covariance_calibration_m2.is_none()));
 }
+
+/// `vee` of the skew part of `a·bᵀ − I`: the small rotation from `b` to `a`.
+fn small_rot(a: &Matrix3<f64>, b: &Matrix3<f64>) -> Vector3<f64> {
+    let d = a * b.transpose();
+    0.5 * Vector3::new(
+        d[(2, 1)] - d[(1, 2)],
+        d[(0, 2)] - d[(2, 0)],
+        d[(1, 0)] - d[(0, 1)],
+    )
+}
+
+#[test]
+fn pose_jacobians_match_finite_differences() {
+    use boresight::georef::{camera_pose_calibration_jacobian, camera_pose_jacobian};
+    let f = frame();
+    let mut calib = sample_calibration();
+    calib.angles = BoresightAngles::from_deg(1.5, -2.0, 30.0);
+    calib.refresh_body_from_cam();
+    let imu = ImuPose {
+        geodetic: Geodetic::from_deg(47.45, 8.60, 1200.0),
+        roll_rad: 0.05,
+        pitch_rad: -0.03,
+        heading_rad: 2.0,
+        sigma: None,
+    };
+    let base = camera_pose_from_imu(&f, &imu, &calib).unwrap();
+    // Calibration parameters (Θx, Θy, Θz, lever).
+    let jc = camera_pose_calibration_jacobian(&f, &imu, &calib);
+    let h = 1e-6;
+    for k in 0..6 {
+        let mut p = calib.clone();
+        let mut m = calib.clone();
+        match k {
+            0 => {
+                (p.angles.theta_x_rad, m.angles.theta_x_rad) =
+                    (p.angles.theta_x_rad + h, m.angles.theta_x_rad - h)
+            }
+            1 => {
+                (p.angles.theta_y_rad, m.angles.theta_y_rad) =
+                    (p.angles.theta_y_rad + h, m.angles.theta_y_rad - h)
+            }
+            2 => {
+                (p.angles.theta_z_rad, m.angles.theta_z_rad) =
+                    (p.angles.theta_z_rad + h, m.angles.theta_z_rad - h)
+            }
+            _ => {
+                p.lever_arm_body_m[k - 3] += h;
+                m.lever_arm_body_m[k - 3] -= h;
+            }
+        }
+        p.refresh_body_from_cam();
+        m.refresh_body_from_cam();
+        let pp = camera_pose_from_imu(&f, &imu, &p).unwrap();
+        let pm = camera_pose_from_imu(&f, &imu, &m).unwrap();
+        let dc = (pp.centre_map_m - pm.centre_map_m) / (2.0 * h);
+        let dt = small_rot(&pp.map_from_cam(), &pm.map_from_cam()) / (2.0 * h);
+        for r in 0..3 {
+            assert!((jc[(r, k)] - dc[r]).abs() < 1e-6, "dc/dpsi[{r},{k}]");
+            assert!(
+                (jc[(3 + r, k)] - dt[r]).abs() < 1e-7,
+                "dtheta/dpsi[{r},{k}]"
+            );
+        }
+    }
+    // POS parameters: a position shift through ECEF (independent of the NED shortcut).
+    let jp = camera_pose_jacobian(&f, &imu, &calib);
+    let ecef = boresight::geom::ecef_from_geodetic(&imu.geodetic);
+    let ned = boresight::geom::ecef_from_ned_rotation(imu.geodetic.lat_rad, imu.geodetic.lon_rad);
+    for k in 0..3 {
+        let shifted = boresight::geom::geodetic_from_ecef(&(ecef + ned.column(k) * 0.01));
+        let moved = camera_pose_from_imu(
+            &f,
+            &ImuPose {
+                geodetic: shifted,
+                ..imu
+            },
+            &calib,
+        )
+        .unwrap();
+        let dc = (moved.centre_map_m - base.centre_map_m) / 0.01;
+        assert!(
+            (jp.fixed_view::<3, 1>(0, k) - dc).norm() < 1e-6,
+            "dc/dned[{k}]"
+        );
+    }
+    // Attitude: heading turns the camera about the local vertical (≈ map z near the origin).
+    let dh = jp.fixed_view::<3, 1>(3, 5).into_owned();
+    assert!((dh - Vector3::new(0.0, 0.0, -1.0)).norm() < 0.01, "{dh:?}");
+}
+
+#[test]
+fn georef_rig_of_two_cameras_uses_each_calibration() {
+    let c = campaign(3, 0.0, 41);
+    // A second camera, forward-oblique by 20°, other lens and lever arm.
+    let tilt = 20f64.to_radians();
+    let (s, co) = tilt.sin_cos();
+    // cam z = (sin t, 0, cos t) in body (down and forward), cam x = body y, cam y = z × x.
+    let z = Vector3::new(s, 0.0, co);
+    let x = Vector3::y();
+    let mount = Matrix3::from_columns(&[x, z.cross(&x), z]);
+    let mut oblique = SystemCalibration::new(
+        opencv5(),
+        mount,
+        BoresightAngles::from_deg(-0.4, 0.1, 0.2),
+        Vector3::new(0.6, 0.2, -0.7),
+        CalibrationMethod::Integrated,
+    );
+    oblique.camera_id = Some("oblique".into());
+    let mut images = c.images.clone();
+    for img in &c.images {
+        let pose = camera_pose_from_imu(&c.frame, &img.pose, &oblique).unwrap();
+        let observations = c
+            .checkpoints
+            .iter()
+            .filter_map(|cp| {
+                let pc = pose.point_in_cam(&cp.position_map_m);
+                let q = oblique.camera.lens.project(&pc).ok()?;
+                (q.x >= 0.0 && q.y >= 0.0 && q.x <= 1279.0 && q.y <= 959.0).then(|| PointObs {
+                    label: cp.label.clone(),
+                    x_px: q.x,
+                    y_px: q.y,
+                    sigma_px: 0.2,
+                })
+            })
+            .collect();
+        images.push(ImageObs {
+            image: format!("o{}", img.image),
+            camera: 1,
+            pose: img.pose,
+            observations,
+        });
+    }
+    let calibs = [c.calib.clone(), oblique.clone()];
+    let opts = GeorefOptions {
+        pairs: PairSelection::AllOverlapping,
+        ..GeorefOptions::default()
+    };
+    let run = direct_georeference(&c.frame, &calibs, &images, &c.checkpoints, &opts).unwrap();
+    // Two cameras of one exposure are ~1 m apart: their rays are refused as near-parallel,
+    // and only those.
+    assert!(!run.failures.is_empty());
+    for f in &run.failures {
+        let (a, b) = f.model.split_once('-').unwrap();
+        assert_eq!(format!("o{a}"), b, "{f:?}");
+        assert!(matches!(f.error, GeorefError::NearParallel { .. }), "{f:?}");
+    }
+    // Nadir–oblique pairs exist and close to the truth.
+    assert!(
+        run.residuals.iter().any(|r| r.model == "6-o7"),
+        "no mixed model"
+    );
+    for r in &run.residuals {
+        assert!(
+            r.dx_m.abs().max(r.dy_m.abs()).max(r.dz_m.abs()) < 1e-6,
+            "{r:?}"
+        );
+    }
+    // With the two calibrations' lever arms and boresights exchanged, they do not.
+    let mut swapped = [c.calib.clone(), oblique.clone()];
+    swapped[1].angles = c.calib.angles;
+    swapped[1].lever_arm_body_m = c.calib.lever_arm_body_m;
+    swapped[1].refresh_body_from_cam();
+    let run = direct_georeference(&c.frame, &swapped, &images, &c.checkpoints, &opts).unwrap();
+    let worst = run
+        .residuals
+        .iter()
+        .filter(|r| r.model.contains('o'))
+        .map(|r| r.dx_m.hypot(r.dy_m).hypot(r.dz_m))
+        .fold(0.0, f64::max);
+    assert!(worst > 1.0, "worst {worst}");
+}
