@@ -5,7 +5,8 @@
 //! seen by ≥ 2 of the model's images is intersected ([`intersect`]) with no ground control;
 //! labels that are surveyed checkpoints give a residual row `estimated − surveyed` in the map
 //! frame (ENU: dX = east, dY = north, dZ = up). The rows are a plain list; `report` turns them
-//! into the statistics tables.
+//! into the statistics tables. Models are intersected in parallel (rayon); the output order is
+//! deterministic (model order, then label order).
 
 use super::intersect::{intersect, IntersectOptions, Intersection, Ray, RayCalibration};
 use super::pose::{camera_pose_calibration_jacobian, camera_pose_from_imu, CameraPose, ImuPose};
@@ -13,6 +14,7 @@ use super::GeorefError;
 use crate::calib::result::SystemCalibration;
 use crate::geom::LocalTangentFrame;
 use nalgebra::{Point2, Vector3};
+use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 use std::collections::{BTreeMap, BTreeSet};
 
@@ -309,13 +311,14 @@ pub fn direct_georeference(
         ));
     }
 
-    let mut run = GeorefRun {
-        poses: Vec::new(),
-        points: Vec::new(),
-        residuals: Vec::new(),
-        failures: Vec::new(),
-    };
-    for (name, kind, members) in &models {
+    // One model per task; the results are concatenated in model order.
+    let one_model = |(name, kind, members): &(String, ModelKind, Vec<usize>)| {
+        let mut run = GeorefRun {
+            poses: Vec::new(),
+            points: Vec::new(),
+            residuals: Vec::new(),
+            failures: Vec::new(),
+        };
         let labels: BTreeSet<&str> = members
             .iter()
             .flat_map(|&i| obs_maps[i].keys().copied())
@@ -389,7 +392,19 @@ pub fn direct_georeference(
                 }),
             }
         }
+        run
+    };
+    let parts: Vec<GeorefRun> = models.par_iter().map(one_model).collect();
+    let mut run = GeorefRun {
+        poses,
+        points: Vec::new(),
+        residuals: Vec::new(),
+        failures: Vec::new(),
+    };
+    for part in parts {
+        run.points.extend(part.points);
+        run.residuals.extend(part.residuals);
+        run.failures.extend(part.failures);
     }
-    run.poses = poses;
     Ok(run)
 }
