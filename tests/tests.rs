@@ -9,4 +9,5 @@ mod georef;
 #[cfg(feature = "opencv")]
 mod opencv_live;
 mod pos;
+mod report;
 mod targets;
