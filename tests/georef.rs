@@ -1405,3 +1405,32 @@ fn georef_rig_of_two_cameras_uses_each_calibration() {
         .fold(0.0, f64::max);
     assert!(worst > 1.0, "worst {worst}");
 }
+
+#[test]
+fn georef_rows_feed_the_report_tables() {
+    let c = campaign(3, 0.3, 55);
+    let run = direct_georeference(
+        &c.frame,
+        std::slice::from_ref(&c.calib),
+        &c.images,
+        &c.checkpoints,
+        &GeorefOptions::default(),
+    )
+    .unwrap();
+    let rows: Vec<_> = run.residuals.iter().map(|r| r.to_report()).collect();
+    for (a, b) in run.residuals.iter().zip(&rows) {
+        let cp = c.checkpoints.iter().find(|p| p.label == a.label).unwrap();
+        assert_eq!(b.x_m, cp.position_map_m.x);
+        assert_eq!(b.dz_m, a.dz_m);
+        assert_eq!(b.model.as_deref(), Some(a.model.as_str()));
+    }
+    let tables = boresight::report::stats::checkpoint_tables(&rows);
+    // Overall, then one per model: 6-7, 7-8, all.
+    assert_eq!(
+        tables.len(),
+        4,
+        "{:?}",
+        tables.iter().map(|t| &t.key).collect::<Vec<_>>()
+    );
+    assert!(tables.iter().any(|t| t.model.as_deref() == Some("6-7")));
+}

@@ -138,6 +138,12 @@ pub struct CheckpointResidual {
     pub kind: ModelKind,
     /// Rays used.
     pub n_rays: usize,
+    /// Surveyed easting, m.
+    pub x_m: f64,
+    /// Surveyed northing, m.
+    pub y_m: f64,
+    /// Surveyed height, m.
+    pub z_m: f64,
     /// Easting residual, m.
     pub dx_m: f64,
     /// Northing residual, m.
@@ -159,6 +165,25 @@ pub struct CheckpointResidual {
     pub sigma_resid_z_m: f64,
     /// The largest intersection angle, degrees.
     pub max_intersection_angle_deg: f64,
+}
+
+impl CheckpointResidual {
+    /// The row as `report` takes it (role checkpoint, the model name as its group), for
+    /// [`crate::report::stats::checkpoint_tables`] (the seed's Tables 2–6).
+    #[must_use]
+    pub fn to_report(&self) -> crate::report::data::CheckpointResidual {
+        crate::report::data::CheckpointResidual {
+            label: self.label.clone(),
+            role: crate::report::data::PointRole::Check,
+            model: Some(self.model.clone()),
+            x_m: self.x_m,
+            y_m: self.y_m,
+            z_m: self.z_m,
+            dx_m: self.dx_m,
+            dy_m: self.dy_m,
+            dz_m: self.dz_m,
+        }
+    }
 }
 
 /// An intersection that failed in one model (the run goes on).
@@ -365,6 +390,9 @@ pub fn direct_georeference(
                             model: name.clone(),
                             kind: *kind,
                             n_rays: rays.len(),
+                            x_m: cp.position_map_m.x,
+                            y_m: cp.position_map_m.y,
+                            z_m: cp.position_map_m.z,
                             dx_m: d.x,
                             dy_m: d.y,
                             dz_m: d.z,
