@@ -1,1 +1,43 @@
-//! `calib`: not implemented yet (see the open issues).
+//! `calib`: calibration workflows built on [`crate::adjust`].
+//!
+//! # Camera self-calibration
+//! [`calibrate`] estimates a lens model (any [`crate::camera::LensModel`] family, see
+//! [`ModelFamily`]), the pose `cam_from_world` of every image and, optionally, adjustable
+//! object points, from pixel observations of a planar board or a 3-D cage/control field.
+//!
+//! Pipeline:
+//! 1. **Initial intrinsics** (unless [`CalibrationOptions::initial_lens`] is given): for
+//!    coplanar known points, Zhang's method ([`init::homography`] per image →
+//!    [`init::zhang_intrinsics`], zero skew, ≥ 2 views); for non-coplanar known points, the
+//!    normalised DLT ([`init::dlt`], ≥ 6 points) → [`init::decompose_projection`], median over
+//!    images. Distortion starts at 0.
+//! 2. **Resection** of every image: homography (planar) or DLT (non-planar) in normalised
+//!    coordinates, then Levenberg–Marquardt on the pose alone.
+//! 3. **Forward intersection** of the unknown points ([`init::triangulate`]).
+//! 4. **Bundle**: intrinsics (with parameters fixed by name from the model's
+//!    [`crate::camera::ParamSpec`] table), poses (angle-axis + translation), weighted points
+//!    (priors) and unknown points (no prior), the [`residual::Reprojection`] residual whitened
+//!    by each observation's σ, an optional robust loss.
+//! 5. **Statistics**: σ0, σ of every intrinsic (a-posteriori, σ0-scaled), correlations above a
+//!    threshold, OpenCV's RMS `sqrt(Σ|e|²/N_points)` and per-image RMS.
+//!
+//! # Conventions
+//! Pixels: OpenCV (centre of the top-left pixel at (0, 0)). Camera frame x right, y down,
+//! z forward. Poses: p_cam = R(r)·p_world + t (`cam_from_world`), r angle-axis in radians,
+//! t in object units. The world frame, and its unit, is that of the object points.
+//!
+//! # Datum
+//! The known points define the datum: fixed points, or weighted points whose priors are strong
+//! enough. Four fixed coplanar points already fix it (DBAT's camcal demo).
+
+pub mod error;
+pub mod init;
+pub mod residual;
+mod selfcal;
+
+pub use error::CalibError;
+pub use selfcal::{
+    calibrate, lens_from_pinhole, CalibrationInput, CalibrationOptions, CalibrationOutput,
+    ImageObservations, ImagePose, ModelFamily, NamedCorrelation, ObjectPoint, Observation,
+    ParamEstimate, PointResidual, PointStatus,
+};

@@ -1,0 +1,836 @@
+//! Camera self-calibration: [`calibrate`] from a [`CalibrationInput`] to a
+//! [`CalibrationOutput`].
+
+use std::collections::{BTreeMap, HashMap};
+
+use nalgebra::{Matrix3, Point2, Vector3};
+use serde::Serialize;
+
+use super::error::CalibError;
+use super::init::{
+    decompose_projection, dlt, homography, pose_from_homography, triangulate, zhang_intrinsics,
+    View,
+};
+use super::residual::Reprojection;
+use crate::adjust::{
+    solve, statistics, AdjustError, BlockId, Loss, Problem, Sigma, SolverOptions,
+    StatisticsOptions, Summary,
+};
+use crate::camera::{AnyLens, BrownFraser, Camera, KannalaBrandt, LensModel, OpenCv, Pinhole};
+use crate::geom::{angle_axis_from_rotation, rotation_from_angle_axis};
+
+/// The lens model family to calibrate.
+#[derive(Debug, Clone, PartialEq)]
+pub enum ModelFamily {
+    /// [`Pinhole`]: fx, fy, cx, cy.
+    Pinhole,
+    /// [`OpenCv`] with this many distortion coefficients (4, 5, 8, 12 or 14); `OpenCv(5)` is
+    /// OpenCV's default model of `calibrateCamera` (k1, k2, p1, p2, k3).
+    OpenCv(usize),
+    /// [`KannalaBrandt`] fisheye (k1..k4).
+    KannalaBrandt,
+    /// [`BrownFraser`] with the given pixel pitch (mm, not estimated).
+    BrownFraser {
+        /// Pixel pitch in x, mm.
+        pixel_pitch_x_mm: f64,
+        /// Pixel pitch in y, mm.
+        pixel_pitch_y_mm: f64,
+    },
+}
+
+/// One observed target in one image.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Observation {
+    /// Label of the object point (chessboard corner index, target id, cage label).
+    pub label: u64,
+    /// Pixel x (OpenCV convention: centre of the top-left pixel at (0, 0)).
+    pub x_px: f64,
+    /// Pixel y, same convention.
+    pub y_px: f64,
+    /// Standard deviation of each pixel coordinate, px (> 0).
+    pub sigma_px: f64,
+}
+
+/// The observations of one image.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ImageObservations {
+    /// Image name (for messages and the output).
+    pub name: String,
+    /// The observed targets (each label at most once).
+    pub observations: Vec<Observation>,
+}
+
+/// How an object point enters the adjustment.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum PointStatus {
+    /// Known exactly: not adjusted (chessboard corners, fixed control).
+    Fixed,
+    /// Known with these standard deviations (object units): adjusted with a prior.
+    Weighted {
+        /// σ of X, Y, Z.
+        sigma: [f64; 3],
+    },
+    /// Unknown: adjusted without prior, initialised by forward intersection (the given
+    /// coordinates are ignored).
+    Unknown,
+}
+
+/// One object point of the board, cage or control field (world frame, object units, e.g. m or
+/// board squares).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ObjectPoint {
+    /// Label, as in [`Observation::label`].
+    pub label: u64,
+    /// Coordinates in the world frame.
+    pub xyz: [f64; 3],
+    /// Fixed, weighted or unknown.
+    pub status: PointStatus,
+}
+
+/// Options of [`calibrate`].
+#[derive(Debug, Clone)]
+pub struct CalibrationOptions {
+    /// Names of lens parameters held fixed at their initial value (as in the model's
+    /// [`crate::camera::ParamSpec`] table: `k3`, `cx`, `B2`, …).
+    pub fixed_params: Vec<String>,
+    /// Initial lens (must be of the requested family); `None`: Zhang's method for planar known
+    /// points, DLT for non-planar ones, distortion 0.
+    pub initial_lens: Option<AnyLens>,
+    /// Robust loss on the reprojection residuals (whitened by σ), or `None` for least squares.
+    pub loss: Option<Loss>,
+    /// Solver options of the bundle.
+    pub solver: SolverOptions,
+    /// Correlations with |ρ| above this are listed (default 0.9).
+    pub correlation_threshold: f64,
+}
+
+impl Default for CalibrationOptions {
+    fn default() -> Self {
+        let solver = SolverOptions {
+            max_iterations: 200,
+            function_tolerance: 1e-12,
+            gradient_tolerance: 1e-14,
+            parameter_tolerance: 1e-12,
+            ..SolverOptions::default()
+        };
+        Self {
+            fixed_params: Vec::new(),
+            initial_lens: None,
+            loss: None,
+            solver,
+            correlation_threshold: 0.9,
+        }
+    }
+}
+
+/// Everything a self-calibration needs.
+#[derive(Debug, Clone)]
+pub struct CalibrationInput {
+    /// The lens model family.
+    pub model: ModelFamily,
+    /// Image width, px.
+    pub width_px: u32,
+    /// Image height, px.
+    pub height_px: u32,
+    /// Observations per image.
+    pub images: Vec<ImageObservations>,
+    /// Board, cage or control points (labels unique).
+    pub object_points: Vec<ObjectPoint>,
+    /// Options.
+    pub options: CalibrationOptions,
+}
+
+/// One estimated lens parameter.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct ParamEstimate {
+    /// Name from the model's parameter table.
+    pub name: &'static str,
+    /// Estimated value (model units).
+    pub value: f64,
+    /// A-posteriori σ (σ0-scaled), `None` for a fixed parameter.
+    pub sigma: Option<f64>,
+}
+
+/// A correlation between two estimated parameters, by name (`fx`, `image 3 t_z`).
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct NamedCorrelation {
+    /// First parameter.
+    pub a: String,
+    /// Second parameter.
+    pub b: String,
+    /// Correlation coefficient.
+    pub rho: f64,
+}
+
+/// The estimated pose of one image.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct ImagePose {
+    /// Image name.
+    pub name: String,
+    /// `cam_from_world` rotation as angle-axis (rad); p_cam = R·p_world + t.
+    pub rvec_rad: [f64; 3],
+    /// `cam_from_world` translation (object units).
+    pub t: [f64; 3],
+    /// The rotation matrix R (row-major rows).
+    pub rotation: [[f64; 3]; 3],
+    /// A-posteriori σ of `[r_x, r_y, r_z, t_x, t_y, t_z]`.
+    pub sigma: [f64; 6],
+}
+
+/// One reprojection residual (predicted − observed), px.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct PointResidual {
+    /// Object point label.
+    pub label: u64,
+    /// Residual in x, px.
+    pub ex_px: f64,
+    /// Residual in y, px.
+    pub ey_px: f64,
+}
+
+/// Result of [`calibrate`].
+#[derive(Debug, Clone, Serialize)]
+pub struct CalibrationOutput {
+    /// The calibrated camera.
+    pub camera: Camera,
+    /// Every lens parameter with its σ (fixed ones without).
+    pub intrinsics: Vec<ParamEstimate>,
+    /// Per-image poses `cam_from_world`, in input order.
+    pub poses: Vec<ImagePose>,
+    /// Adjusted object points (label → world coordinates), fixed ones included.
+    pub object_points: BTreeMap<u64, [f64; 3]>,
+    /// Correlations of the non-point parameters with |ρ| above the threshold.
+    pub high_correlations: Vec<NamedCorrelation>,
+    /// OpenCV's RMS: sqrt(Σ|e|² / N_points), px.
+    pub rms_reprojection_px: f64,
+    /// A-posteriori σ0 (unitless: 1 when the a-priori σ are right; multiply by the
+    /// observation σ for pixels).
+    pub sigma0: f64,
+    /// Redundancy (observations − unknowns, priors included).
+    pub redundancy: usize,
+    /// Per-image RMS sqrt(Σ|e|²/n_i), px.
+    pub per_image_rms_px: Vec<f64>,
+    /// Per-image residuals.
+    pub residuals: Vec<Vec<PointResidual>>,
+    /// The bundle's solver summary.
+    pub summary: Summary,
+}
+
+fn finite(field: impl Fn() -> String, v: f64) -> Result<(), CalibError> {
+    if v.is_finite() {
+        Ok(())
+    } else {
+        Err(CalibError::NonFinite {
+            field: field(),
+            value: v,
+        })
+    }
+}
+
+/// A lens of `family` with the pinhole intrinsics `k = [fx, fy, cx, cy]` and no distortion.
+///
+/// # Errors
+/// [`CalibError::Model`] for invalid values (e.g. an unsupported OpenCV coefficient count).
+pub fn lens_from_pinhole(
+    family: &ModelFamily,
+    k: [f64; 4],
+    width_px: u32,
+    height_px: u32,
+) -> Result<AnyLens, CalibError> {
+    let [fx, fy, cx, cy] = k;
+    Ok(match family {
+        ModelFamily::Pinhole => AnyLens::Pinhole(Pinhole::new(fx, fy, cx, cy)?),
+        ModelFamily::OpenCv(n) => AnyLens::OpenCv(OpenCv::new(fx, fy, cx, cy, vec![0.0; *n])?),
+        ModelFamily::KannalaBrandt => {
+            AnyLens::KannalaBrandt(KannalaBrandt::new(fx, fy, cx, cy, [0.0; 4])?)
+        }
+        ModelFamily::BrownFraser {
+            pixel_pitch_x_mm: px,
+            pixel_pitch_y_mm: py,
+        } => {
+            let c = fy * py;
+            let b1 = c / (fx * px) - 1.0;
+            AnyLens::BrownFraser(BrownFraser::new(
+                [c, cx * px, cy * py, 0.0, 0.0, 0.0, 0.0, 0.0, b1, 0.0],
+                *px,
+                *py,
+                width_px,
+                height_px,
+            )?)
+        }
+    })
+}
+
+fn same_family(lens: &AnyLens, family: &ModelFamily) -> bool {
+    match (lens, family) {
+        (AnyLens::Pinhole(_), ModelFamily::Pinhole)
+        | (AnyLens::KannalaBrandt(_), ModelFamily::KannalaBrandt)
+        | (AnyLens::BrownFraser(_), ModelFamily::BrownFraser { .. }) => true,
+        (AnyLens::OpenCv(m), ModelFamily::OpenCv(n)) => m.dist.len() == *n,
+        _ => false,
+    }
+}
+
+/// The plane frame of coplanar points: `(origin, E)` with columns e1, e2 in the plane and e3
+/// its normal, or `None` when the points are not coplanar (relative thickness > 1e-6).
+fn plane_frame(points: &[Vector3<f64>]) -> Option<(Vector3<f64>, Matrix3<f64>)> {
+    let n = points.len() as f64;
+    let c = points.iter().fold(Vector3::zeros(), |a, p| a + p / n);
+    let mut s = Matrix3::zeros();
+    for p in points {
+        let d = p - c;
+        s += d * d.transpose();
+    }
+    let eig = s.symmetric_eigen();
+    let mut order = [0usize, 1, 2];
+    order.sort_by(|&a, &b| eig.eigenvalues[b].total_cmp(&eig.eigenvalues[a]));
+    let (l0, l2) = (eig.eigenvalues[order[0]], eig.eigenvalues[order[2]]);
+    if l2.max(0.0).sqrt() > 1e-6 * l0.max(0.0).sqrt() {
+        return None;
+    }
+    let e1: Vector3<f64> = eig.eigenvectors.column(order[0]).into_owned();
+    let e2: Vector3<f64> = eig.eigenvectors.column(order[1]).into_owned();
+    let e3 = e1.cross(&e2);
+    Some((c, Matrix3::from_columns(&[e1, e2, e3])))
+}
+
+struct Prepared {
+    points: HashMap<u64, ObjectPoint>,
+    /// For each image: (label, pixel, σ).
+    obs: Vec<Vec<Observation>>,
+}
+
+fn validate(input: &CalibrationInput) -> Result<Prepared, CalibError> {
+    if input.images.is_empty() {
+        return Err(CalibError::NoImages);
+    }
+    for (name, v) in [("width_px", input.width_px), ("height_px", input.height_px)] {
+        if v == 0 {
+            return Err(CalibError::BadValue {
+                field: name.into(),
+                value: 0.0,
+                expected: "a positive image size",
+            });
+        }
+    }
+    let mut points = HashMap::new();
+    for p in &input.object_points {
+        for (k, v) in p.xyz.iter().enumerate() {
+            if p.status != PointStatus::Unknown {
+                finite(|| format!("object point {} coordinate {k}", p.label), *v)?;
+            }
+        }
+        if let PointStatus::Weighted { sigma } = p.status {
+            for (k, s) in sigma.iter().enumerate() {
+                if !(s.is_finite() && *s > 0.0) {
+                    return Err(CalibError::BadValue {
+                        field: format!("object point {} σ {k}", p.label),
+                        value: *s,
+                        expected: "a finite σ > 0",
+                    });
+                }
+            }
+        }
+        if points.insert(p.label, *p).is_some() {
+            return Err(CalibError::DuplicateLabel {
+                label: p.label,
+                context: "in the geometry".into(),
+            });
+        }
+    }
+    let mut obs = Vec::with_capacity(input.images.len());
+    for (i, im) in input.images.iter().enumerate() {
+        let mut seen = std::collections::HashSet::new();
+        for o in &im.observations {
+            let f = |c: &str| {
+                format!(
+                    "image {i} ({}) observation of point {}: {c}",
+                    im.name, o.label
+                )
+            };
+            finite(|| f("x"), o.x_px)?;
+            finite(|| f("y"), o.y_px)?;
+            if !(o.sigma_px.is_finite() && o.sigma_px > 0.0) {
+                return Err(CalibError::BadValue {
+                    field: f("sigma_px"),
+                    value: o.sigma_px,
+                    expected: "a finite σ > 0",
+                });
+            }
+            if !points.contains_key(&o.label) {
+                return Err(CalibError::UnknownLabel {
+                    image: i,
+                    name: im.name.clone(),
+                    label: o.label,
+                });
+            }
+            if !seen.insert(o.label) {
+                return Err(CalibError::DuplicateLabel {
+                    label: o.label,
+                    context: format!("in image {i} ({})", im.name),
+                });
+            }
+        }
+        obs.push(im.observations.clone());
+    }
+    Ok(Prepared { points, obs })
+}
+
+fn is_known(p: &ObjectPoint) -> bool {
+    p.status != PointStatus::Unknown
+}
+
+fn v3(a: [f64; 3]) -> Vector3<f64> {
+    Vector3::new(a[0], a[1], a[2])
+}
+
+/// Initial intrinsics `[fx, fy, cx, cy]` from the known points.
+fn initial_pinhole(
+    input: &CalibrationInput,
+    prep: &Prepared,
+    plane: Option<&(Vector3<f64>, Matrix3<f64>)>,
+) -> Result<[f64; 4], CalibError> {
+    let (w, h) = (f64::from(input.width_px), f64::from(input.height_px));
+    let mut homs = Vec::new();
+    let mut ks: Vec<[f64; 4]> = Vec::new();
+    for obs in &prep.obs {
+        let known: Vec<(Vector3<f64>, Point2<f64>)> = obs
+            .iter()
+            .filter_map(|o| {
+                let p = prep.points.get(&o.label)?;
+                is_known(p).then(|| (v3(p.xyz), Point2::new(o.x_px, o.y_px)))
+            })
+            .collect();
+        match plane {
+            Some((c, e)) if known.len() >= 4 => {
+                let src: Vec<Point2<f64>> = known
+                    .iter()
+                    .map(|(x, _)| {
+                        let a = e.transpose() * (x - c);
+                        Point2::new(a.x, a.y)
+                    })
+                    .collect();
+                let dst: Vec<Point2<f64>> = known.iter().map(|(_, q)| *q).collect();
+                if let Ok(hm) = homography(&src, &dst) {
+                    homs.push(hm);
+                }
+            }
+            None if known.len() >= 6 => {
+                let (wp, q): (Vec<_>, Vec<_>) = known.into_iter().unzip();
+                if let Ok((k, _, _)) = dlt(&wp, &q).and_then(|p| decompose_projection(&p)) {
+                    ks.push([k[(0, 0)], k[(1, 1)], k[(0, 2)], k[(1, 2)]]);
+                }
+            }
+            _ => {}
+        }
+    }
+    if plane.is_some() {
+        return zhang_intrinsics(&homs, w, h);
+    }
+    if ks.is_empty() {
+        return Err(CalibError::Initialisation {
+            reason: "no image sees ≥ 6 non-coplanar known points for the DLT".into(),
+        });
+    }
+    let mut out = [0.0; 4];
+    for (i, o) in out.iter_mut().enumerate() {
+        let mut v: Vec<f64> = ks.iter().map(|k| k[i]).collect();
+        v.sort_by(f64::total_cmp);
+        *o = v[v.len() / 2];
+    }
+    Ok(out)
+}
+
+/// Initial pose of one image from its known points, then refined by LM with the lens fixed.
+fn initial_pose(
+    lens: &AnyLens,
+    image: usize,
+    name: &str,
+    obs: &[Observation],
+    prep: &Prepared,
+    plane: Option<&(Vector3<f64>, Matrix3<f64>)>,
+) -> Result<[f64; 6], CalibError> {
+    let known: Vec<(Vector3<f64>, &Observation)> = obs
+        .iter()
+        .filter_map(|o| {
+            let p = prep.points.get(&o.label)?;
+            is_known(p).then(|| (v3(p.xyz), o))
+        })
+        .collect();
+    let (needed, why) = if plane.is_some() {
+        (4, "planar resection by homography")
+    } else {
+        (6, "non-planar resection by DLT")
+    };
+    if known.len() < needed {
+        return Err(CalibError::ImageTooFewPoints {
+            image,
+            name: name.to_string(),
+            found: known.len(),
+            needed,
+            why,
+        });
+    }
+    let mut norm = Vec::with_capacity(known.len());
+    for (_, o) in &known {
+        let n = lens.unproject(&Point2::new(o.x_px, o.y_px)).map_err(|e| {
+            CalibError::Initialisation {
+                reason: format!(
+                    "image {image} ({name}): cannot unproject point {}: {e}",
+                    o.label
+                ),
+            }
+        })?;
+        norm.push(n);
+    }
+    let (r, t) = if let Some((c, e)) = plane {
+        let src: Vec<Point2<f64>> = known
+            .iter()
+            .map(|(x, _)| {
+                let a = e.transpose() * (x - c);
+                Point2::new(a.x, a.y)
+            })
+            .collect();
+        let hm = homography(&src, &norm)?;
+        let (rp, tp) = pose_from_homography(&hm)?;
+        let r = rp * e.transpose();
+        (r, tp - r * c)
+    } else {
+        let wp: Vec<Vector3<f64>> = known.iter().map(|(x, _)| *x).collect();
+        let p = dlt(&wp, &norm)?;
+        let (_, r, t) = decompose_projection(&p)?;
+        (r, t)
+    };
+    let rv = angle_axis_from_rotation(&r);
+    let mut pose = [rv.x, rv.y, rv.z, t.x, t.y, t.z];
+    // Resection: LM on the pose alone.
+    let mut pr = Problem::new();
+    let ib = pr.add_block(lens.params());
+    pr.set_constant(ib, true)?;
+    let pb = pr.add_block(pose.to_vec());
+    for (x, o) in &known {
+        pr.add_residual(
+            Reprojection::new(lens.clone(), [o.x_px, o.y_px], Some(*x)),
+            &[ib, pb],
+            Sigma::Uniform(o.sigma_px),
+            None,
+        )?;
+    }
+    let opts = SolverOptions {
+        max_iterations: 100,
+        ..SolverOptions::default()
+    };
+    match solve(&mut pr, &opts) {
+        Ok(_) => {
+            let v = pr.values(pb)?;
+            if v.iter().all(|x| x.is_finite()) {
+                pose.copy_from_slice(v);
+            }
+        }
+        // A pose whose points project badly with the initial lens is still a usable start.
+        Err(AdjustError::InitialEvaluation { .. }) => {}
+        Err(e) => return Err(e.into()),
+    }
+    Ok(pose)
+}
+
+/// Self-calibrates a camera: closed-form initialisation (Zhang for planar known points, DLT for
+/// non-planar ones, unless an initial lens is given), resection of every image (homography or
+/// DLT, then LM on the pose), forward intersection of unknown points, then the bundle over
+/// intrinsics, poses and adjustable points, and its statistics.
+///
+/// Frames and units: world = the object points' frame; poses are `cam_from_world` (camera x
+/// right, y down, z forward); pixels in the OpenCV convention.
+///
+/// # Errors
+/// [`CalibError`] for invalid input (NaN, σ ≤ 0, unknown labels, duplicates), images with too few
+/// known points, unknown points seen once, unknown parameter names, degenerate geometry (e.g. a
+/// single view of a plane, or parameters the data cannot separate: singular normal equations),
+/// and solver failures.
+pub fn calibrate(input: &CalibrationInput) -> Result<CalibrationOutput, CalibError> {
+    let prep = validate(input)?;
+    let opts = &input.options;
+    let known_xyz: Vec<Vector3<f64>> = input
+        .object_points
+        .iter()
+        .filter(|p| is_known(p))
+        .map(|p| v3(p.xyz))
+        .collect();
+    if known_xyz.len() < 4 {
+        return Err(CalibError::Degenerate {
+            reason: format!(
+                "{} known (fixed or weighted) object points: at least 4 are needed",
+                known_xyz.len()
+            ),
+        });
+    }
+    let plane = plane_frame(&known_xyz);
+    let lens = match &opts.initial_lens {
+        Some(l) => {
+            if !same_family(l, &input.model) {
+                return Err(CalibError::Initialisation {
+                    reason: format!(
+                        "initial lens {} is not of the requested family",
+                        l.model_name()
+                    ),
+                });
+            }
+            l.clone()
+        }
+        None => {
+            let k = initial_pinhole(input, &prep, plane.as_ref())?;
+            lens_from_pinhole(&input.model, k, input.width_px, input.height_px)?
+        }
+    };
+    let specs = lens.param_specs();
+    let mut fixed_idx = Vec::new();
+    for name in &opts.fixed_params {
+        match specs.iter().position(|s| s.name == name) {
+            Some(i) => fixed_idx.push(i),
+            None => {
+                return Err(CalibError::UnknownParameter {
+                    model: lens.model_name(),
+                    name: name.clone(),
+                    known: specs.iter().map(|s| s.name).collect::<Vec<_>>().join(", "),
+                })
+            }
+        }
+    }
+    // Resection of every image.
+    let mut poses = Vec::with_capacity(prep.obs.len());
+    for (i, obs) in prep.obs.iter().enumerate() {
+        poses.push(initial_pose(
+            &lens,
+            i,
+            &input.images[i].name,
+            obs,
+            &prep,
+            plane.as_ref(),
+        )?);
+    }
+    // Forward intersection of unknown points.
+    let mut xyz: HashMap<u64, Vector3<f64>> = HashMap::new();
+    let mut rays: HashMap<u64, Vec<View>> = HashMap::new();
+    for (obs, pose) in prep.obs.iter().zip(&poses) {
+        let r = rotation_from_angle_axis(&Vector3::new(pose[0], pose[1], pose[2]));
+        let t = Vector3::new(pose[3], pose[4], pose[5]);
+        for o in obs {
+            if prep.points.get(&o.label).is_some_and(|p| !is_known(p)) {
+                if let Ok(n) = lens.unproject(&Point2::new(o.x_px, o.y_px)) {
+                    rays.entry(o.label).or_default().push((r, t, n));
+                }
+            }
+        }
+    }
+    for p in &input.object_points {
+        if is_known(p) {
+            xyz.insert(p.label, v3(p.xyz));
+            continue;
+        }
+        let v = rays.get(&p.label).map(Vec::as_slice).unwrap_or(&[]);
+        let nrays = input
+            .images
+            .iter()
+            .filter(|im| im.observations.iter().any(|o| o.label == p.label))
+            .count();
+        if nrays == 0 {
+            continue; // never observed: not part of the problem
+        }
+        let x = triangulate(v).ok_or(CalibError::PointTooFewRays {
+            label: p.label,
+            rays: nrays,
+        })?;
+        xyz.insert(p.label, x);
+    }
+    // The bundle.
+    let mut pr = Problem::new();
+    let ib = pr.add_block(lens.params());
+    if !fixed_idx.is_empty() {
+        pr.fix_parameters(ib, &fixed_idx)?;
+    }
+    let pbs: Vec<BlockId> = poses.iter().map(|p| pr.add_block(p.to_vec())).collect();
+    let mut point_blocks: BTreeMap<u64, BlockId> = BTreeMap::new();
+    for p in &input.object_points {
+        let Some(x) = xyz.get(&p.label) else { continue };
+        match p.status {
+            PointStatus::Fixed => {}
+            PointStatus::Weighted { sigma } => {
+                let b = pr.add_point_block(vec![x.x, x.y, x.z]);
+                pr.add_prior(b, &[0, 1, 2], &p.xyz, &sigma)?;
+                point_blocks.insert(p.label, b);
+            }
+            PointStatus::Unknown => {
+                point_blocks.insert(p.label, pr.add_point_block(vec![x.x, x.y, x.z]));
+            }
+        }
+    }
+    let mut n_points = 0usize;
+    for (obs, &pb) in prep.obs.iter().zip(&pbs) {
+        for o in obs {
+            n_points += 1;
+            let q = [o.x_px, o.y_px];
+            match point_blocks.get(&o.label) {
+                Some(&b) => pr.add_residual(
+                    Reprojection::new(lens.clone(), q, None),
+                    &[ib, pb, b],
+                    Sigma::Uniform(o.sigma_px),
+                    opts.loss,
+                )?,
+                None => pr.add_residual(
+                    Reprojection::new(lens.clone(), q, xyz.get(&o.label).copied()),
+                    &[ib, pb],
+                    Sigma::Uniform(o.sigma_px),
+                    opts.loss,
+                )?,
+            };
+        }
+    }
+    let sol = solve(&mut pr, &opts.solver)?;
+    let stats = statistics(
+        &pr,
+        &StatisticsOptions {
+            correlation_threshold: opts.correlation_threshold,
+            ..StatisticsOptions::default()
+        },
+    )
+    .map_err(|e| match e {
+        AdjustError::Singular { reason } => CalibError::Degenerate {
+            reason: format!(
+                "the normal equations are singular ({reason}): the images cannot determine all free parameters (e.g. coplanar control seen from too few or too similar views with a full distortion model); fix parameters or add views"
+            ),
+        },
+        AdjustError::NoRedundancy { .. } => CalibError::Degenerate {
+            reason: format!("no redundancy: {e}"),
+        },
+        e => CalibError::Adjust(e),
+    })?;
+    let mut cam_lens = lens.clone();
+    cam_lens.set_params(pr.values(ib)?)?;
+    // Names and σ of the non-point parameters.
+    let pose_names = ["r_x", "r_y", "r_z", "t_x", "t_y", "t_z"];
+    let name_of = |b: BlockId, k: usize| -> String {
+        if b == ib {
+            specs
+                .get(k)
+                .map_or_else(|| format!("lens {k}"), |s| s.name.to_string())
+        } else {
+            let i = pbs.iter().position(|&x| x == b).unwrap_or(usize::MAX);
+            let nm = input.images.get(i).map_or("?", |im| im.name.as_str());
+            format!("image {i} ({nm}) {}", pose_names.get(k).unwrap_or(&"?"))
+        }
+    };
+    let s0 = stats.sigma0;
+    let mut sig: HashMap<(BlockId, usize), f64> = HashMap::new();
+    for (p, s) in stats.parameters.iter().zip(&stats.sigmas) {
+        sig.insert((p.block, p.index), s * s0);
+    }
+    let values = cam_lens.params();
+    let intrinsics = specs
+        .iter()
+        .enumerate()
+        .map(|(k, s)| ParamEstimate {
+            name: s.name,
+            value: values[k],
+            sigma: sig.get(&(ib, k)).copied(),
+        })
+        .collect();
+    let high_correlations = stats
+        .high_correlations
+        .iter()
+        .map(|c| NamedCorrelation {
+            a: name_of(c.a.block, c.a.index),
+            b: name_of(c.b.block, c.b.index),
+            rho: c.rho,
+        })
+        .collect();
+    let mut out_poses = Vec::with_capacity(pbs.len());
+    for (i, &pb) in pbs.iter().enumerate() {
+        let v = pr.values(pb)?;
+        let r = rotation_from_angle_axis(&Vector3::new(v[0], v[1], v[2]));
+        let mut sigma = [0.0; 6];
+        for (k, s) in sigma.iter_mut().enumerate() {
+            *s = sig.get(&(pb, k)).copied().unwrap_or(0.0);
+        }
+        out_poses.push(ImagePose {
+            name: input.images[i].name.clone(),
+            rvec_rad: [v[0], v[1], v[2]],
+            t: [v[3], v[4], v[5]],
+            rotation: [
+                [r[(0, 0)], r[(0, 1)], r[(0, 2)]],
+                [r[(1, 0)], r[(1, 1)], r[(1, 2)]],
+                [r[(2, 0)], r[(2, 1)], r[(2, 2)]],
+            ],
+            sigma,
+        });
+    }
+    let mut object_points = BTreeMap::new();
+    for (label, x) in &xyz {
+        let x = match point_blocks.get(label) {
+            Some(&b) => {
+                let v = pr.values(b)?;
+                [v[0], v[1], v[2]]
+            }
+            None => [x.x, x.y, x.z],
+        };
+        object_points.insert(*label, x);
+    }
+    // Residuals, px.
+    let mut residuals = Vec::with_capacity(pbs.len());
+    let mut per_image_rms_px = Vec::with_capacity(pbs.len());
+    let mut total = 0.0;
+    for (i, obs) in prep.obs.iter().enumerate() {
+        let v = &out_poses[i];
+        let r = rotation_from_angle_axis(&v3(v.rvec_rad));
+        let t = v3(v.t);
+        let mut res = Vec::with_capacity(obs.len());
+        let mut ss = 0.0;
+        for o in obs {
+            let x = object_points
+                .get(&o.label)
+                .copied()
+                .map(v3)
+                .unwrap_or_default();
+            let q = cam_lens
+                .project(&(r * x + t))
+                .map_err(|e| CalibError::Degenerate {
+                    reason: format!(
+                        "image {i}: point {} does not project after the bundle: {e}",
+                        o.label
+                    ),
+                })?;
+            let (ex, ey) = (q.x - o.x_px, q.y - o.y_px);
+            ss += ex * ex + ey * ey;
+            res.push(PointResidual {
+                label: o.label,
+                ex_px: ex,
+                ey_px: ey,
+            });
+        }
+        total += ss;
+        per_image_rms_px.push(if obs.is_empty() {
+            0.0
+        } else {
+            (ss / obs.len() as f64).sqrt()
+        });
+        residuals.push(res);
+    }
+    let rms_reprojection_px = (total / n_points.max(1) as f64).sqrt();
+    finite(|| "rms_reprojection_px".into(), rms_reprojection_px)?;
+    Ok(CalibrationOutput {
+        camera: Camera {
+            lens: cam_lens,
+            width_px: input.width_px,
+            height_px: input.height_px,
+        },
+        intrinsics,
+        poses: out_poses,
+        object_points,
+        high_correlations,
+        rms_reprojection_px,
+        sigma0: s0,
+        redundancy: stats.redundancy,
+        per_image_rms_px,
+        residuals,
+        summary: sol.summary,
+    })
+}
