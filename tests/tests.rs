@@ -1,6 +1,7 @@
 //! One integration-test binary; modules group the tests by theme.
 
 mod adjust;
+mod calib;
 mod camera_io;
 mod camera_models;
 mod detect;
