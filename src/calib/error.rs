@@ -92,6 +92,12 @@ pub enum CalibError {
         /// Why.
         reason: String,
     },
+    /// A combination of options that is not supported.
+    #[error("unsupported: {what}")]
+    Unsupported {
+        /// What.
+        what: String,
+    },
     /// The least-squares engine refused the problem.
     #[error("adjustment: {0}")]
     Adjust(#[from] AdjustError),

@@ -39,5 +39,5 @@ pub use error::CalibError;
 pub use selfcal::{
     calibrate, lens_from_pinhole, CalibrationInput, CalibrationOptions, CalibrationOutput,
     ImageObservations, ImagePose, ModelFamily, NamedCorrelation, ObjectPoint, Observation,
-    ParamEstimate, PointResidual, PointStatus,
+    ParamEstimate, PointResidual, PointStatus, ResidualSpace,
 };

@@ -11,7 +11,8 @@ use super::init::{
     decompose_projection, dlt, homography, pose_from_homography, triangulate, zhang_intrinsics,
     View,
 };
-use super::residual::Reprojection;
+use super::residual::{CorrectedReprojection, Reprojection};
+use crate::adjust::Residual;
 use crate::adjust::{
     solve, statistics, AdjustError, BlockId, Loss, Problem, Sigma, SolverOptions,
     StatisticsOptions, Summary,
@@ -87,6 +88,18 @@ pub struct ObjectPoint {
     pub status: PointStatus,
 }
 
+/// In which space the bundle measures the misfit of an observation.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum ResidualSpace {
+    /// Pixels: projected minus observed pixel ([`Reprojection`]), as OpenCV and mrcal.
+    #[default]
+    Image,
+    /// The corrected (distortion-free) image plane of the photogrammetric model, in pixels of
+    /// the pitch ([`CorrectedReprojection`]): what DBAT and PhotoModeler minimise. Only for
+    /// [`ModelFamily::BrownFraser`].
+    Corrected,
+}
+
 /// Options of [`calibrate`].
 #[derive(Debug, Clone)]
 pub struct CalibrationOptions {
@@ -102,6 +115,9 @@ pub struct CalibrationOptions {
     pub solver: SolverOptions,
     /// Correlations with |ρ| above this are listed (default 0.9).
     pub correlation_threshold: f64,
+    /// Residual space of the bundle (default [`ResidualSpace::Image`]). σ0, the σ and the
+    /// correlations refer to it; `rms_reprojection_px` is always the pixel-space RMS.
+    pub residual_space: ResidualSpace,
 }
 
 impl Default for CalibrationOptions {
@@ -119,6 +135,7 @@ impl Default for CalibrationOptions {
             loss: None,
             solver,
             correlation_threshold: 0.9,
+            residual_space: ResidualSpace::Image,
         }
     }
 }
@@ -664,25 +681,38 @@ pub fn calibrate(input: &CalibrationInput) -> Result<CalibrationOutput, CalibErr
             }
         }
     }
+    let brown = match (&lens, opts.residual_space) {
+        (_, ResidualSpace::Image) => None,
+        (AnyLens::BrownFraser(b), ResidualSpace::Corrected) => Some(b.clone()),
+        (l, ResidualSpace::Corrected) => {
+            return Err(CalibError::Unsupported {
+                what: format!(
+                    "the corrected residual space needs the brown_fraser model, not {}",
+                    l.model_name()
+                ),
+            })
+        }
+    };
     let mut n_points = 0usize;
     for (obs, &pb) in prep.obs.iter().zip(&pbs) {
         for o in obs {
             n_points += 1;
             let q = [o.x_px, o.y_px];
-            match point_blocks.get(&o.label) {
-                Some(&b) => pr.add_residual(
-                    Reprojection::new(lens.clone(), q, None),
-                    &[ib, pb, b],
-                    Sigma::Uniform(o.sigma_px),
-                    opts.loss,
-                )?,
-                None => pr.add_residual(
-                    Reprojection::new(lens.clone(), q, xyz.get(&o.label).copied()),
-                    &[ib, pb],
-                    Sigma::Uniform(o.sigma_px),
-                    opts.loss,
-                )?,
+            let adjustable = point_blocks.get(&o.label).copied();
+            let fixed = if adjustable.is_some() {
+                None
+            } else {
+                xyz.get(&o.label).copied()
             };
+            let func: Box<dyn Residual> = match &brown {
+                Some(b) => Box::new(CorrectedReprojection::new(b, q, fixed)),
+                None => Box::new(Reprojection::new(lens.clone(), q, fixed)),
+            };
+            let blocks = match adjustable {
+                Some(b) => vec![ib, pb, b],
+                None => vec![ib, pb],
+            };
+            pr.add_boxed_residual(func, &blocks, Sigma::Uniform(o.sigma_px), opts.loss)?;
         }
     }
     let sol = solve(&mut pr, &opts.solver)?;
