@@ -197,8 +197,7 @@ fn report_deviation(report: &str, key: &str) -> f64 {
 /// K1..K3, P1, P2 and the aspect (our B1) free, skew (B2) fixed, initial camera from DBAT's
 /// script (7.5 mm, principal point at the sensor centre, no distortion). DBAT: σ0 0.16148 px,
 /// redundancy 3725, c 7.45700 mm, pp (3.61546, 2.61329) mm, and only K2/K3 correlated over 95 %.
-#[test]
-fn dbat_camcal_self_calibration() {
+fn dbat_input() -> CalibrationInput {
     let init = "camcal_script/c4040z-initial.xml";
     let (focal, sensor, image) = (
         xml_field(init, "focal")[0],
@@ -279,6 +278,14 @@ fn dbat_camcal_self_calibration() {
             ..CalibrationOptions::default()
         },
     };
+    input
+}
+
+/// The DBAT camcal self-calibration with DBAT's residual space: σ0, IO values, their σ and the
+/// correlations over 95 % as in DBAT's report.
+#[test]
+fn dbat_camcal_self_calibration() {
+    let input = dbat_input();
     let out = calibrate(&input).expect("calibrate");
     let report = std::fs::read_to_string(data("dbat_camcal/camcal_script/result/report.txt"))
         .expect("report");
@@ -681,4 +688,136 @@ fn residual_jacobians_match_finite_differences() {
             offset += n;
         }
     }
+}
+
+/// The camcal data with pixel-space residuals (OpenCV's objective) and no initial camera
+/// (Zhang's method from the four control points of each image): the IO still agrees with DBAT
+/// within DBAT's σ, and σ0 is below DBAT's (the pixel objective differs by the distortion
+/// Jacobian).
+#[test]
+fn dbat_camcal_pixel_space_from_zhang_agrees_within_sigma() {
+    let mut input = dbat_input();
+    input.options.residual_space = ResidualSpace::Image;
+    input.options.initial_lens = None;
+    let out = calibrate(&input).expect("calibrate");
+    let report = std::fs::read_to_string(data("dbat_camcal/camcal_script/result/report.txt"))
+        .expect("report");
+    let res = "camcal_script/result/c4040z.xml";
+    let pp = xml_field(res, "pp");
+    for (name, want, key) in [
+        ("c", xml_field(res, "cc")[0], "Camera Constant:"),
+        ("xp", pp[0], "px - principal point x:"),
+        ("yp", pp[1], "py - principal point y:"),
+        ("K1", xml_field(res, "K")[0], "K1 - radial distortion 1:"),
+    ] {
+        let dev = report_deviation(&report, key);
+        let (v, _) = param(&out, name);
+        println!("{name} {v} vs DBAT {want} ± {dev}");
+        assert!((v - want).abs() < dev, "{name} {v} vs DBAT {want} ± {dev}");
+    }
+    let s0_px = out.sigma0 * 0.1;
+    println!("pixel-space σ0 {s0_px} px, rms {}", out.rms_reprojection_px);
+    assert!(s0_px > 0.14 && s0_px < 0.16148, "σ0 {s0_px}");
+    assert_eq!(out.redundancy, 3725);
+}
+
+/// A synthetic planar board (Zhang initialisation) whose 40 points are only known to ±2 mm
+/// (weighted) and are perturbed by that much: the priors keep the datum, the truth of the lens
+/// is recovered within 4σ and the adjusted points move towards the truth.
+#[test]
+fn synthetic_board_with_weighted_points() {
+    let truth =
+        OpenCv::new(900.0, 900.0, 640.0, 360.0, vec![-0.1, 0.02, 0.0, 0.0, 0.0]).expect("lens");
+    let mut rng = Rng(42);
+    let sigma_pt = 0.002;
+    let true_pts: Vec<[f64; 3]> = (0..40)
+        .map(|k| [0.05 * f64::from(k % 8), 0.05 * f64::from(k / 8), 0.0])
+        .collect();
+    let object_points: Vec<ObjectPoint> = true_pts
+        .iter()
+        .enumerate()
+        .map(|(k, p)| ObjectPoint {
+            label: k as u64,
+            xyz: [
+                p[0] + sigma_pt * rng.gauss(),
+                p[1] + sigma_pt * rng.gauss(),
+                sigma_pt * rng.gauss(),
+            ],
+            status: PointStatus::Weighted {
+                sigma: [sigma_pt; 3],
+            },
+        })
+        .collect();
+    let mut images = Vec::new();
+    for v in 0..10 {
+        let a = 0.6 * f64::from(v);
+        let c = Vector3::new(0.175 + 0.35 * a.cos(), 0.1 + 0.35 * a.sin(), -0.8);
+        let (r, t) = {
+            let z = (Vector3::new(0.175, 0.1, 0.0) - c).normalize();
+            let x = z.cross(&Vector3::y()).normalize();
+            let y = z.cross(&x);
+            let r0 = nalgebra::Matrix3::from_rows(&[x.transpose(), y.transpose(), z.transpose()]);
+            let r = rotation_from_angle_axis(&Vector3::new(0.0, 0.0, 0.3 * f64::from(v))) * r0;
+            (r, -(r * c))
+        };
+        let observations = true_pts
+            .iter()
+            .enumerate()
+            .map(|(k, p)| {
+                let q = truth
+                    .project(&(r * Vector3::from(*p) + t))
+                    .expect("visible");
+                assert!(
+                    q.x > 0.0 && q.x < 1280.0 && q.y > 0.0 && q.y < 720.0,
+                    "{q:?}"
+                );
+                Observation {
+                    label: k as u64,
+                    x_px: q.x + 0.2 * rng.gauss(),
+                    y_px: q.y + 0.2 * rng.gauss(),
+                    sigma_px: 0.2,
+                }
+            })
+            .collect();
+        images.push(ImageObservations {
+            name: format!("board {v}"),
+            observations,
+        });
+    }
+    let input = CalibrationInput {
+        model: ModelFamily::OpenCv(5),
+        width_px: 1280,
+        height_px: 720,
+        images,
+        object_points: object_points.clone(),
+        options: CalibrationOptions {
+            fixed_params: vec!["k3".into(), "p1".into(), "p2".into()],
+            ..CalibrationOptions::default()
+        },
+    };
+    let out = calibrate(&input).expect("calibrate");
+    assert!(out.summary.converged(), "{}", out.summary.message);
+    println!("σ0 {} rms {}", out.sigma0, out.rms_reprojection_px);
+    assert!((out.sigma0 - 1.0).abs() < 0.2, "σ0 {}", out.sigma0);
+    for (k, p) in out.intrinsics.iter().enumerate() {
+        if let Some(s) = p.sigma {
+            let z = (p.value - truth.params()[k]) / s;
+            println!("{} {} ± {s} (z = {z})", p.name, p.value);
+            assert!(z.abs() < 4.0, "{}: z = {z}", p.name);
+        }
+    }
+    // The adjusted board is closer to the truth than the prior (up to a rigid motion shared
+    // with the poses, which the priors pin: compare directly).
+    let err = |pts: &dyn Fn(usize) -> [f64; 3]| -> f64 {
+        (0..40)
+            .map(|k| {
+                let p = pts(k);
+                (0..3).map(|c| (p[c] - true_pts[k][c]).powi(2)).sum::<f64>()
+            })
+            .sum::<f64>()
+    };
+    let before = err(&|k| object_points[k].xyz);
+    let after = err(&|k| out.object_points[&(k as u64)]);
+    println!("point error² before {before} after {after}");
+    assert!(after < 0.5 * before, "{after} vs {before}");
 }
