@@ -261,7 +261,7 @@ fn dbat_input() -> CalibrationInput {
         images.iter().map(|i| i.observations.len()).sum::<usize>(),
         2074
     );
-    let input = CalibrationInput {
+    CalibrationInput {
         model: ModelFamily::BrownFraser {
             pixel_pitch_x_mm: pitch,
             pixel_pitch_y_mm: pitch,
@@ -277,8 +277,7 @@ fn dbat_input() -> CalibrationInput {
             residual_space: ResidualSpace::Corrected,
             ..CalibrationOptions::default()
         },
-    };
-    input
+    }
 }
 
 /// The DBAT camcal self-calibration with DBAT's residual space: σ0, IO values, their σ and the
