@@ -26,6 +26,52 @@
 //! z forward. Poses: p_cam = R(r)·p_world + t (`cam_from_world`), r angle-axis in radians,
 //! t in object units. The world frame, and its unit, is that of the object points.
 //!
+//! # Example
+//! A pinhole camera from three synthetic views of a 5 × 4 planar board (Zhang initialisation):
+//! ```
+//! use boresight::calib::{calibrate, CalibrationInput, CalibrationOptions, ImageObservations,
+//!     ModelFamily, ObjectPoint, Observation, PointStatus};
+//! use boresight::camera::{LensModel, Pinhole};
+//! use boresight::geom::rotation_from_angle_axis;
+//! use nalgebra::Vector3;
+//!
+//! let truth = Pinhole::new(800.0, 790.0, 330.0, 245.0).unwrap();
+//! let board: Vec<ObjectPoint> = (0..20u64)
+//!     .map(|k| ObjectPoint {
+//!         label: k,
+//!         xyz: [(k % 5) as f64 * 0.1, (k / 5) as f64 * 0.1, 0.0],
+//!         status: PointStatus::Fixed,
+//!     })
+//!     .collect();
+//! let images = [[0.3, 0.0, 0.0], [0.0, 0.3, 0.1], [-0.2, -0.2, 0.3]]
+//!     .iter()
+//!     .enumerate()
+//!     .map(|(i, r)| {
+//!         let rot = rotation_from_angle_axis(&Vector3::from(*r));
+//!         let t = Vector3::new(-0.2, -0.15, 1.0);
+//!         let observations = board
+//!             .iter()
+//!             .map(|p| {
+//!                 let q = truth.project(&(rot * Vector3::from(p.xyz) + t)).unwrap();
+//!                 Observation { label: p.label, x_px: q.x, y_px: q.y, sigma_px: 0.5 }
+//!             })
+//!             .collect();
+//!         ImageObservations { name: format!("view {i}"), observations }
+//!     })
+//!     .collect();
+//! let input = CalibrationInput {
+//!     model: ModelFamily::Pinhole,
+//!     width_px: 640,
+//!     height_px: 480,
+//!     images,
+//!     object_points: board,
+//!     options: CalibrationOptions::default(),
+//! };
+//! let out = calibrate(&input).unwrap();
+//! assert!((out.intrinsics[0].value - 800.0).abs() < 1e-6); // fx
+//! assert!(out.rms_reprojection_px < 1e-6);
+//! ```
+//!
 //! # Datum
 //! The known points define the datum: fixed points, or weighted points whose priors are strong
 //! enough. Four fixed coplanar points already fix it (DBAT's camcal demo).

@@ -639,17 +639,19 @@ pub fn calibrate(input: &CalibrationInput) -> Result<CalibrationOutput, CalibErr
             }
         }
     }
+    let mut seen_in: HashMap<u64, usize> = HashMap::new();
+    for obs in &prep.obs {
+        for o in obs {
+            *seen_in.entry(o.label).or_default() += 1;
+        }
+    }
     for p in &input.object_points {
         if is_known(p) {
             xyz.insert(p.label, v3(p.xyz));
             continue;
         }
         let v = rays.get(&p.label).map(Vec::as_slice).unwrap_or(&[]);
-        let nrays = input
-            .images
-            .iter()
-            .filter(|im| im.observations.iter().any(|o| o.label == p.label))
-            .count();
+        let nrays = seen_in.get(&p.label).copied().unwrap_or(0);
         if nrays == 0 {
             continue; // never observed: not part of the problem
         }
