@@ -818,5 +818,9 @@ fn synthetic_board_with_weighted_points() {
     let before = err(&|k| object_points[k].xyz);
     let after = err(&|k| out.object_points[&(k as u64)]);
     println!("point error² before {before} after {after}");
+    assert_eq!(out.object_point_sigmas.len(), 40);
+    for s in out.object_point_sigmas.values() {
+        assert!(s.iter().all(|v| *v > 0.0 && *v < sigma_pt), "{s:?}");
+    }
     assert!(after < 0.5 * before, "{after} vs {before}");
 }

@@ -216,6 +216,9 @@ pub struct CalibrationOutput {
     pub poses: Vec<ImagePose>,
     /// Adjusted object points (label → world coordinates), fixed ones included.
     pub object_points: BTreeMap<u64, [f64; 3]>,
+    /// A-posteriori σ (σ0-scaled, object units) of the adjusted (weighted or unknown) object
+    /// points; fixed points are absent.
+    pub object_point_sigmas: BTreeMap<u64, [f64; 3]>,
     /// Correlations of the non-point parameters with |ρ| above the threshold.
     pub high_correlations: Vec<NamedCorrelation>,
     /// OpenCV's RMS: sqrt(Σ|e|² / N_points), px.
@@ -806,6 +809,15 @@ pub fn calibrate(input: &CalibrationInput) -> Result<CalibrationOutput, CalibErr
         };
         object_points.insert(*label, x);
     }
+    let mut object_point_sigmas = BTreeMap::new();
+    let label_of: HashMap<BlockId, u64> = point_blocks.iter().map(|(l, b)| (*b, *l)).collect();
+    for (b, sg) in &stats.point_sigmas {
+        if let Some(label) = label_of.get(b) {
+            if sg.len() == 3 {
+                object_point_sigmas.insert(*label, [sg[0] * s0, sg[1] * s0, sg[2] * s0]);
+            }
+        }
+    }
     // Residuals, px.
     let mut residuals = Vec::with_capacity(pbs.len());
     let mut per_image_rms_px = Vec::with_capacity(pbs.len());
@@ -857,6 +869,7 @@ pub fn calibrate(input: &CalibrationInput) -> Result<CalibrationOutput, CalibErr
         intrinsics,
         poses: out_poses,
         object_points,
+        object_point_sigmas,
         high_correlations,
         rms_reprojection_px,
         sigma0: s0,
