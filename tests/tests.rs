@@ -8,4 +8,5 @@ mod geom;
 #[cfg(feature = "opencv")]
 mod opencv_live;
 mod pos;
+mod project;
 mod targets;
