@@ -673,3 +673,72 @@ proptest! {
         }
     }
 }
+
+#[test]
+fn csv_trajectory_and_exif_times_load() {
+    let dir = populated_dir();
+    std::fs::write(dir.path().join("traj.csv"), b"x").unwrap();
+    let pos = r#"[pos]
+[pos.trajectory]
+csv = "traj.csv"
+columns = { time = "t", easting = 1, northing = 2, height = 3, roll = 4, pitch = 5, heading = 6, angle_unit = "radians", delimiter = "whitespace", header = false, skip_lines = 2 }
+
+[pos.exposure]
+source = "exif"
+clock_offset_s = -0.25
+utc_offset_s = 3600
+leap_s = 17
+
+"#;
+    let start = template().find("[pos]").unwrap();
+    let end = template().find("[control]").unwrap();
+    let text = format!("{}{pos}{}", &template()[..start], &template()[end..]);
+    let p = parse_in(dir.path(), &text).unwrap();
+    let pos = p.pos.unwrap();
+    assert_eq!(pos.gps_week, None);
+    let TrajectorySource::Csv {
+        path,
+        format,
+        columns,
+    } = pos.trajectory
+    else {
+        panic!("not csv")
+    };
+    assert_eq!(path, dir.path().join("traj.csv"));
+    assert_eq!(format.delimiter, boresight::pos::Delimiter::Whitespace);
+    assert!(!format.header);
+    assert_eq!(format.skip_lines, 2);
+    assert_eq!(columns.time, boresight::pos::CsvColumn::Name("t".into()));
+    assert_eq!(columns.heading, boresight::pos::CsvColumn::Index(6));
+    assert_eq!(columns.angle_unit, boresight::pos::AngleUnit::Radians);
+    assert!(matches!(
+        columns.position,
+        boresight::pos::CsvPositionColumns::Projected { .. }
+    ));
+    let boresight::project::ExposureSource::Exif { clock } = pos.exposure else {
+        panic!("not exif")
+    };
+    assert_eq!(clock.correction_s, -0.25);
+    assert_eq!(clock.utc_offset_s, 3600.0);
+    assert!(!clock.use_exif_offset);
+    assert_eq!(clock.leap_s, Some(17));
+
+    // lat without lon names the missing key.
+    let bad = text.replace("easting = 1, northing = 2", "lat = 1");
+    let err = parse_in(dir.path(), &bad).unwrap_err();
+    assert_eq!(
+        err.field().unwrap().to_string(),
+        "[pos.trajectory.columns] lon",
+        "{err}"
+    );
+}
+
+#[test]
+fn unreadable_camera_file_is_reported_with_the_field() {
+    let dir = populated_dir();
+    std::fs::write(dir.path().join("camera.yml"), "%YAML:1.0\nnonsense: [").unwrap();
+    let err = parse_in(dir.path(), template()).unwrap_err();
+    assert!(matches!(err, ProjectError::Camera { .. }), "{err}");
+    assert_eq!(err.field().unwrap().to_string(), "[[camera]] #1 initial");
+    assert!(std::error::Error::source(&err).is_some());
+}

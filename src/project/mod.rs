@@ -553,6 +553,16 @@ impl<'a> Locator<'a> {
                 return Some(i + 1);
             }
         }
+        if header_line.is_none() {
+            // A table written inline in its parent (`columns = { … }`): the parent's key line.
+            if let Some((parent, last)) = field.table.rsplit_once('.') {
+                return self.find(&FieldPath {
+                    table: parent.to_string(),
+                    index: field.index,
+                    key: last.to_string(),
+                });
+            }
+        }
         header_line
     }
 
