@@ -823,23 +823,6 @@ impl Ctx<'_> {
                 "estimating the boresight, lever arm or time latency needs POS data: add a [pos] section or set free = []",
             ));
         }
-        if let Some(ExposureSource::Exif { .. }) = pos.as_ref().map(|p| &p.exposure) {
-            if let Some((i, _)) = cameras
-                .iter()
-                .enumerate()
-                .find(|(_, c)| matches!(c.source, ImageSource::Observations(_)))
-            {
-                if f.camera[i].images.is_none() {
-                    return Err(self.invalid(
-                        FieldPath::new("pos.exposure", "source"),
-                        format!(
-                            "source \"exif\" reads image time stamps, but [[camera]] #{} has only observations; give its images or use an event file",
-                            i + 1
-                        ),
-                    ));
-                }
-            }
-        }
         Ok(Project {
             path: self.path.to_path_buf(),
             base_dir: self.base.to_path_buf(),
