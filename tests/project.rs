@@ -742,3 +742,27 @@ fn unreadable_camera_file_is_reported_with_the_field() {
     assert_eq!(err.field().unwrap().to_string(), "[[camera]] #1 initial");
     assert!(std::error::Error::source(&err).is_some());
 }
+
+#[test]
+fn initial_body_from_cam_follows_the_written_out_convention() {
+    // Θ = (0, 0, 90°) with the nadir-top-forward preset: R_c^b = R3(90°) =
+    // [[0, 1, 0], [-1, 0, 0], [0, 0, 1]] (passive), M = [[0, -1, 0], [1, 0, 0], [0, 0, 1]];
+    // body_from_cam = R3 · M, which multiplies out to the identity.
+    let dir = populated_dir();
+    let text = replace_once(
+        template(),
+        "boresight_deg = [0.0, 0.0, 0.0]",
+        "boresight_deg = [0.0, 0.0, 90.0]",
+    );
+    let p = parse_in(dir.path(), &text).unwrap();
+    let r3 = nalgebra::Matrix3::new(0.0, 1.0, 0.0, -1.0, 0.0, 0.0, 0.0, 0.0, 1.0);
+    let m = nalgebra::Matrix3::new(0.0, -1.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 1.0);
+    assert!((p.mount.body_from_cam() - r3 * m).abs().max() < 1e-15);
+    assert!(
+        (p.mount.body_from_cam() - nalgebra::Matrix3::identity())
+            .abs()
+            .max()
+            < 1e-15
+    );
+    assert!((p.mount.boresight().to_deg()[2] - 90.0).abs() < 1e-12);
+}

@@ -340,6 +340,24 @@ pub struct ProjectMount {
     pub free: MountFree,
 }
 
+impl ProjectMount {
+    /// The initial boresight angles as [`crate::geom::BoresightAngles`].
+    #[must_use]
+    pub fn boresight(&self) -> crate::geom::BoresightAngles {
+        crate::geom::BoresightAngles::new(
+            self.boresight_rad.x,
+            self.boresight_rad.y,
+            self.boresight_rad.z,
+        )
+    }
+
+    /// The initial `body_from_cam = R_c^b(Θ) · M` ([`crate::geom::body_from_cam`]).
+    #[must_use]
+    pub fn body_from_cam(&self) -> Matrix3<f64> {
+        crate::geom::body_from_cam(&self.boresight(), &self.c_from_cam)
+    }
+}
+
 /// The adjustment method.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Method {
