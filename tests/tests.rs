@@ -11,4 +11,5 @@ mod georef;
 mod opencv_live;
 mod pos;
 mod report;
+mod project;
 mod targets;

@@ -6,6 +6,7 @@
 mod bal;
 mod camera;
 mod report;
+mod init;
 mod targets;
 
 use clap::{Parser, Subcommand};
@@ -40,6 +41,8 @@ enum Command {
     Bal(bal::BalArgs),
     /// Render DIR/report.json into an HTML report, figures and tables.
     Report(report::ReportArgs),
+    /// Write a commented template project file.
+    Init(init::InitArgs),
 }
 
 /// Parses the command line and runs the subcommand.
@@ -50,5 +53,6 @@ pub fn run() -> anyhow::Result<ExitCode> {
         Command::Targets(c) => targets::run(c),
         Command::Bal(a) => bal::run(a),
         Command::Report(a) => report::run(a, cli.quiet),
+        Command::Init(a) => init::run(a),
     }
 }
