@@ -25,6 +25,7 @@
 //! `docs/conventions.md` has worked examples of each.
 
 pub mod adjust;
+pub mod cage;
 pub mod calib;
 pub mod camera;
 pub mod detect;

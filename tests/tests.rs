@@ -1,6 +1,7 @@
 //! One integration-test binary; modules group the tests by theme.
 
 mod adjust;
+mod cage;
 mod camera_io;
 mod camera_models;
 mod detect;
@@ -8,4 +9,5 @@ mod geom;
 #[cfg(feature = "opencv")]
 mod opencv_live;
 mod pos;
+mod sim;
 mod targets;
