@@ -6,15 +6,19 @@
 //! - **ECEF**: Earth-centred Earth-fixed, metres; x towards (φ, λ) = (0, 0), z towards the
 //!   north pole.
 //! - **ENU** at (φ, λ): x east, y north, z up (along the ellipsoid normal).
-//! - **NED** at (φ, λ): x north, y east, z down. `ned = diag`-permutation of ENU at the *same*
-//!   point: `ecef_from_ned = ecef_from_enu · [[0,1,0],[1,0,0],[0,0,−1]]`.
+//! - **NED** at (φ, λ): x north, y east, z down; at the *same* point it is an axis swap of ENU,
+//!   `ecef_from_ned = ecef_from_enu · [[0,1,0],[1,0,0],[0,0,−1]]`.
 //! - **Mapping frame**: [`LocalTangentFrame`], the ENU frame at a fixed project origin,
 //!   extended to a Cartesian frame (the tangent plane, *not* a map projection). Points far from
 //!   the origin keep their exact 3-D position; the local vertical at a vehicle is then no longer
 //!   the map z axis, and [`LocalTangentFrame::enu_from_ned_at`] contains that exactly (meridian
-//!   convergence and deflection of the normal), composed through ECEF.
+//!   convergence and the tilt between the two ellipsoid normals), composed through ECEF.
+//!
+//! Heights are ellipsoidal throughout; geoid undulations (orthometric heights) are not handled
+//! here.
 
 use super::rotation::ned_from_body_rph;
+use super::GeomError;
 use nalgebra::{Matrix3, Vector3};
 use serde::{Deserialize, Serialize};
 
@@ -62,6 +66,25 @@ impl Geodetic {
     pub fn from_deg(lat_deg: f64, lon_deg: f64, h_m: f64) -> Self {
         Self::new(lat_deg.to_radians(), lon_deg.to_radians(), h_m)
     }
+
+    /// Checks a position read from user input: all fields finite and |φ| ≤ π/2 (+1e-12 rad
+    /// for rounding of a pole written in degrees). Any longitude is accepted (it is periodic).
+    ///
+    /// # Errors
+    /// [`GeomError::BadGeodetic`] naming the offending field and value.
+    pub fn check(&self) -> Result<(), GeomError> {
+        let bad = |field: &'static str, value: f64| Err(GeomError::BadGeodetic { field, value });
+        if !self.lat_rad.is_finite() || self.lat_rad.abs() > std::f64::consts::FRAC_PI_2 + 1e-12 {
+            return bad("lat_rad", self.lat_rad);
+        }
+        if !self.lon_rad.is_finite() {
+            return bad("lon_rad", self.lon_rad);
+        }
+        if !self.h_m.is_finite() {
+            return bad("h_m", self.h_m);
+        }
+        Ok(())
+    }
 }
 
 /// The prime-vertical radius of curvature N(φ) = a / √(1 − e² sin²φ) (m).
@@ -87,11 +110,18 @@ pub fn ecef_from_geodetic(g: &Geodetic) -> Vector3<f64> {
 /// Geodetic position of an ECEF point (m). Inverse of [`ecef_from_geodetic`].
 ///
 /// Bowring's parametric-latitude iteration (started from Bowring's 1976 estimate, repeated to
-/// convergence, at most 10 steps; two suffice at terrestrial heights), then the height from
-/// `h = p·cos φ + z·sin φ − a·√(1 − e² sin²φ)`, which has no division by cos φ and so is exact
-/// at the poles. Round trip error ≪ 1e-9 m from −500 m to beyond 20 000 km, at every latitude
+/// convergence, at most 10 steps; two suffice at terrestrial heights), then the height as the
+/// distance from the foot point on the meridian ellipse along the normal, which has no
+/// division by cos φ and so is exact at the poles. Round trip error ≪ 1e-9 m from −500 m to beyond 20 000 km, at every latitude
 /// including the poles (tests: `geom::geodesy_*`). On the polar axis the longitude is 0; at the
 /// Earth's centre the result is (φ = π/2, λ = 0, h = −b). Longitude in (−π, π].
+///
+/// ```
+/// use boresight::geom::{ecef_from_geodetic, geodetic_from_ecef, Geodetic};
+/// let g = Geodetic::from_deg(-33.9, 18.4, 1500.0);
+/// let back = geodetic_from_ecef(&ecef_from_geodetic(&g));
+/// assert!((back.lat_rad - g.lat_rad).abs() < 1e-15 && (back.h_m - g.h_m).abs() < 1e-8);
+/// ```
 #[must_use]
 pub fn geodetic_from_ecef(pt: &Vector3<f64>) -> Geodetic {
     let (x, y, z) = (pt.x, pt.y, pt.z);
@@ -123,8 +153,13 @@ pub fn geodetic_from_ecef(pt: &Vector3<f64>) -> Geodetic {
             break;
         }
     }
+    // Height along the normal from the foot point F = (a cos β, b sin β) of the meridian
+    // ellipse, β the reduced latitude of the final φ: h = (P − F)·(cos φ, sin φ). The two
+    // differences are small near the surface, so rounding stays at the level of |P|·ε; no
+    // division by cos φ, so it is exact at the poles too.
     let (sl, cl) = lat.sin_cos();
-    let h = p * cl + z * sl - a * (1.0 - e2 * sl * sl).sqrt();
+    let (sb, cb) = ((1.0 - WGS84_F) * sl).atan2(cl).sin_cos();
+    let h = (p - a * cb) * cl + (z - b * sb) * sl;
     Geodetic::new(lat, lon, h)
 }
 
@@ -150,6 +185,17 @@ pub fn ecef_from_ned_rotation(lat_rad: f64, lon_rad: f64) -> Matrix3<f64> {
 /// position).
 ///
 /// `p_enu = enu_from_ecef · (p_ecef − origin_ecef)`. Serialised as its origin [`Geodetic`].
+///
+/// ```
+/// use boresight::geom::{Geodetic, LocalTangentFrame, camera_position, rad};
+/// use nalgebra::Vector3;
+/// let frame = LocalTangentFrame::new(Geodetic::from_deg(47.3769, 8.5417, 408.0));
+/// let vehicle = Geodetic::from_deg(47.38, 8.55, 900.0);
+/// let p_imu = frame.enu_from_geodetic(&vehicle); // metres east, north, up of the origin
+/// let map_from_body = frame.map_from_body(&vehicle, rad(1.0), rad(-2.0), rad(45.0));
+/// let p_cam = camera_position(&p_imu, &map_from_body, &Vector3::new(0.2, 0.0, 0.5));
+/// assert!(((p_cam - p_imu).norm() - 0.2f64.hypot(0.5)).abs() < 1e-12);
+/// ```
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(from = "Geodetic", into = "Geodetic")]
 pub struct LocalTangentFrame {
