@@ -6,15 +6,20 @@ use std::path::{Path, PathBuf};
 
 use boresight::geom::{enu_from_ned_same_point, Geodetic, LocalTangentFrame};
 use boresight::pos::csv::{parse_csv_trajectory, CsvPosition};
-use boresight::pos::events::{parse_event_csv, EventColumns};
-use boresight::pos::sbet::{encode_sbet, parse_sbet, read_sbet, write_sbet, SbetReader};
+use boresight::pos::events::{
+    event_from_exif, event_from_exif_in_week, parse_event_csv, read_exif_time_strings, EventColumns,
+};
+use boresight::pos::projection::TransverseMercator;
+use boresight::pos::sbet::{
+    encode_sbet, parse_sbet, read_sbet, read_sbet_window, write_sbet, SbetReader,
+};
 use boresight::pos::smrmsg::{
     encode_smrmsg, parse_smrmsg, read_smrmsg, write_smrmsg, SigmaTrack, SmrmsgReader,
     RAD_PER_ARCMIN,
 };
 use boresight::pos::time::{
     civil_from_days, days_from_civil, gps_minus_utc_s, gps_seconds_of_week_from_utc,
-    gps_time_from_exif, parse_utc_offset, CameraClock,
+    gps_time_from_exif, parse_utc_offset, subsec_fraction, CameraClock,
 };
 use boresight::pos::{
     AngleUnit, CivilDateTime, CsvColumn, CsvColumns, CsvFormat, CsvPositionColumns, Delimiter,
@@ -472,6 +477,20 @@ fn gps_week_and_seconds_of_a_known_date() {
 
 #[test]
 fn bad_exif_strings_name_the_field() {
+    // Absurd clock corrections give errors, not panics or overflow.
+    for correction_s in [1e300, -1e300, f64::NAN, f64::INFINITY] {
+        let c = CameraClock {
+            correction_s,
+            ..CameraClock::default()
+        };
+        assert!(
+            gps_time_from_exif("2026:02:01 10:00:00", None, None, &c).is_err(),
+            "{correction_s}"
+        );
+    }
+    assert_eq!(subsec_fraction("050", "s").expect("digits"), 0.05);
+    assert_eq!(subsec_fraction(" 5\0", "s").expect("digits"), 0.5);
+    assert_eq!(subsec_fraction("", "s").expect("empty"), 0.0);
     let c = CameraClock::default();
     let e = gps_time_from_exif("2026:13:01 10:00:00", None, None, &c).expect_err("month 13");
     assert!(
@@ -569,6 +588,8 @@ fn hermite_is_exact_for_a_cubic_trajectory() {
             "t {t}: {}",
             (v_map - v(t)).norm()
         );
+        assert!((s.velocity_map_m_s(&frame) - v_map).norm() < 1e-12);
+        assert!((s.position_map_m(&frame) - got).norm() < 1e-12);
     }
 }
 
@@ -902,4 +923,307 @@ fn event_csv_reads_names_and_times() {
     .expect("parses");
     let err = traj.sample_events(&late).expect_err("outside");
     assert!(err.to_string().contains("IMG_9.JPG"));
+}
+
+#[test]
+fn sbet_window_keeps_the_bracketing_records() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let path = dir.path().join("w.out");
+    let recs = read_sbet(&data("sbet_excerpt.out")).expect("excerpt");
+    write_sbet(&path, &recs, false).expect("writes");
+    // Records are 0.2 s apart from 226926.0; the window [226926.5, 226927.1] needs 226926.4
+    // .. 226927.2.
+    let w = read_sbet_window(&path, 226926.5, 226927.1).expect("reads");
+    assert_eq!(w.first().map(|r| r.time_s), Some(recs[2].time_s));
+    assert_eq!(w.last().map(|r| r.time_s), Some(recs[6].time_s));
+    assert_eq!(w, recs[2..=6].to_vec());
+    let traj = Trajectory::from_sbet(&w, "w").expect("trajectory");
+    assert!(traj.sample_at(226926.5, "a").is_ok() && traj.sample_at(226927.1, "b").is_ok());
+}
+
+/// A minimal JPEG (SOI, APP1 with a hand-built little-endian TIFF/EXIF block, EOI) holding
+/// DateTimeOriginal, OffsetTimeOriginal and SubSecTimeOriginal, laid out after the TIFF 6.0 /
+/// EXIF 2.31 specifications.
+fn jpeg_with_exif_time(dt: &str, offset: &str, subsec: &str) -> Vec<u8> {
+    assert_eq!(dt.len(), 19);
+    assert_eq!(offset.len(), 6);
+    assert!(subsec.len() <= 3);
+    let mut t = Vec::new();
+    let u16le = |t: &mut Vec<u8>, v: u16| t.extend_from_slice(&v.to_le_bytes());
+    let u32le = |t: &mut Vec<u8>, v: u32| t.extend_from_slice(&v.to_le_bytes());
+    t.extend_from_slice(b"II*\0");
+    u32le(&mut t, 8); // IFD0 at 8
+    u16le(&mut t, 1); // one entry: the Exif IFD pointer
+    u16le(&mut t, 0x8769);
+    u16le(&mut t, 4); // LONG
+    u32le(&mut t, 1);
+    u32le(&mut t, 26); // Exif IFD at 8 + 2 + 12 + 4
+    u32le(&mut t, 0); // no next IFD
+    u16le(&mut t, 3); // Exif IFD: 3 entries, sorted by tag
+    u16le(&mut t, 0x9003); // DateTimeOriginal, ASCII 20, at 68
+    u16le(&mut t, 2);
+    u32le(&mut t, 20);
+    u32le(&mut t, 68);
+    u16le(&mut t, 0x9011); // OffsetTimeOriginal, ASCII 7, at 88
+    u16le(&mut t, 2);
+    u32le(&mut t, 7);
+    u32le(&mut t, 88);
+    u16le(&mut t, 0x9291); // SubSecTimeOriginal, ASCII ≤ 4, inline
+    u16le(&mut t, 2);
+    u32le(&mut t, subsec.len() as u32 + 1);
+    let mut inline = subsec.as_bytes().to_vec();
+    inline.resize(4, 0);
+    t.extend_from_slice(&inline);
+    u32le(&mut t, 0);
+    assert_eq!(t.len(), 68);
+    t.extend_from_slice(dt.as_bytes());
+    t.push(0);
+    t.extend_from_slice(offset.as_bytes());
+    t.push(0);
+    let mut app1 = b"Exif\0\0".to_vec();
+    app1.extend_from_slice(&t);
+    let mut jpeg = vec![0xFF, 0xD8, 0xFF, 0xE1];
+    jpeg.extend_from_slice(&(app1.len() as u16 + 2).to_be_bytes());
+    jpeg.extend_from_slice(&app1);
+    jpeg.extend_from_slice(&[0xFF, 0xD9]);
+    jpeg
+}
+
+#[test]
+fn exposure_event_from_exif_of_an_image_file() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let img = dir.path().join("IMG_0100.JPG");
+    std::fs::write(
+        &img,
+        jpeg_with_exif_time("2026:02:01 11:00:00", "+01:00", "125"),
+    )
+    .expect("write");
+    let strings = read_exif_time_strings(&img).expect("EXIF");
+    assert_eq!(
+        strings.date_time_original.as_deref(),
+        Some("2026:02:01 11:00:00")
+    );
+    assert_eq!(strings.offset_time_original.as_deref(), Some("+01:00"));
+    assert_eq!(strings.sub_sec_time_original.as_deref(), Some("125"));
+    let (ev, gps) = event_from_exif(&img, &CameraClock::default(), 0.0).expect("event");
+    // 2026-02-01T10:00:00.125 UTC, a Sunday: seconds of week = 10 h + 0.125 s + 18 s.
+    let days = count_days(2026, 2, 1) - count_days(1980, 1, 6);
+    assert_eq!(gps.week, days / 7);
+    assert_eq!(ev.image, "IMG_0100.JPG");
+    assert!((ev.time_s - (36000.125 + 18.0)).abs() < 1e-9);
+    // Counted from the previous week (a trajectory that began before Sunday 00:00 GPS).
+    let ev_prev =
+        event_from_exif_in_week(&img, &CameraClock::default(), 0.0, gps.week - 1).expect("event");
+    assert!((ev_prev.time_s - (604_800.0 + 36000.125 + 18.0)).abs() < 1e-9);
+    // An image without EXIF is a named error.
+    let bare = dir.path().join("bare.jpg");
+    std::fs::write(&bare, [0xFF, 0xD8, 0xFF, 0xD9]).expect("write");
+    let err = event_from_exif(&bare, &CameraClock::default(), 0.0).expect_err("no EXIF");
+    assert!(err.to_string().contains("bare.jpg"), "{err}");
+}
+
+// ---------------------------------------------------------------- projection
+
+/// Meridian arc length from the equator, by composite Simpson quadrature of the meridian
+/// radius of curvature a(1 − e²)/(1 − e² sin²φ)^{3/2} (independent of the Krüger series).
+fn meridian_arc_m(lat_rad: f64) -> f64 {
+    use boresight::geom::{WGS84_A_M, WGS84_E2};
+    let m = |p: f64| WGS84_A_M * (1.0 - WGS84_E2) / (1.0 - WGS84_E2 * p.sin().powi(2)).powf(1.5);
+    let n = 20_000;
+    let h = lat_rad / f64::from(n);
+    let mut sum = m(0.0) + m(lat_rad);
+    for i in 1..n {
+        sum += if i % 2 == 1 { 4.0 } else { 2.0 } * m(h * f64::from(i));
+    }
+    sum * h / 3.0
+}
+
+#[test]
+fn utm_on_the_central_meridian_is_the_scaled_meridian_arc() {
+    let tm = TransverseMercator::utm(32, true).expect("zone");
+    for lat in [0.0, 10.0, 33.3, 45.3, 60.0, 80.0] {
+        let (e, n) = tm.forward(&Geodetic::new(f64::to_radians(lat), 9f64.to_radians(), 0.0));
+        assert!((e - 500_000.0).abs() < 1e-6, "lat {lat}: e {e}");
+        let expect = 0.9996 * meridian_arc_m(f64::to_radians(lat));
+        assert!((n - expect).abs() < 1e-4, "lat {lat}: {n} vs {expect}");
+    }
+    let south = TransverseMercator::utm(32, false).expect("zone");
+    let (_, n) = south.forward(&Geodetic::new(-30f64.to_radians(), 9f64.to_radians(), 0.0));
+    assert!((n - (10_000_000.0 - 0.9996 * meridian_arc_m(30f64.to_radians()))).abs() < 1e-4);
+    assert!(TransverseMercator::utm(61, true).is_err());
+}
+
+#[test]
+fn utm_is_conformal_and_its_convergence_matches_the_grid() {
+    // Conformal: the image of a small north step and a small east step (equal ground length)
+    // are equal in length and perpendicular.
+    let tm = TransverseMercator::utm(33, true).expect("zone");
+    let g = Geodetic::new(52.0f64.to_radians(), 17.5f64.to_radians(), 0.0);
+    let (e0, n0) = tm.forward(&g);
+    let d = 1e-6;
+    let (en, nn) = tm.forward(&Geodetic::new(g.lat_rad + d, g.lon_rad, 0.0));
+    let (ee, ne) = tm.forward(&Geodetic::new(g.lat_rad, g.lon_rad + d, 0.0));
+    use boresight::geom::{WGS84_A_M, WGS84_E2};
+    let w = (1.0 - WGS84_E2 * g.lat_rad.sin().powi(2)).sqrt();
+    let m_radius = WGS84_A_M * (1.0 - WGS84_E2) / w.powi(3);
+    let n_radius = WGS84_A_M / w;
+    let north = Vector3::new(en - e0, nn - n0, 0.0) / (m_radius * d);
+    let east = Vector3::new(ee - e0, ne - n0, 0.0) / (n_radius * g.lat_rad.cos() * d);
+    assert!(
+        (north.norm() - east.norm()).abs() < 1e-6,
+        "{} {}",
+        north.norm(),
+        east.norm()
+    );
+    assert!(north.dot(&east).abs() < 1e-6);
+    // Convergence: the east step makes the angle γ with grid east, the north step with grid
+    // north; and γ ≈ Δλ sin φ.
+    let gamma = tm.meridian_convergence_rad(&g);
+    assert!((gamma - (-north.x).atan2(north.y)).abs() < 1e-6);
+    assert!((gamma - (2.5f64.to_radians() * g.lat_rad.sin())).abs() < 1e-3);
+    assert!(gamma > 0.0);
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig { cases: 64, ..ProptestConfig::default() })]
+    #[test]
+    fn utm_inverse_undoes_forward(lat in -80.0..84.0f64, dlon in -4.0..4.0f64, zone in 1u32..=60) {
+        let tm = TransverseMercator::utm(zone, lat >= 0.0).expect("zone");
+        let g = Geodetic::new(lat.to_radians(), tm.central_meridian_rad + dlon.to_radians(), 12.5);
+        let (e, n) = tm.forward(&g);
+        let back = tm.inverse(e, n, 12.5);
+        prop_assert!((back.lat_rad - g.lat_rad).abs() < 1e-11);
+        prop_assert!(ang_diff(back.lon_rad, g.lon_rad).abs() < 1e-11);
+        prop_assert_eq!(back.h_m, 12.5);
+    }
+}
+
+/// Live cross-check against PROJ's `cs2cs` (installed on the development machine; the test
+/// says so and checks nothing more when it is missing).
+#[test]
+fn utm_agrees_with_proj_cs2cs_when_available() {
+    let pts = [
+        (7.5, 45.3),
+        (11.9, 47.1),
+        (6.1, 36.0),
+        (9.0, 70.0),
+        (10.3, 0.5),
+    ];
+    let input: String = pts
+        .iter()
+        .map(|(lon, lat)| format!("{lon} {lat}\n"))
+        .collect();
+    let child = std::process::Command::new("cs2cs")
+        .args([
+            "-f",
+            "%.6f",
+            "+proj=longlat",
+            "+datum=WGS84",
+            "+to",
+            "+proj=utm",
+            "+zone=32",
+            "+datum=WGS84",
+        ])
+        .stdin(std::process::Stdio::piped())
+        .stdout(std::process::Stdio::piped())
+        .spawn();
+    let Ok(mut child) = child else {
+        eprintln!("cs2cs not found: PROJ cross-check skipped");
+        return;
+    };
+    {
+        use std::io::Write;
+        let mut stdin = child.stdin.take().expect("stdin");
+        stdin.write_all(input.as_bytes()).expect("write");
+    }
+    let out = child.wait_with_output().expect("cs2cs runs");
+    let text = String::from_utf8(out.stdout).expect("utf8");
+    let tm = TransverseMercator::utm(32, true).expect("zone");
+    let mut n_lines = 0;
+    for (line, (lon, lat)) in text.lines().zip(pts) {
+        let v: Vec<f64> = line
+            .split_whitespace()
+            .map(|x| x.parse().expect("number"))
+            .collect();
+        let (e, n) = tm.forward(&Geodetic::new(
+            f64::to_radians(lat),
+            f64::to_radians(lon),
+            0.0,
+        ));
+        assert!(
+            (e - v[0]).abs() < 1e-5 && (n - v[1]).abs() < 1e-5,
+            "{lon} {lat}: ours {e} {n}, PROJ {} {}",
+            v[0],
+            v[1]
+        );
+        n_lines += 1;
+    }
+    assert_eq!(n_lines, pts.len());
+}
+
+#[test]
+fn csv_projected_trajectory_with_grid_heading() {
+    let tm = TransverseMercator::utm(32, true).expect("zone");
+    let g0 = Geodetic::new(45.3f64.to_radians(), 11.0f64.to_radians(), 300.0);
+    let g1 = Geodetic::new(45.3005f64.to_radians(), 11.0f64.to_radians(), 301.0);
+    let (e0, n0) = tm.forward(&g0);
+    let (e1, n1) = tm.forward(&g1);
+    let text =
+        format!("t,e,n,h,r,p,y\n0,{e0:.4},{n0:.4},300,0,0,10\n1,{e1:.4},{n1:.4},301,0,0,10\n");
+    let cols = CsvColumns {
+        position: CsvPositionColumns::Projected {
+            easting: "e".into(),
+            northing: "n".into(),
+        },
+        ..CsvColumns::geodetic_default(AngleUnit::Degrees)
+    };
+    let t = parse_csv_trajectory(
+        text.as_bytes(),
+        Path::new("p.csv"),
+        &CsvFormat::default(),
+        &cols,
+    )
+    .expect("parses");
+    assert!(t.to_trajectory_in(None).is_err());
+    let traj = t.to_trajectory_projected(&tm, true).expect("trajectory");
+    let s = &traj.samples()[0];
+    assert!((s.geodetic.lat_rad - g0.lat_rad).abs() < 1e-10);
+    assert!((s.geodetic.lon_rad - g0.lon_rad).abs() < 1e-10);
+    let gamma = tm.meridian_convergence_rad(&g0);
+    assert!(
+        gamma.to_degrees() > 1.0,
+        "2° east of the central meridian at 45°: γ ≈ 1.4°"
+    );
+    assert!((s.heading_rad - (10f64.to_radians() + gamma)).abs() < 1e-9);
+    let plain = t.to_trajectory_projected(&tm, false).expect("trajectory");
+    assert_eq!(plain.samples()[0].heading_rad, 10f64.to_radians());
+}
+
+#[test]
+fn trajectory_rejects_bad_samples_by_record() {
+    let mut recs = read_sbet(&data("sbet_excerpt.out")).expect("excerpt");
+    recs[4].lat_rad = 2.0;
+    let err = Trajectory::from_sbet(&recs, "sbet_excerpt.out").expect_err("latitude");
+    assert!(
+        matches!(
+            err,
+            PosError::BadValue {
+                record: 4,
+                field: "lat_rad",
+                ..
+            }
+        ),
+        "{err:?}"
+    );
+    recs[4].lat_rad = recs[3].lat_rad;
+    recs[9].time_s = recs[8].time_s;
+    let err = Trajectory::from_sbet(&recs, "sbet_excerpt.out").expect_err("time");
+    assert!(
+        matches!(err, PosError::NotIncreasing { record: 9, .. }),
+        "{err:?}"
+    );
+    assert!(matches!(
+        Trajectory::from_sbet(&recs[..1], "one"),
+        Err(PosError::TooFewSamples { count: 1, .. })
+    ));
 }

@@ -6,6 +6,7 @@
 //! | [`sbet`] | Applanix SBET (smoothed best estimate of trajectory), 17 little-endian `f64` per record |
 //! | [`smrmsg`] | Applanix SMRMSG accuracy file, 10 little-endian `f64` per record (attitude σ in arc-minutes on disk) |
 //! | [`csv`] | delimited text trajectories with a configurable column mapping |
+//! | [`projection`] | transverse Mercator / UTM (inverse for projected trajectories, meridian convergence) |
 //! | [`time`] | civil date-time arithmetic, UTC ↔ GPS time (weeks, seconds of week, leap seconds), EXIF time strings |
 //! | [`events`] | exposure times from an event CSV or from EXIF |
 //! | [`trajectory`] | the in-memory trajectory and its interpolation at an exposure time ([`PosSample`]) |
@@ -26,6 +27,36 @@
 //! - **σ**: one standard deviation; position σ in metres along north/east/down, attitude σ in
 //!   radians inside the crate (SMRMSG stores arc-minutes, converted at the boundary).
 //!
+//! ## Example
+//! ```
+//! use boresight::pos::sbet::{encode_sbet, parse_sbet};
+//! use boresight::pos::{SbetRecord, Trajectory};
+//! use std::path::Path;
+//!
+//! // Two SBET records 1 s apart, flying east at 60 m/s, wander angle 30°.
+//! let mut a = [0.0; 17];
+//! a[0] = 226_926.0; // GPS seconds of week
+//! a[1] = 44.19_f64.to_radians();
+//! a[2] = (-79.85_f64).to_radians();
+//! a[3] = 855.0;
+//! a[4] = 60.0; // east velocity, m/s
+//! a[9] = 120_f64.to_radians(); // platform heading
+//! a[10] = 30_f64.to_radians(); // wander angle: true heading = 120° − 30° = 90°
+//! let mut b = a;
+//! b[0] += 1.0;
+//! b[2] += 60.0 / (6_388_000.0 * 44.19_f64.to_radians().cos());
+//! let bytes = encode_sbet(&[SbetRecord::from_array(&a), SbetRecord::from_array(&b)]);
+//! let records = parse_sbet(&bytes, Path::new("sbet_demo.out"))?;
+//! let trajectory = Trajectory::from_sbet(&records, "sbet_demo.out")?;
+//! let s = trajectory.sample_at(226_926.5, "IMG_0001.JPG")?;
+//! assert!((s.heading_rad.to_degrees() - 90.0).abs() < 1e-6);
+//! assert!((s.velocity_enu_m_s.x - 60.0).abs() < 0.05); // about 60 m/s east
+//! // Outside the trajectory: an error naming the image.
+//! let err = trajectory.sample_at(226_930.0, "IMG_0002.JPG").unwrap_err();
+//! assert!(err.to_string().contains("IMG_0002.JPG"));
+//! # Ok::<(), boresight::pos::PosError>(())
+//! ```
+//!
 //! Every reader names the file and the record (binary files: 0-based record index and byte
 //! offset) or the 1-based line and column (text files) of bad input; every writer writes
 //! atomically through [`crate::io_util::write_atomic`].
@@ -35,6 +66,7 @@ use std::path::PathBuf;
 mod binary;
 pub mod csv;
 pub mod events;
+pub mod projection;
 pub mod sbet;
 pub mod smrmsg;
 pub mod time;
@@ -94,6 +126,20 @@ pub enum PosError {
         field: &'static str,
         /// The value found.
         value: f64,
+    },
+    /// A finite value outside its domain (e.g. a latitude beyond ±90°).
+    #[error("{source_name}: record {record}: {field} = {value} is outside {expected}")]
+    BadValue {
+        /// The file or data set.
+        source_name: String,
+        /// 0-based index of the record.
+        record: usize,
+        /// The field name.
+        field: &'static str,
+        /// The value found.
+        value: f64,
+        /// The accepted range.
+        expected: &'static str,
     },
     /// A text file has a bad value.
     #[error("{path}:{line}: column {column} ({field}): {message}")]

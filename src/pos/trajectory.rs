@@ -25,9 +25,9 @@ use super::sbet::SbetRecord;
 use super::smrmsg::{PosSigma, SigmaTrack};
 use super::PosError;
 use crate::geom::{
-    ecef_from_enu_rotation, ecef_from_geodetic, ecef_from_ned_rotation, geodetic_from_ecef,
-    ned_from_body_rph, quaternion_from_rotation, rotation_from_quaternion, rph_from_ned_from_body,
-    wrap_two_pi, Geodetic,
+    ecef_from_enu_rotation, ecef_from_geodetic, ecef_from_ned_rotation, enu_from_ned_same_point,
+    geodetic_from_ecef, ned_from_body_rph, quaternion_from_rotation, rotation_from_quaternion,
+    rph_from_ned_from_body, wrap_two_pi, Geodetic, LocalTangentFrame,
 };
 
 /// One trajectory sample of the IMU body.
@@ -72,10 +72,38 @@ impl PosSample {
     pub fn ned_from_body(&self) -> Matrix3<f64> {
         ned_from_body_rph(self.roll_rad, self.pitch_rad, self.heading_rad)
     }
+
+    /// `map_from_body` in the project frame `frame` (ENU at its origin), exactly:
+    /// `frame.enu_from_ned_at(geodetic) · ned_from_body` ([`LocalTangentFrame::map_from_body`]).
+    #[must_use]
+    pub fn map_from_body(&self, frame: &LocalTangentFrame) -> Matrix3<f64> {
+        frame.map_from_body(
+            &self.geodetic,
+            self.roll_rad,
+            self.pitch_rad,
+            self.heading_rad,
+        )
+    }
+
+    /// Position of the IMU reference point in the project frame `frame` (ENU at its
+    /// origin), m.
+    #[must_use]
+    pub fn position_map_m(&self, frame: &LocalTangentFrame) -> Vector3<f64> {
+        frame.enu_from_geodetic(&self.geodetic)
+    }
+
+    /// Velocity in the project frame `frame` (rotated exactly from the ENU frame at the
+    /// vehicle), m/s.
+    #[must_use]
+    pub fn velocity_map_m_s(&self, frame: &LocalTangentFrame) -> Vector3<f64> {
+        frame.enu_from_ned_at(&self.geodetic) * enu_from_ned_same_point() * self.velocity_enu_m_s
+    }
 }
 
-/// A time-ordered trajectory ready for interpolation.
-#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+/// A time-ordered trajectory ready for interpolation. Built only through [`Trajectory::new`]
+/// (or [`Trajectory::from_sbet`]), which checks the invariants (≥ 2 samples, strictly
+/// increasing finite times, finite values).
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
 pub struct Trajectory {
     source_name: String,
     samples: Vec<TrajectorySample>,
@@ -99,6 +127,15 @@ fn finite_check(s: &TrajectorySample, i: usize, name: &str) -> Result<(), PosErr
             ("vel_north_m_s", v.y),
             ("vel_up_m_s", v.z),
         ]);
+    }
+    if s.geodetic.lat_rad.abs() > std::f64::consts::FRAC_PI_2 + 1e-12 {
+        return Err(PosError::BadValue {
+            source_name: name.to_string(),
+            record: i,
+            field: "lat_rad",
+            value: s.geodetic.lat_rad,
+            expected: "[-π/2, π/2]",
+        });
     }
     for (field, value) in vals {
         if !value.is_finite() {
@@ -132,7 +169,7 @@ impl Trajectory {
     /// # Errors
     /// [`PosError::TooFewSamples`] for fewer than two samples; [`PosError::NotIncreasing`] when
     /// a time is not after the previous one; [`PosError::NonFinite`] for a NaN or infinite
-    /// value (naming the sample and field).
+    /// value (naming the sample and field); [`PosError::BadValue`] for a latitude beyond ±π/2.
     pub fn new(samples: Vec<TrajectorySample>, source_name: &str) -> Result<Self, PosError> {
         if samples.len() < 2 {
             return Err(PosError::TooFewSamples {
