@@ -5,6 +5,7 @@
 
 mod bal;
 mod camera;
+mod simulate;
 mod targets;
 
 use clap::{Parser, Subcommand};
@@ -37,6 +38,8 @@ enum Command {
     Targets(targets::TargetsCommand),
     /// Solve a Bundle Adjustment in the Large (BAL) problem.
     Bal(bal::BalArgs),
+    /// Simulate a calibration dataset: images, POS, cage, true camera, truth.json.
+    Simulate(simulate::SimulateArgs),
 }
 
 /// Parses the command line and runs the subcommand.
@@ -46,5 +49,6 @@ pub fn run() -> anyhow::Result<ExitCode> {
         Command::Camera(c) => camera::run(c),
         Command::Targets(c) => targets::run(c),
         Command::Bal(a) => bal::run(a),
+        Command::Simulate(a) => simulate::run(a, cli.quiet),
     }
 }

@@ -456,3 +456,21 @@ pub fn write_dataset<L: LensModel + Serialize + Sync>(
         files,
     })
 }
+
+/// The true camera in the interchange formats that can hold it exactly: `camera.yml`
+/// (OpenCV YAML) and `camera.cameramodel` (mrcal), each only when the format represents the
+/// lens without loss (e.g. no Brown–Fraser in either). For [`WriteOptions::extra_files`].
+#[must_use]
+pub fn camera_files(camera: &crate::camera::Camera) -> Vec<(PathBuf, Vec<u8>)> {
+    use crate::camera::io::{write_camera, CameraFormat, WriteOptions as CamWrite};
+    let mut out = Vec::new();
+    for (name, format) in [
+        ("camera.yml", CameraFormat::OpenCvYaml),
+        ("camera.cameramodel", CameraFormat::Mrcal),
+    ] {
+        if let Ok(w) = write_camera(camera, format, &CamWrite::default()) {
+            out.push((PathBuf::from(name), w.text.into_bytes()));
+        }
+    }
+    out
+}
