@@ -405,6 +405,7 @@ fn hazards_are_rendered_and_marked() {
     c.hazards = Hazards {
         occlusions: 10,
         distractors: true,
+        border_cuts: true,
         ..Hazards::default()
     };
     let s = build_scenario(c).unwrap();
@@ -433,6 +434,35 @@ fn hazards_are_rendered_and_marked() {
         .filter(|t| t.occluded)
         .count();
     assert!(occluded > 0);
+    let cut = truth
+        .images
+        .iter()
+        .flat_map(|i| &i.targets)
+        .filter(|t| t.cut_by_border)
+        .count();
+    assert!(cut >= 1, "{cut} targets cut by the border");
+    // The off-centre exposure (index 11 of 33, odd) sees only part of the cage.
+    let n_in_view: Vec<usize> = truth.images.iter().map(|i| i.targets.len()).collect();
+    assert!(
+        n_in_view[1] + 15 < n_in_view[0].min(n_in_view[2]),
+        "{n_in_view:?}"
+    );
     let img = render_exposure(&s, &prints, 0).unwrap();
     assert_eq!(img.data.len(), 600 * 400);
+    // Motion blur and low contrast: marked per image, and they change the image.
+    let mut c = s.config.clone();
+    c.hazards.motion_blur_px = 4.0;
+    c.hazards.low_contrast = true;
+    let s2 = build_scenario(c).unwrap();
+    let t2 = boresight::sim::dataset::dataset_truth(&s2, &prints);
+    assert!(t2
+        .images
+        .iter()
+        .all(|i| i.hazards.low_contrast && i.hazards.motion_blur_px == 4.0));
+    let img2 = render_exposure(&s2, &prints, 0).unwrap();
+    let range = |d: &[u16]| d.iter().max().unwrap() - d.iter().min().unwrap();
+    assert!(
+        range(&img2.data) < range(&img.data),
+        "low contrast lowers the range"
+    );
 }

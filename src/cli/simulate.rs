@@ -66,6 +66,10 @@ pub struct SimulateArgs {
     /// a misprinted sector, checkerboards).
     #[arg(long)]
     pub distractors: bool,
+    /// Hazard: aim every other terrestrial exposure off the cage so targets are cut by the
+    /// image border.
+    #[arg(long)]
+    pub border_cuts: bool,
     /// Hazard: low contrast.
     #[arg(long)]
     pub low_contrast: bool,
@@ -142,6 +146,7 @@ pub fn run(a: SimulateArgs, quiet: bool) -> anyhow::Result<ExitCode> {
     cfg.hazards = Hazards {
         occlusions: a.occlusions,
         distractors: a.distractors,
+        border_cuts: a.border_cuts,
         low_contrast: a.low_contrast,
         motion_blur_px: a.motion_blur,
         motion_direction_rad: 0.3,

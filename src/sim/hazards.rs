@@ -21,6 +21,9 @@ pub struct Hazards {
     /// Add distractors: plain circles, rings with invalid codes, rings of another family,
     /// rings without a centre dot, codes with one sector misprinted, checkerboard patches.
     pub distractors: bool,
+    /// Aim every other terrestrial exposure off the cage centre (1.6 m sideways), so that
+    /// targets are cut by the image border.
+    pub border_cuts: bool,
     /// Low contrast (light 0.5, dark 0.35, background 0.42).
     pub low_contrast: bool,
     /// Motion blur length, px (0: none), along the image direction `motion_direction_rad`.

@@ -27,7 +27,8 @@
 //!    approximation) and Gaussian read noise, and quantised to 8 or 16 bits.
 //!
 //! Motion blur (a hazard) integrates over the exposure: subsample k of n² is displaced by
-//! `(k/n² − ½) · motion` pixels, and every boxed pixel is supersampled.
+//! `(k/n² − ½) · motion` pixels (its ray extrapolated from the pixel's corner rays unless
+//! `exact_rays`), and every boxed pixel is supersampled.
 
 use nalgebra::{Point2, Vector3};
 use rayon::prelude::*;
@@ -482,12 +483,15 @@ pub fn render_reflectance<L: LensModel + Sync>(
                             } else {
                                 (0.0, 0.0)
                             };
-                            let d = if o.exact_rays || motion > 0.0 {
+                            let d = if o.exact_rays {
                                 ray(lens, x - 0.5 + fx - mx, y - 0.5 + fy - my)
                             } else {
+                                // Bilinear in the corner rays (extrapolated by the motion
+                                // offset, a few pixels at most).
+                                let (gx, gy) = (fx - mx, fy - my);
                                 Some(
-                                    (c00 * (1.0 - fx) + c10 * fx) * (1.0 - fy)
-                                        + (c01 * (1.0 - fx) + c11 * fx) * fy,
+                                    (c00 * (1.0 - gx) + c10 * gx) * (1.0 - gy)
+                                        + (c01 * (1.0 - gx) + c11 * gx) * gy,
                                 )
                             };
                             sum += d.map_or(bg, |d| shade(&d, &pix, o, bg));

@@ -595,8 +595,12 @@ fn build_terrestrial<L: LensModel>(config: ScenarioConfig<L>) -> Result<Scenario
         let c = rot * c_cage + trans;
         for k in 0..3 {
             let roll = rolls[(3 * st + k) % 4];
-            let aim = centre
+            let mut aim = centre
                 + rot * Vector3::new(0.15 * (k as f64 - 1.0), 0.0, 0.1 * ((st % 2) as f64 - 0.5));
+            if config.hazards.border_cuts && (3 * st + k) % 2 == 1 {
+                let side = if (3 * st + k) % 4 == 1 { 1.6 } else { -1.6 };
+                aim += rot * Vector3::new(side, 0.0, 0.0);
+            }
             let world_from_cam = look_at(&c, &aim, f64::to_radians(roll));
             let world_from_body = world_from_cam * body_from_cam.transpose();
             let p_imu = c - world_from_body * lever;
