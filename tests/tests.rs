@@ -2,6 +2,7 @@
 
 mod adjust;
 mod calib;
+mod cage;
 mod camera_io;
 mod camera_models;
 mod detect;
@@ -12,4 +13,5 @@ mod opencv_live;
 mod pos;
 mod report;
 mod project;
+mod sim;
 mod targets;

@@ -7,6 +7,7 @@ mod bal;
 mod camera;
 mod report;
 mod init;
+mod simulate;
 mod targets;
 
 use clap::{Parser, Subcommand};
@@ -43,6 +44,8 @@ enum Command {
     Report(report::ReportArgs),
     /// Write a commented template project file.
     Init(init::InitArgs),
+    /// Simulate a calibration dataset: images, POS, cage, true camera, truth.json.
+    Simulate(simulate::SimulateArgs),
 }
 
 /// Parses the command line and runs the subcommand.
@@ -54,5 +57,6 @@ pub fn run() -> anyhow::Result<ExitCode> {
         Command::Bal(a) => bal::run(a),
         Command::Report(a) => report::run(a, cli.quiet),
         Command::Init(a) => init::run(a),
+        Command::Simulate(a) => simulate::run(a, cli.quiet),
     }
 }
