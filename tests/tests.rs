@@ -1,8 +1,8 @@
 //! One integration-test binary; modules group the tests by theme.
 
 mod adjust;
-mod calib;
 mod cage;
+mod calib;
 mod camera_io;
 mod camera_models;
 mod detect;
@@ -11,7 +11,7 @@ mod georef;
 #[cfg(feature = "opencv")]
 mod opencv_live;
 mod pos;
-mod report;
 mod project;
+mod report;
 mod sim;
 mod targets;

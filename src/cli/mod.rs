@@ -5,8 +5,8 @@
 
 mod bal;
 mod camera;
-mod report;
 mod init;
+mod report;
 mod simulate;
 mod targets;
 
