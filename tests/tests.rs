@@ -4,6 +4,7 @@ mod adjust;
 mod camera_io;
 mod camera_models;
 mod detect;
+mod detect_cli;
 mod geom;
 #[cfg(feature = "opencv")]
 mod opencv_live;

@@ -5,6 +5,7 @@
 
 mod bal;
 mod camera;
+mod detect;
 mod report;
 mod targets;
 
@@ -40,6 +41,8 @@ enum Command {
     Bal(bal::BalArgs),
     /// Render DIR/report.json into an HTML report, figures and tables.
     Report(report::ReportArgs),
+    /// Detect coded targets and chessboard corners in images; write JSON or CSV.
+    Detect(detect::DetectArgs),
 }
 
 /// Parses the command line and runs the subcommand.
@@ -50,5 +53,6 @@ pub fn run() -> anyhow::Result<ExitCode> {
         Command::Targets(c) => targets::run(c),
         Command::Bal(a) => bal::run(a),
         Command::Report(a) => report::run(a, cli.quiet),
+        Command::Detect(a) => detect::run(a, cli.quiet),
     }
 }

@@ -48,11 +48,14 @@
 // `!(x > 0.0)` is used on purpose: it also rejects NaN.
 #![allow(clippy::neg_cmp_op_on_partial_ord)]
 
+pub mod batch;
 mod candidates;
 pub mod chessboard;
 mod coded;
 pub mod ellipse;
+pub mod exif;
 mod image;
+pub mod overlay;
 
 pub use self::chessboard::{
     chessboard_detections, corner_subpix, detect_chessboard, ChessboardError, ChessboardOptions,

@@ -1,0 +1,521 @@
+//! File-level detection: load image files (JPEG, PNG, TIFF; 8 or 16 bit; grey or colour),
+//! detect coded targets and/or chessboard corners, read their EXIF, and write the detection
+//! output of the project's contract (`/work/shared/DESIGN.md`, "Contract: detection output"):
+//!
+//! ```json
+//! {"images": [{"path": "img_0001.png", "width": 6000, "height": 4000,
+//!   "exif": {"time": "2026-02-01T10:00:00.125", "focal_length_mm": 35.0, "camera": "...",
+//!            "make": "...", "model": "...", "serial": "..."},
+//!   "targets": [{"id": 17, "family": "metashape12", "kind": "coded", "x": 1234.567,
+//!                "y": 890.123, "sigma_px": 0.01, "radius_px": 7.9, "confidence": 0.98}]}]}
+//! ```
+//!
+//! Pixel coordinates use OpenCV's convention (centre of the top-left pixel at (0, 0)). An image
+//! that cannot be read (missing, empty, truncated, corrupt) gets an `"error"` string instead
+//! of `width`/`height` and no targets; the other images are processed as usual.
+//!
+//! **Order, shards and merging**: images are listed sorted by `path` (byte order of the
+//! string, duplicates removed). [`Shard`] `i/n` takes the images at positions `i, i+n, i+2n, …`
+//! (0-based) of that sorted list, so `n` shards given the same list cover it exactly once;
+//! [`merge_outputs`] recombines their outputs into the output of one run.
+
+use super::exif::{read_exif_from_bytes, ImageExif};
+use super::{
+    chessboard_detections, detect_chessboard, detect_coded_targets, ChessboardOptions,
+    DetectOptions, Detection, DetectionResult, GrayImageF32, ImageView,
+};
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+use std::path::{Path, PathBuf};
+
+/// Largest number of bytes the decoder may allocate for one image (1 GiB: a 100-megapixel
+/// RGBA image at 16 bit per channel needs 800 MB).
+pub const MAX_DECODE_BYTES: u64 = 1 << 30;
+
+/// Errors of the batch API.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum BatchError {
+    /// An image file cannot be read.
+    #[error("{path}: cannot read: {source}")]
+    Io {
+        /// The file.
+        path: PathBuf,
+        /// The I/O error.
+        source: std::io::Error,
+    },
+    /// An image file is empty.
+    #[error("{path}: empty file")]
+    Empty {
+        /// The file.
+        path: PathBuf,
+    },
+    /// An image file cannot be decoded (unknown format, corrupt or truncated data).
+    #[error("{path}: cannot decode image: {message}")]
+    Decode {
+        /// The file.
+        path: PathBuf,
+        /// The decoder's message.
+        message: String,
+    },
+    /// A detector failed (invalid options or image buffer).
+    #[error("{path}: detection failed: {message}")]
+    Detect {
+        /// The file.
+        path: PathBuf,
+        /// What failed.
+        message: String,
+    },
+    /// A detection output file cannot be parsed.
+    #[error("{path}: not a detection output: {message}")]
+    BadOutputFile {
+        /// The file.
+        path: PathBuf,
+        /// The parser's message.
+        message: String,
+    },
+    /// The same image appears in two outputs being merged.
+    #[error("image {image} appears in both {first} and {second}")]
+    DuplicateImage {
+        /// The image path.
+        image: String,
+        /// The first output holding it.
+        first: String,
+        /// The second output holding it.
+        second: String,
+    },
+    /// A shard specification is invalid.
+    #[error("shard {text:?}: expected i/n with 0 <= i < n (0-based), e.g. 0/4")]
+    BadShard {
+        /// The text given.
+        text: String,
+    },
+}
+
+/// What to detect in each image.
+#[derive(Debug, Clone, Default)]
+pub struct BatchOptions {
+    /// Coded targets and dots ([`detect_coded_targets`]); `None` skips them.
+    pub coded: Option<DetectOptions>,
+    /// A chessboard ([`detect_chessboard`]); `None` skips it.
+    pub chessboard: Option<ChessboardOptions>,
+}
+
+/// The detections of one image file, as written into the output (`images[k]`).
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct ImageDetections {
+    /// The image path as given.
+    pub path: String,
+    /// Width, px (absent when the image could not be read).
+    #[serde(skip_serializing_if = "Option::is_none", default)]
+    pub width: Option<u32>,
+    /// Height, px (absent when the image could not be read).
+    #[serde(skip_serializing_if = "Option::is_none", default)]
+    pub height: Option<u32>,
+    /// EXIF metadata (fields `null` when absent).
+    #[serde(default)]
+    pub exif: ImageExif,
+    /// Accepted detections (coded targets and dots first, then chessboard corners).
+    #[serde(default)]
+    pub targets: Vec<Detection>,
+    /// Why the image could not be processed; absent on success.
+    #[serde(skip_serializing_if = "Option::is_none", default)]
+    pub error: Option<String>,
+}
+
+/// A whole detection output file: `{"images": [...]}`.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct DetectionOutput {
+    /// One entry per image, sorted by path.
+    pub images: Vec<ImageDetections>,
+}
+
+/// A decoded image: the grey image the detectors work on and its EXIF.
+#[derive(Debug, Clone)]
+pub struct LoadedImage {
+    /// Grey luminance on the 8-bit scale (`f32`, 16-bit precision kept).
+    pub gray: GrayImageF32,
+    /// EXIF metadata.
+    pub exif: ImageExif,
+}
+
+/// Rec. 709 luma weights (those of the `image` crate's grey conversion).
+const LUMA: [f32; 3] = [0.2126, 0.7152, 0.0722];
+
+fn luma_rows<T: Copy>(
+    data: &[T],
+    channels: usize,
+    scale: f32,
+    to_f32: impl Fn(T) -> f32,
+) -> Vec<f32> {
+    data.chunks_exact(channels)
+        .map(|p| (LUMA[0] * to_f32(p[0]) + LUMA[1] * to_f32(p[1]) + LUMA[2] * to_f32(p[2])) * scale)
+        .collect()
+}
+
+/// Converts a decoded image to the detectors' grey image in one pass, without intermediate
+/// copies: grey images through [`ImageView`] (`u16` divided by 257), colour images as Rec. 709
+/// luma `0.2126 R + 0.7152 G + 0.0722 B` computed in `f32` from the 8- or 16-bit samples
+/// (alpha ignored), scaled to 0–255.
+///
+/// # Errors
+/// [`super::DetectError::BadImageBuffer`] for an image with a zero dimension.
+pub fn gray_from_dynamic(img: &image::DynamicImage) -> Result<GrayImageF32, super::DetectError> {
+    use image::DynamicImage as D;
+    let (w, h) = (img.width() as usize, img.height() as usize);
+    let data = match img {
+        D::ImageLuma8(g) => {
+            return ImageView::U8 {
+                data: g.as_raw(),
+                width: w,
+                height: h,
+                stride: w,
+            }
+            .to_gray_f32()
+        }
+        D::ImageLuma16(g) => {
+            return ImageView::U16 {
+                data: g.as_raw(),
+                width: w,
+                height: h,
+                stride: w,
+            }
+            .to_gray_f32()
+        }
+        D::ImageLumaA8(g) => g
+            .as_raw()
+            .chunks_exact(2)
+            .map(|p| f32::from(p[0]))
+            .collect(),
+        D::ImageLumaA16(g) => g
+            .as_raw()
+            .chunks_exact(2)
+            .map(|p| f32::from(p[0]) / 257.0)
+            .collect(),
+        D::ImageRgb8(c) => luma_rows(c.as_raw(), 3, 1.0, f32::from),
+        D::ImageRgba8(c) => luma_rows(c.as_raw(), 4, 1.0, f32::from),
+        D::ImageRgb16(c) => luma_rows(c.as_raw(), 3, 1.0 / 257.0, f32::from),
+        D::ImageRgba16(c) => luma_rows(c.as_raw(), 4, 1.0 / 257.0, f32::from),
+        D::ImageRgb32F(c) => luma_rows(c.as_raw(), 3, 255.0, |v| v),
+        D::ImageRgba32F(c) => luma_rows(c.as_raw(), 4, 255.0, |v| v),
+        other => return Ok(GrayImageF32::from_dynamic(other)),
+    };
+    GrayImageF32::new(w, h, data)
+}
+
+/// For JPEG data: true when the entropy-coded data of the last scan ends with an
+/// end-of-image marker. Inside entropy-coded data `0xFF` is always followed by `0x00` or a
+/// restart marker, so an `FF D9` after the last `FF DA` (start of scan) can only be the real
+/// end; a file cut inside the last scan has none (decoders silently fill the missing part).
+fn jpeg_is_complete(bytes: &[u8]) -> bool {
+    let pairs = |b0: u8, b1: u8| bytes.windows(2).rposition(|w| w[0] == b0 && w[1] == b1);
+    match pairs(0xFF, 0xDA) {
+        Some(sos) => bytes[sos..].windows(2).any(|w| w == [0xFF, 0xD9]),
+        None => false,
+    }
+}
+
+/// Decodes the bytes of an image file (format from the content) and reads its EXIF. `path`
+/// only names the file in errors.
+///
+/// # Errors
+/// [`BatchError::Empty`] for no bytes; [`BatchError::Decode`] for an unknown format, corrupt
+/// data or a truncated JPEG (no end-of-image marker after the last scan).
+pub fn load_image_bytes(bytes: &[u8], path: &Path) -> Result<LoadedImage, BatchError> {
+    if bytes.is_empty() {
+        return Err(BatchError::Empty {
+            path: path.to_path_buf(),
+        });
+    }
+    let decode = |message: String| BatchError::Decode {
+        path: path.to_path_buf(),
+        message,
+    };
+    let mut reader = image::ImageReader::new(std::io::Cursor::new(bytes))
+        .with_guessed_format()
+        .map_err(|e| decode(e.to_string()))?;
+    let format = reader.format();
+    if format.is_none() {
+        return Err(decode("unknown image format".into()));
+    }
+    if format == Some(image::ImageFormat::Jpeg) && !jpeg_is_complete(bytes) {
+        return Err(decode(
+            "truncated JPEG: no end-of-image marker after the last scan".into(),
+        ));
+    }
+    let mut limits = image::Limits::default();
+    limits.max_alloc = Some(MAX_DECODE_BYTES);
+    reader.limits(limits);
+    let img = reader.decode().map_err(|e| decode(e.to_string()))?;
+    let gray = gray_from_dynamic(&img).map_err(|e| decode(e.to_string()))?;
+    drop(img);
+    Ok(LoadedImage {
+        gray,
+        exif: read_exif_from_bytes(bytes),
+    })
+}
+
+/// Reads and decodes an image file ([`load_image_bytes`]).
+///
+/// # Errors
+/// [`BatchError::Io`] when the file cannot be read; as [`load_image_bytes`].
+pub fn load_image(path: &Path) -> Result<LoadedImage, BatchError> {
+    let bytes = std::fs::read(path).map_err(|source| BatchError::Io {
+        path: path.to_path_buf(),
+        source,
+    })?;
+    load_image_bytes(&bytes, path)
+}
+
+/// Runs the detectors of `options` on a grey image: coded targets and dots (with their
+/// rejected candidates), then the chessboard corners (none when no complete board is found).
+///
+/// # Errors
+/// [`BatchError::Detect`] (naming `path`) for invalid options.
+pub fn detect_in_image(
+    gray: &GrayImageF32,
+    options: &BatchOptions,
+    path: &Path,
+) -> Result<DetectionResult, BatchError> {
+    let fail = |message: String| BatchError::Detect {
+        path: path.to_path_buf(),
+        message,
+    };
+    let mut result = match &options.coded {
+        Some(o) => detect_coded_targets(gray, o).map_err(|e| fail(e.to_string()))?,
+        None => DetectionResult::default(),
+    };
+    if let Some(c) = &options.chessboard {
+        if let Some(corners) = detect_chessboard(gray, c).map_err(|e| fail(e.to_string()))? {
+            result.targets.extend(chessboard_detections(&corners));
+        }
+    }
+    Ok(result)
+}
+
+/// Loads one image file and detects in it; `then` is called with the grey image and the full
+/// result (including rejected candidates) before it is dropped, e.g. to draw an overlay, and
+/// may fail with a message that becomes the image's error.
+///
+/// Never fails: an error is recorded in [`ImageDetections::error`] (with the file name).
+pub fn detect_image_file_with(
+    path: &Path,
+    options: &BatchOptions,
+    then: impl FnOnce(&GrayImageF32, &DetectionResult) -> Result<(), String>,
+) -> ImageDetections {
+    let mut out = ImageDetections {
+        path: path.to_string_lossy().into_owned(),
+        ..ImageDetections::default()
+    };
+    let loaded = match load_image(path) {
+        Ok(l) => l,
+        Err(e) => {
+            out.error = Some(e.to_string());
+            return out;
+        }
+    };
+    out.exif = loaded.exif;
+    out.width = Some(loaded.gray.width() as u32);
+    out.height = Some(loaded.gray.height() as u32);
+    match detect_in_image(&loaded.gray, options, path) {
+        Ok(res) => {
+            if let Err(m) = then(&loaded.gray, &res) {
+                out.error = Some(format!("{}: {m}", path.display()));
+            }
+            out.targets = res.targets;
+        }
+        Err(e) => out.error = Some(e.to_string()),
+    }
+    out
+}
+
+/// [`detect_image_file_with`] without a callback.
+#[must_use]
+pub fn detect_image_file(path: &Path, options: &BatchOptions) -> ImageDetections {
+    detect_image_file_with(path, options, |_, _| Ok(()))
+}
+
+/// The image paths sorted by their string form with duplicates removed: the order of the
+/// output and of [`Shard`] selection.
+#[must_use]
+pub fn sorted_paths(paths: &[PathBuf]) -> Vec<PathBuf> {
+    let mut v = paths.to_vec();
+    v.sort_by(|a, b| a.to_string_lossy().cmp(&b.to_string_lossy()));
+    v.dedup();
+    v
+}
+
+/// A part of a batch: `index/count` takes the images at sorted positions `index`,
+/// `index + count`, … (0-based, see the module documentation).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Shard {
+    /// This shard, `0..count`.
+    pub index: usize,
+    /// Number of shards, ≥ 1.
+    pub count: usize,
+}
+
+impl Shard {
+    /// Parses `"i/n"`.
+    ///
+    /// # Errors
+    /// [`BatchError::BadShard`] unless `0 ≤ i < n`.
+    pub fn parse(text: &str) -> Result<Self, BatchError> {
+        let bad = || BatchError::BadShard {
+            text: text.to_string(),
+        };
+        let (i, n) = text.split_once('/').ok_or_else(bad)?;
+        let index: usize = i.trim().parse().map_err(|_| bad())?;
+        let count: usize = n.trim().parse().map_err(|_| bad())?;
+        if index >= count {
+            return Err(bad());
+        }
+        Ok(Self { index, count })
+    }
+
+    /// The images of this shard from all images (sorted with [`sorted_paths`] first).
+    #[must_use]
+    pub fn select(&self, paths: &[PathBuf]) -> Vec<PathBuf> {
+        sorted_paths(paths)
+            .into_iter()
+            .skip(self.index)
+            .step_by(self.count.max(1))
+            .collect()
+    }
+}
+
+/// Detects in every image in parallel (rayon, in the current thread pool), calling
+/// `on_done` from the worker threads after each image; the result is sorted by path
+/// ([`sorted_paths`]).
+pub fn detect_files(
+    paths: &[PathBuf],
+    options: &BatchOptions,
+    on_done: &(dyn Fn(&ImageDetections) + Sync),
+) -> DetectionOutput {
+    let paths = sorted_paths(paths);
+    let images = paths
+        .par_iter()
+        .map(|p| {
+            let r = detect_image_file(p, options);
+            on_done(&r);
+            r
+        })
+        .collect();
+    DetectionOutput { images }
+}
+
+impl DetectionOutput {
+    /// Number of images with an error.
+    #[must_use]
+    pub fn failed(&self) -> usize {
+        self.images.iter().filter(|i| i.error.is_some()).count()
+    }
+
+    /// The JSON of the contract (pretty-printed, newline-terminated).
+    ///
+    /// # Errors
+    /// Only if serialisation fails (non-finite numbers are written as `null`, so in practice
+    /// never).
+    pub fn to_json(&self) -> Result<String, serde_json::Error> {
+        let mut s = serde_json::to_string_pretty(self)?;
+        s.push('\n');
+        Ok(s)
+    }
+
+    /// Parses a detection output; `path` names it in errors.
+    ///
+    /// # Errors
+    /// [`BatchError::BadOutputFile`] when the text is not a detection output.
+    pub fn from_json(text: &str, path: &Path) -> Result<Self, BatchError> {
+        serde_json::from_str(text).map_err(|e| BatchError::BadOutputFile {
+            path: path.to_path_buf(),
+            message: e.to_string(),
+        })
+    }
+
+    /// Reads a detection output file.
+    ///
+    /// # Errors
+    /// [`BatchError::Io`]; as [`Self::from_json`].
+    pub fn read(path: &Path) -> Result<Self, BatchError> {
+        let text = std::fs::read_to_string(path).map_err(|source| BatchError::Io {
+            path: path.to_path_buf(),
+            source,
+        })?;
+        Self::from_json(&text, path)
+    }
+
+    /// CSV, one row per target, header
+    /// `path,width,height,time,id,family,kind,x,y,sigma_px,radius_px,confidence`; empty cells
+    /// for absent values. Images without targets (and failed images) have no rows.
+    #[must_use]
+    pub fn to_csv(&self) -> String {
+        let mut s = String::from(
+            "path,width,height,time,id,family,kind,x,y,sigma_px,radius_px,confidence\n",
+        );
+        let opt = |v: Option<String>| v.unwrap_or_default();
+        for img in &self.images {
+            for t in &img.targets {
+                let kind = match t.kind {
+                    super::DetectionKind::Coded => "coded",
+                    super::DetectionKind::Uncoded => "uncoded",
+                    super::DetectionKind::Chessboard => "chessboard",
+                };
+                s.push_str(&format!(
+                    "{},{},{},{},{},{},{},{},{},{},{},{}\n",
+                    csv_field(&img.path),
+                    opt(img.width.map(|v| v.to_string())),
+                    opt(img.height.map(|v| v.to_string())),
+                    csv_field(img.exif.time.as_deref().unwrap_or("")),
+                    opt(t.id.map(|v| v.to_string())),
+                    csv_field(t.family.as_deref().unwrap_or("")),
+                    kind,
+                    t.x,
+                    t.y,
+                    t.sigma_px,
+                    t.radius_px,
+                    t.confidence
+                ));
+            }
+        }
+        s
+    }
+}
+
+/// Quotes a CSV field when it holds a comma, quote or line break (RFC 4180).
+fn csv_field(s: &str) -> String {
+    if s.contains([',', '"', '\n', '\r']) {
+        format!("\"{}\"", s.replace('"', "\"\""))
+    } else {
+        s.to_string()
+    }
+}
+
+/// Merges detection outputs (e.g. of shards) into one, sorted by image path. `names` name the
+/// outputs in errors (same length as `outputs`; missing names are replaced by the index).
+///
+/// # Errors
+/// [`BatchError::DuplicateImage`] when an image path appears in two outputs.
+pub fn merge_outputs(
+    outputs: Vec<DetectionOutput>,
+    names: &[String],
+) -> Result<DetectionOutput, BatchError> {
+    let mut seen: std::collections::HashMap<String, usize> = std::collections::HashMap::new();
+    let name = |k: usize| names.get(k).cloned().unwrap_or_else(|| format!("#{k}"));
+    let mut images = Vec::new();
+    for (k, out) in outputs.into_iter().enumerate() {
+        for img in out.images {
+            if let Some(&first) = seen.get(&img.path) {
+                return Err(BatchError::DuplicateImage {
+                    image: img.path,
+                    first: name(first),
+                    second: name(k),
+                });
+            }
+            seen.insert(img.path.clone(), k);
+            images.push(img);
+        }
+    }
+    images.sort_by(|a, b| a.path.cmp(&b.path));
+    Ok(DetectionOutput { images })
+}

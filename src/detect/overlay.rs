@@ -1,0 +1,219 @@
+//! Overlay images for a person to check detections: the image in grey, each detection with its
+//! fitted ellipse (or a cross for chessboard corners), centre and id, and each rejected
+//! candidate with a red cross and its reason, in a small built-in 5 × 7 bitmap font.
+//!
+//! Colours: green = coded target (label: id), cyan = uncoded dot (label `dot`), magenta =
+//! chessboard corner (label: corner index), red = rejected candidate (label: the
+//! [`RejectReason`] in snake_case, e.g. `border_cut`). Images smaller than 1000 px are
+//! enlarged by an integer factor (nearest neighbour) so that labels stay legible; overlay
+//! coordinates are `(x + ½)·k − ½` for image coordinates `x` (OpenCV convention).
+
+use super::{Detection, DetectionKind, DetectionResult, GrayImageF32, RejectReason};
+use image::{Rgb, RgbImage};
+use imageproc::drawing::{draw_filled_rect_mut, draw_line_segment_mut};
+use imageproc::rect::Rect;
+use std::path::Path;
+
+const GREEN: Rgb<u8> = Rgb([40, 230, 40]);
+const CYAN: Rgb<u8> = Rgb([40, 220, 255]);
+const MAGENTA: Rgb<u8> = Rgb([255, 60, 255]);
+const RED: Rgb<u8> = Rgb([255, 40, 40]);
+const BLACK: Rgb<u8> = Rgb([0, 0, 0]);
+
+/// 5 × 7 glyph rows (top to bottom, bit 4 = left column) of `c`, upper case for letters.
+fn glyph(c: char) -> [u8; 7] {
+    match c.to_ascii_uppercase() {
+        '0' => [0x0E, 0x11, 0x13, 0x15, 0x19, 0x11, 0x0E],
+        '1' => [0x04, 0x0C, 0x04, 0x04, 0x04, 0x04, 0x0E],
+        '2' => [0x0E, 0x11, 0x01, 0x02, 0x04, 0x08, 0x1F],
+        '3' => [0x1F, 0x02, 0x04, 0x02, 0x01, 0x11, 0x0E],
+        '4' => [0x02, 0x06, 0x0A, 0x12, 0x1F, 0x02, 0x02],
+        '5' => [0x1F, 0x10, 0x1E, 0x01, 0x01, 0x11, 0x0E],
+        '6' => [0x06, 0x08, 0x10, 0x1E, 0x11, 0x11, 0x0E],
+        '7' => [0x1F, 0x01, 0x02, 0x04, 0x08, 0x08, 0x08],
+        '8' => [0x0E, 0x11, 0x11, 0x0E, 0x11, 0x11, 0x0E],
+        '9' => [0x0E, 0x11, 0x11, 0x0F, 0x01, 0x02, 0x0C],
+        'A' => [0x0E, 0x11, 0x11, 0x1F, 0x11, 0x11, 0x11],
+        'B' => [0x1E, 0x11, 0x11, 0x1E, 0x11, 0x11, 0x1E],
+        'C' => [0x0E, 0x11, 0x10, 0x10, 0x10, 0x11, 0x0E],
+        'D' => [0x1C, 0x12, 0x11, 0x11, 0x11, 0x12, 0x1C],
+        'E' => [0x1F, 0x10, 0x10, 0x1E, 0x10, 0x10, 0x1F],
+        'F' => [0x1F, 0x10, 0x10, 0x1E, 0x10, 0x10, 0x10],
+        'G' => [0x0E, 0x11, 0x10, 0x17, 0x11, 0x11, 0x0F],
+        'H' => [0x11, 0x11, 0x11, 0x1F, 0x11, 0x11, 0x11],
+        'I' => [0x0E, 0x04, 0x04, 0x04, 0x04, 0x04, 0x0E],
+        'J' => [0x07, 0x02, 0x02, 0x02, 0x02, 0x12, 0x0C],
+        'K' => [0x11, 0x12, 0x14, 0x18, 0x14, 0x12, 0x11],
+        'L' => [0x10, 0x10, 0x10, 0x10, 0x10, 0x10, 0x1F],
+        'M' => [0x11, 0x1B, 0x15, 0x15, 0x11, 0x11, 0x11],
+        'N' => [0x11, 0x11, 0x19, 0x15, 0x13, 0x11, 0x11],
+        'O' => [0x0E, 0x11, 0x11, 0x11, 0x11, 0x11, 0x0E],
+        'P' => [0x1E, 0x11, 0x11, 0x1E, 0x10, 0x10, 0x10],
+        'Q' => [0x0E, 0x11, 0x11, 0x11, 0x15, 0x12, 0x0D],
+        'R' => [0x1E, 0x11, 0x11, 0x1E, 0x14, 0x12, 0x11],
+        'S' => [0x0F, 0x10, 0x10, 0x0E, 0x01, 0x01, 0x1E],
+        'T' => [0x1F, 0x04, 0x04, 0x04, 0x04, 0x04, 0x04],
+        'U' => [0x11, 0x11, 0x11, 0x11, 0x11, 0x11, 0x0E],
+        'V' => [0x11, 0x11, 0x11, 0x11, 0x11, 0x0A, 0x04],
+        'W' => [0x11, 0x11, 0x11, 0x15, 0x15, 0x15, 0x0A],
+        'X' => [0x11, 0x11, 0x0A, 0x04, 0x0A, 0x11, 0x11],
+        'Y' => [0x11, 0x11, 0x11, 0x0A, 0x04, 0x04, 0x04],
+        'Z' => [0x1F, 0x01, 0x02, 0x04, 0x08, 0x10, 0x1F],
+        '_' => [0, 0, 0, 0, 0, 0, 0x1F],
+        '-' => [0, 0, 0, 0x1F, 0, 0, 0],
+        '.' => [0, 0, 0, 0, 0, 0x0C, 0x0C],
+        '#' => [0x0A, 0x0A, 0x1F, 0x0A, 0x1F, 0x0A, 0x0A],
+        ' ' => [0; 7],
+        _ => [0x0E, 0x11, 0x01, 0x02, 0x04, 0, 0x04], // '?'
+    }
+}
+
+/// Draws `text` with its top-left corner at (x, y), glyph pixels `s` × `s`, on a black box.
+fn draw_text(img: &mut RgbImage, x: i32, y: i32, s: i32, text: &str, colour: Rgb<u8>) {
+    let n = text.chars().count() as i32;
+    if n == 0 {
+        return;
+    }
+    let (w, h) = ((6 * n + 1) * s, 9 * s);
+    draw_filled_rect_mut(
+        img,
+        Rect::at(x - s, y - s).of_size(w as u32, h as u32),
+        BLACK,
+    );
+    for (k, c) in text.chars().enumerate() {
+        let g = glyph(c);
+        for (row, bits) in g.iter().enumerate() {
+            for col in 0..5 {
+                if bits & (0x10 >> col) != 0 {
+                    let px = x + (6 * k as i32 + col) * s;
+                    let py = y + row as i32 * s;
+                    draw_filled_rect_mut(img, Rect::at(px, py).of_size(s as u32, s as u32), colour);
+                }
+            }
+        }
+    }
+}
+
+fn line(img: &mut RgbImage, a: (f32, f32), b: (f32, f32), t: i32, colour: Rgb<u8>) {
+    for o in 0..t {
+        let d = (o - t / 2) as f32;
+        draw_line_segment_mut(img, (a.0 + d, a.1), (b.0 + d, b.1), colour);
+        if o != t / 2 {
+            draw_line_segment_mut(img, (a.0, a.1 + d), (b.0, b.1 + d), colour);
+        }
+    }
+}
+
+fn cross(img: &mut RgbImage, c: (f32, f32), r: f32, t: i32, colour: Rgb<u8>) {
+    line(img, (c.0 - r, c.1 - r), (c.0 + r, c.1 + r), t, colour);
+    line(img, (c.0 - r, c.1 + r), (c.0 + r, c.1 - r), t, colour);
+}
+
+/// The snake_case name of a reason, as in the JSON.
+#[must_use]
+pub fn reason_name(r: RejectReason) -> &'static str {
+    match r {
+        RejectReason::BadEdgeFit => "bad_edge_fit",
+        RejectReason::BorderCut => "border_cut",
+        RejectReason::LowContrast => "low_contrast",
+        RejectReason::GapNotClean => "gap_not_clean",
+        RejectReason::QuietZoneNotClean => "quiet_zone_not_clean",
+        RejectReason::AmbiguousSector => "ambiguous_sector",
+        RejectReason::UnknownCode => "unknown_code",
+        RejectReason::NoCodeBook => "no_code_book",
+    }
+}
+
+/// Renders the overlay of `result` on `img` (see the module documentation for the legend).
+#[must_use]
+pub fn render_overlay(img: &GrayImageF32, result: &DetectionResult) -> RgbImage {
+    let (w, h) = (img.width(), img.height());
+    let k = (1000 / w.max(h).max(1)).clamp(1, 4);
+    let mut out = RgbImage::new((w * k) as u32, (h * k) as u32);
+    let data = img.data();
+    for (x, y, p) in out.enumerate_pixels_mut() {
+        let v = data[(y as usize / k) * w + x as usize / k];
+        // Dimmed a little so that the drawing stands out on white paper.
+        let g = (v.clamp(0.0, 255.0) * 0.8) as u8;
+        *p = Rgb([g, g, g]);
+    }
+    let big = w.max(h) * k;
+    let s = (big / 1500).max(1) as i32 + 1;
+    let t = (s / 2).max(1);
+    let kf = k as f64;
+    let map = |x: f64, y: f64| (((x + 0.5) * kf - 0.5) as f32, ((y + 0.5) * kf - 0.5) as f32);
+    for r in &result.rejected {
+        let c = map(r.x, r.y);
+        cross(&mut out, c, 3.0 * s as f32, t, RED);
+        draw_text(
+            &mut out,
+            c.0 as i32 + 3 * s,
+            c.1 as i32 + 2 * s,
+            s,
+            reason_name(r.reason),
+            RED,
+        );
+    }
+    for d in &result.targets {
+        draw_detection(&mut out, d, &map, s, t);
+    }
+    out
+}
+
+fn draw_detection(
+    out: &mut RgbImage,
+    d: &Detection,
+    map: &dyn Fn(f64, f64) -> (f32, f32),
+    s: i32,
+    t: i32,
+) {
+    let colour = match d.kind {
+        DetectionKind::Coded => GREEN,
+        DetectionKind::Uncoded => CYAN,
+        DetectionKind::Chessboard => MAGENTA,
+    };
+    let c = map(d.x, d.y);
+    let label = match (d.kind, d.id) {
+        (DetectionKind::Uncoded, None) => "dot".to_string(),
+        (_, Some(id)) => id.to_string(),
+        (_, None) => "?".to_string(),
+    };
+    if let Some(e) = &d.ellipse {
+        let n = 64;
+        let pts: Vec<(f32, f32)> = (0..=n)
+            .map(|i| {
+                let (x, y) = e.point(std::f64::consts::TAU * f64::from(i) / f64::from(n));
+                map(x, y)
+            })
+            .collect();
+        for p in pts.windows(2) {
+            line(out, p[0], p[1], t, colour);
+        }
+    }
+    cross(out, c, 2.0 * s as f32, 1, colour);
+    let top = map(d.x, d.y - d.ellipse.map_or(0.0, |e| e.semi_major_px)).1;
+    let top = top.min(c.1 - 3.0 * s as f32) as i32;
+    draw_text(out, c.0 as i32 + 2 * s, top - 9 * s, s, &label, colour);
+}
+
+/// Renders and writes the overlay as PNG to `path` atomically
+/// ([`crate::io_util::write_atomic`]).
+///
+/// # Errors
+/// A message naming `path` when encoding or writing fails or `path` exists and `force` is
+/// false.
+pub fn write_overlay(
+    path: &Path,
+    img: &GrayImageF32,
+    result: &DetectionResult,
+    force: bool,
+) -> Result<(), String> {
+    let rgb = render_overlay(img, result);
+    let mut bytes = Vec::new();
+    rgb.write_to(
+        &mut std::io::Cursor::new(&mut bytes),
+        image::ImageFormat::Png,
+    )
+    .map_err(|e| format!("overlay {}: {e}", path.display()))?;
+    crate::io_util::write_atomic(path, &bytes, force).map_err(|e| format!("overlay: {e}"))
+}
