@@ -634,3 +634,40 @@ fn existing_output_is_not_overwritten_without_force() {
     // No stray temporary files.
     assert_eq!(std::fs::read_dir(dir.path()).expect("dir").count(), 1);
 }
+
+/// The overlay library call draws a rejected candidate in red with its label near its
+/// position, and a chessboard corner in magenta, and nothing else on a blank image.
+#[test]
+fn overlay_marks_rejected_candidates_and_corners() {
+    use boresight::detect::{
+        chessboard_detections, DetectionResult, GrayImageF32, RejectReason, Rejected,
+    };
+    let img = GrayImageF32::new(1200, 800, vec![200.0; 1200 * 800]).expect("img");
+    let res = DetectionResult {
+        targets: chessboard_detections(&[(900.0, 600.0)]),
+        rejected: vec![Rejected {
+            x: 300.0,
+            y: 200.0,
+            reason: RejectReason::BorderCut,
+        }],
+    };
+    let o = boresight::detect::overlay::render_overlay(&img, &res);
+    assert_eq!((o.width(), o.height()), (1200, 800));
+    let count = |colour: [u8; 3], x0: u32, x1: u32, y0: u32, y1: u32| {
+        (y0..y1)
+            .flat_map(|y| (x0..x1).map(move |x| (x, y)))
+            .filter(|&(x, y)| o.get_pixel(x, y).0 == colour)
+            .count()
+    };
+    let red = [255, 40, 40];
+    let magenta = [255, 60, 255];
+    // Cross at (300, 200) and the label "border" (6 glyphs) to its lower right.
+    assert!(count(red, 290, 311, 190, 211) >= 10);
+    assert!(count(red, 300, 345, 200, 215) >= 30);
+    assert!(count(magenta, 890, 911, 590, 611) >= 8);
+    assert_eq!(count(red, 0, 1200, 0, 800), count(red, 280, 360, 180, 220));
+    assert_eq!(
+        count(magenta, 0, 1200, 0, 800),
+        count(magenta, 880, 920, 560, 610)
+    );
+}

@@ -2,9 +2,11 @@
 //! fitted ellipse (or a cross for chessboard corners), centre and id, and each rejected
 //! candidate with a red cross and its reason, in a small built-in 5 × 7 bitmap font.
 //!
-//! Colours: green = coded target (label: id), cyan = uncoded dot (label `dot`), magenta =
-//! chessboard corner (label: corner index), red = rejected candidate (label: the
-//! [`RejectReason`] in snake_case, e.g. `border_cut`). Images smaller than 1000 px are
+//! Colours: green = coded target (label: id), cyan = uncoded dot (no label), magenta =
+//! chessboard corner (label: corner index), red = rejected candidate, labelled with its
+//! [`RejectReason`]: `edge` (bad edge fit), `border` (border cut), `contrast` (low
+//! contrast), `gap` (gap not clean), `quiet` (quiet zone not clean), `sector` (ambiguous
+//! sector), `unknown` (unknown code), `nocodebook`. Images smaller than 1000 px are
 //! enlarged by an integer factor (nearest neighbour) so that labels stay legible; overlay
 //! coordinates are `(x + ½)·k − ½` for image coordinates `x` (OpenCV convention).
 
@@ -109,18 +111,17 @@ fn cross(img: &mut RgbImage, c: (f32, f32), r: f32, t: i32, colour: Rgb<u8>) {
     line(img, (c.0 - r, c.1 + r), (c.0 + r, c.1 - r), t, colour);
 }
 
-/// The snake_case name of a reason, as in the JSON.
-#[must_use]
-pub fn reason_name(r: RejectReason) -> &'static str {
+/// The short label of a reason drawn in overlays.
+fn short_reason(r: RejectReason) -> &'static str {
     match r {
-        RejectReason::BadEdgeFit => "bad_edge_fit",
-        RejectReason::BorderCut => "border_cut",
-        RejectReason::LowContrast => "low_contrast",
-        RejectReason::GapNotClean => "gap_not_clean",
-        RejectReason::QuietZoneNotClean => "quiet_zone_not_clean",
-        RejectReason::AmbiguousSector => "ambiguous_sector",
-        RejectReason::UnknownCode => "unknown_code",
-        RejectReason::NoCodeBook => "no_code_book",
+        RejectReason::BadEdgeFit => "edge",
+        RejectReason::BorderCut => "border",
+        RejectReason::LowContrast => "contrast",
+        RejectReason::GapNotClean => "gap",
+        RejectReason::QuietZoneNotClean => "quiet",
+        RejectReason::AmbiguousSector => "sector",
+        RejectReason::UnknownCode => "unknown",
+        RejectReason::NoCodeBook => "nocodebook",
     }
 }
 
@@ -138,7 +139,7 @@ pub fn render_overlay(img: &GrayImageF32, result: &DetectionResult) -> RgbImage 
         *p = Rgb([g, g, g]);
     }
     let big = w.max(h) * k;
-    let s = (big / 1500).max(1) as i32 + 1;
+    let s = (big / 1500).max(1) as i32;
     let t = (s / 2).max(1);
     let kf = k as f64;
     let map = |x: f64, y: f64| (((x + 0.5) * kf - 0.5) as f32, ((y + 0.5) * kf - 0.5) as f32);
@@ -150,7 +151,7 @@ pub fn render_overlay(img: &GrayImageF32, result: &DetectionResult) -> RgbImage 
             c.0 as i32 + 3 * s,
             c.1 as i32 + 2 * s,
             s,
-            reason_name(r.reason),
+            short_reason(r.reason),
             RED,
         );
     }
@@ -174,7 +175,7 @@ fn draw_detection(
     };
     let c = map(d.x, d.y);
     let label = match (d.kind, d.id) {
-        (DetectionKind::Uncoded, None) => "dot".to_string(),
+        (DetectionKind::Uncoded, None) => String::new(),
         (_, Some(id)) => id.to_string(),
         (_, None) => "?".to_string(),
     };
