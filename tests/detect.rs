@@ -994,7 +994,12 @@ fn chessboard_opencv_ground_truth() {
                 .fold(0.0, f64::max)
         };
         let e = err(false).min(err(true));
-        eprintln!("chess{i}: {cols}x{rows} max |d| {e:.3} px");
+        let order = if err(false) <= err(true) {
+            "same order"
+        } else {
+            "reversed order"
+        };
+        eprintln!("chess{i}: {cols}x{rows} max |d| {e:.3} px ({order} as the ground truth)");
         assert!(e <= 2.0, "chess{i}: {e}");
         ok += 1;
     }
@@ -1108,4 +1113,95 @@ fn image_views_and_options_are_checked() {
         CodeBook::new("x", 12, 2.0, 3.0, &[72], 1).is_err(),
         "72 is not canonical"
     );
+}
+
+/// Degenerate inputs never panic: tiny images, flat images, pure noise (no coded target may
+/// come out of noise), and boards larger than the image.
+#[test]
+fn degenerate_images_do_not_panic() {
+    let o = opts(CodeBook::from_family(Family::Metashape12));
+    for (w, h) in [(1, 1), (2, 3), (7, 5), (40, 1), (64, 64)] {
+        let flat = GrayImageF32::new(w, h, vec![128.0; w * h]).expect("image");
+        let r = detect_coded_targets(&flat, &o).expect("detect");
+        assert!(r.targets.is_empty());
+        let cb = boresight::detect::detect_chessboard(
+            &flat,
+            &boresight::detect::ChessboardOptions::new(9, 6),
+        )
+        .expect("options");
+        assert!(cb.is_none());
+    }
+    let mut rng = Rng(12345);
+    let (w, h) = (300, 200);
+    let noise: Vec<f32> = (0..w * h).map(|_| (rng.next() * 255.0) as f32).collect();
+    let img = GrayImageF32::new(w, h, noise).expect("image");
+    let r = detect_coded_targets(&img, &o).expect("detect");
+    assert!(
+        r.targets.iter().all(|d| d.kind != DetectionKind::Coded),
+        "{:?}",
+        r.targets
+    );
+    let cb = boresight::detect::detect_chessboard(
+        &img,
+        &boresight::detect::ChessboardOptions::new(4, 3),
+    )
+    .expect("options");
+    assert!(cb.is_none());
+    assert!(boresight::detect::detect_chessboard(
+        &img,
+        &boresight::detect::ChessboardOptions::new(1, 3)
+    )
+    .is_err());
+}
+
+/// Large dots (up to the 80 px design limit): the threshold leaves the interior of big dots
+/// unclassified, so their components are annuli; they must still be found and read.
+#[test]
+fn large_dots_are_read() {
+    let (cb, codes) = aicon14();
+    for (r, tilt, id) in [(40.0, 30.0, 77u32), (75.0, 0.0, 301)] {
+        let size = (2.0 * 3.0 * r * 1.4) as usize;
+        let c = size as f64 / 2.0 + 0.3;
+        let hm = target_homography(
+            2000.0,
+            (c, c),
+            c,
+            c,
+            2000.0 / r,
+            f64::to_radians(tilt),
+            0.4,
+            1.0,
+        );
+        let scene = Scene {
+            w: size,
+            h: size,
+            bg: 210.0,
+            fg: 35.0,
+            targets: vec![Target {
+                h: hm,
+                code: codes[(id - 1) as usize],
+                bits: 14,
+                ring: (2.0, 3.0),
+            }],
+            occluders: vec![],
+            ramp: 0.3,
+        };
+        let img = render(&scene, 1.0, 2.0, id.into());
+        let res = detect_coded_targets(&img, &opts(cb.clone())).expect("detect");
+        let (tx, ty) = apply(&hm, 0.0, 0.0);
+        let coded: Vec<&Detection> = res
+            .targets
+            .iter()
+            .filter(|d| d.kind == DetectionKind::Coded)
+            .collect();
+        assert_eq!(coded.len(), 1, "r={r}: {:?}", res.targets);
+        let d = coded[0];
+        let err = ((d.x - tx).powi(2) + (d.y - ty).powi(2)).sqrt();
+        eprintln!(
+            "r={r} tilt={tilt}: id {:?} radius {:.2} error {err:.4} px",
+            d.id, d.radius_px
+        );
+        assert_eq!(d.id, Some(id));
+        assert!(err < 0.05, "r={r}: centre error {err}");
+    }
 }
