@@ -395,6 +395,22 @@ fn shards_merge_to_the_single_run() {
     assert_eq!(run(&args).status.code(), Some(0));
     assert_eq!(read_json(&merged), read_json(&all));
     assert_eq!(read_json(&all)["images"].as_array().map(Vec::len), Some(5));
+    // The library's batch call gives the same output.
+    let opts = boresight::detect::batch::BatchOptions {
+        coded: None,
+        chessboard: Some(boresight::detect::ChessboardOptions::new(9, 6)),
+    };
+    let done = std::sync::atomic::AtomicUsize::new(0);
+    let lib = boresight::detect::batch::detect_files(
+        &paths.iter().map(PathBuf::from).collect::<Vec<_>>(),
+        &opts,
+        &|_| {
+            done.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+        },
+    );
+    assert_eq!(done.into_inner(), 5);
+    let lib: Value = serde_json::from_str(&lib.to_json().expect("json")).expect("json");
+    assert_eq!(lib, read_json(&all));
     // The same shard twice is a duplicate.
     let dup = dir.path().join("dup.json");
     let o = run(&[
