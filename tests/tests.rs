@@ -6,6 +6,7 @@ mod calib;
 mod camera_io;
 mod camera_models;
 mod detect;
+mod detect_cli;
 mod geom;
 mod georef;
 #[cfg(feature = "opencv")]

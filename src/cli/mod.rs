@@ -5,6 +5,7 @@
 
 mod bal;
 mod camera;
+mod detect;
 mod init;
 mod report;
 mod simulate;
@@ -32,6 +33,10 @@ pub struct Cli {
 
 #[derive(Subcommand, Debug)]
 enum Command {
+    /// Simulate a calibration dataset: images, POS, cage, true camera, truth.json.
+    Simulate(simulate::SimulateArgs),
+    /// Detect coded targets and chessboard corners in images; write JSON or CSV.
+    Detect(detect::DetectArgs),
     /// Camera files: show, convert, project, unproject.
     #[command(subcommand)]
     Camera(camera::CameraCommand),
@@ -44,8 +49,6 @@ enum Command {
     Report(report::ReportArgs),
     /// Write a commented template project file.
     Init(init::InitArgs),
-    /// Simulate a calibration dataset: images, POS, cage, true camera, truth.json.
-    Simulate(simulate::SimulateArgs),
 }
 
 /// Parses the command line and runs the subcommand.
@@ -58,5 +61,6 @@ pub fn run() -> anyhow::Result<ExitCode> {
         Command::Report(a) => report::run(a, cli.quiet),
         Command::Init(a) => init::run(a),
         Command::Simulate(a) => simulate::run(a, cli.quiet),
+        Command::Detect(a) => detect::run(a, cli.quiet),
     }
 }
