@@ -168,6 +168,18 @@ impl GrayImageF32 {
             image::DynamicImage::ImageLuma16(g) => {
                 g.as_raw().iter().map(|&v| f32::from(v) / 257.0).collect()
             }
+            // Direct path for the usual decoded JPEG: the same integer Rec. 709 luma as the
+            // `image` crate's `Rgb<u8>` → `Luma` conversion, without its intermediate f32 image.
+            image::DynamicImage::ImageRgb8(g) => g
+                .as_raw()
+                .chunks_exact(3)
+                .map(|p| {
+                    let l =
+                        (2126 * u32::from(p[0]) + 7152 * u32::from(p[1]) + 722 * u32::from(p[2]))
+                            / 10000;
+                    l as f32
+                })
+                .collect(),
             other => other
                 .to_luma32f()
                 .as_raw()
