@@ -3,6 +3,7 @@
 mod adjust;
 mod camera_io;
 mod camera_models;
+mod compare;
 mod detect;
 mod geom;
 #[cfg(feature = "opencv")]

@@ -14,6 +14,7 @@
 //!   coordinates, so projection is the iterative direction.
 //! - [`KannalaBrandt`]: OpenCV's fisheye model, fx, fy, cx, cy, k1..k4.
 
+pub mod compare;
 pub mod io;
 
 mod brown;
