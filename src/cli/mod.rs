@@ -5,6 +5,7 @@
 
 mod bal;
 mod camera;
+mod compare;
 mod report;
 mod targets;
 
@@ -38,6 +39,8 @@ enum Command {
     Targets(targets::TargetsCommand),
     /// Solve a Bundle Adjustment in the Large (BAL) problem.
     Bal(bal::BalArgs),
+    /// Projection difference of two camera files (mrcal's projection_diff), with figures.
+    Compare(compare::CompareArgs),
     /// Render DIR/report.json into an HTML report, figures and tables.
     Report(report::ReportArgs),
 }
@@ -50,5 +53,6 @@ pub fn run() -> anyhow::Result<ExitCode> {
         Command::Targets(c) => targets::run(c),
         Command::Bal(a) => bal::run(a),
         Command::Report(a) => report::run(a, cli.quiet),
+        Command::Compare(a) => compare::run(a, cli.quiet),
     }
 }
