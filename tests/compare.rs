@@ -5,7 +5,7 @@ use boresight::camera::compare::{
     compare, rotation_cost, sample_imager, CompareError, CompareOptions, Comparison,
 };
 use boresight::camera::io::{read_camera, ReadOptions};
-use boresight::camera::{AnyLens, Camera, OpenCv, Pinhole};
+use boresight::camera::{AnyLens, Camera, Pinhole};
 use std::path::{Path, PathBuf};
 
 fn data(rel: &str) -> PathBuf {
@@ -211,5 +211,166 @@ fn errors_are_typed() {
         compare(&a, &a, &bad),
         Err(CompareError::BadGrid { .. })
     ));
-    let _ = OpenCv::new(1.0, 1.0, 0.0, 0.0, vec![0.0; 4]).unwrap();
+}
+
+fn run_cli(args: &[&std::ffi::OsStr]) -> std::process::Output {
+    std::process::Command::new(env!("CARGO_BIN_EXE_boresight"))
+        .arg("compare")
+        .args(args)
+        .output()
+        .unwrap()
+}
+
+/// `boresight compare --json` prints the library's numbers; figures are PNGs of the right
+/// aspect ratio; an existing figure is refused (exit 2, file untouched) unless `--force`.
+#[test]
+fn cli_json_figures_and_overwrite() {
+    let dir = tempfile::tempdir().unwrap();
+    let a = data("mrcal/built-opencv4.mrcal22.cameramodel");
+    let b = data("compare/built-opencv4-perturbed.cameramodel");
+    let heat = dir.path().join("heat.png");
+    let vec = dir.path().join("vec.png");
+    let out = run_cli(&[
+        a.as_os_str(),
+        b.as_os_str(),
+        "--json".as_ref(),
+        "--gridn".as_ref(),
+        "30".as_ref(),
+        "--heatmap".as_ref(),
+        heat.as_os_str(),
+        "--vectors".as_ref(),
+        vec.as_os_str(),
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let lib = compare(
+        &camera("mrcal/built-opencv4.mrcal22.cameramodel"),
+        &camera("compare/built-opencv4-perturbed.cameramodel"),
+        &CompareOptions {
+            gridn_width: 30,
+            ..CompareOptions::default()
+        },
+    )
+    .unwrap();
+    assert_eq!(v["mean_px"].as_f64().unwrap(), lib.mean_px);
+    assert_eq!(v["rms_px"].as_f64().unwrap(), lib.rms_px);
+    assert_eq!(v["max_px"].as_f64().unwrap(), lib.max_px);
+    assert_eq!(v["gridn_height"].as_u64().unwrap(), 17);
+    for p in [&heat, &vec] {
+        let img = image::open(p).unwrap();
+        assert_eq!(img.width(), 1100);
+        assert!(img.height() > 300 && img.height() < 900, "{}", img.height());
+    }
+    let before = std::fs::read(&heat).unwrap();
+    let again = run_cli(&[
+        a.as_os_str(),
+        b.as_os_str(),
+        "--focus-radius".as_ref(),
+        "0".as_ref(),
+        "--heatmap".as_ref(),
+        heat.as_os_str(),
+    ]);
+    assert_eq!(again.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&again.stderr).contains("--force"));
+    assert_eq!(std::fs::read(&heat).unwrap(), before);
+    let forced = run_cli(&[
+        a.as_os_str(),
+        b.as_os_str(),
+        "--focus-radius".as_ref(),
+        "0".as_ref(),
+        "--heatmap".as_ref(),
+        heat.as_os_str(),
+        "--force".as_ref(),
+    ]);
+    assert!(forced.status.success());
+    assert_ne!(std::fs::read(&heat).unwrap(), before);
+    // Different imagers: an error, exit 2.
+    let bad = run_cli(&[
+        a.as_os_str(),
+        data("mrcal/built-pinhole.mrcal22.cameramodel").as_os_str(),
+    ]);
+    assert_eq!(bad.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&bad.stderr).contains("imagers differ"));
+}
+
+/// Live: /usr/bin/python3 with mrcal perturbs a model at random, runs `mrcal.projection_diff`
+/// with its rotation, and we must reproduce the differences given that rotation, and the
+/// statistics with our own fit.
+#[cfg(feature = "mrcal")]
+mod live {
+    use super::*;
+
+    const PY: &str = r#"
+import sys, json, numpy as np, mrcal
+src, out, seed = sys.argv[1], sys.argv[2], int(sys.argv[3])
+rng = np.random.default_rng(seed)
+a = mrcal.cameramodel(src)
+lm, intr = a.intrinsics()
+d = np.zeros_like(intr)
+d[:4] = rng.normal(scale=2.0, size=4)
+d[4:] = rng.normal(scale=1e-3, size=len(intr) - 4) * np.abs(intr[4:]).clip(1e-3)
+b = mrcal.cameramodel(intrinsics=(lm, intr + d), imagersize=a.imagersize())
+b.write(out)
+a0 = mrcal.cameramodel(intrinsics=(lm, intr), imagersize=a.imagersize())
+difflen, diff, q0, rt = mrcal.projection_diff((a0, b), use_uncertainties=False)
+print(json.dumps({'diff': diff.reshape(-1, 2).tolist(), 'r10': mrcal.r_from_R(rt[:3, :]).tolist(),
+                  'mean_px': float(np.nanmean(difflen)), 'max_px': float(np.nanmax(difflen))}))
+"#;
+
+    #[test]
+    fn random_perturbations_match_mrcal() {
+        let dir = tempfile::tempdir().unwrap();
+        for (k, src) in [
+            "mrcal/built-opencv4.mrcal22.cameramodel",
+            "mrcal/built-pinhole.mrcal22.cameramodel",
+            "mrcal/opencv8-0.cameramodel",
+        ]
+        .iter()
+        .enumerate()
+        {
+            let out_path = dir.path().join(format!("b{k}.cameramodel"));
+            let out = std::process::Command::new("/usr/bin/python3")
+                .arg("-c")
+                .arg(PY)
+                .arg(data(src))
+                .arg(&out_path)
+                .arg(format!("{}", 17 + k))
+                .output()
+                .unwrap();
+            assert!(
+                out.status.success(),
+                "{}",
+                String::from_utf8_lossy(&out.stderr)
+            );
+            let case: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+            let a = camera(src);
+            let b = read_camera(&out_path, &ReadOptions::default())
+                .unwrap()
+                .camera;
+            let given = compare(
+                &a,
+                &b,
+                &CompareOptions {
+                    rotation: Some(r10_of(&case)),
+                    ..CompareOptions::default()
+                },
+            )
+            .unwrap();
+            let max_ref = case["max_px"].as_f64().unwrap();
+            let worst = worst_point_difference(&given, &case);
+            assert!(worst < 1e-6 * max_ref.max(1.0), "{src}: {worst} px");
+            let ours = compare(&a, &b, &CompareOptions::default()).unwrap();
+            for (key, v) in [("mean_px", ours.mean_px), ("max_px", ours.max_px)] {
+                let theirs = case[key].as_f64().unwrap();
+                assert!(
+                    (v - theirs).abs() <= 1e-3 * theirs.max(1e-3),
+                    "{src} {key}: ours {v}, mrcal {theirs}"
+                );
+            }
+        }
+    }
 }
