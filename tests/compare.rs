@@ -77,7 +77,7 @@ fn reproduces_mrcal_differences_given_its_rotation() {
 /// within 1e-3 relative (the brief allows 5 %; 3e-4 seen in `pinhole_focal`); each point within
 /// 0.01 px; and our rotation's
 /// cost (mrcal's cost function) no higher than mrcal's rotation's (to 1e-6 relative: both fits
-/// stop on tolerances).
+/// stop where `1 − cos θ`, rounded to 1e-16 against θ² ≈ 1e-8, makes the cost noisy at ~1e-9).
 ///
 /// Why not 1e-6 per point: mrcal's scipy fit starts from a random rotation and stops on
 /// ftol/xtol 1e-8 where the cost `Σ θ⁴` is flat (roll about the axis for a symmetric change):
