@@ -5,6 +5,7 @@ mod cage;
 mod calib;
 mod camera_io;
 mod camera_models;
+mod compare;
 mod detect;
 mod detect_cli;
 mod geom;

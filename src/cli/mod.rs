@@ -5,6 +5,7 @@
 
 mod bal;
 mod camera;
+mod compare;
 mod detect;
 mod init;
 mod report;
@@ -45,6 +46,8 @@ enum Command {
     Targets(targets::TargetsCommand),
     /// Solve a Bundle Adjustment in the Large (BAL) problem.
     Bal(bal::BalArgs),
+    /// Projection difference of two camera files (mrcal's projection_diff), with figures.
+    Compare(compare::CompareArgs),
     /// Render DIR/report.json into an HTML report, figures and tables.
     Report(report::ReportArgs),
     /// Write a commented template project file.
@@ -62,5 +65,6 @@ pub fn run() -> anyhow::Result<ExitCode> {
         Command::Init(a) => init::run(a),
         Command::Simulate(a) => simulate::run(a, cli.quiet),
         Command::Detect(a) => detect::run(a, cli.quiet),
+        Command::Compare(a) => compare::run(a, cli.quiet),
     }
 }
