@@ -616,6 +616,12 @@ fn init_writes_the_template_and_refuses_to_overwrite() {
     assert_eq!(std::fs::read_to_string(&path).unwrap(), template());
     // Library call: the same refusal.
     assert!(write_template(&path, false).is_err());
+    // `init --check` validates: the untouched template names its first missing file.
+    let out = run(&["--check"]);
+    assert_eq!(out.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("[[camera]] #1 initial"), "{err}");
+    assert!(err.contains("not found"), "{err}");
 }
 
 #[test]

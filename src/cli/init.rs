@@ -1,4 +1,5 @@
-//! `boresight init [PATH] [--force]`: writes a commented template project file.
+//! `boresight init [PATH] [--force]`: writes a commented template project file;
+//! `boresight init --check PATH` validates an existing one.
 use anyhow::Context;
 use boresight::io_util::OutputError;
 use std::path::PathBuf;
@@ -13,17 +14,32 @@ pub struct InitArgs {
     /// Overwrite an existing file.
     #[arg(long)]
     pub force: bool,
+    /// Do not write: load and validate the project file at PATH (every field, the files it
+    /// names, paths resolved against its folder) and report the first problem.
+    #[arg(long, conflicts_with = "force")]
+    pub check: bool,
 }
 
 /// Writes the template (atomically; never over an existing file without `--force`).
 pub fn run(a: InitArgs) -> anyhow::Result<ExitCode> {
+    if a.check {
+        let project = boresight::project::Project::load(&a.path)?;
+        println!(
+            "{}: valid ({} camera(s), paths resolved against {})",
+            a.path.display(),
+            project.cameras.len(),
+            project.base_dir.display()
+        );
+        return Ok(ExitCode::SUCCESS);
+    }
     match boresight::project::write_template(&a.path, a.force) {
         Ok(()) => {}
         Err(e @ OutputError::Exists { .. }) => return Err(e.into()),
         Err(e) => return Err(e).context("boresight init"),
     }
     println!(
-        "wrote {}: fill in the paths, then check it with `boresight calibrate`",
+        "wrote {}: fill in the paths, then check it with `boresight init --check {}`",
+        a.path.display(),
         a.path.display()
     );
     Ok(ExitCode::SUCCESS)

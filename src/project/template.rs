@@ -3,7 +3,7 @@
 use crate::io_util::{write_text_atomic, OutputError};
 use std::path::Path;
 
-const TEMPLATE: &str = r#"# boresight project file (TOML). Edit the paths, then run `boresight calibrate` on it.
+const TEMPLATE: &str = r#"# boresight project file (TOML). Edit the paths, then check it with `boresight init --check FILE`.
 # Relative paths are relative to the folder of THIS file, not the current directory.
 # Full description of every key: docs/project-file.md. Unknown keys are an error.
 
