@@ -3,6 +3,7 @@
 mod adjust;
 mod cage;
 mod calib;
+mod calibrate_cli;
 mod camera_io;
 mod camera_models;
 mod detect;

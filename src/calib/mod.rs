@@ -82,6 +82,7 @@ pub mod init;
 pub mod residual;
 pub mod result;
 mod selfcal;
+pub mod workflow;
 
 pub use error::CalibError;
 pub use result::{CalibResultError, CalibrationMethod, RigCalibration, SystemCalibration};

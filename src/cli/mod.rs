@@ -4,6 +4,7 @@
 //! 2 error (bad input, I/O), as [`EXIT_ERROR`].
 
 mod bal;
+mod calibrate;
 mod camera;
 mod detect;
 mod init;
@@ -47,6 +48,8 @@ enum Command {
     Bal(bal::BalArgs),
     /// Render DIR/report.json into an HTML report, figures and tables.
     Report(report::ReportArgs),
+    /// Calibrate a camera from detections of a cage: camera files, calibration.json, report.
+    CalibrateCamera(calibrate::CalibrateArgs),
     /// Write a commented template project file.
     Init(init::InitArgs),
 }
@@ -62,5 +65,6 @@ pub fn run() -> anyhow::Result<ExitCode> {
         Command::Init(a) => init::run(a),
         Command::Simulate(a) => simulate::run(a, cli.quiet),
         Command::Detect(a) => detect::run(a, cli.quiet),
+        Command::CalibrateCamera(a) => calibrate::run(a, cli.quiet),
     }
 }

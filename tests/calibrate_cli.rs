@@ -1,0 +1,310 @@
+//! `boresight calibrate-camera`, run as the built binary on simulated terrestrial datasets:
+//! the simulator (`boresight simulate terrestrial --no-render`) writes the cage, the true
+//! camera (camera.yml) and truth.json with the exact projections of every cage target in
+//! view; the observations are those projections plus Gaussian noise of a known σ, written
+//! in the detection contract. The recovered intrinsics are checked against the true camera
+//! within 4σ, the σ against the actual errors, the outputs are loaded back, and overwrite
+//! protection and a malformed observations file are checked.
+
+use boresight::camera::io::{read_camera, ReadOptions};
+use boresight::camera::LensModel;
+use boresight::sim::rng::Rng;
+use serde_json::{json, Value};
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+fn bin() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_boresight"))
+}
+
+fn run(args: &[&str]) -> Output {
+    let out = bin().args(args).output().expect("run boresight");
+    eprintln!(
+        "boresight {}: {:?}\n{}",
+        args.join(" "),
+        out.status,
+        String::from_utf8_lossy(&out.stderr)
+    );
+    out
+}
+
+fn s(p: &Path) -> &str {
+    p.to_str().expect("utf-8 path")
+}
+
+fn read_json(p: &Path) -> Value {
+    serde_json::from_str(&std::fs::read_to_string(p).expect("file")).expect("json")
+}
+
+/// Simulates a small terrestrial dataset (no images) into `dir` and writes `obs.json`: the
+/// true projections plus N(0, σ²) noise per coordinate. Returns the observations path.
+fn simulated(dir: &Path, images: usize, sigma_px: f64, seed: u64) -> PathBuf {
+    let out = run(&[
+        "simulate",
+        "terrestrial",
+        "--no-render",
+        "--size",
+        "1200x800",
+        "--images",
+        &images.to_string(),
+        "--seed",
+        &seed.to_string(),
+        "--out",
+        s(dir),
+    ]);
+    assert!(out.status.success(), "simulate failed");
+    let truth = read_json(&dir.join("truth.json"));
+    let (w, h) = (
+        truth["width_px"].as_u64().expect("w"),
+        truth["height_px"].as_u64().expect("h"),
+    );
+    let mut rng = Rng::new(seed, 77);
+    let mut imgs = Vec::new();
+    for im in truth["images"].as_array().expect("images") {
+        let mut targets = Vec::new();
+        for t in im["targets"].as_array().expect("targets") {
+            let (x, y) = (t["x"].as_f64().expect("x"), t["y"].as_f64().expect("y"));
+            if !(0.0..w as f64).contains(&x) || !(0.0..h as f64).contains(&y) {
+                continue;
+            }
+            targets.push(json!({
+                "id": t["id"], "family": t["family"], "kind": "coded",
+                "x": x + sigma_px * rng.normal(), "y": y + sigma_px * rng.normal(),
+                "sigma_px": sigma_px, "radius_px": t["radius_px"], "confidence": 1.0
+            }));
+        }
+        imgs.push(json!({"path": im["name"], "width": w, "height": h, "targets": targets}));
+    }
+    let obs = dir.join("obs.json");
+    std::fs::write(
+        &obs,
+        serde_json::to_string_pretty(&json!({ "images": imgs })).expect("ser"),
+    )
+    .expect("write obs");
+    obs
+}
+
+fn calibrate(obs: &Path, cage: &Path, out: &Path, extra: &[&str]) -> Output {
+    let mut args = vec![
+        "calibrate-camera",
+        "--observations",
+        s(obs),
+        "--cage",
+        s(cage),
+        "--out",
+        s(out),
+    ];
+    args.extend_from_slice(extra);
+    run(&args)
+}
+
+#[test]
+fn opencv5_recovers_the_simulated_camera_within_4_sigma_and_writes_loadable_outputs() {
+    let dir = tempfile::tempdir().expect("tmp");
+    let sigma_px = 0.15;
+    let obs = simulated(dir.path(), 10, sigma_px, 3);
+    let out = dir.path().join("cal");
+    let r = calibrate(
+        &obs,
+        &dir.path().join("cage.toml"),
+        &out,
+        &["--model", "opencv5"],
+    );
+    assert!(r.status.success(), "calibrate-camera failed");
+
+    let truth = read_camera(&dir.path().join("camera.yml"), &ReadOptions::default())
+        .expect("true camera")
+        .camera;
+    let cal = read_json(&out.join("calibration.json"));
+    let intr = cal["intrinsics"].as_array().expect("intrinsics");
+    let true_values = truth.lens.params();
+    let names: Vec<&str> = truth.lens.param_specs().iter().map(|p| p.name).collect();
+    assert_eq!(intr.len(), true_values.len());
+    let mut z2 = 0.0;
+    for (k, p) in intr.iter().enumerate() {
+        assert_eq!(p["name"].as_str(), Some(names[k]));
+        let v = p["value"].as_f64().expect("value");
+        let sg = p["sigma"].as_f64().expect("sigma of a free parameter");
+        assert!(sg > 0.0 && sg.is_finite());
+        let z = (v - true_values[k]) / sg;
+        eprintln!("{}: {v} vs {} (σ {sg}, z {z:.2})", names[k], true_values[k]);
+        assert!(
+            z.abs() < 4.0,
+            "{}: {v} vs true {} is {z:.2} σ",
+            names[k],
+            true_values[k]
+        );
+        z2 += z * z;
+    }
+    // The σ are plausible: normalised errors neither far too large nor far too small.
+    let z_rms = (z2 / intr.len() as f64).sqrt();
+    assert!(
+        (0.1..2.5).contains(&z_rms),
+        "RMS of normalised errors {z_rms}"
+    );
+    // σ0 near 1 (the observation σ are the simulated ones) and the RMS near σ·√2.
+    let sigma0 = cal["sigma0"].as_f64().expect("sigma0");
+    assert!((0.8..1.2).contains(&sigma0), "sigma0 {sigma0}");
+    let rms = cal["rms_reprojection_px"].as_f64().expect("rms");
+    assert!(
+        (rms / (sigma_px * 2f64.sqrt()) - 1.0).abs() < 0.2,
+        "rms {rms}"
+    );
+    assert_eq!(cal["images"].as_array().expect("images").len(), 10);
+    assert_eq!(cal["solver"]["converged"], true);
+
+    // Every camera file loads back and equals the estimate to the files' precision.
+    let est: Vec<f64> = intr
+        .iter()
+        .map(|p| p["value"].as_f64().unwrap_or(f64::NAN))
+        .collect();
+    for name in [
+        "camera.yml",
+        "camera.xml",
+        "camera.cameramodel",
+        "camera.json",
+    ] {
+        let c = read_camera(&out.join(name), &ReadOptions::default())
+            .unwrap_or_else(|e| panic!("{name}: {e}"))
+            .camera;
+        assert_eq!((c.width_px, c.height_px), (truth.width_px, truth.height_px));
+        for (a, b) in c.lens.params().iter().zip(&est) {
+            assert!(
+                (a - b).abs() <= 1e-9 * b.abs().max(1.0),
+                "{name}: {a} vs {b}"
+            );
+        }
+    }
+
+    // The report: JSON with every section, HTML with the figures.
+    let rep = read_json(&out.join("report.json"));
+    let n_obs: usize = read_json(&obs)["images"]
+        .as_array()
+        .expect("images")
+        .iter()
+        .map(|i| i["targets"].as_array().map_or(0, Vec::len))
+        .sum();
+    assert_eq!(rep["image_residuals"].as_array().expect("res").len(), n_obs);
+    assert_eq!(rep["parameters"].as_array().expect("params").len(), 9);
+    let curve = &rep["distortion"][0];
+    assert!(curve["valid_radius_px"].as_f64().expect("valid radius") > 300.0);
+    // The curve follows the true OpenCV lens inside the valid region (along +x from the
+    // principal point: r_d = f·x·(1 + k1 x² + k2 x⁴ + k3 x⁶) + 3·p2·f·x², x = r/f).
+    let (tf, k1, k2, p2, k3) = (
+        true_values[0],
+        true_values[4],
+        true_values[5],
+        true_values[7],
+        true_values[8],
+    );
+    let valid = curve["valid_radius_px"].as_f64().unwrap_or(0.0);
+    let mut compared = 0;
+    for smp in curve["samples"].as_array().expect("samples") {
+        let r = smp["radius_px"].as_f64().expect("r");
+        if r > valid {
+            continue;
+        }
+        let x = r / tf;
+        let x2 = x * x;
+        let want = tf * x * (k1 * x2 + k2 * x2 * x2 + k3 * x2 * x2 * x2) + 3.0 * p2 * tf * x2;
+        let got = smp["radial_px"].as_f64().expect("d");
+        assert!((got - want).abs() < 0.3, "r {r}: {got} vs {want}");
+        compared += 1;
+    }
+    assert!(compared > 20);
+    for c in cal["high_correlations"].as_array().expect("correlations") {
+        assert!(c["rho"].as_f64().expect("rho").abs() > 0.9, "{c}");
+    }
+    let names_c = rep["correlation"]["names"].as_array().expect("names");
+    assert_eq!(names_c.len(), 9);
+    let html = std::fs::read_to_string(out.join("report.html")).expect("html");
+    assert!(html.contains("<svg"), "report.html has no inline figures");
+    let figs: Vec<String> = std::fs::read_dir(out.join("figures"))
+        .expect("figures")
+        .map(|e| e.expect("entry").file_name().to_string_lossy().into_owned())
+        .collect();
+    for key in ["distortion", "correlation"] {
+        assert!(
+            figs.iter().any(|f| f.contains(key) && f.ends_with(".svg")),
+            "no {key} figure in {figs:?}"
+        );
+    }
+    assert!(figs.len() >= 8, "figures: {figs:?}");
+
+    // A second run into the same folder is refused without --force, accepted with it.
+    let again = calibrate(
+        &obs,
+        &dir.path().join("cage.toml"),
+        &out,
+        &["--model", "opencv5"],
+    );
+    assert_eq!(again.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&again.stderr).contains("--force"));
+    let forced = calibrate(
+        &obs,
+        &dir.path().join("cage.toml"),
+        &out,
+        &["--model", "opencv5", "--force", "--json"],
+    );
+    assert!(forced.status.success());
+    let printed: Value = serde_json::from_slice(&forced.stdout).expect("--json prints JSON");
+    assert_eq!(printed["sigma0"], cal["sigma0"]);
+}
+
+#[test]
+fn fixed_parameters_stay_at_their_initial_value_and_pinhole_misfit_shows_in_sigma0() {
+    let dir = tempfile::tempdir().expect("tmp");
+    let obs = simulated(dir.path(), 8, 0.2, 5);
+    let cage = dir.path().join("cage.toml");
+    let out = dir.path().join("fix");
+    let r = calibrate(
+        &obs,
+        &cage,
+        &out,
+        &["--model", "opencv5", "--fix", "k3,p1,p2"],
+    );
+    assert!(r.status.success());
+    let cal = read_json(&out.join("calibration.json"));
+    for p in cal["intrinsics"].as_array().expect("intrinsics") {
+        let fixed = ["k3", "p1", "p2"].contains(&p["name"].as_str().unwrap_or(""));
+        assert_eq!(p["fixed"], fixed, "{p}");
+        if fixed {
+            assert_eq!(p["value"].as_f64(), Some(0.0));
+            assert!(p["sigma"].is_null());
+        }
+    }
+    // A pinhole cannot absorb the true k1 = -0.08: σ0 is well above 1 (≈ 3 here).
+    let out = dir.path().join("pinhole");
+    let r = calibrate(&obs, &cage, &out, &["--model", "pinhole"]);
+    assert!(r.status.code() == Some(0) || r.status.code() == Some(1));
+    let cal = read_json(&out.join("calibration.json"));
+    let s0 = cal["sigma0"].as_f64().expect("sigma0");
+    assert!(s0 > 2.0, "pinhole sigma0 {s0}");
+    // An unknown parameter name is an error naming it.
+    let r = calibrate(&obs, &cage, &dir.path().join("bad"), &["--fix", "k9"]);
+    assert_eq!(r.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&r.stderr).contains("k9"));
+}
+
+#[test]
+fn malformed_observations_give_an_error_naming_the_file() {
+    let dir = tempfile::tempdir().expect("tmp");
+    let obs = dir.path().join("broken_obs.json");
+    std::fs::write(&obs, "{\"images\": [{\"path\": 3}]").expect("write");
+    let cage = dir.path().join("cage.toml");
+    std::fs::write(
+        &cage,
+        boresight::cage::cage_to_toml(&boresight::cage::terrestrial_cage()),
+    )
+    .expect("cage");
+    let out = dir.path().join("out");
+    let r = calibrate(&obs, &cage, &out, &[]);
+    assert_eq!(r.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&r.stderr);
+    assert!(err.contains("broken_obs.json"), "{err}");
+    assert!(!out.join("calibration.json").exists());
+    // A missing file too.
+    let r = calibrate(&dir.path().join("nothere.json"), &cage, &out, &[]);
+    assert_eq!(r.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&r.stderr).contains("nothere.json"));
+}
