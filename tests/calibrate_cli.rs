@@ -308,3 +308,58 @@ fn malformed_observations_give_an_error_naming_the_file() {
     assert_eq!(r.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&r.stderr).contains("nothere.json"));
 }
+
+#[test]
+fn real_chain_simulate_detect_calibrate_recovers_the_camera() {
+    // Rendered images (6 exposures at the default 3000x2000, the size the coded targets are
+    // decodable at), the real detector, then calibrate-camera.
+    let dir = tempfile::tempdir().expect("tmp");
+    let d = dir.path();
+    let r = run(&[
+        "simulate",
+        "terrestrial",
+        "--images",
+        "6",
+        "--out",
+        s(d),
+        "-q",
+    ]);
+    assert!(r.status.success(), "simulate failed");
+    let mut images: Vec<String> = std::fs::read_dir(d.join("images"))
+        .expect("images")
+        .map(|e| e.expect("entry").path().to_string_lossy().into_owned())
+        .collect();
+    images.sort();
+    assert_eq!(images.len(), 6);
+    let det = d.join("det.json");
+    let mut args = vec!["detect", "-q", "--out", s(&det)];
+    args.extend(images.iter().map(String::as_str));
+    assert!(run(&args).status.success(), "detect failed");
+    let out = d.join("cal");
+    let r = calibrate(&det, &d.join("cage.toml"), &out, &["--model", "opencv5"]);
+    assert!(r.status.success(), "calibrate-camera failed");
+    let truth = read_camera(&d.join("camera.yml"), &ReadOptions::default())
+        .expect("true camera")
+        .camera;
+    let cal = read_json(&out.join("calibration.json"));
+    assert!(cal["n_observations"].as_u64().expect("n") > 100);
+    for (p, t) in cal["intrinsics"]
+        .as_array()
+        .expect("intrinsics")
+        .iter()
+        .zip(truth.lens.params())
+    {
+        let v = p["value"].as_f64().expect("value");
+        let sg = p["sigma"].as_f64().expect("sigma");
+        assert!(
+            (v - t).abs() < 4.0 * sg,
+            "{}: {v} vs {t} (σ {sg})",
+            p["name"]
+        );
+    }
+    // The detector's σ are realistic to a factor of a few, the fit is subpixel.
+    let s0 = cal["sigma0"].as_f64().expect("sigma0");
+    assert!((0.3..5.0).contains(&s0), "sigma0 {s0}");
+    assert!(cal["rms_reprojection_px"].as_f64().expect("rms") < 0.3);
+    assert!(out.join("report.html").exists());
+}
