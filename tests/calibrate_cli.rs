@@ -363,3 +363,61 @@ fn real_chain_simulate_detect_calibrate_recovers_the_camera() {
     assert!(cal["rms_reprojection_px"].as_f64().expect("rms") < 0.3);
     assert!(out.join("report.html").exists());
 }
+
+#[test]
+fn fisheye_and_brown_fraser_models_fit_and_formats_that_cannot_hold_them_are_skipped() {
+    let dir = tempfile::tempdir().expect("tmp");
+    let obs = simulated(dir.path(), 8, 0.2, 7);
+    let cage = dir.path().join("cage.toml");
+    for (model, extra, skipped) in [
+        ("kannala_brandt", vec![], vec!["camera.cameramodel"]),
+        (
+            "brown_fraser",
+            vec!["--pixel-pitch-mm", "0.005"],
+            vec![
+                "camera.yml",
+                "camera.xml",
+                "camera.cameramodel",
+                "cameras.txt",
+            ],
+        ),
+    ] {
+        let out = dir.path().join(model);
+        let mut args = vec!["--model", model];
+        args.extend(extra);
+        let r = calibrate(&obs, &cage, &out, &args);
+        assert!(r.status.success(), "{model}");
+        let err = String::from_utf8_lossy(&r.stderr);
+        for f in &skipped {
+            assert!(err.contains(f), "{model}: {f} not reported skipped: {err}");
+            assert!(!out.join(f).exists(), "{model}: {f} written");
+        }
+        // The true OpenCV-5 lens is represented well by both: σ0 ≈ 1 with the simulated σ.
+        let cal = read_json(&out.join("calibration.json"));
+        let s0 = cal["sigma0"].as_f64().expect("sigma0");
+        assert!((0.8..1.25).contains(&s0), "{model}: sigma0 {s0}");
+        assert_eq!(cal["model"], model);
+        let back = read_camera(&out.join("camera.json"), &ReadOptions::default())
+            .expect("camera.json")
+            .camera;
+        for (a, p) in back
+            .lens
+            .params()
+            .iter()
+            .zip(cal["intrinsics"].as_array().expect("intrinsics"))
+        {
+            assert_eq!(Some(*a), p["value"].as_f64(), "{model}");
+        }
+    }
+    let bf = read_json(&dir.path().join("brown_fraser/calibration.json"));
+    assert_eq!(bf["intrinsics"][3]["unit"], "mm^-2", "K1 unit");
+    // Brown–Fraser without the pixel pitch is refused.
+    let r = calibrate(
+        &obs,
+        &cage,
+        &dir.path().join("bf2"),
+        &["--model", "brown_fraser"],
+    );
+    assert_eq!(r.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&r.stderr).contains("--pixel-pitch-mm"));
+}

@@ -309,7 +309,7 @@ pub struct IntrinsicJson {
     pub value: f64,
     /// A-posteriori σ (σ0-scaled), `None` when fixed.
     pub sigma: Option<f64>,
-    /// Unit (`px`, `mm`, `` for unitless, `mm^-2`, `rad`).
+    /// Unit (`px`, `mm`, empty for unitless, `mm^-2`, `rad`).
     pub unit: String,
     /// Held fixed.
     pub fixed: bool,
@@ -392,7 +392,8 @@ pub fn unit_label(u: ParamUnit) -> String {
         ParamUnit::Pixel => "px".into(),
         ParamUnit::Millimetre => "mm".into(),
         ParamUnit::Unitless => String::new(),
-        ParamUnit::PerMillimetrePower(n) => format!("mm^{n}"),
+        // An inverse power: K1 in mm^-2.
+        ParamUnit::PerMillimetrePower(n) => format!("mm^{}", -i32::from(n)),
         ParamUnit::Radian => "rad".into(),
     }
 }
