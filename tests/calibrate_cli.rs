@@ -217,6 +217,17 @@ fn opencv5_recovers_the_simulated_camera_within_4_sigma_and_writes_loadable_outp
     }
     let names_c = rep["correlation"]["names"].as_array().expect("names");
     assert_eq!(names_c.len(), 9);
+    // The full matrix (not only |ρ| > 0.9): fx and fy are strongly but not perfectly
+    // correlated, and the matrix is symmetric.
+    let m = &rep["correlation"]["values"];
+    let fxfy = m[0][1].as_f64().expect("rho");
+    assert!(fxfy > 0.5 && fxfy < 1.0, "fx/fy {fxfy}");
+    assert_eq!(m[1][0].as_f64(), Some(fxfy));
+    let nonzero = (0..9)
+        .flat_map(|i| (0..9).map(move |j| (i, j)))
+        .filter(|&(i, j)| i != j && m[i][j].as_f64().is_some_and(|v| v != 0.0))
+        .count();
+    assert_eq!(nonzero, 72, "every off-diagonal correlation is filled");
     let html = std::fs::read_to_string(out.join("report.html")).expect("html");
     assert!(html.contains("<svg"), "report.html has no inline figures");
     let figs: Vec<String> = std::fs::read_dir(out.join("figures"))

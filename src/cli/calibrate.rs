@@ -20,6 +20,7 @@ use boresight::calib::{calibrate, CalibrationOptions};
 use boresight::camera::io::{write_camera, CameraFormat, WriteOptions};
 use boresight::detect::batch::DetectionOutput;
 use boresight::io_util::{write_atomic, OutputError};
+use boresight::report::data::SummaryItem;
 use boresight::report::{write_report, ReportOptions};
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
@@ -57,6 +58,10 @@ pub struct CalibrateArgs {
     pub correlation_threshold: f64,
 }
 
+/// Up to this many images every correlation is computed for the report's heatmap; beyond,
+/// only those above `--correlation-threshold`.
+const FULL_CORRELATION_MAX_IMAGES: usize = 100;
+
 /// The camera files and the formats they are written in.
 const CAMERA_FILES: [(&str, CameraFormat); 6] = [
     ("camera.yml", CameraFormat::OpenCvYaml),
@@ -87,13 +92,18 @@ pub fn run(a: CalibrateArgs, quiet: bool) -> anyhow::Result<ExitCode> {
     let cage = read_cage(&a.cage)?;
     let options = CalibrationOptions {
         fixed_params: a.fix.iter().map(|s| s.trim().to_string()).collect(),
-        // List every correlation: the report's heatmap needs the full intrinsic matrix;
-        // calibration.json keeps those above --correlation-threshold.
-        correlation_threshold: -1.0,
+        correlation_threshold: a.correlation_threshold,
         ..CalibrationOptions::default()
     };
-    let (input, stats) =
+    let (mut input, stats) =
         input_from_detections(&detections, &a.observations, &cage, model, options)?;
+    // List every correlation when the problem is small enough (the pairs grow with the square
+    // of the pose count): the report's heatmap then shows the full intrinsic matrix;
+    // calibration.json keeps those above --correlation-threshold either way.
+    let full_correlations = input.images.len() <= FULL_CORRELATION_MAX_IMAGES;
+    if full_correlations {
+        input.options.correlation_threshold = -1.0;
+    }
     for s in &stats.skipped {
         eprintln!("boresight: skipping image {}: {}", s.image, s.reason);
     }
@@ -110,7 +120,16 @@ pub fn run(a: CalibrateArgs, quiet: bool) -> anyhow::Result<ExitCode> {
         summary.model,
         a.observations.display()
     );
-    let report = report_data(&title, &input, &output, &stats);
+    let mut report = report_data(&title, &input, &output, &stats);
+    if !full_correlations {
+        report.summary.items.push(SummaryItem {
+            name: "Correlation heatmap".into(),
+            value: format!(
+                "only |rho| > {} shown (more than {FULL_CORRELATION_MAX_IMAGES} images)",
+                a.correlation_threshold
+            ),
+        });
+    }
 
     let mut files: Vec<(PathBuf, Vec<u8>)> = Vec::new();
     let mut skipped_formats = Vec::new();
