@@ -4,6 +4,7 @@
 //! 2 error (bad input, I/O), as [`EXIT_ERROR`].
 
 mod bal;
+mod calibrate;
 mod camera;
 mod compare;
 mod detect;
@@ -38,6 +39,10 @@ enum Command {
     Simulate(simulate::SimulateArgs),
     /// Detect coded targets and chessboard corners in images; write JSON or CSV.
     Detect(detect::DetectArgs),
+    /// Calibrate a camera from detections of a cage: camera files, calibration.json, report.
+    CalibrateCamera(calibrate::CalibrateArgs),
+    /// Projection difference of two camera files (mrcal's projection_diff), with figures.
+    Compare(compare::CompareArgs),
     /// Camera files: show, convert, project, unproject.
     #[command(subcommand)]
     Camera(camera::CameraCommand),
@@ -46,8 +51,6 @@ enum Command {
     Targets(targets::TargetsCommand),
     /// Solve a Bundle Adjustment in the Large (BAL) problem.
     Bal(bal::BalArgs),
-    /// Projection difference of two camera files (mrcal's projection_diff), with figures.
-    Compare(compare::CompareArgs),
     /// Render DIR/report.json into an HTML report, figures and tables.
     Report(report::ReportArgs),
     /// Write a commented template project file.
@@ -66,5 +69,6 @@ pub fn run() -> anyhow::Result<ExitCode> {
         Command::Simulate(a) => simulate::run(a, cli.quiet),
         Command::Detect(a) => detect::run(a, cli.quiet),
         Command::Compare(a) => compare::run(a, cli.quiet),
+        Command::CalibrateCamera(a) => calibrate::run(a, cli.quiet),
     }
 }
