@@ -32,8 +32,11 @@
 //! DBAT's "model 3" aspect parameter `a` (`<aspect>` in its camera XML, "off-unit aspect"
 //! `1 − a` in its reports) scales x after the principal point is subtracted, with the pixel
 //! height as the pitch in both directions: it is this model with `pitch_x = pitch_y` = the pixel
-//! height and `B1 = 1/a − 1` (checked against DBAT's own residuals of the camcal control
-//! points in `tests/camera_models.rs`).
+//! height and `B1 ≈ 1/a − 1` (checked against DBAT's own residuals of the camcal control
+//! points in `tests/camera_models.rs`). Open point: the self-calibration that reproduces DBAT's
+//! camcal run (`tests/calib.rs`) fits B1 = 0.00038960, equal to DBAT's printed `1 − a`
+//! (0.000389598) rather than `1/a − 1` (0.00038975); the two differ at second order (0.007σ
+//! here), which the residual check above cannot separate.
 //!
 //! # Directions
 //! Unprojection (pixel → normalised ray) is the closed-form correction. Projection solves
