@@ -423,10 +423,24 @@ fn hazards_are_rendered_and_marked() {
         "no_centre_dot",
         "misprinted_sector",
         "checkerboard",
+        "text",
         "occluder",
     ] {
         assert!(kinds.contains(k), "{k} missing from {kinds:?}");
     }
+    // Text distractors: id null in truth, and one print per text role among the prints.
+    let texts: Vec<_> = truth
+        .images
+        .iter()
+        .flat_map(|i| &i.distractors)
+        .filter(|d| d.kind == "text")
+        .collect();
+    assert!(texts.iter().all(|d| d.id.is_none() && d.family.is_none()));
+    let n_text_prints = prints
+        .iter()
+        .filter(|(p, _)| matches!(p.pattern, PrintPattern::Text { .. }))
+        .count();
+    assert!(n_text_prints >= 1);
     let occluded = truth
         .images
         .iter()
@@ -449,6 +463,52 @@ fn hazards_are_rendered_and_marked() {
     );
     let img = render_exposure(&s, &prints, 0).unwrap();
     assert_eq!(img.data.len(), 600 * 400);
+    // Each unoccluded text distractor of image 0 is rendered: in its box (±radius_px, about
+    // 4.5 font pixels, around the projected centre) the image is clearly darker than the same
+    // exposure with the text erased (same carrier, empty string), the ink of the glyph cells.
+    let blank: Vec<_> = prints
+        .iter()
+        .map(|(p, r)| {
+            let mut p = *p;
+            if let PrintPattern::Text { cell_m, .. } = p.pattern {
+                p.pattern = PrintPattern::Text { text: "", cell_m };
+            }
+            (p, *r)
+        })
+        .collect();
+    let img_blank = render_exposure(&s, &blank, 0).unwrap();
+    let mut n_checked = 0;
+    for d in truth.images[0]
+        .distractors
+        .iter()
+        .filter(|d| d.kind == "text" && !d.occluded && !d.cut_by_border)
+    {
+        let r = d.radius_px.max(1.0);
+        let (mut sum_t, mut sum_b, mut n) = (0.0, 0.0, 0.0);
+        for y in (d.y - r).round() as i64..=(d.y + r).round() as i64 {
+            for x in (d.x - r).round() as i64..=(d.x + r).round() as i64 {
+                if (0..600).contains(&x) && (0..400).contains(&y) {
+                    let k = y as usize * 600 + x as usize;
+                    sum_t += f64::from(img.data[k]);
+                    sum_b += f64::from(img_blank.data[k]);
+                    n += 1.0;
+                }
+            }
+        }
+        let (mt, mb) = (sum_t / n, sum_b / n);
+        eprintln!(
+            "text at ({:.1}, {:.1}) r {r:.1}: mean {mt:.1} vs blank {mb:.1}",
+            d.x, d.y
+        );
+        assert!(
+            mt < 0.9 * mb,
+            "text at ({:.1}, {:.1}): mean {mt:.1}, erased {mb:.1}",
+            d.x,
+            d.y
+        );
+        n_checked += 1;
+    }
+    assert!(n_checked >= 1, "no text distractor checked in image 0");
     // Motion blur and low contrast: marked per image, and they change the image.
     let mut c = s.config.clone();
     c.hazards.motion_blur_px = 4.0;
@@ -465,4 +525,95 @@ fn hazards_are_rendered_and_marked() {
         range(&img2.data) < range(&img.data),
         "low contrast lowers the range"
     );
+}
+
+/// Test's own 5 × 7 glyphs (rows top first, bit 4 = leftmost column), independent of the
+/// simulator's font table.
+fn test_glyph(c: char) -> [u8; 7] {
+    match c {
+        'T' => [0x1F, 0x04, 0x04, 0x04, 0x04, 0x04, 0x04],
+        'L' => [0x10, 0x10, 0x10, 0x10, 0x10, 0x10, 0x1F],
+        '7' => [0x1F, 0x01, 0x02, 0x04, 0x08, 0x08, 0x08],
+        _ => [0; 7],
+    }
+}
+
+#[test]
+fn text_distractor_glyph_cells_are_dark_where_they_project() {
+    // A "TL7" label on a plane tilted 35° about the camera's y axis, 1 m away; font pixels of
+    // 6 mm (about 5–6 px). Each font cell centre projected through the lens must be dark when
+    // the glyph has that pixel set and light otherwise (blank columns between glyphs too).
+    let lens = AnyLens::Pinhole(Pinhole::new(1000.0, 1000.0, 299.5, 199.5).unwrap());
+    let (w, h) = (600u32, 400u32);
+    let a = 35f64.to_radians();
+    let cell = 0.006;
+    let text = "TL7";
+    let x_axis = Vector3::new(a.cos(), 0.0, -a.sin());
+    let y_axis = -Vector3::y();
+    let normal = Vector3::new(-a.sin(), 0.0, -a.cos());
+    let centre = Vector3::new(0.01, 0.005, 1.0);
+    let cols = 6 * text.len() - 1;
+    let (hw, hh) = (cols as f64 * cell / 2.0, 3.5 * cell);
+    let print = Print {
+        centre,
+        normal,
+        x_axis,
+        y_axis,
+        pattern: PrintPattern::Text { text, cell_m: cell },
+        carrier: Carrier::Rect(hw + cell, hh + cell),
+    };
+    let o = RenderOptions {
+        background: 0.45,
+        ..RenderOptions::ideal()
+    };
+    let pose = RenderPose {
+        cam_from_world: Matrix3::identity(),
+        centre_world_m: Vector3::zeros(),
+    };
+    let img = render_image(&lens, w, h, &pose, &[print], &o, [0.0, 0.0], 7, 1);
+    let px = |p: Point2<f64>| -> f64 {
+        f64::from(img.data[p.y.round() as usize * w as usize + p.x.round() as usize])
+    };
+    let full = f64::from((1u32 << o.bit_depth) - 1);
+    let (dark, light) = (o.dark * full, o.light * full);
+    let mid = (dark + light) / 2.0;
+    let (mut n_dark, mut n_light) = (0, 0);
+    for (ci, c) in text.chars().enumerate() {
+        let g = test_glyph(c);
+        for col in 0..6 {
+            for (row, bits) in g.iter().enumerate() {
+                let i = ci * 6 + col;
+                if i >= cols {
+                    continue;
+                }
+                let u = -hw + (i as f64 + 0.5) * cell;
+                let v = hh - (row as f64 + 0.5) * cell;
+                let q = lens.project(&(centre + x_axis * u + y_axis * v)).unwrap();
+                let set = col < 5 && bits & (0x10 >> col) != 0;
+                let val = px(q);
+                if set {
+                    assert!(val < mid, "{c} row {row} col {col}: {val} not dark");
+                    n_dark += 1;
+                } else {
+                    assert!(val > mid, "{c} row {row} col {col}: {val} not light");
+                    n_light += 1;
+                }
+            }
+        }
+    }
+    assert_eq!(n_dark, 11 + 11 + 11);
+    assert!(n_light > 60);
+    // The margin of the carrier (one cell around the text) is light, the background outside
+    // is the background level.
+    let q = lens
+        .project(&(centre + x_axis * (hw + 0.5 * cell)))
+        .unwrap();
+    let margin = px(q);
+    assert!(margin > mid);
+    // (Exposure scales all levels alike: compare ratios.)
+    let q = lens
+        .project(&(centre + x_axis * (hw + 3.0 * cell)))
+        .unwrap();
+    let ratio = px(q) / margin;
+    assert!((ratio - o.background / o.light).abs() < 0.02, "{ratio}");
 }

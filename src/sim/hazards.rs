@@ -7,7 +7,7 @@
 use nalgebra::Vector3;
 use serde::Serialize;
 
-use super::render::{Carrier, Print, PrintPattern};
+use super::render::{text_half_size, Carrier, Print, PrintPattern};
 use super::rng::Rng;
 use super::scenario::Scenario;
 use crate::cage::{CageTarget, TargetKind};
@@ -19,7 +19,8 @@ pub struct Hazards {
     /// Number of occluding plates, each placed in front of a random target.
     pub occlusions: usize,
     /// Add distractors: plain circles, rings with invalid codes, rings of another family,
-    /// rings without a centre dot, codes with one sector misprinted, checkerboard patches.
+    /// rings without a centre dot, codes with one sector misprinted, checkerboard patches,
+    /// printed text labels.
     pub distractors: bool,
     /// Aim every other terrestrial exposure off the cage centre (1.6 m sideways), so that
     /// targets are cut by the image border.
@@ -50,6 +51,8 @@ pub enum PrintRole {
     MisprintedSector,
     /// A checkerboard patch.
     Checkerboard,
+    /// Printed text (a short label in a dot-matrix font).
+    Text,
     /// An occluding plate.
     Occluder,
 }
@@ -132,7 +135,9 @@ pub fn scenario_prints<L>(s: &Scenario<L>) -> Vec<(Print, PrintRole)> {
             PrintRole::NoCentreDot,
             PrintRole::MisprintedSector,
             PrintRole::Checkerboard,
+            PrintRole::Text,
         ];
+        const TEXTS: [&str; 4] = ["CAGE 07", "07", "A12", "TOP"];
         let fam = cage
             .targets
             .iter()
@@ -184,6 +189,13 @@ pub fn scenario_prints<L>(s: &Scenario<L>) -> Vec<(Print, PrintRole)> {
                         PrintPattern::Target(t)
                     }
                 }
+                PrintRole::Text => {
+                    let text = TEXTS[(k / kinds.len()) % TEXTS.len()];
+                    let cols = (6 * text.chars().count()).max(2) - 1;
+                    // At most 12 r wide, so that it stays clear of the neighbouring targets.
+                    let cell_m = (0.5 * r).min(12.0 * r / cols as f64);
+                    PrintPattern::Text { text, cell_m }
+                }
                 _ => PrintPattern::Checkerboard {
                     square_m: 1.5 * r,
                     n: 4,
@@ -201,6 +213,10 @@ pub fn scenario_prints<L>(s: &Scenario<L>) -> Vec<(Print, PrintRole)> {
                 PrintPattern::Checkerboard { square_m, n } => {
                     let h = f64::from(n) * square_m / 2.0 + 0.5 * r;
                     Carrier::Rect(h, h)
+                }
+                PrintPattern::Text { text, cell_m } => {
+                    let (hw, hh) = text_half_size(text, cell_m);
+                    Carrier::Rect(hw + cell_m, hh + cell_m)
                 }
                 PrintPattern::Plate { .. } => Carrier::Disc(r),
             };

@@ -122,6 +122,16 @@ pub enum PrintPattern {
         /// Squares per side.
         n: u32,
     },
+    /// Printed text in a 5 × 7 dot-matrix font (digits, capital letters, space, `-`; other
+    /// characters print blank), centred on the print: each set font pixel is a filled dark
+    /// square of side `cell_m`, glyphs advance by 6 cells (one blank column between them),
+    /// the text reads along the print's +x axis with the glyph tops towards +y.
+    Text {
+        /// The text.
+        text: &'static str,
+        /// Side of one font pixel, metres.
+        cell_m: f64,
+    },
     /// A uniform plate (an occluder).
     Plate {
         /// Reflectance.
@@ -180,6 +190,7 @@ impl Print {
                 let j = ((v + h) / square_m).floor() as i64;
                 (i + j).rem_euclid(2) == 0
             }
+            PrintPattern::Text { text, cell_m } => text_is_dark_at(text, cell_m, u, v),
             PrintPattern::Plate { reflectance } => return reflectance,
         };
         if dark {
@@ -226,6 +237,12 @@ impl Print {
                 let fv = ((v + h) / square_m).fract().abs();
                 (fu.min(1.0 - fu) * square_m).min(fv.min(1.0 - fv) * square_m)
             }
+            PrintPattern::Text { text, cell_m } => {
+                let (hw, hh) = text_half_size(text, cell_m);
+                let fu = ((u + hw) / cell_m).fract().abs();
+                let fv = ((v + hh) / cell_m).fract().abs();
+                (fu.min(1.0 - fu) * cell_m).min(fv.min(1.0 - fv) * cell_m)
+            }
             PrintPattern::Plate { .. } => f64::INFINITY,
         };
         carrier.min(pat)
@@ -254,6 +271,78 @@ impl Print {
             }
         }
     }
+}
+
+/// Rows (top first) of the 5 × 7 dot-matrix glyph of `c`; bit 4 is the leftmost column.
+/// Characters without a glyph print blank.
+fn glyph_5x7(c: char) -> [u8; 7] {
+    match c.to_ascii_uppercase() {
+        '0' => [0x0E, 0x11, 0x13, 0x15, 0x19, 0x11, 0x0E],
+        '1' => [0x04, 0x0C, 0x04, 0x04, 0x04, 0x04, 0x0E],
+        '2' => [0x0E, 0x11, 0x01, 0x02, 0x04, 0x08, 0x1F],
+        '3' => [0x1F, 0x02, 0x04, 0x02, 0x01, 0x11, 0x0E],
+        '4' => [0x02, 0x06, 0x0A, 0x12, 0x1F, 0x02, 0x02],
+        '5' => [0x1F, 0x10, 0x1E, 0x01, 0x01, 0x11, 0x0E],
+        '6' => [0x06, 0x08, 0x10, 0x1E, 0x11, 0x11, 0x0E],
+        '7' => [0x1F, 0x01, 0x02, 0x04, 0x08, 0x08, 0x08],
+        '8' => [0x0E, 0x11, 0x11, 0x0E, 0x11, 0x11, 0x0E],
+        '9' => [0x0E, 0x11, 0x11, 0x0F, 0x01, 0x02, 0x0C],
+        'A' => [0x0E, 0x11, 0x11, 0x11, 0x1F, 0x11, 0x11],
+        'B' => [0x1E, 0x11, 0x11, 0x1E, 0x11, 0x11, 0x1E],
+        'C' => [0x0E, 0x11, 0x10, 0x10, 0x10, 0x11, 0x0E],
+        'D' => [0x1C, 0x12, 0x11, 0x11, 0x11, 0x12, 0x1C],
+        'E' => [0x1F, 0x10, 0x10, 0x1E, 0x10, 0x10, 0x1F],
+        'F' => [0x1F, 0x10, 0x10, 0x1E, 0x10, 0x10, 0x10],
+        'G' => [0x0E, 0x11, 0x10, 0x17, 0x11, 0x11, 0x0F],
+        'H' => [0x11, 0x11, 0x11, 0x1F, 0x11, 0x11, 0x11],
+        'I' => [0x0E, 0x04, 0x04, 0x04, 0x04, 0x04, 0x0E],
+        'J' => [0x07, 0x02, 0x02, 0x02, 0x02, 0x12, 0x0C],
+        'K' => [0x11, 0x12, 0x14, 0x18, 0x14, 0x12, 0x11],
+        'L' => [0x10, 0x10, 0x10, 0x10, 0x10, 0x10, 0x1F],
+        'M' => [0x11, 0x1B, 0x15, 0x15, 0x11, 0x11, 0x11],
+        'N' => [0x11, 0x11, 0x19, 0x15, 0x13, 0x11, 0x11],
+        'O' => [0x0E, 0x11, 0x11, 0x11, 0x11, 0x11, 0x0E],
+        'P' => [0x1E, 0x11, 0x11, 0x1E, 0x10, 0x10, 0x10],
+        'Q' => [0x0E, 0x11, 0x11, 0x11, 0x15, 0x12, 0x0D],
+        'R' => [0x1E, 0x11, 0x11, 0x1E, 0x14, 0x12, 0x11],
+        'S' => [0x0F, 0x10, 0x10, 0x0E, 0x01, 0x01, 0x1E],
+        'T' => [0x1F, 0x04, 0x04, 0x04, 0x04, 0x04, 0x04],
+        'U' => [0x11, 0x11, 0x11, 0x11, 0x11, 0x11, 0x0E],
+        'V' => [0x11, 0x11, 0x11, 0x11, 0x11, 0x0A, 0x04],
+        'W' => [0x11, 0x11, 0x11, 0x15, 0x15, 0x15, 0x0A],
+        'X' => [0x11, 0x11, 0x0A, 0x04, 0x0A, 0x11, 0x11],
+        'Y' => [0x11, 0x11, 0x11, 0x0A, 0x04, 0x04, 0x04],
+        'Z' => [0x1F, 0x01, 0x02, 0x04, 0x08, 0x10, 0x1F],
+        '-' => [0x00, 0x00, 0x00, 0x1F, 0x00, 0x00, 0x00],
+        _ => [0; 7],
+    }
+}
+
+/// Half width and half height (metres) of `text` printed with font pixels of side `cell_m`
+/// (6 cells per character less the trailing blank column, 7 cells high).
+#[must_use]
+pub fn text_half_size(text: &str, cell_m: f64) -> (f64, f64) {
+    let n = text.chars().count().max(1);
+    let cols = (6 * n - 1) as f64;
+    (cols * cell_m / 2.0, 3.5 * cell_m)
+}
+
+/// Whether (u, v) (print plane, metres, x right, y up, origin at the text centre) is on a set
+/// font pixel of `text`.
+fn text_is_dark_at(text: &str, cell_m: f64, u: f64, v: f64) -> bool {
+    let (hw, hh) = text_half_size(text, cell_m);
+    if u < -hw || u >= hw || v <= -hh || v > hh || cell_m <= 0.0 {
+        return false;
+    }
+    let i = ((u + hw) / cell_m).floor() as usize;
+    let row = ((hh - v) / cell_m).floor() as usize;
+    let (ch, col) = (i / 6, i % 6);
+    if col == 5 || row > 6 {
+        return false;
+    }
+    text.chars()
+        .nth(ch)
+        .is_some_and(|c| glyph_5x7(c)[row] & (0x10 >> col) != 0)
 }
 
 /// A print in the camera frame of one image, with its pixel box.
