@@ -63,7 +63,7 @@ pub struct SimulateArgs {
     #[arg(long, default_value_t = 0, value_name = "N")]
     pub occlusions: usize,
     /// Hazard: distractors (plain circles, invalid codes, another family, no centre dot,
-    /// a misprinted sector, checkerboards).
+    /// a misprinted sector, checkerboards, printed text).
     #[arg(long)]
     pub distractors: bool,
     /// Hazard: aim every other terrestrial exposure off the cage so targets are cut by the
