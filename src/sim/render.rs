@@ -488,111 +488,182 @@ pub fn render_reflectance<L: LensModel + Sync>(
         })
         .collect();
     let mut out = vec![bg as f32; w * h];
+    if w == 0 || h == 0 {
+        return out;
+    }
     let n = o.edge_subsamples.max(1) as usize;
-    out.par_chunks_mut(w).enumerate().for_each(|(row, line)| {
-        let yi = row as i64;
-        let cands: Vec<&CamPrint> = cams.iter().filter(|c| c.y0 <= yi && yi <= c.y1).collect();
-        if cands.is_empty() {
+    // Rows are rendered in bands of `BAND` rows (one rayon task each, many more tasks than
+    // threads, so uneven bands balance out). Inside a band the corner rays of a row's lower
+    // edge are kept as the next row's upper edge, so every pixel corner is unprojected once
+    // per band instead of twice per row; the rays are the same whichever band computes them,
+    // so the image does not depend on the number of threads.
+    const BAND: usize = 16;
+    out.par_chunks_mut(w * BAND)
+        .enumerate()
+        .for_each(|(band, lines)| {
+            let mut top = CornerRow::new(w);
+            let mut bot = CornerRow::new(w);
+            let mut pix: Vec<&CamPrint> = Vec::new();
+            for (r, line) in lines.chunks_mut(w).enumerate() {
+                let row = band * BAND + r;
+                let yi = row as i64;
+                let cands: Vec<&CamPrint> =
+                    cams.iter().filter(|c| c.y0 <= yi && yi <= c.y1).collect();
+                if cands.is_empty() {
+                    continue;
+                }
+                // Merge the x intervals of the candidates.
+                let mut iv: Vec<(i64, i64)> = cands.iter().map(|c| (c.x0, c.x1)).collect();
+                iv.sort_unstable();
+                let mut merged: Vec<(i64, i64)> = Vec::new();
+                for (a, b) in iv {
+                    match merged.last_mut() {
+                        Some(m) if a <= m.1 + 1 => m.1 = m.1.max(b),
+                        _ => merged.push((a, b)),
+                    }
+                }
+                let y = row as f64;
+                if top.row != Some(row) {
+                    if bot.row == Some(row) {
+                        std::mem::swap(&mut top, &mut bot);
+                    } else {
+                        top.reset(row);
+                    }
+                }
+                if bot.row != Some(row + 1) {
+                    bot.reset(row + 1);
+                }
+                for &(a, b) in &merged {
+                    top.fill(lens, a as usize, b as usize + 1, y - 0.5);
+                    bot.fill(lens, a as usize, b as usize + 1, y + 0.5);
+                }
+                for (a, b) in merged {
+                    for xi in a..=b {
+                        let i = xi as usize;
+                        let (Some(c00), Some(c10), Some(c01), Some(c11)) =
+                            (top.get(i), top.get(i + 1), bot.get(i), bot.get(i + 1))
+                        else {
+                            continue;
+                        };
+                        pix.clear();
+                        pix.extend(cands.iter().copied().filter(|c| c.x0 <= xi && xi <= c.x1));
+                        if pix.is_empty() {
+                            continue;
+                        }
+                        let x = xi as f64;
+                        let centre = if o.exact_rays {
+                            ray(lens, x, y).unwrap_or((c00 + c10 + c01 + c11) / 4.0)
+                        } else {
+                            (c00 + c10 + c01 + c11) / 4.0
+                        };
+                        // Is a boundary near? Compare with the footprint of the pixel on each plane.
+                        let mut edge = motion > 0.0;
+                        if !edge {
+                            for c in &pix {
+                                if let (
+                                    Some((_, u, v)),
+                                    Some((_, u0, v0)),
+                                    Some((_, u1, v1)),
+                                    Some((_, u2, v2)),
+                                ) = (c.hit(&centre), c.hit(&c00), c.hit(&c11), c.hit(&c10))
+                                {
+                                    let foot =
+                                        (u1 - u0).hypot(v1 - v0).max((u2 - u0).hypot(v2 - v0));
+                                    if c.print.boundary_distance(u, v) < 1.5 * foot.max(1e-12) {
+                                        edge = true;
+                                        break;
+                                    }
+                                } else {
+                                    edge = true;
+                                    break;
+                                }
+                            }
+                        }
+                        let val = if !edge {
+                            shade(&centre, &pix, o, bg)
+                        } else {
+                            let mut sum = 0.0;
+                            let nn = (n * n) as f64;
+                            let (hx, hy) = pixel_shift(xi, yi);
+                            for kk in 0..n * n {
+                                {
+                                    let (fx, fy) = r2_point(kk);
+                                    let (fx, fy) = ((fx + hx).fract(), (fy + hy).fract());
+                                    let k = kk as f64;
+                                    let (mx, my) = if motion > 0.0 {
+                                        let s = (k + 0.5) / nn - 0.5;
+                                        (motion_px[0] * s, motion_px[1] * s)
+                                    } else {
+                                        (0.0, 0.0)
+                                    };
+                                    let d = if o.exact_rays {
+                                        ray(lens, x - 0.5 + fx - mx, y - 0.5 + fy - my)
+                                    } else {
+                                        // Bilinear in the corner rays (extrapolated by the motion
+                                        // offset, a few pixels at most).
+                                        let (gx, gy) = (fx - mx, fy - my);
+                                        Some(
+                                            (c00 * (1.0 - gx) + c10 * gx) * (1.0 - gy)
+                                                + (c01 * (1.0 - gx) + c11 * gx) * gy,
+                                        )
+                                    };
+                                    sum += d.map_or(bg, |d| shade(&d, &pix, o, bg));
+                                }
+                            }
+                            sum / nn
+                        };
+                        line[xi as usize] = val as f32;
+                    }
+                }
+            }
+        });
+    out
+}
+
+/// The corner rays of one row of pixel corners (corner column `i` at x = i − ½, corner row
+/// `row` at y = row − ½), unprojected lazily: `None` not computed yet, `Some(None)` no ray.
+struct CornerRow {
+    row: Option<usize>,
+    rays: Vec<Option<Option<Vector3<f64>>>>,
+    touched: Vec<(usize, usize)>,
+}
+
+impl CornerRow {
+    fn new(w: usize) -> CornerRow {
+        CornerRow {
+            row: None,
+            rays: vec![None; w + 1],
+            touched: Vec::new(),
+        }
+    }
+
+    /// Forgets the rays and makes this the buffer of corner row `row`.
+    fn reset(&mut self, row: usize) {
+        for &(a, b) in &self.touched {
+            self.rays[a..=b].fill(None);
+        }
+        self.touched.clear();
+        self.row = Some(row);
+    }
+
+    /// Unprojects the corners `a..=b` (at height `y`, px) not computed yet.
+    fn fill<L: LensModel>(&mut self, lens: &L, a: usize, b: usize, y: f64) {
+        let b = b.min(self.rays.len() - 1);
+        if a > b {
             return;
         }
-        // Merge the x intervals of the candidates.
-        let mut iv: Vec<(i64, i64)> = cands.iter().map(|c| (c.x0, c.x1)).collect();
-        iv.sort_unstable();
-        let mut merged: Vec<(i64, i64)> = Vec::new();
-        for (a, b) in iv {
-            match merged.last_mut() {
-                Some(m) if a <= m.1 + 1 => m.1 = m.1.max(b),
-                _ => merged.push((a, b)),
+        for (i, slot) in self.rays[a..=b].iter_mut().enumerate() {
+            if slot.is_none() {
+                *slot = Some(ray(lens, (a + i) as f64 - 0.5, y));
             }
         }
-        let y = row as f64;
-        let mut pix: Vec<&CamPrint> = Vec::with_capacity(cands.len());
-        for (a, b) in merged {
-            let len = (b - a + 2) as usize;
-            let top: Vec<Option<Vector3<f64>>> = (0..len)
-                .map(|i| ray(lens, a as f64 - 0.5 + i as f64, y - 0.5))
-                .collect();
-            let bot: Vec<Option<Vector3<f64>>> = (0..len)
-                .map(|i| ray(lens, a as f64 - 0.5 + i as f64, y + 0.5))
-                .collect();
-            for xi in a..=b {
-                let i = (xi - a) as usize;
-                let (Some(c00), Some(c10), Some(c01), Some(c11)) =
-                    (top[i], top[i + 1], bot[i], bot[i + 1])
-                else {
-                    continue;
-                };
-                pix.clear();
-                pix.extend(cands.iter().copied().filter(|c| c.x0 <= xi && xi <= c.x1));
-                if pix.is_empty() {
-                    continue;
-                }
-                let x = xi as f64;
-                let centre = if o.exact_rays {
-                    ray(lens, x, y).unwrap_or((c00 + c10 + c01 + c11) / 4.0)
-                } else {
-                    (c00 + c10 + c01 + c11) / 4.0
-                };
-                // Is a boundary near? Compare with the footprint of the pixel on each plane.
-                let mut edge = motion > 0.0;
-                if !edge {
-                    for c in &pix {
-                        if let (
-                            Some((_, u, v)),
-                            Some((_, u0, v0)),
-                            Some((_, u1, v1)),
-                            Some((_, u2, v2)),
-                        ) = (c.hit(&centre), c.hit(&c00), c.hit(&c11), c.hit(&c10))
-                        {
-                            let foot = (u1 - u0).hypot(v1 - v0).max((u2 - u0).hypot(v2 - v0));
-                            if c.print.boundary_distance(u, v) < 1.5 * foot.max(1e-12) {
-                                edge = true;
-                                break;
-                            }
-                        } else {
-                            edge = true;
-                            break;
-                        }
-                    }
-                }
-                let val = if !edge {
-                    shade(&centre, &pix, o, bg)
-                } else {
-                    let mut sum = 0.0;
-                    let nn = (n * n) as f64;
-                    let (hx, hy) = pixel_shift(xi, yi);
-                    for kk in 0..n * n {
-                        {
-                            let (fx, fy) = r2_point(kk);
-                            let (fx, fy) = ((fx + hx).fract(), (fy + hy).fract());
-                            let k = kk as f64;
-                            let (mx, my) = if motion > 0.0 {
-                                let s = (k + 0.5) / nn - 0.5;
-                                (motion_px[0] * s, motion_px[1] * s)
-                            } else {
-                                (0.0, 0.0)
-                            };
-                            let d = if o.exact_rays {
-                                ray(lens, x - 0.5 + fx - mx, y - 0.5 + fy - my)
-                            } else {
-                                // Bilinear in the corner rays (extrapolated by the motion
-                                // offset, a few pixels at most).
-                                let (gx, gy) = (fx - mx, fy - my);
-                                Some(
-                                    (c00 * (1.0 - gx) + c10 * gx) * (1.0 - gy)
-                                        + (c01 * (1.0 - gx) + c11 * gx) * gy,
-                                )
-                            };
-                            sum += d.map_or(bg, |d| shade(&d, &pix, o, bg));
-                        }
-                    }
-                    sum / nn
-                };
-                line[xi as usize] = val as f32;
-            }
-        }
-    });
-    out
+        self.touched.push((a, b));
+    }
+
+    #[inline]
+    fn get(&self, i: usize) -> Option<Vector3<f64>> {
+        self.rays.get(i).copied().flatten().flatten()
+    }
 }
 
 /// Point `k` of the R2 low-discrepancy sequence in the unit square (Roberts 2018): a
@@ -663,9 +734,10 @@ fn blur_regions(img: &mut [f32], w: usize, h: usize, sigma: f64, boxes: &[(i64, 
     };
     let (mask, tw) = tile_mask(boxes, w, h, 2 * rad + 2);
     let ts = 32usize;
-    let src = img.to_vec();
-    // Horizontal pass into `tmp`.
-    let mut tmp = src.clone();
+    // Horizontal pass into `tmp` (a copy, so that pixels outside the marked tiles keep their
+    // value), vertical pass from `tmp` back into `img`.
+    let mut tmp = img.to_vec();
+    let src: &[f32] = img;
     tmp.par_chunks_mut(w).enumerate().for_each(|(y, line)| {
         let ty = y / ts;
         for tx in 0..tw {
