@@ -29,6 +29,7 @@ pub mod cage;
 pub mod calib;
 pub mod camera;
 pub mod detect;
+pub mod font;
 pub mod geom;
 pub mod georef;
 pub mod io_util;
