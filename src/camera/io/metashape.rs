@@ -54,16 +54,7 @@ pub(crate) fn read(
     file: &str,
     opts: &ReadOptions,
 ) -> Result<CameraFile, CameraFileError> {
-    let doc = roxmltree::Document::parse(text).map_err(|e| {
-        let pos = e.pos();
-        CameraFileError::Syntax {
-            file: file.to_string(),
-            line: pos.row as usize,
-            column: pos.col as usize,
-            expected: "well-formed XML".into(),
-            found: e.to_string(),
-        }
-    })?;
+    let doc = super::parse_xml(text, file)?;
     let root = doc.root_element();
     // A Metashape project's sensor holds <calibration> inside; accept a bare one or the first.
     let calib = if root.tag_name().name() == "calibration" {

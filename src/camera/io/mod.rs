@@ -614,6 +614,23 @@ pub(crate) const OPENCV_DIST_NAMES: [&str; 14] = [
 ];
 
 /// A label for error messages.
+/// Parses an XML camera file; a syntax error names the file, line and column.
+pub(crate) fn parse_xml<'a>(
+    text: &'a str,
+    file: &str,
+) -> Result<roxmltree::Document<'a>, CameraFileError> {
+    roxmltree::Document::parse(text).map_err(|e| {
+        let pos = e.pos();
+        CameraFileError::Syntax {
+            file: file.to_string(),
+            line: pos.row as usize,
+            column: pos.col as usize,
+            expected: "well-formed XML".into(),
+            found: e.to_string(),
+        }
+    })
+}
+
 pub(crate) fn model_label(lens: &AnyLens) -> String {
     match lens {
         AnyLens::Pinhole(_) => "pinhole".into(),

@@ -41,16 +41,7 @@ pub(crate) fn read_xml(
     file: &str,
     opts: &ReadOptions,
 ) -> Result<CameraFile, CameraFileError> {
-    let doc = roxmltree::Document::parse(text).map_err(|e| {
-        let pos = e.pos();
-        CameraFileError::Syntax {
-            file: file.to_string(),
-            line: pos.row as usize,
-            column: pos.col as usize,
-            expected: "well-formed XML".into(),
-            found: e.to_string(),
-        }
-    })?;
+    let doc = super::parse_xml(text, file)?;
     let root = doc.root_element();
     if root.tag_name().name() != "opencv_storage" {
         let pos = doc.text_pos_at(root.range().start);
