@@ -597,8 +597,19 @@ fn exif_fields_are_written() {
     ]);
     assert_eq!(o.status.code(), Some(0));
     let v = read_json(&out);
-    let e = &v["images"][0]["exif"];
-    assert_eq!(v["images"][0]["path"].as_str(), Some(s(&p)));
+    // Images are listed sorted by path, so where the one with EXIF lands depends on
+    // where the checkout and the temporary directory are: look both up by path.
+    let by_path = |q: &std::path::Path| {
+        v["images"]
+            .as_array()
+            .expect("images")
+            .iter()
+            .find(|i| i["path"].as_str() == Some(s(q)))
+            .unwrap_or_else(|| panic!("{} not in the output", q.display()))
+    };
+    let with_exif = by_path(&p);
+    let without = by_path(&bare);
+    let e = &with_exif["exif"];
     assert_eq!(e["time"], "2026-02-01T11:00:00.125+01:00");
     assert_eq!(e["focal_length_mm"].as_f64(), Some(35.0));
     assert_eq!(e["make"], "Canon");
@@ -606,9 +617,9 @@ fn exif_fields_are_written() {
     assert_eq!(e["camera"], "Canon EOS 5D Mark IV");
     assert_eq!(e["serial"], "SN-4711");
     // Detection is unaffected by the metadata.
-    assert_eq!(v["images"][0]["targets"].as_array().map(Vec::len), Some(54));
+    assert_eq!(with_exif["targets"].as_array().map(Vec::len), Some(54));
     // An image without EXIF: every field present and null.
-    let e = &v["images"][1]["exif"];
+    let e = &without["exif"];
     for k in [
         "time",
         "focal_length_mm",
