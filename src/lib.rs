@@ -37,4 +37,5 @@ pub mod pos;
 pub mod project;
 pub mod report;
 pub mod sim;
+pub mod system;
 pub mod targets;

@@ -17,4 +17,5 @@ mod pos;
 mod project;
 mod report;
 mod sim;
+mod system;
 mod targets;

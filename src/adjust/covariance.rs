@@ -234,20 +234,42 @@ pub fn statistics(problem: &Problem, o: &StatisticsOptions) -> Result<Statistics
 
     let mut sys = System::new(&st, LinearSolverType::DenseSchur, usize::MAX, 1)?;
     sys.assemble(&st, &ev, false, 0.0, f64::INFINITY);
-    if !sys.solve(&st, 0.0) {
+    if !sys.reduce(&st, 0.0) {
         return Err(AdjustError::Singular {
-            reason: "a point block or the reduced system is not positive definite".into(),
+            reason: "a point block is not positive definite".into(),
         });
     }
     let nc = st.nc;
     let mut q = Mat::<f64>::zeros(nc, nc);
     if nc > 0 {
-        let s = sys.dense_s(&st);
+        // Jacobi-scaled inverse: S = D·S_s·D with D = sqrt(diag S), so that parameters of
+        // very different units (px, m, rad) do not spoil the factorisation.
+        let mut s = sys.dense_s(&st);
+        let d: Vec<f64> = (0..nc)
+            .map(|c| {
+                let v = s[(c, c)];
+                if v.is_finite() && v > 0.0 {
+                    v.sqrt()
+                } else {
+                    1.0
+                }
+            })
+            .collect();
+        for c in 0..nc {
+            for r in 0..nc {
+                s[(r, c)] /= d[r] * d[c];
+            }
+        }
         let llt = s.llt(Side::Lower).map_err(|e| AdjustError::Singular {
-            reason: format!("reduced system: {e:?}"),
+            reason: format!("the reduced system is not positive definite: {e:?}"),
         })?;
         use faer::linalg::solvers::DenseSolveCore;
         q = llt.inverse();
+        for c in 0..nc {
+            for r in 0..nc {
+                q[(r, c)] /= d[r] * d[c];
+            }
+        }
         for c in 0..nc {
             if st.cam_fixed[c] {
                 for k in 0..nc {

@@ -802,6 +802,19 @@ impl System {
     /// Solves the damped system for λ = `mu`; the scaled step is left in `xc`, `xp`.
     /// Returns `false` if a factorisation failed (not positive definite).
     pub(crate) fn solve(&mut self, st: &Structure, mu: f64) -> bool {
+        if !self.reduce(st, mu) {
+            return false;
+        }
+        self.xc.copy_from_slice(&self.rhs);
+        if st.nc > 0 && !self.factor_and_solve(st) {
+            return false;
+        }
+        self.back_substitute(st)
+    }
+
+    /// Eliminates the points for λ = `mu`: V⁻¹, E = V⁻¹Wᵀ, and the reduced system S with its
+    /// right-hand side. Returns `false` if a point block is not positive definite.
+    pub(crate) fn reduce(&mut self, st: &Structure, mu: f64) -> bool {
         // Points: (V + μD)⁻¹, E = V⁻¹Wᵀ, V⁻¹g.
         let vinvp = SyncPtr(self.vinv.as_mut_ptr());
         let ep = SyncPtr(self.e.as_mut_ptr());
@@ -924,11 +937,11 @@ impl System {
                 }
             }
         }
-        self.xc.copy_from_slice(&self.rhs);
-        if st.nc > 0 && !self.factor_and_solve(st) {
-            return false;
-        }
-        // Back-substitution: δp = −V⁻¹g_p − E δc.
+        true
+    }
+
+    /// Back-substitution after the reduced solve: δp = −V⁻¹g_p − E δc.
+    fn back_substitute(&mut self, st: &Structure) -> bool {
         let xpp = SyncPtr(self.xp.as_mut_ptr());
         let (e, vg, xc) = (&self.e, &self.vg, &self.xc);
         (0..st.pt_block.len()).into_par_iter().for_each(|p| {
