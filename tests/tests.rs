@@ -18,4 +18,5 @@ mod project;
 mod report;
 mod sim;
 mod system;
+mod system_cli;
 mod targets;

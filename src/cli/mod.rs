@@ -7,10 +7,12 @@ mod bal;
 mod calibrate;
 mod camera;
 mod compare;
+mod demo;
 mod detect;
 mod init;
 mod report;
 mod simulate;
+mod system;
 mod targets;
 
 use clap::{Parser, Subcommand};
@@ -35,12 +37,18 @@ pub struct Cli {
 
 #[derive(Subcommand, Debug)]
 enum Command {
+    /// The seed's experiments on simulated data, no input needed (start here).
+    Demo(demo::DemoArgs),
     /// Simulate a calibration dataset: images, POS, cage, true camera, truth.json.
     Simulate(simulate::SimulateArgs),
     /// Detect coded targets and chessboard corners in images; write JSON or CSV.
     Detect(detect::DetectArgs),
     /// Calibrate a camera from detections of a cage: camera files, calibration.json, report.
     CalibrateCamera(calibrate::CalibrateArgs),
+    /// Calibrate boresight, lever arm and camera from a project file (the seed's methods).
+    Calibrate(system::CalibrateArgs),
+    /// Direct georeferencing with a calibration: the seed's checkpoint tables.
+    Georef(system::GeorefArgs),
     /// Projection difference of two camera files (mrcal's projection_diff), with figures.
     Compare(compare::CompareArgs),
     /// Camera files: show, convert, project, unproject.
@@ -70,5 +78,8 @@ pub fn run() -> anyhow::Result<ExitCode> {
         Command::Detect(a) => detect::run(a, cli.quiet),
         Command::Compare(a) => compare::run(a, cli.quiet),
         Command::CalibrateCamera(a) => calibrate::run(a, cli.quiet),
+        Command::Demo(a) => demo::run(a, cli.quiet),
+        Command::Calibrate(a) => system::run_calibrate(&a, cli.quiet),
+        Command::Georef(a) => system::run_georef(&a, cli.quiet),
     }
 }

@@ -90,7 +90,7 @@ fn parse_size(s: &str) -> Result<(u32, u32), String> {
 }
 
 /// The default true camera at `w × h`.
-fn default_camera(w: u32, h: u32) -> anyhow::Result<Camera> {
+pub(crate) fn default_camera(w: u32, h: u32) -> anyhow::Result<Camera> {
     let s = f64::from(w) / 3000.0;
     let lens = OpenCv::new(
         2333.3 * s,

@@ -401,6 +401,9 @@ pub struct ProjectAdjustment {
     pub time_latency_free: bool,
     /// Iteration limit (1 … 10 000).
     pub max_iterations: u32,
+    /// Correlation time τ of the POS errors, s (≥ 0; 0: independent epochs): consecutive
+    /// exposures are weighted as a first-order Gauss–Markov process, `exp(−Δt/τ)`.
+    pub pos_correlation_time_s: f64,
 }
 
 /// Validated `[outputs]`.
@@ -1504,6 +1507,16 @@ impl Ctx<'_> {
                 )
             }
         };
+        let pos_correlation_time_s = self.finite(
+            af("pos_correlation_time_s"),
+            a.pos_correlation_time_s.unwrap_or(0.0),
+        )?;
+        if pos_correlation_time_s < 0.0 {
+            return Err(self.invalid(
+                af("pos_correlation_time_s"),
+                format!("must be ≥ 0, got {pos_correlation_time_s}"),
+            ));
+        }
         Ok(ProjectAdjustment {
             method,
             robust_loss,
@@ -1512,6 +1525,7 @@ impl Ctx<'_> {
             time_latency_s,
             time_latency_free: a.time_latency_free.unwrap_or(false),
             max_iterations,
+            pos_correlation_time_s,
         })
     }
 

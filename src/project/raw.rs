@@ -251,6 +251,8 @@ pub struct AdjustmentSection {
     pub time_latency_free: Option<bool>,
     /// Iteration limit. Default 50.
     pub max_iterations: Option<i64>,
+    /// Correlation time of the POS errors, s (0: independent). Default 0.
+    pub pos_correlation_time_s: Option<f64>,
 }
 
 /// `[outputs]`.

@@ -119,6 +119,9 @@ time_latency_s = 0.0
 time_latency_free = false
 # Iteration limit, 1 … 10000. Default 50.
 max_iterations = 50
+# Correlation time of the POS errors, seconds (first-order Gauss–Markov weighting of
+# consecutive exposures; 0 treats them as independent). Default 0.
+pos_correlation_time_s = 0.0
 
 [outputs]
 # Calibrated camera formats: opencv, opencv-xml, mrcal, metashape, colmap, json.

@@ -30,7 +30,9 @@
 
 mod integrated;
 pub mod output;
+pub mod project;
 pub(crate) mod residuals;
+pub mod run;
 pub mod simulated;
 mod twostep;
 

@@ -1,0 +1,213 @@
+//! Running a system calibration end to end and writing its results: shared by
+//! `boresight calibrate PROJECT.toml`, `boresight georef` and `boresight demo`.
+
+use std::path::{Path, PathBuf};
+
+use serde::Serialize;
+
+use super::{IntegratedResult, PointRole, SurveyedPoint, SystemImage, TwoStepResult};
+use crate::calib::result::{RigCalibration, SystemCalibration};
+use crate::geom::LocalTangentFrame;
+use crate::georef::{
+    direct_georeference, Checkpoint, GeorefError, GeorefOptions, GeorefRun, ImageObs, ImuPose,
+    PointObs,
+};
+use crate::io_util::{write_atomic, OutputError};
+use crate::report::data::{CheckpointResidual, PointRole as ReportRole};
+use crate::report::stats::{checkpoint_tables, StatsTable};
+use crate::report::table::{tables_to_csv, tables_to_json, tables_to_markdown, tables_to_text};
+
+/// The images as direct georeferencing takes them (labels as decimal strings).
+#[must_use]
+pub fn georef_images(images: &[SystemImage]) -> Vec<ImageObs> {
+    images
+        .iter()
+        .map(|i| ImageObs {
+            image: i.name.clone(),
+            camera: i.camera,
+            pose: ImuPose {
+                geodetic: i.pos.geodetic,
+                roll_rad: i.pos.roll_rad,
+                pitch_rad: i.pos.pitch_rad,
+                heading_rad: i.pos.heading_rad,
+                sigma: Some(i.pos.sigma),
+            },
+            observations: i
+                .points
+                .iter()
+                .map(|q| PointObs {
+                    label: q.label.to_string(),
+                    x_px: q.x_px,
+                    y_px: q.y_px,
+                    sigma_px: q.sigma_px,
+                })
+                .collect(),
+        })
+        .collect()
+}
+
+/// Every surveyed point as a checkpoint of direct georeferencing (no point is used as
+/// control there: the poses come from the POS and the calibration alone).
+#[must_use]
+pub fn georef_checkpoints(points: &[SurveyedPoint]) -> Vec<Checkpoint> {
+    points
+        .iter()
+        .map(|p| Checkpoint {
+            label: p.label.to_string(),
+            position_map_m: p.position_map_m,
+            sigma_m: match p.role {
+                PointRole::Control { sigma_m } => nalgebra::Vector3::from(sigma_m),
+                PointRole::Check => nalgebra::Vector3::zeros(),
+            },
+        })
+        .collect()
+}
+
+/// Direct georeferencing with `calibs` (one per camera, in camera order) and the seed's
+/// tables: per stereo model and overall (Mean, Min, Max, Std Dev, RMS of dX, dY, dZ).
+///
+/// # Errors
+/// As [`direct_georeference`].
+pub fn georeference(
+    frame: &LocalTangentFrame,
+    calibs: &[SystemCalibration],
+    images: &[SystemImage],
+    points: &[SurveyedPoint],
+    opts: &GeorefOptions,
+) -> Result<(GeorefRun, Vec<StatsTable>), GeorefError> {
+    let run = direct_georeference(
+        frame,
+        calibs,
+        &georef_images(images),
+        &georef_checkpoints(points),
+        opts,
+    )?;
+    let rows: Vec<CheckpointResidual> = run.residuals.iter().map(|r| r.to_report()).collect();
+    let tables = checkpoint_tables(&rows);
+    Ok((run, tables))
+}
+
+/// The bundle's own checkpoint and control residuals (adjusted − surveyed) as the seed's
+/// tables.
+#[must_use]
+pub fn bundle_point_tables(r: &IntegratedResult) -> Vec<StatsTable> {
+    let rows: Vec<CheckpointResidual> = r
+        .points
+        .iter()
+        .filter_map(|p| {
+            let s = p.surveyed_map_m?;
+            Some(CheckpointResidual {
+                label: p.label.to_string(),
+                role: if p.role == "control" {
+                    ReportRole::Control
+                } else {
+                    ReportRole::Check
+                },
+                model: None,
+                x_m: s[0],
+                y_m: s[1],
+                z_m: s[2],
+                dx_m: p.position_map_m[0] - s[0],
+                dy_m: p.position_map_m[1] - s[1],
+                dz_m: p.position_map_m[2] - s[2],
+            })
+        })
+        .collect();
+    checkpoint_tables(&rows)
+}
+
+/// The result file: one camera as a [`SystemCalibration`] JSON object, several as a
+/// [`RigCalibration`].
+///
+/// # Errors
+/// Serialisation errors.
+pub fn result_json(calibs: &[SystemCalibration]) -> Result<String, crate::calib::CalibResultError> {
+    if calibs.len() == 1 {
+        calibs[0].to_json_string()
+    } else {
+        RigCalibration {
+            cameras: calibs.to_vec(),
+        }
+        .to_json_string()
+    }
+}
+
+/// What one method produced, for writing.
+#[derive(Debug, Clone, Serialize)]
+#[serde(tag = "method", content = "result", rename_all = "snake_case")]
+pub enum MethodResult {
+    /// Method 2.
+    Integrated(Box<IntegratedResult>),
+    /// Method 1, one result per camera.
+    TwoStep(Vec<TwoStepResult>),
+}
+
+impl MethodResult {
+    /// The calibrations, one per camera.
+    #[must_use]
+    pub fn calibrations(&self) -> Vec<SystemCalibration> {
+        match self {
+            Self::Integrated(r) => r.calibrations.clone(),
+            Self::TwoStep(v) => v.iter().map(|r| r.calibration.clone()).collect(),
+        }
+    }
+
+    /// The method's name.
+    #[must_use]
+    pub fn name(&self) -> &'static str {
+        match self {
+            Self::Integrated(_) => "integrated",
+            Self::TwoStep(_) => "two_step",
+        }
+    }
+}
+
+/// Writes the results of a method into `dir` (atomically; existing files only with
+/// `force`): `result.json` (the calibration contract), `details.json` (everything the method
+/// returned), `eo.csv` (ω-φ-κ exterior orientations, Integrated only: the adjusted poses),
+/// `mount_arcmin.txt` (Applanix form), `tables.{txt,md,csv,json}` of the given tables.
+/// Returns the files written.
+///
+/// # Errors
+/// [`OutputError`] naming the file.
+pub fn write_method_outputs(
+    dir: &Path,
+    result: &MethodResult,
+    tables: &[StatsTable],
+    force: bool,
+) -> Result<Vec<PathBuf>, OutputError> {
+    let mut written = Vec::new();
+    let mut put = |name: &str, text: &str| -> Result<(), OutputError> {
+        let p = dir.join(name);
+        write_atomic(&p, text.as_bytes(), force)?;
+        written.push(p);
+        Ok(())
+    };
+    let calibs = result.calibrations();
+    let json = result_json(&calibs).map_err(|e| OutputError::Io {
+        path: dir.join("result.json"),
+        source: std::io::Error::other(e.to_string()),
+    })?;
+    put("result.json", &json)?;
+    let details = serde_json::to_string_pretty(result).map_err(|e| OutputError::Io {
+        path: dir.join("details.json"),
+        source: std::io::Error::other(e.to_string()),
+    })?;
+    put("details.json", &details)?;
+    if let MethodResult::Integrated(r) = result {
+        let csv = super::output::opk_csv(r.images.iter().map(|i| (i.name.as_str(), &i.pose)));
+        put("eo.csv", &csv)?;
+    }
+    let mut mount = String::new();
+    for c in &calibs {
+        mount.push_str(&super::output::mount_arcmin_text(c));
+    }
+    put("mount_arcmin.txt", &mount)?;
+    if !tables.is_empty() {
+        put("tables.txt", &tables_to_text(tables, 4))?;
+        put("tables.md", &tables_to_markdown(tables, 4))?;
+        put("tables.csv", &tables_to_csv(tables))?;
+        put("tables.json", &tables_to_json(tables))?;
+    }
+    Ok(written)
+}
