@@ -121,6 +121,11 @@ pub struct ImageDetections {
     /// Why the image could not be processed; absent on success.
     #[serde(skip_serializing_if = "Option::is_none", default)]
     pub error: Option<String>,
+    /// The labelling of the uncoded dots from a cage ([`super::label::label_uncoded`]):
+    /// resection, unlabelled dots, unseen and ambiguous cage targets; absent when no cage
+    /// was given.
+    #[serde(skip_serializing_if = "Option::is_none", default)]
+    pub labelling: Option<super::label::LabelReport>,
 }
 
 /// A whole detection output file: `{"images": [...]}`.
@@ -460,6 +465,7 @@ impl DetectionOutput {
                     super::DetectionKind::Coded => "coded",
                     super::DetectionKind::Uncoded => "uncoded",
                     super::DetectionKind::Chessboard => "chessboard",
+                    super::DetectionKind::Groundmark => "groundmark",
                 };
                 s.push_str(&format!(
                     "{},{},{},{},{},{},{},{},{},{},{},{}\n",

@@ -44,6 +44,10 @@
 //!    eccentricity correction (ring radius k dot radii) was applied.
 //!
 //! Chessboards: [`detect_chessboard`] (see [`chessboard`] for the corner order).
+//!
+//! Uncoded cage targets: [`label::label_uncoded`] labels the dots from a cage after resecting
+//! the image from its coded targets. Ground marks in aerial images:
+//! [`ground::locate_ground_marks`] from approximate exterior orientations.
 
 // `!(x > 0.0)` is used on purpose: it also rejects NaN.
 #![allow(clippy::neg_cmp_op_on_partial_ord)]
@@ -54,7 +58,9 @@ pub mod chessboard;
 mod coded;
 pub mod ellipse;
 pub mod exif;
+pub mod ground;
 mod image;
+pub mod label;
 pub mod overlay;
 
 pub use self::chessboard::{
@@ -118,6 +124,9 @@ pub enum DetectionKind {
     Uncoded,
     /// A chessboard inner corner (id = row-major corner index).
     Chessboard,
+    /// A ground mark in an aerial image (id = the mark's label), written `groundmark`.
+    #[serde(rename = "groundmark")]
+    Groundmark,
 }
 
 /// The code book of a ring-coded target family, as the detector needs it: the number of bits,

@@ -129,7 +129,7 @@ fn draw_detection(
     let colour = match d.kind {
         DetectionKind::Coded => GREEN,
         DetectionKind::Uncoded => CYAN,
-        DetectionKind::Chessboard => MAGENTA,
+        DetectionKind::Chessboard | DetectionKind::Groundmark => MAGENTA,
     };
     let c = map(d.x, d.y);
     let label = match (d.kind, d.id) {

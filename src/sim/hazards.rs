@@ -218,7 +218,7 @@ pub fn scenario_prints<L>(s: &Scenario<L>) -> Vec<(Print, PrintRole)> {
                     let (hw, hh) = text_half_size(text, cell_m);
                     Carrier::Rect(hw + cell_m, hh + cell_m)
                 }
-                PrintPattern::Plate { .. } => Carrier::Disc(r),
+                PrintPattern::Plate { .. } | PrintPattern::Cross { .. } => Carrier::Disc(r),
             };
             out.push((
                 Print {

@@ -132,6 +132,14 @@ pub enum PrintPattern {
         /// Side of one font pixel, metres.
         cell_m: f64,
     },
+    /// A filled dark cross (a "+" of two bars along the print's x and y axes, centred), e.g.
+    /// a painted ground mark.
+    Cross {
+        /// Half the length of a bar (centre to tip), metres.
+        half_length_m: f64,
+        /// Half the width of a bar, metres.
+        half_width_m: f64,
+    },
     /// A uniform plate (an occluder).
     Plate {
         /// Reflectance.
@@ -191,6 +199,10 @@ impl Print {
                 (i + j).rem_euclid(2) == 0
             }
             PrintPattern::Text { text, cell_m } => text_is_dark_at(text, cell_m, u, v),
+            PrintPattern::Cross {
+                half_length_m: l,
+                half_width_m: w,
+            } => (u.abs() <= w && v.abs() <= l) || (v.abs() <= w && u.abs() <= l),
             PrintPattern::Plate { reflectance } => return reflectance,
         };
         if dark {
@@ -243,6 +255,14 @@ impl Print {
                 let fv = ((v + hh) / cell_m).fract().abs();
                 (fu.min(1.0 - fu) * cell_m).min(fv.min(1.0 - fv) * cell_m)
             }
+            PrintPattern::Cross {
+                half_length_m: l,
+                half_width_m: w,
+            } => {
+                // The boundary of the union lies on the two bars' boundaries: the smaller
+                // distance to those is a lower bound (safe: it only adds subsampling).
+                rect_boundary_distance(u, v, w, l).min(rect_boundary_distance(u, v, l, w))
+            }
             PrintPattern::Plate { .. } => f64::INFINITY,
         };
         carrier.min(pat)
@@ -270,6 +290,15 @@ impl Print {
                 out
             }
         }
+    }
+}
+
+/// Distance from (u, v) to the boundary of the centred rectangle of half sizes (a, b).
+fn rect_boundary_distance(u: f64, v: f64, a: f64, b: f64) -> f64 {
+    if u.abs() <= a && v.abs() <= b {
+        (a - u.abs()).min(b - v.abs())
+    } else {
+        (u.abs() - a).max(0.0).hypot((v.abs() - b).max(0.0))
     }
 }
 
