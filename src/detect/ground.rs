@@ -10,8 +10,8 @@
 //!    `sigma_factor · σ` with σ² the largest eigenvalue of `J Σ Jᵀ`, `J` the Jacobian (finite
 //!    differences) of `q₀` with respect to the pose perturbation (δc (m, map axes), δθ (rad, map
 //!    axes)) of [`MarkPose`] and `Σ` its covariance, or `diag(σ_pos², σ_angle²)` from the options.
-//! 3. **Coarse**: in the window the background is the median, the mark the darkest (or
-//!    brightest, by polarity) 1 %; pixels beyond the midway threshold form 4-connected
+//! 3. **Coarse**: in the window the background is the median, the mark level the value
+//!    exceeded (by polarity: darker or brighter) by a quarter of the predicted mark area; pixels beyond the midway threshold form 4-connected
 //!    components; those with an area of 0.3–3 × the predicted area are candidates, and the
 //!    one nearest `q₀` within the search radius is kept. A second candidate within the search
 //!    radius makes the mark ambiguous (not measured: never a guess).
@@ -276,6 +276,13 @@ fn project(
     let pc = r * (p - c);
     if !(pc.z > 0.0) {
         return None;
+    }
+    // Beyond the monotonic radius the distortion folds back: such points are not seen where
+    // the model puts them.
+    if let Some(rmax) = lens.monotonic_radius() {
+        if (pc.x / pc.z).hypot(pc.y / pc.z) > rmax {
+            return None;
+        }
     }
     lens.project(&pc).ok()
 }
@@ -556,8 +563,13 @@ fn measure(
     let sgn = if dark { -1.0f32 } else { 1.0 };
     let mut sorted: Vec<f32> = vals.iter().map(|v| sgn * v).collect();
     sorted.sort_by(f32::total_cmp);
-    let bg = sorted[sorted.len() / 2];
-    let peak = sorted[((sorted.len() as f64 * 0.995) as usize).min(sorted.len() - 1)];
+    let scale = ext / mark.shape.extent_m();
+    let want = mark.shape.area_m2() * scale * scale;
+    let n = sorted.len();
+    let bg = sorted[n / 2];
+    // The mark's level: the value exceeded by a quarter of the predicted mark area.
+    let k = ((0.25 * want).round() as usize).clamp(1, n - 1);
+    let peak = sorted[n - k];
     let contrast = peak - bg;
     if !(contrast >= o.min_contrast) {
         return Err(format!(
@@ -567,8 +579,6 @@ fn measure(
     }
     let thr = bg + 0.5 * contrast;
     let mask: Vec<bool> = vals.iter().map(|v| sgn * v > thr).collect();
-    let scale = ext / mark.shape.extent_m();
-    let want = mark.shape.area_m2() * scale * scale;
     let cands: Vec<Blob> = blobs(&mask, ww, wh)
         .into_iter()
         .filter(|b| {

@@ -211,12 +211,18 @@ pub struct Resection {
 
 impl Resection {
     /// Projects an object point through the resected camera (pose, focal scale, lens);
-    /// `None` behind the camera or outside the lens model.
+    /// `None` behind the camera, beyond the lens's monotonic radius or outside the model.
     #[must_use]
     pub fn project(&self, lens: &dyn LensModel, p_cage: &Vector3<f64>) -> Option<Point2<f64>> {
         let pc = self.cam_from_cage * p_cage + self.t_m;
         if !(pc.z > 0.0) {
             return None;
+        }
+        // Beyond the monotonic radius the distortion folds back: not seen there.
+        if let Some(rmax) = lens.monotonic_radius() {
+            if (pc.x / pc.z).hypot(pc.y / pc.z) > rmax {
+                return None;
+            }
         }
         let q = lens.project(&pc).ok()?;
         Some(self.axis_px + (q - self.axis_px) * self.focal_scale)
