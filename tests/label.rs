@@ -822,3 +822,305 @@ fn labelling_and_ground_marks_extend_the_json_contract() {
     let g = serde_json::to_value(DetectionKind::Groundmark).unwrap();
     assert_eq!(g, "groundmark");
 }
+
+// ---------------------------------------------------------------- command line
+
+fn detect_cli(args: &[&str]) -> std::process::Output {
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_boresight"))
+        .arg("detect")
+        .args(args)
+        .output()
+        .expect("run boresight");
+    eprintln!(
+        "boresight detect {}: {:?}\n{}",
+        args.join(" "),
+        out.status,
+        String::from_utf8_lossy(&out.stderr)
+    );
+    out
+}
+
+fn write_camera_yaml(path: &std::path::Path, lens: &AnyLens, w: u32, h: u32) {
+    use boresight::camera::io::{write_camera, CameraFormat, WriteOptions};
+    let cam = boresight::camera::Camera {
+        lens: lens.clone(),
+        width_px: w,
+        height_px: h,
+    };
+    let text = write_camera(&cam, CameraFormat::OpenCvYaml, &WriteOptions::default())
+        .unwrap()
+        .text;
+    std::fs::write(path, text).unwrap();
+}
+
+#[test]
+fn cli_labels_dots_from_a_cage() {
+    let dir = tempfile::tempdir().unwrap();
+    let s = terrestrial(3, false);
+    let prints = scenario_prints(&s);
+    let i = 3;
+    let pose = s.camera_pose(i).unwrap();
+    let only: Vec<Print> = prints.iter().map(|(p, _)| *p).collect();
+    let img = render_image(
+        &s.config.lens,
+        W,
+        H,
+        &RenderPose {
+            cam_from_world: pose.cam_from_world,
+            centre_world_m: pose.centre_world_m,
+        },
+        &only,
+        &effective_render_options(&s),
+        [0.0, 0.0],
+        s.config.seed,
+        i as u64 + 1,
+    );
+    let png = dir.path().join("img_0004.png");
+    std::fs::write(
+        &png,
+        boresight::sim::dataset::encode_png(&img, Vec::new()).unwrap(),
+    )
+    .unwrap();
+    let cage = dir.path().join("cage.toml");
+    boresight::cage::write_cage(&s.config.cage, &cage, false).unwrap();
+    let cam = dir.path().join("cam.yaml");
+    write_camera_yaml(&cam, &s.config.lens, W, H);
+    let out = dir.path().join("out.json");
+    let p = |x: &std::path::Path| x.to_str().unwrap().to_string();
+    let o = detect_cli(&[
+        &p(&png),
+        "--cage",
+        &p(&cage),
+        "--camera",
+        &p(&cam),
+        "--out",
+        &p(&out),
+    ]);
+    assert!(o.status.success());
+    let res = DetectionOutput::read(&out).unwrap();
+    let im = &res.images[0];
+    let rep = im.labelling.as_ref().unwrap();
+    assert!(rep.error.is_none(), "{:?}", rep.error);
+    // The same as the library on the same pixels, and right against the truth.
+    let sc = Scene {
+        dets: im
+            .targets
+            .iter()
+            .cloned()
+            .map(|mut d| {
+                if d.kind == DetectionKind::Uncoded {
+                    d.id = None;
+                }
+                d
+            })
+            .collect(),
+        truth: image_truth(&s, &prints, i).unwrap(),
+    };
+    let mut dets = sc.dets.clone();
+    let lib = label_uncoded(
+        &mut dets,
+        &s.config.cage,
+        &s.config.lens,
+        W,
+        H,
+        &LabelOptions::default(),
+    )
+    .unwrap();
+    assert_eq!(dets, im.targets);
+    assert_eq!(lib.unseen, rep.unseen);
+    let mut tally = Tally::default();
+    check_labels(&sc, &im.targets, rep, &s.config.cage, &mut tally, true);
+    assert!(tally.labelled >= 40, "{tally:?}");
+    // A camera of another size: the image is detected, not labelled, and says why.
+    let cam2 = dir.path().join("cam2.yaml");
+    write_camera_yaml(&cam2, &s.config.lens, 600, 400);
+    let out2 = dir.path().join("out2.json");
+    let o = detect_cli(&[
+        &p(&png),
+        "--cage",
+        &p(&cage),
+        "--camera",
+        &p(&cam2),
+        "--out",
+        &p(&out2),
+    ]);
+    assert!(o.status.success());
+    assert!(String::from_utf8_lossy(&o.stderr).contains("not labelled"));
+    let res = DetectionOutput::read(&out2).unwrap();
+    let e = res.images[0]
+        .labelling
+        .as_ref()
+        .unwrap()
+        .error
+        .clone()
+        .unwrap();
+    assert!(e.contains("camera is 600x400"), "{e}");
+    assert!(res.images[0]
+        .targets
+        .iter()
+        .all(|d| d.kind != DetectionKind::Uncoded || d.id.is_none()));
+    // Usage errors.
+    let o = detect_cli(&[
+        &p(&png),
+        "--cage",
+        &p(&cage),
+        "--out",
+        &p(&dir.path().join("o3.json")),
+    ]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("--camera"));
+    std::fs::write(
+        dir.path().join("bad.toml"),
+        "format = \"boresight-cage\"\nversion = 7\n",
+    )
+    .unwrap();
+    let o = detect_cli(&[
+        &p(&png),
+        "--cage",
+        &p(&dir.path().join("bad.toml")),
+        "--camera",
+        &p(&cam),
+        "--out",
+        &p(&dir.path().join("o4.json")),
+    ]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("bad.toml"));
+}
+
+#[test]
+fn cli_measures_ground_marks_from_a_pose_file() {
+    let dir = tempfile::tempdir().unwrap();
+    let s = airborne(9);
+    let prints = scenario_prints(&s);
+    let only: Vec<Print> = prints.iter().map(|(p, _)| *p).collect();
+    let p = |x: &std::path::Path| x.to_str().unwrap().to_string();
+    let mut g = Gauss(99);
+    let mut poses = Vec::new();
+    let mut images = Vec::new();
+    let mut truth = Vec::new();
+    let marks = visible_marks(&s, 1);
+    // One image: a crop around the first mark, measured with the crop's camera (a camera
+    // file of the crop size with the shifted principal point).
+    let (_, _, q0) = marks[0];
+    let (ox, oy) = (
+        q0.x.round() - f64::from(CROP / 2),
+        q0.y.round() - f64::from(CROP / 2),
+    );
+    let crop = lens(AF, AW, AH, ox, oy);
+    for (k, &(i, label, _)) in marks.iter().enumerate().take(1) {
+        let pose = s.camera_pose(i).unwrap();
+        let img = render_image(
+            &crop,
+            CROP,
+            CROP,
+            &RenderPose {
+                cam_from_world: pose.cam_from_world,
+                centre_world_m: pose.centre_world_m,
+            },
+            &only,
+            &effective_render_options(&s),
+            [0.0, 0.0],
+            9,
+            k as u64 + 1,
+        );
+        let name = format!("mark_{k}.png");
+        std::fs::write(
+            dir.path().join(&name),
+            boresight::sim::dataset::encode_png(&img, Vec::new()).unwrap(),
+        )
+        .unwrap();
+        let mp = perturbed(&pose, &mut g);
+        let t = -(mp.cam_from_world * mp.centre_map_m);
+        let rows: Vec<Vec<f64>> = (0..3)
+            .map(|r| (0..3).map(|c| mp.cam_from_world[(r, c)]).collect())
+            .collect();
+        poses.push(serde_json::json!({"name": name, "cam_from_world": {"rotation": rows, "translation": [t.x, t.y, t.z]}, "sigma_position_m": 0.03, "sigma_angle_deg": 0.005}));
+        images.push(p(&dir.path().join(&name)));
+        truth.push((
+            label,
+            crop.project(&pose.to_cam(&s.config.cage.target(label).unwrap().xyz_m))
+                .unwrap(),
+        ));
+    }
+    let poses_path = dir.path().join("poses.json");
+    std::fs::write(
+        &poses_path,
+        serde_json::json!({"images": poses}).to_string(),
+    )
+    .unwrap();
+    let field = dir.path().join("field.toml");
+    boresight::cage::write_cage(&s.config.cage, &field, false).unwrap();
+    let cam = dir.path().join("cam.yaml");
+    write_camera_yaml(&cam, &crop, CROP, CROP);
+    let out = dir.path().join("marks.json");
+    let mut args: Vec<String> = images.clone();
+    for a in [
+        "--marks",
+        &p(&field),
+        "--poses",
+        &p(&poses_path),
+        "--camera",
+        &p(&cam),
+        "--out",
+        &p(&out),
+    ] {
+        args.push(a.to_string());
+    }
+    let argv: Vec<&str> = args.iter().map(String::as_str).collect();
+    let o = detect_cli(&argv);
+    assert!(o.status.success());
+    let res = DetectionOutput::read(&out).unwrap();
+    assert_eq!(res.images.len(), truth.len());
+    for (im, (label, q)) in res.images.iter().zip(&truth) {
+        let gm = im.ground_marks.as_ref().unwrap();
+        assert!(gm.error.is_none() && gm.found >= 1, "{gm:?}");
+        let d = im
+            .targets
+            .iter()
+            .find(|d| d.kind == DetectionKind::Groundmark && d.id == Some(*label))
+            .unwrap();
+        let e = (d.x - q.x).hypot(d.y - q.y);
+        assert!(e < 0.06, "{}: mark {label} off by {e} px", im.path);
+    }
+    let v: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&out).unwrap()).unwrap();
+    assert_eq!(v["images"][0]["targets"][0]["kind"], "groundmark");
+    // A pose file without this image, and a corrupt pose file.
+    std::fs::write(&poses_path, r#"{"images": []}"#).unwrap();
+    let out2 = dir.path().join("m2.json");
+    let o = detect_cli(&[
+        &images[0],
+        "--marks",
+        &p(&field),
+        "--poses",
+        &p(&poses_path),
+        "--camera",
+        &p(&cam),
+        "--out",
+        &p(&out2),
+    ]);
+    assert!(o.status.success());
+    let res = DetectionOutput::read(&out2).unwrap();
+    assert!(res.images[0]
+        .ground_marks
+        .as_ref()
+        .unwrap()
+        .error
+        .as_ref()
+        .unwrap()
+        .contains("no pose"));
+    std::fs::write(&poses_path, "{\"images\": [{\"name\": 3}]}").unwrap();
+    let o = detect_cli(&[
+        &images[0],
+        "--marks",
+        &p(&field),
+        "--poses",
+        &p(&poses_path),
+        "--camera",
+        &p(&cam),
+        "--out",
+        &p(&dir.path().join("m3.json")),
+    ]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("poses.json:1:"));
+}

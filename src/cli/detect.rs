@@ -1,16 +1,29 @@
 //! `boresight detect IMAGES... --out OUT.json`: coded targets and chessboard corners in image
-//! files, written in the detection output contract (library: `boresight::detect::batch`).
+//! files, written in the detection output contract (library: `boresight::detect::batch`);
+//! with `--cage` the uncoded dots are labelled from the cage (`boresight::detect::label`),
+//! with `--marks --poses` ground marks are measured (`boresight::detect::ground`).
 //!
 //! Exit codes: 0 when every image was processed, 1 when some image failed (its entry carries
 //! an `"error"`, and stderr names the file), 2 on usage errors and when the output cannot be
-//! written.
+//! written. An image that cannot be labelled (too few coded targets, a camera that does not
+//! fit) or has no pose is not a failure: its `labelling.error` / `ground_marks.error` says
+//! why, and stderr warns.
 use anyhow::Context;
+use boresight::cage::{read_cage, Cage};
+use boresight::camera::io::{read_camera, ReadOptions};
+use boresight::camera::Camera;
 use boresight::detect::batch::{
-    detect_image_file_with, merge_outputs, sorted_paths, BatchOptions, DetectionOutput,
+    detect_image_file_post, merge_outputs, sorted_paths, BatchOptions, DetectionOutput,
     ImageDetections, Shard,
 };
+use boresight::detect::ground::{
+    locate_ground_marks, marks_from_cage, read_poses, GroundMark, GroundMarkOptions,
+    GroundMarkReport, MarkPose,
+};
+use boresight::detect::label::{label_uncoded, pinhole_from_exif, LabelOptions, LabelReport};
 use boresight::detect::overlay::write_overlay;
 use boresight::detect::{ChessboardOptions, CodeBook, DetectOptions};
+use boresight::detect::{DetectionResult, GrayImageF32};
 use boresight::io_util::write_text_atomic;
 use boresight::targets::Family;
 use rayon::prelude::*;
@@ -68,6 +81,160 @@ pub struct DetectArgs {
     /// Minimum contrast between dot and background, 8-bit intensity units.
     #[arg(long, default_value_t = 12.0)]
     pub min_contrast: f32,
+    /// Labelling and ground-mark options.
+    #[command(flatten)]
+    pub extra: Box<LabelMarkArgs>,
+}
+
+/// `boresight detect` options for labelling (`--cage`) and ground marks (`--marks`).
+#[derive(clap::Args, Debug)]
+pub struct LabelMarkArgs {
+    /// Label the uncoded dots from this cage file (calib-cages/*.toml format): each image is
+    /// resected from its coded targets and the cage's uncoded targets are projected. Needs
+    /// --camera or --sensor-size-mm.
+    #[arg(long, value_name = "FILE")]
+    pub cage: Option<PathBuf>,
+    /// Approximate camera (any format `boresight camera show` reads), for --cage and --marks.
+    #[arg(long, value_name = "FILE")]
+    pub camera: Option<PathBuf>,
+    /// Sensor size WxH in mm: with --cage and no --camera, a pinhole camera from each image's
+    /// EXIF focal length.
+    #[arg(long, value_name = "WxH", value_parser = parse_sensor)]
+    pub sensor_size_mm: Option<(f64, f64)>,
+    /// Matching tolerance for labelling, px (default: the predicted dot radius, at least 5x
+    /// the resection RMS and 1 px).
+    #[arg(long)]
+    pub label_tolerance_px: Option<f64>,
+    /// Hold the camera's focal length in the resection (default: refine a focal scale).
+    #[arg(long)]
+    pub fixed_focal: bool,
+    /// Measure the ground marks of this control file (cage format, map frame) in aerial
+    /// images. Needs --poses and --camera. Coded targets are then only detected with
+    /// --family.
+    #[arg(long, value_name = "FILE")]
+    pub marks: Option<PathBuf>,
+    /// Approximate exterior orientations for --marks: JSON
+    /// {"images": [{"name", "cam_from_world": {"rotation", "translation"}, "sigma_position_m"?,
+    /// "sigma_angle_deg"?}]} (a simulator truth.json works), matched by image file name.
+    #[arg(long, value_name = "FILE")]
+    pub poses: Option<PathBuf>,
+    /// Shape of the ground marks: circle (radius = the file's dot_radius_m) or cross (half
+    /// length = dot_radius_m).
+    #[arg(long, default_value = "circle", value_parser = ["circle", "cross"])]
+    pub mark_shape: String,
+    /// Cross bar half width over half length.
+    #[arg(long, default_value_t = 0.25)]
+    pub cross_width_ratio: f64,
+    /// Search radius around each predicted mark, px (default: 5 sigma of the pose).
+    #[arg(long)]
+    pub search_radius_px: Option<f64>,
+}
+
+fn parse_sensor(s: &str) -> Result<(f64, f64), String> {
+    let bad = || format!("{s:?}: expected WxH in mm, e.g. 36x24");
+    let (w, h) = s.split_once(['x', 'X']).ok_or_else(bad)?;
+    let w: f64 = w.trim().parse().map_err(|_| bad())?;
+    let h: f64 = h.trim().parse().map_err(|_| bad())?;
+    if !(w > 0.0 && h > 0.0 && w.is_finite() && h.is_finite()) {
+        return Err(bad());
+    }
+    Ok((w, h))
+}
+
+/// Labelling set-up of a run (`--cage`).
+struct Labelling {
+    cage: Cage,
+    camera: Option<Camera>,
+    sensor_mm: Option<(f64, f64)>,
+    options: LabelOptions,
+}
+
+impl Labelling {
+    fn apply(&self, out: &mut ImageDetections, res: &mut DetectionResult) {
+        let (Some(w), Some(h)) = (out.width, out.height) else {
+            return;
+        };
+        let lens = match (&self.camera, self.sensor_mm) {
+            (Some(c), _) if (c.width_px, c.height_px) != (w, h) => Err(format!(
+                "camera is {}x{} px but the image is {w}x{h} px",
+                c.width_px, c.height_px
+            )),
+            (Some(c), _) => Ok(c.lens.clone()),
+            (None, Some(s)) => {
+                pinhole_from_exif(out.exif.focal_length_mm, s, w, h).map_err(|e| e.to_string())
+            }
+            (None, None) => Err("no camera".into()),
+        };
+        let report = lens.and_then(|lens| {
+            label_uncoded(&mut res.targets, &self.cage, &lens, w, h, &self.options)
+                .map_err(|e| e.to_string())
+        });
+        out.labelling = Some(report.unwrap_or_else(|e| LabelReport {
+            cage: self.cage.name.clone(),
+            error: Some(e),
+            ..LabelReport::default()
+        }));
+    }
+}
+
+/// Ground-mark set-up of a run (`--marks`).
+struct Marks {
+    marks: Vec<GroundMark>,
+    poses: Vec<(String, MarkPose)>,
+    camera: Camera,
+    options: GroundMarkOptions,
+}
+
+impl Marks {
+    fn apply(
+        &self,
+        path: &Path,
+        gray: &GrayImageF32,
+        out: &mut ImageDetections,
+        res: &mut DetectionResult,
+    ) {
+        let name = path
+            .file_name()
+            .map(|n| n.to_string_lossy().into_owned())
+            .unwrap_or_default();
+        let fail = |e: String| GroundMarkReport {
+            error: Some(e),
+            ..GroundMarkReport::default()
+        };
+        let (w, h) = (gray.width() as u32, gray.height() as u32);
+        let report = if (self.camera.width_px, self.camera.height_px) != (w, h) {
+            fail(format!(
+                "camera is {}x{} px but the image is {w}x{h} px",
+                self.camera.width_px, self.camera.height_px
+            ))
+        } else {
+            let pose = self
+                .poses
+                .iter()
+                .find(|(n, _)| *n == out.path)
+                .or_else(|| self.poses.iter().find(|(n, _)| *n == name));
+            match pose {
+                None => fail(format!("no pose for {name} in the pose file")),
+                Some((_, pose)) => {
+                    match locate_ground_marks(
+                        gray,
+                        &self.camera.lens,
+                        pose,
+                        &self.marks,
+                        &self.options,
+                    ) {
+                        Ok(m) => {
+                            let (found, report) = GroundMarkReport::from_measurements(m);
+                            res.targets.extend(found);
+                            report
+                        }
+                        Err(e) => fail(e.to_string()),
+                    }
+                }
+            }
+        };
+        out.ground_marks = Some(report);
+    }
 }
 
 fn parse_pattern(s: &str) -> Result<(usize, usize), String> {
@@ -133,6 +300,7 @@ fn overlay_path(dir: &Path, image: &Path, used_index: usize) -> PathBuf {
 
 /// Runs `boresight detect`.
 pub fn run(a: DetectArgs, quiet: bool) -> anyhow::Result<ExitCode> {
+    let x = &*a.extra;
     if a.threads == Some(0) {
         anyhow::bail!("--threads must be at least 1");
     }
@@ -161,11 +329,64 @@ pub fn run(a: DetectArgs, quiet: bool) -> anyhow::Result<ExitCode> {
         });
     }
 
-    let family = match (&a.family, a.chessboard) {
-        (Some(f), _) => Some(Family::from_name(f)?),
-        (None, Some(_)) => None,
-        (None, None) => Some(Family::from_name("metashape12")?),
+    let family = match (&a.family, a.chessboard, &x.marks) {
+        (Some(f), _, _) => Some(Family::from_name(f)?),
+        (None, Some(_), _) | (None, None, Some(_)) => None,
+        (None, None, None) => Some(Family::from_name("metashape12")?),
     };
+    let camera = match &x.camera {
+        Some(p) => Some(read_camera(p, &ReadOptions::default())?.camera),
+        None => None,
+    };
+    let labelling = match &x.cage {
+        None => None,
+        Some(p) => {
+            if family.is_none() {
+                anyhow::bail!("--cage needs coded targets: give --family");
+            }
+            if camera.is_none() && x.sensor_size_mm.is_none() {
+                anyhow::bail!("--cage needs --camera FILE or --sensor-size-mm WxH");
+            }
+            let options = LabelOptions {
+                tolerance_px: x.label_tolerance_px,
+                refine_focal: !x.fixed_focal,
+                ..LabelOptions::default()
+            };
+            options.validate()?;
+            Some(Labelling {
+                cage: read_cage(p)?,
+                camera: camera.clone(),
+                sensor_mm: x.sensor_size_mm,
+                options,
+            })
+        }
+    };
+    let marks = match &x.marks {
+        None => None,
+        Some(p) => {
+            let (Some(poses), Some(camera)) = (&x.poses, &camera) else {
+                anyhow::bail!("--marks needs --poses FILE and --camera FILE");
+            };
+            let cross = (x.mark_shape == "cross").then_some(x.cross_width_ratio);
+            if !(x.cross_width_ratio > 0.0 && x.cross_width_ratio < 1.0) {
+                anyhow::bail!("--cross-width-ratio must be between 0 and 1");
+            }
+            let options = GroundMarkOptions {
+                search_radius_px: x.search_radius_px,
+                ..GroundMarkOptions::default()
+            };
+            options.validate()?;
+            Some(Marks {
+                marks: marks_from_cage(&read_cage(p)?, cross),
+                poses: read_poses(poses)?,
+                camera: camera.clone(),
+                options,
+            })
+        }
+    };
+    if x.poses.is_some() && x.marks.is_none() {
+        anyhow::bail!("--poses is only used with --marks");
+    }
     let coded = family.map(|f| DetectOptions {
         codebook: Some(CodeBook::from_family(f)),
         min_dot_radius_px: a.min_radius_px,
@@ -206,12 +427,29 @@ pub fn run(a: DetectArgs, quiet: bool) -> anyhow::Result<ExitCode> {
             .par_iter()
             .enumerate()
             .map(|(k, p)| {
-                let r = detect_image_file_with(p, &options, |gray, res| match &a.overlay {
+                let post =
+                    |gray: &GrayImageF32, out: &mut ImageDetections, res: &mut DetectionResult| {
+                        if let Some(l) = &labelling {
+                            l.apply(out, res);
+                        }
+                        if let Some(m) = &marks {
+                            m.apply(p, gray, out, res);
+                        }
+                    };
+                let r = detect_image_file_post(p, &options, post, |gray, res| match &a.overlay {
                     Some(dir) => write_overlay(&overlay_path(dir, p, k), gray, res, a.force),
                     None => Ok(()),
                 });
                 if let Some(e) = &r.error {
                     bar.suspend(|| eprintln!("boresight: error: {e}"));
+                }
+                if let Some(e) = r.labelling.as_ref().and_then(|l| l.error.as_ref()) {
+                    bar.suspend(|| eprintln!("boresight: warning: {}: not labelled: {e}", r.path));
+                }
+                if let Some(e) = r.ground_marks.as_ref().and_then(|l| l.error.as_ref()) {
+                    bar.suspend(|| {
+                        eprintln!("boresight: warning: {}: no ground marks: {e}", r.path)
+                    });
                 }
                 bar.inc(1);
                 r

@@ -126,6 +126,11 @@ pub struct ImageDetections {
     /// was given.
     #[serde(skip_serializing_if = "Option::is_none", default)]
     pub labelling: Option<super::label::LabelReport>,
+    /// The ground marks predicted in the image ([`super::ground::locate_ground_marks`]): how
+    /// many, and those not found with the reason (the found ones are in `targets`, kind
+    /// `groundmark`); absent when no marks were given.
+    #[serde(skip_serializing_if = "Option::is_none", default)]
+    pub ground_marks: Option<super::ground::GroundMarkReport>,
 }
 
 /// A whole detection output file: `{"images": [...]}`.
@@ -308,6 +313,21 @@ pub fn detect_image_file_with(
     options: &BatchOptions,
     then: impl FnOnce(&GrayImageF32, &DetectionResult) -> Result<(), String>,
 ) -> ImageDetections {
+    detect_image_file_post(path, options, |_, _, _| {}, then)
+}
+
+/// [`detect_image_file_with`] with a step between detection and `then`: `post` gets the grey
+/// image, the output entry (path, size and EXIF filled) and the full result, and may change
+/// the detections (label dots, add ground marks) and fill image-level fields such as
+/// [`ImageDetections::labelling`]; `then` (e.g. the overlay) sees the changed result.
+///
+/// Never fails: an error is recorded in [`ImageDetections::error`] (with the file name).
+pub fn detect_image_file_post(
+    path: &Path,
+    options: &BatchOptions,
+    post: impl FnOnce(&GrayImageF32, &mut ImageDetections, &mut DetectionResult),
+    then: impl FnOnce(&GrayImageF32, &DetectionResult) -> Result<(), String>,
+) -> ImageDetections {
     let mut out = ImageDetections {
         path: path.to_string_lossy().into_owned(),
         ..ImageDetections::default()
@@ -323,7 +343,8 @@ pub fn detect_image_file_with(
     out.width = Some(loaded.gray.width() as u32);
     out.height = Some(loaded.gray.height() as u32);
     match detect_in_image(&loaded.gray, options, path) {
-        Ok(res) => {
+        Ok(mut res) => {
+            post(&loaded.gray, &mut out, &mut res);
             if let Err(m) = then(&loaded.gray, &res) {
                 out.error = Some(format!("{}: {m}", path.display()));
             }

@@ -711,3 +711,204 @@ pub fn locate_ground_marks(
     }
     Ok(out)
 }
+
+/// A ground mark that was predicted in an image but not measured.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct MissedMark {
+    /// The mark's label.
+    pub label: u32,
+    /// Predicted image of the centre, px (OpenCV convention).
+    pub x: f64,
+    /// See `x`.
+    pub y: f64,
+    /// Search radius used, px.
+    pub search_radius_px: f64,
+    /// Why it was not measured.
+    pub reason: String,
+}
+
+/// The ground marks of one image (`"ground_marks"` in the detection output).
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct GroundMarkReport {
+    /// Marks predicted in (or within the search radius of) the image.
+    pub predicted: usize,
+    /// Marks measured (they are in the image's `targets`, kind `groundmark`).
+    pub found: usize,
+    /// Marks predicted but not measured.
+    #[serde(default)]
+    pub missed: Vec<MissedMark>,
+    /// Why no mark could be searched (no pose for the image, no camera); absent otherwise.
+    #[serde(skip_serializing_if = "Option::is_none", default)]
+    pub error: Option<String>,
+}
+
+impl GroundMarkReport {
+    /// Splits measurements into the found detections and the report.
+    #[must_use]
+    pub fn from_measurements(m: Vec<MarkMeasurement>) -> (Vec<Detection>, GroundMarkReport) {
+        let mut report = GroundMarkReport {
+            predicted: m.len(),
+            ..GroundMarkReport::default()
+        };
+        let mut found = Vec::new();
+        for mm in m {
+            match mm.detection {
+                Some(d) => found.push(d),
+                None => report.missed.push(MissedMark {
+                    label: mm.label,
+                    x: mm.predicted_x,
+                    y: mm.predicted_y,
+                    search_radius_px: mm.search_radius_px,
+                    reason: mm.reason.unwrap_or_default(),
+                }),
+            }
+        }
+        report.found = found.len();
+        (found, report)
+    }
+}
+
+/// Errors of the pose file reader.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum PoseFileError {
+    /// The file could not be read.
+    #[error("cannot read {path}: {source}")]
+    Io {
+        /// The file.
+        path: std::path::PathBuf,
+        /// The I/O error.
+        source: std::io::Error,
+    },
+    /// The JSON does not parse or has the wrong shape.
+    #[error("{path}:{line}:{column}: {message}")]
+    Parse {
+        /// The file.
+        path: std::path::PathBuf,
+        /// 1-based line.
+        line: usize,
+        /// 1-based column.
+        column: usize,
+        /// The parser's message.
+        message: String,
+    },
+    /// A pose is not acceptable.
+    #[error("{path}: images[{index}] ({name}): {message}")]
+    Invalid {
+        /// The file.
+        path: std::path::PathBuf,
+        /// 0-based index in `images`.
+        index: usize,
+        /// The image name.
+        name: String,
+        /// What is wrong.
+        message: String,
+    },
+}
+
+#[derive(Deserialize)]
+struct RawRigid {
+    rotation: [[f64; 3]; 3],
+    translation: [f64; 3],
+}
+
+#[derive(Deserialize)]
+struct RawPose {
+    name: String,
+    cam_from_world: RawRigid,
+    #[serde(default)]
+    sigma_position_m: Option<f64>,
+    #[serde(default)]
+    sigma_angle_deg: Option<f64>,
+}
+
+#[derive(Deserialize)]
+struct RawPoses {
+    images: Vec<RawPose>,
+}
+
+/// Reads approximate exterior orientations from a JSON pose file (the simulator's
+/// `truth.json` is one; other fields are ignored):
+///
+/// ```json
+/// {"images": [{"name": "img_0001.png",
+///              "cam_from_world": {"rotation": [[1,0,0],[0,-1,0],[0,0,-1]],
+///                                 "translation": [0.0, 0.0, 500.0]},
+///              "sigma_position_m": 0.05, "sigma_angle_deg": 0.01}]}
+/// ```
+/// `p_cam = rotation · p_map + translation` (rows; camera x right, y down, z forward; map
+/// frame of the marks, metres). The optional σ (per axis) become a diagonal covariance of
+/// the pose (one of them missing: the default of [`GroundMarkOptions`] for it); without
+/// either the options' σ are used. Returns (name, pose) in file order.
+///
+/// # Errors
+/// [`PoseFileError`] naming the file and the line, or the entry, at fault (a rotation that is
+/// not orthonormal with determinant +1, non-finite numbers, negative σ).
+pub fn read_poses(path: &std::path::Path) -> Result<Vec<(String, MarkPose)>, PoseFileError> {
+    let text = std::fs::read_to_string(path).map_err(|source| PoseFileError::Io {
+        path: path.to_path_buf(),
+        source,
+    })?;
+    parse_poses(&text, path)
+}
+
+/// Parses the text of a pose file ([`read_poses`]); `path` only names it in errors.
+///
+/// # Errors
+/// As [`read_poses`].
+pub fn parse_poses(
+    text: &str,
+    path: &std::path::Path,
+) -> Result<Vec<(String, MarkPose)>, PoseFileError> {
+    let raw: RawPoses = serde_json::from_str(text).map_err(|e| PoseFileError::Parse {
+        path: path.to_path_buf(),
+        line: e.line(),
+        column: e.column(),
+        message: e.to_string(),
+    })?;
+    let mut out = Vec::with_capacity(raw.images.len());
+    for (index, p) in raw.images.into_iter().enumerate() {
+        let bad = |message: String| PoseFileError::Invalid {
+            path: path.to_path_buf(),
+            index,
+            name: p.name.clone(),
+            message,
+        };
+        let r = Matrix3::from_fn(|i, j| p.cam_from_world.rotation[i][j]);
+        let t = Vector3::from(p.cam_from_world.translation);
+        if !(r.iter().all(|v| v.is_finite()) && t.iter().all(|v| v.is_finite())) {
+            return Err(bad("non-finite cam_from_world".into()));
+        }
+        if !((r * r.transpose() - Matrix3::identity()).norm() < 1e-6 && r.determinant() > 0.0) {
+            return Err(bad(
+                "cam_from_world.rotation is not a rotation (orthonormal, determinant +1)".into(),
+            ));
+        }
+        let covariance = match (p.sigma_position_m, p.sigma_angle_deg) {
+            (None, None) => None,
+            (sp, sa) => {
+                let d = GroundMarkOptions::default();
+                let sp = sp.unwrap_or(d.sigma_position_m);
+                let sa = sa.map_or(d.sigma_angle_rad, f64::to_radians);
+                if !(sp.is_finite() && sp >= 0.0 && sa.is_finite() && sa >= 0.0) {
+                    return Err(bad(
+                        "sigma_position_m and sigma_angle_deg must be >= 0".into()
+                    ));
+                }
+                let (p2, a2) = (sp * sp, sa * sa);
+                Some(Matrix6::from_diagonal(&nalgebra::Vector6::new(
+                    p2, p2, p2, a2, a2, a2,
+                )))
+            }
+        };
+        out.push((
+            p.name.clone(),
+            MarkPose {
+                cam_from_world: r,
+                centre_map_m: -(r.transpose() * t),
+                covariance,
+            },
+        ));
+    }
+    Ok(out)
+}

@@ -808,6 +808,7 @@ pub fn label_uncoded(
     o.validate()?;
     // Coded correspondences.
     let mut corr = Vec::new();
+    let mut twice: Vec<u32> = Vec::new();
     for d in targets.iter() {
         if d.kind != DetectionKind::Coded {
             continue;
@@ -820,9 +821,10 @@ pub fn label_uncoded(
         if d.family.as_deref() != Some(f.name()) {
             continue;
         }
-        if corr.iter().any(|c: &Correspondence| c.label == id) {
-            // The same id twice in one image: keep neither (never guess).
+        if twice.contains(&id) || corr.iter().any(|c: &Correspondence| c.label == id) {
+            // The same id twice in one image: keep none of them (never guess).
             corr.retain(|c| c.label != id);
+            twice.push(id);
             continue;
         }
         corr.push(Correspondence {
