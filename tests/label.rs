@@ -770,6 +770,38 @@ fn ground_marks_bad_input_gives_clear_errors() {
     let mut m = mark(circle);
     m.normal = Vector3::zeros();
     assert!(locate_ground_marks(&img, &lens, &pose, &[m], &o).is_err());
+    // Pose files: a rotation that is not one, negative σ, and a good one read back.
+    use boresight::detect::ground::parse_poses;
+    let path = std::path::Path::new("poses.json");
+    let e = parse_poses(
+        r#"{"images": [{"name": "a.png", "cam_from_world": {"rotation": [[1,0,0],[0,1,0],[0,0,2]], "translation": [0,0,0]}}]}"#,
+        path,
+    )
+    .unwrap_err();
+    assert!(
+        e.to_string().contains("images[0] (a.png)") && e.to_string().contains("not a rotation"),
+        "{e}"
+    );
+    let e = parse_poses(
+        r#"{"images": [{"name": "a.png", "cam_from_world": {"rotation": [[1,0,0],[0,1,0],[0,0,1]], "translation": [0,0,0]}, "sigma_position_m": -1}]}"#,
+        path,
+    )
+    .unwrap_err();
+    assert!(e.to_string().contains("sigma"), "{e}");
+    let ok = parse_poses(
+        r#"{"images": [{"name": "b.png", "cam_from_world": {"rotation": [[1,0,0],[0,-1,0],[0,0,-1]], "translation": [1,2,500]}, "sigma_angle_deg": 0.01, "extra": 1}]}"#,
+        path,
+    )
+    .unwrap();
+    assert_eq!(ok[0].0, "b.png");
+    // centre = −Rᵀ·t.
+    assert!((ok[0].1.centre_map_m - Vector3::new(-1.0, 2.0, 500.0)).norm() < 1e-12);
+    let cov = ok[0].1.covariance.unwrap();
+    assert!((cov[(3, 3)] - 0.01f64.to_radians().powi(2)).abs() < 1e-20);
+    assert!(
+        (cov[(0, 0)] - 0.01).abs() < 1e-15,
+        "default position σ 0.1 m"
+    );
 }
 
 #[test]
@@ -931,6 +963,46 @@ fn cli_labels_dots_from_a_cage() {
     let mut tally = Tally::default();
     check_labels(&sc, &im.targets, rep, &s.config.cage, &mut tally, true);
     assert!(tally.labelled >= 40, "{tally:?}");
+    // No camera file: a pinhole camera from the EXIF focal length and the sensor size (true
+    // focal length 1000 px = 20 mm on a 24 mm wide sensor, but no distortion, which reaches
+    // ~30 px in the corners): labels that are right, or a clear refusal.
+    let exif = boresight::sim::exif::exif_bytes("2026:02:03 10:00:00", "125", "sim", Some(20.0));
+    let png_exif = dir.path().join("exif.png");
+    std::fs::write(
+        &png_exif,
+        boresight::sim::dataset::encode_png(&img, exif).unwrap(),
+    )
+    .unwrap();
+    let out_exif = dir.path().join("exif.json");
+    let o = detect_cli(&[
+        &p(&png_exif),
+        "--cage",
+        &p(&cage),
+        "--sensor-size-mm",
+        "24x16",
+        "--out",
+        &p(&out_exif),
+    ]);
+    assert!(o.status.success());
+    let res = DetectionOutput::read(&out_exif).unwrap();
+    let im = &res.images[0];
+    assert_eq!(im.exif.focal_length_mm, Some(20.0));
+    let rep = im.labelling.as_ref().unwrap();
+    match &rep.error {
+        None => check_labels(
+            &sc,
+            &im.targets,
+            rep,
+            &s.config.cage,
+            &mut Tally::default(),
+            false,
+        ),
+        Some(e) => assert!(e.contains("camera") || e.contains("resection"), "{e}"),
+    }
+    eprintln!(
+        "EXIF pinhole: labelled {}, rms {:.2} px, error {:?}",
+        rep.labelled, rep.rms_px, rep.error
+    );
     // A camera of another size: the image is detected, not labelled, and says why.
     let cam2 = dir.path().join("cam2.yaml");
     write_camera_yaml(&cam2, &s.config.lens, 600, 400);
