@@ -1196,3 +1196,138 @@ fn cli_measures_ground_marks_from_a_pose_file() {
     assert_eq!(o.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&o.stderr).contains("poses.json:1:"));
 }
+
+#[test]
+fn ambiguous_missing_and_foreign_dots_are_reported_not_guessed() {
+    use boresight::cage::{CageFrame, CageTarget};
+    // A 3-D cage: coded targets 1..=12 and uncoded 1001..=1012 on two walls, seen from 4 m.
+    let mut targets = Vec::new();
+    for k in 0..24u32 {
+        let (i, j) = (k % 6, k / 6);
+        let x = -1.25 + 0.5 * f64::from(i);
+        let y = -0.9 + 0.6 * f64::from(j);
+        let z = if j % 2 == 0 { 0.0 } else { -0.5 };
+        let coded = k % 2 == 0;
+        targets.push(CageTarget {
+            label: if coded { k / 2 + 1 } else { 1001 + k / 2 },
+            kind: if coded {
+                TargetKind::Coded(Family::Metashape12)
+            } else {
+                TargetKind::Uncoded
+            },
+            xyz_m: Vector3::new(x, y, z),
+            sigma_m: Vector3::repeat(1e-4),
+            normal: -Vector3::z(),
+            role: None,
+            dot_radius_m: 0.02,
+        });
+    }
+    let cage = Cage {
+        name: "synthetic".into(),
+        description: None,
+        frame: CageFrame::Local,
+        origin: None,
+        dot_radius_m: 0.02,
+        targets,
+        scale_bars: vec![],
+    };
+    let lens = lens(1000.0, 1200, 800, 0.0, 0.0);
+    let r = Rotation3::from_euler_angles(0.05, -0.1, 0.02).into_inner();
+    let t = Vector3::new(0.05, 0.02, 4.0);
+    let det = |id: Option<u32>, coded: bool, q: Point2<f64>| Detection {
+        id,
+        family: coded.then(|| "metashape12".to_string()),
+        kind: if coded {
+            DetectionKind::Coded
+        } else {
+            DetectionKind::Uncoded
+        },
+        x: q.x,
+        y: q.y,
+        sigma_px: 0.02,
+        radius_px: 5.0,
+        confidence: 1.0,
+        polarity: None,
+        ellipse: None,
+        code: None,
+    };
+    let mut dets = Vec::new();
+    let mut g = Gauss(5);
+    for c in &cage.targets {
+        let q = lens.project(&(r * c.xyz_m + t)).unwrap()
+            + nalgebra::Vector2::new(g.normal(), g.normal()) * 0.03;
+        match c.label {
+            // 1003 is missing (occluded): unseen.
+            1003 => {}
+            // 1005 has a second dot 2 px away: ambiguous, neither labelled.
+            1005 => {
+                dets.push(det(None, false, q));
+                dets.push(det(None, false, q + nalgebra::Vector2::new(2.0, 0.0)));
+            }
+            l if l < 1000 => dets.push(det(Some(l), true, q)),
+            _ => dets.push(det(None, false, q)),
+        }
+    }
+    // A dot that is not in the cage, between targets.
+    let foreign = lens
+        .project(&(r * Vector3::new(-1.0, -0.6, 0.0) + t))
+        .unwrap();
+    dets.push(det(None, false, foreign));
+    let rep = label_uncoded(&mut dets, &cage, &lens, 1200, 800, &LabelOptions::default()).unwrap();
+    assert_eq!(rep.coded_found, 12);
+    assert!(rep.rms_px < 0.1);
+    assert_eq!(
+        rep.unseen.iter().map(|u| u.label).collect::<Vec<_>>(),
+        vec![1003]
+    );
+    assert_eq!(
+        rep.ambiguous.iter().map(|u| u.label).collect::<Vec<_>>(),
+        vec![1005]
+    );
+    assert_eq!(rep.labelled, 10);
+    // The unlabelled dots: the two near 1005 and the foreign one.
+    assert_eq!(rep.unlabelled.len(), 3);
+    assert!(rep
+        .unlabelled
+        .iter()
+        .any(|u| (u.x - foreign.x).hypot(u.y - foreign.y) < 1e-9));
+    for d in &dets {
+        if let (DetectionKind::Uncoded, Some(l)) = (d.kind, d.id) {
+            let c = cage.target(l).unwrap();
+            let q = lens.project(&(r * c.xyz_m + t)).unwrap();
+            assert!((d.x - q.x).hypot(d.y - q.y) < 0.5, "{l} mislabelled");
+        }
+    }
+    // A duplicated coded id is dropped, not used.
+    let mut dup: Vec<Detection> = dets.clone();
+    dup.push(det(Some(1), true, Point2::new(100.0, 100.0)));
+    let rep = label_uncoded(&mut dup, &cage, &lens, 1200, 800, &LabelOptions::default()).unwrap();
+    assert_eq!((rep.coded_found, rep.labelled), (11, 10));
+    // Too few coded targets is a clear error.
+    let few: Vec<Detection> = dets
+        .iter()
+        .filter(|d| d.kind != DetectionKind::Coded || d.id.is_some_and(|i| i <= 5))
+        .cloned()
+        .map(|mut d| {
+            if d.kind == DetectionKind::Uncoded {
+                d.id = None;
+            }
+            d
+        })
+        .collect();
+    let mut few = few;
+    let e = label_uncoded(&mut few, &cage, &lens, 1200, 800, &LabelOptions::default()).unwrap_err();
+    assert!(
+        matches!(
+            e,
+            LabelError::TooFewCoded {
+                found: 5,
+                needed: 6
+            }
+        ),
+        "{e}"
+    );
+    assert!(few
+        .iter()
+        .all(|d| d.kind != DetectionKind::Uncoded || d.id.is_none()));
+}
