@@ -585,7 +585,13 @@ fn degenerate_inputs_give_typed_errors() {
         },
     };
     let e = expect_err(&single);
-    assert!(matches!(e, CalibError::Degenerate { .. }), "{e}");
+    assert!(
+        matches!(
+            e,
+            CalibError::Degenerate { .. } | CalibError::Undetermined { .. }
+        ),
+        "{e}"
+    );
     // Corrected residuals need the photogrammetric model.
     let mut bad = input.clone();
     bad.options.residual_space = ResidualSpace::Corrected;

@@ -1,6 +1,7 @@
 //! One integration-test binary; modules group the tests by theme.
 
 mod adjust;
+mod adjust2;
 mod cage;
 mod calib;
 mod calibrate_cli;

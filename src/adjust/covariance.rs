@@ -4,14 +4,16 @@
 //! Assumptions (stated once): the model is linearised at the current parameters; residuals
 //! are whitened by their a-priori σ so that, with a correct stochastic model, σ0 ≈ 1; for
 //! residuals with a robust loss the loss-corrected (IRLS-weighted) Jacobian is used; priors
-//! count as observations, so redundancy = observations − unknowns (fixed and constant
-//! parameters are not unknowns; no further constraints are modelled). The datum must be
-//! defined (fixing or priors): a singular normal matrix is reported as
-//! [`AdjustError::Singular`].
+//! count as observations, so redundancy = observations − unknowns (+ the datum defect with
+//! inner constraints; fixed and constant parameters are not unknowns). The datum must be
+//! defined (fixing, priors or inner constraints, see [`super::datum`]): a singular normal
+//! matrix is reported as [`AdjustError::Singular`] naming the parameters of the undetermined
+//! direction.
 
+use super::datum::{DatumPlan, Loc, NullSpace};
 use super::error::AdjustError;
 use super::problem::{BlockId, Problem, ResidualId};
-use super::schur::{Role, Structure, System};
+use super::schur::{inv_spd, Role, Structure, System};
 use super::solver::{evaluate, new_evals, solve, Solution, SolverOptions};
 use super::summary::LinearSolverType;
 use faer::{Mat, Side};
@@ -71,7 +73,9 @@ pub struct Statistics {
     pub observations: usize,
     /// Free unknowns.
     pub unknowns: usize,
-    /// Redundancy = observations − unknowns.
+    /// Datum defect d fixed by inner constraints (0 without them).
+    pub datum_defect: usize,
+    /// Redundancy = observations − unknowns + datum defect.
     pub redundancy: usize,
     /// Σ‖r/σ‖² (weighted sum of squares, without loss).
     pub weighted_sum_of_squares: f64,
@@ -192,7 +196,15 @@ pub fn chi2_quantile(p: f64, k: usize) -> f64 {
 /// [`AdjustError::NoRedundancy`], [`AdjustError::Singular`] for a datum defect or unobserved
 /// parameters, [`AdjustError::InvalidOption`] if the dense covariance would be too large.
 pub fn statistics(problem: &Problem, o: &StatisticsOptions) -> Result<Statistics, AdjustError> {
-    let st = Structure::new(problem);
+    let mut st = Structure::new(problem);
+    let plan = match &problem.datum {
+        Some(ic) => {
+            let plan = DatumPlan::new(problem, &st, ic)?;
+            plan.hold(&mut st);
+            Some(plan)
+        }
+        None => None,
+    };
     if st.nc > o.max_dense_parameters {
         return Err(AdjustError::InvalidOption {
             field: "max_dense_parameters",
@@ -212,19 +224,20 @@ pub fn statistics(problem: &Problem, o: &StatisticsOptions) -> Result<Statistics
         wss += w.iter().map(|x| x * x).sum::<f64>();
     }
     let observations = st.num_residual_components;
+    let defect = plan.as_ref().map_or(0, |p| p.d);
     let unknowns = st
         .cam_fixed
         .iter()
         .chain(&st.pt_fixed)
         .filter(|&&f| !f)
         .count();
-    if observations <= unknowns {
+    if observations + defect <= unknowns {
         return Err(AdjustError::NoRedundancy {
             observations,
-            unknowns,
+            unknowns: unknowns - defect,
         });
     }
-    let redundancy = observations - unknowns;
+    let redundancy = observations + defect - unknowns;
     let sigma0 = (wss / redundancy as f64).sqrt();
     let chi2_bounds = [
         chi2_quantile(o.alpha / 2.0, redundancy),
@@ -234,9 +247,21 @@ pub fn statistics(problem: &Problem, o: &StatisticsOptions) -> Result<Statistics
 
     let mut sys = System::new(&st, LinearSolverType::DenseSchur, usize::MAX, 1)?;
     sys.assemble(&st, &ev, false, 0.0, f64::INFINITY);
+    let null_space = match &plan {
+        Some(plan) => Some(plan.null_space(problem, &st, &mut sys)?),
+        None => None,
+    };
     if !sys.solve(&st, 0.0) {
+        let mut parameters = diagnose_points(&st, &sys);
+        let reason = if parameters.is_empty() {
+            parameters = diagnose_reduced(&st, &sys.dense_s(&st));
+            "the reduced system is not positive definite"
+        } else {
+            "a point block is not positive definite"
+        };
         return Err(AdjustError::Singular {
-            reason: "a point block or the reduced system is not positive definite".into(),
+            reason: reason.into(),
+            parameters,
         });
     }
     let nc = st.nc;
@@ -245,11 +270,12 @@ pub fn statistics(problem: &Problem, o: &StatisticsOptions) -> Result<Statistics
         let s = sys.dense_s(&st);
         let llt = s.llt(Side::Lower).map_err(|e| AdjustError::Singular {
             reason: format!("reduced system: {e:?}"),
+            parameters: diagnose_reduced(&st, &s),
         })?;
         use faer::linalg::solvers::DenseSolveCore;
         q = llt.inverse();
         for c in 0..nc {
-            if st.cam_fixed[c] {
+            if st.cam_held[c] {
                 for k in 0..nc {
                     q[(c, k)] = 0.0;
                     q[(k, c)] = 0.0;
@@ -257,6 +283,30 @@ pub fn statistics(problem: &Problem, o: &StatisticsOptions) -> Result<Statistics
             }
         }
     }
+    // Point inverses V⁻¹ with held coordinates zeroed (they do not move).
+    let vhat: Vec<Vec<f64>> = (0..st.pt_block.len())
+        .map(|p| {
+            let n = st.pt_size[p];
+            let mut v = sys.vinv(&st, p).to_vec();
+            for a in 0..n {
+                if st.pt_held[st.pt_off[p] + a] {
+                    for b in 0..n {
+                        v[a * n + b] = 0.0;
+                        v[b * n + a] = 0.0;
+                    }
+                }
+            }
+            v
+        })
+        .collect();
+    // The inner-constraint datum: S-transformation of the minimal-constraint cofactors.
+    let transform = null_space
+        .as_ref()
+        .map(|ns| DatumTransform::new(&st, &sys, &q, &vhat, ns));
+    let q_out = match &transform {
+        Some(t) => t.transform_cc(&q),
+        None => q.clone(),
+    };
     let mut parameters = vec![];
     let mut cols = vec![];
     for (k, &b) in st.cam_block.iter().enumerate() {
@@ -274,7 +324,7 @@ pub fn statistics(problem: &Problem, o: &StatisticsOptions) -> Result<Statistics
     let mut cofactor = vec![0.0; n * n];
     for (i, &ci) in cols.iter().enumerate() {
         for (j, &cj) in cols.iter().enumerate() {
-            cofactor[i * n + j] = q[(ci, cj)];
+            cofactor[i * n + j] = q_out[(ci, cj)];
         }
     }
     let sigmas: Vec<f64> = (0..n)
@@ -293,16 +343,19 @@ pub fn statistics(problem: &Problem, o: &StatisticsOptions) -> Result<Statistics
             }
         }
     }
-    // Per point: Q_pp = V⁻¹ + Σ E_q Q_cc' E_q'ᵀ, Q_cp = −Σ Q_cc' E_q'ᵀ.
+    // Per point: Q_pp = V⁻¹ + Σ E_q Q_cc' E_q'ᵀ, Q_cp = −Σ Q_cc' E_q'ᵀ (minimal-constraint
+    // cofactors; redundancy numbers are datum-invariant, the σ are transformed).
     let qref = &q;
     let sysr = &sys;
     let stref = &st;
+    let vhat_ref = &vhat;
+    let transform_ref = transform.as_ref();
     let qcc = |a: usize, b: usize| qref[(a, b)];
     let per_point: Vec<PointResult> = (0..st.pt_block.len())
         .into_par_iter()
         .map(|p| {
             let np = stref.pt_size[p];
-            let vinv = sysr.vinv(stref, p);
+            let vinv = &vhat_ref[p];
             let (q0, q1) = (stref.pt_pair_start[p], stref.pt_pair_start[p + 1]);
             // Q_cp for each pair (n_c × n_p).
             let mut qcp: Vec<Vec<f64>> = Vec::with_capacity(q1 - q0);
@@ -327,7 +380,7 @@ pub fn statistics(problem: &Problem, o: &StatisticsOptions) -> Result<Statistics
                 qcp.push(m);
             }
             // Q_pp = V⁻¹ − Σ_q E_q Q_cp(q).
-            let mut qpp = vinv.to_vec();
+            let mut qpp = vinv.clone();
             for (k, qa) in (q0..q1).enumerate() {
                 let na = stref.cam_size[stref.pair_cam[qa]];
                 let ea = sysr.e_of(stref, qa, np, na);
@@ -350,12 +403,16 @@ pub fn statistics(problem: &Problem, o: &StatisticsOptions) -> Result<Statistics
                     ));
                 }
             }
+            let qpp_out = match transform_ref {
+                Some(t) => t.transform_pp(stref, sysr, p, &qpp, vinv),
+                None => qpp,
+            };
             let sig = (0..np)
                 .map(|i| {
                     if stref.pt_fixed[stref.pt_off[p] + i] {
                         0.0
                     } else {
-                        qpp[i * np + i].max(0.0).sqrt()
+                        qpp_out[i * np + i].max(0.0).sqrt()
                     }
                 })
                 .collect();
@@ -387,6 +444,7 @@ pub fn statistics(problem: &Problem, o: &StatisticsOptions) -> Result<Statistics
     Ok(Statistics {
         observations,
         unknowns,
+        datum_defect: defect,
         redundancy,
         weighted_sum_of_squares: wss,
         sigma0,
@@ -399,6 +457,253 @@ pub fn statistics(problem: &Problem, o: &StatisticsOptions) -> Result<Statistics
         high_correlations,
         redundancy_numbers,
     })
+}
+
+/// The first point block whose normal block is not positive definite, as its coordinate with
+/// the smallest diagonal.
+fn diagnose_points(st: &Structure, sys: &System) -> Vec<ParamRef> {
+    for p in 0..st.pt_block.len() {
+        let n = st.pt_size[p];
+        let o = st.pt_off[p];
+        let mut a = sys.v[st.v_off[p]..st.v_off[p] + n * n].to_vec();
+        for i in 0..n {
+            if st.pt_held[o + i] {
+                for j in 0..n {
+                    a[i * n + j] = 0.0;
+                    a[j * n + i] = 0.0;
+                }
+                a[i * n + i] = 1.0;
+            }
+        }
+        let diag: Vec<f64> = (0..n).map(|i| a[i * n + i]).collect();
+        let mut out = vec![0.0; n * n];
+        if !inv_spd(&mut a, n, &mut out) {
+            let index = (0..n)
+                .min_by(|&x, &y| diag[x].total_cmp(&diag[y]))
+                .unwrap_or(0);
+            return vec![ParamRef {
+                block: BlockId(st.pt_block[p]),
+                index,
+            }];
+        }
+    }
+    Vec::new()
+}
+
+/// The parameters of the (near-)null direction of the reduced system: the eigenvector of the
+/// smallest eigenvalue of D^-½ S D^-½ (D = diag S), components ≥ 30 % of the largest, at most
+/// 8, largest first. A parameter with a zero diagonal (unobserved) is reported alone.
+fn diagnose_reduced(st: &Structure, s: &Mat<f64>) -> Vec<ParamRef> {
+    let nc = st.nc;
+    let param = |c: usize| -> ParamRef {
+        let k = st.cam_off.partition_point(|&o| o <= c) - 1;
+        ParamRef {
+            block: BlockId(st.cam_block[k]),
+            index: c - st.cam_off[k],
+        }
+    };
+    if nc == 0 || nc > 2000 {
+        return Vec::new();
+    }
+    let d: Vec<f64> = (0..nc).map(|i| s[(i, i)]).collect();
+    if let Some(c) = (0..nc)
+        .find(|&c| d[c].partial_cmp(&0.0) != Some(std::cmp::Ordering::Greater) && !st.cam_held[c])
+    {
+        return vec![param(c)];
+    }
+    let m = nalgebra::DMatrix::from_fn(nc, nc, |i, j| s[(i, j)] / (d[i] * d[j]).sqrt());
+    let eig = m.symmetric_eigen();
+    let Some(k) = (0..nc).min_by(|&a, &b| eig.eigenvalues[a].total_cmp(&eig.eigenvalues[b])) else {
+        return Vec::new();
+    };
+    let v = eig.eigenvectors.column(k);
+    let vmax = v.iter().fold(0.0f64, |a, x| a.max(x.abs()));
+    let mut idx: Vec<usize> = (0..nc)
+        .filter(|&i| !st.cam_held[i] && v[i].abs() >= 0.3 * vmax)
+        .collect();
+    idx.sort_by(|&a, &b| v[b].abs().total_cmp(&v[a].abs()));
+    idx.truncate(8);
+    idx.into_iter().map(param).collect()
+}
+
+/// Baarda's S-transformation Q' = P Q Pᵀ, P = I − G A Eᵀ (A = (EᵀG)⁻¹), of the
+/// minimal-constraint cofactors into the inner-constraint datum, evaluated through the Schur
+/// complement (F_p = V_p⁻¹W_pᵀ, Q_cp = −Q_cc F_pᵀ, Q_pp' = δ V_p⁻¹ + F_p Q_cc F_p'ᵀ):
+/// with H = Σ_p F_pᵀE_p and K = E_c − H, T = Q E has T_c = Q_cc K and
+/// T_p = V_p⁻¹E_p − F_p T_c, and M = EᵀQE = KᵀQ_ccK + Σ_p E_pᵀV_p⁻¹E_p; then
+/// Q' = Q − B Tᵀ − T Bᵀ + B M Bᵀ with B = G A.
+struct DatumTransform {
+    d: usize,
+    /// B_c (nc × d, row-major), T_c (nc × d), M (d × d).
+    bc: Vec<f64>,
+    tc: Vec<f64>,
+    m: Vec<f64>,
+    /// B_p (np × d) and E_p (np × d), row-major.
+    bp: Vec<f64>,
+    ep: Vec<f64>,
+}
+
+impl DatumTransform {
+    #[allow(clippy::needless_range_loop)]
+    fn new(st: &Structure, sys: &System, q: &Mat<f64>, vhat: &[Vec<f64>], ns: &NullSpace) -> Self {
+        let (nc, np, d) = (st.nc, st.np, ns.d);
+        let mut ec = vec![0.0; nc * d];
+        let mut ep = vec![0.0; np * d];
+        for &(l, r) in &ns.e_rows {
+            match l {
+                Loc::Cam(i) => ec[i * d..(i + 1) * d].copy_from_slice(&r[..d]),
+                Loc::Pt(i) => ep[i * d..(i + 1) * d].copy_from_slice(&r[..d]),
+            }
+        }
+        // B = G A (the statistics system is unscaled).
+        let mut bc = vec![0.0; nc * d];
+        let mut bp = vec![0.0; np * d];
+        for j in 0..d {
+            for k in 0..d {
+                let a = ns.a[k * d + j];
+                for i in 0..nc {
+                    bc[i * d + j] += ns.gc[k * nc + i] * a;
+                }
+                for i in 0..np {
+                    bp[i * d + j] += ns.gp[k * np + i] * a;
+                }
+            }
+        }
+        // H = Σ_p F_pᵀ E_p, K = E_c − H.
+        let mut kk = ec;
+        let mut m = vec![0.0; d * d];
+        for p in 0..st.pt_block.len() {
+            let n = st.pt_size[p];
+            let o = st.pt_off[p];
+            for qi in st.pt_pair_start[p]..st.pt_pair_start[p + 1] {
+                let c = st.pair_cam[qi];
+                let (ncs, co) = (st.cam_size[c], st.cam_off[c]);
+                let eq = sys.e_of(st, qi, n, ncs);
+                for b in 0..ncs {
+                    for k in 0..d {
+                        let mut acc = 0.0;
+                        for a in 0..n {
+                            acc += eq[a * ncs + b] * ep[(o + a) * d + k];
+                        }
+                        kk[(co + b) * d + k] -= acc;
+                    }
+                }
+            }
+            // Σ_p E_pᵀ V_p⁻¹ E_p.
+            let v = &vhat[p];
+            for j in 0..d {
+                for k in 0..d {
+                    let mut acc = 0.0;
+                    for a in 0..n {
+                        for b in 0..n {
+                            acc += ep[(o + a) * d + j] * v[a * n + b] * ep[(o + b) * d + k];
+                        }
+                    }
+                    m[j * d + k] += acc;
+                }
+            }
+        }
+        let mut tc = vec![0.0; nc * d];
+        for i in 0..nc {
+            for l in 0..nc {
+                let qil = q[(i, l)];
+                if qil == 0.0 {
+                    continue;
+                }
+                for k in 0..d {
+                    tc[i * d + k] += qil * kk[l * d + k];
+                }
+            }
+        }
+        for j in 0..d {
+            for k in 0..d {
+                m[j * d + k] += (0..nc).map(|i| kk[i * d + j] * tc[i * d + k]).sum::<f64>();
+            }
+        }
+        DatumTransform {
+            d,
+            bc,
+            tc,
+            m,
+            bp,
+            ep,
+        }
+    }
+
+    /// Q'_cc = Q_cc − B_c T_cᵀ − T_c B_cᵀ + B_c M B_cᵀ.
+    fn transform_cc(&self, q: &Mat<f64>) -> Mat<f64> {
+        let d = self.d;
+        let nc = q.nrows();
+        let mut bm = vec![0.0; nc * d];
+        for i in 0..nc {
+            for k in 0..d {
+                bm[i * d + k] = (0..d).map(|j| self.bc[i * d + j] * self.m[j * d + k]).sum();
+            }
+        }
+        let mut out = q.clone();
+        for i in 0..nc {
+            for j in 0..nc {
+                let mut acc = 0.0;
+                for k in 0..d {
+                    acc += -self.bc[i * d + k] * self.tc[j * d + k]
+                        - self.tc[i * d + k] * self.bc[j * d + k]
+                        + bm[i * d + k] * self.bc[j * d + k];
+                }
+                out[(i, j)] += acc;
+            }
+        }
+        out
+    }
+
+    /// Q'_pp of point p from its minimal-constraint Q_pp.
+    fn transform_pp(
+        &self,
+        st: &Structure,
+        sys: &System,
+        p: usize,
+        qpp: &[f64],
+        vhat: &[f64],
+    ) -> Vec<f64> {
+        let d = self.d;
+        let n = st.pt_size[p];
+        let o = st.pt_off[p];
+        // T_p = V⁻¹ E_p − F_p T_c (n × d).
+        let mut tp = vec![0.0; n * d];
+        for a in 0..n {
+            for k in 0..d {
+                tp[a * d + k] = (0..n)
+                    .map(|b| vhat[a * n + b] * self.ep[(o + b) * d + k])
+                    .sum();
+            }
+        }
+        for qi in st.pt_pair_start[p]..st.pt_pair_start[p + 1] {
+            let c = st.pair_cam[qi];
+            let (ncs, co) = (st.cam_size[c], st.cam_off[c]);
+            let eq = sys.e_of(st, qi, n, ncs);
+            for a in 0..n {
+                for k in 0..d {
+                    tp[a * d + k] -= (0..ncs)
+                        .map(|b| eq[a * ncs + b] * self.tc[(co + b) * d + k])
+                        .sum::<f64>();
+                }
+            }
+        }
+        let bp = &self.bp[o * d..(o + n) * d];
+        let mut out = qpp.to_vec();
+        for i in 0..n {
+            for j in 0..n {
+                let mut acc = 0.0;
+                for k in 0..d {
+                    acc -= bp[i * d + k] * tp[j * d + k] + tp[i * d + k] * bp[j * d + k];
+                    for l in 0..d {
+                        acc += bp[i * d + k] * self.m[k * d + l] * bp[j * d + l];
+                    }
+                }
+                out[i * n + j] += acc;
+            }
+        }
+        out
+    }
 }
 
 type PointResult = (Vec<f64>, Vec<(ResidualId, Vec<f64>)>);

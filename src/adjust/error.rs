@@ -1,5 +1,6 @@
 //! Errors of the least-squares engine.
 
+use super::covariance::ParamRef;
 use super::problem::BlockId;
 
 /// Errors of [`crate::adjust`]: building a problem, configuring or running the solver, and
@@ -89,10 +90,33 @@ pub enum AdjustError {
     },
     /// The normal matrix is singular (datum defect or an unobserved parameter), so the
     /// covariance cannot be computed.
-    #[error("normal matrix is singular: {reason}")]
+    #[error(
+        "normal matrix is singular: {reason}{}",
+        singular_parameters(parameters)
+    )]
     Singular {
         /// What failed.
         reason: String,
+        /// The parameters that make up the undetermined direction, largest share first
+        /// (empty when not diagnosed).
+        parameters: Vec<ParamRef>,
+    },
+    /// The inner-constraint datum cannot be used with these blocks.
+    #[error("invalid inner-constraint datum{}: {reason}", block.map(|b| format!(" (block {})", b.index())).unwrap_or_default())]
+    InvalidDatum {
+        /// The offending block, if one.
+        block: Option<BlockId>,
+        /// What is wrong.
+        reason: String,
+    },
+    /// A datum direction declared by the inner constraints is determined by the observations
+    /// (not a null vector of the normal matrix), e.g. the scale with a scale bar.
+    #[error("the datum direction `{direction}` is determined by the observations (relative energy {ratio:e}): declare a smaller defect (scale defined: DatumDefect::Rigid) or remove the inner constraints")]
+    NoDatumDefect {
+        /// The direction (`scale`, `translation x`, …).
+        direction: &'static str,
+        /// gᵀNg relative to the energy of the held coordinates' motion (0 for a true defect).
+        ratio: f64,
     },
     /// The problem has no redundancy (observations ≤ unknowns), so σ0 is undefined.
     #[error("no redundancy: {observations} observations, {unknowns} unknowns")]
@@ -102,4 +126,15 @@ pub enum AdjustError {
         /// Number of free unknowns.
         unknowns: usize,
     },
+}
+
+fn singular_parameters(p: &[ParamRef]) -> String {
+    if p.is_empty() {
+        return String::new();
+    }
+    let list: Vec<String> = p
+        .iter()
+        .map(|q| format!("block {} parameter {}", q.block.index(), q.index))
+        .collect();
+    format!(" (undetermined direction: {})", list.join(", "))
 }

@@ -30,11 +30,12 @@
 //!   ([`Problem::fix_parameters`]). Fixed parameters have no Jacobian column and no step.
 //!
 //! # Datum
-//! The engine assumes a problem without datum defect. Define the datum by fixing parameters
-//! (e.g. seven coordinates), or by priors ([`Problem::add_prior`], control points or a weighted
-//! datum). Inner constraints (free network, minimum-trace datum) are **not implemented yet**:
-//! a free network makes the normal matrix singular, which the solver survives thanks to the LM
-//! damping but the covariance step reports as [`AdjustError::Singular`].
+//! Three ways (see [`datum`]): by control points (priors, [`Problem::add_prior`], or fixed
+//! coordinates), by minimal constraints (fix exactly the defect's number of coordinates,
+//! [`Problem::fix_parameters`]), or by inner constraints on chosen network points
+//! ([`Problem::set_inner_constraints`]: the free-network, minimum-trace solution). Without
+//! any of them a free network makes the normal matrix singular, which the solver survives
+//! thanks to the LM damping but the covariance step reports as [`AdjustError::Singular`].
 //!
 //! # Statistics
 //! [`statistics`] computes the a-posteriori σ0 with its χ² test, the covariance of the
@@ -56,6 +57,7 @@
 
 pub mod bal;
 pub mod covariance;
+pub mod datum;
 pub mod error;
 pub mod loss;
 pub mod problem;
@@ -69,6 +71,7 @@ pub use covariance::{
     Statistics, StatisticsOptions,
 };
 
+pub use datum::{DatumDefect, InnerConstraints};
 pub use error::AdjustError;
 pub use loss::Loss;
 pub use problem::{BlockId, BlockKind, Problem, ResidualId, Sigma};

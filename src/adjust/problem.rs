@@ -1,5 +1,6 @@
 //! The problem model: parameter blocks and residual blocks.
 
+use super::datum::{validate_points, DatumDefect, InnerConstraints};
 use super::error::AdjustError;
 use super::loss::Loss;
 use super::residual::{Distance, Prior, Residual};
@@ -80,6 +81,7 @@ pub(crate) struct ResidualBlock {
 pub struct Problem {
     pub(crate) blocks: Vec<Block>,
     pub(crate) residuals: Vec<ResidualBlock>,
+    pub(crate) datum: Option<InnerConstraints>,
 }
 
 impl std::fmt::Debug for Problem {
@@ -383,6 +385,40 @@ impl Problem {
         sigma: f64,
     ) -> Result<ResidualId, AdjustError> {
         self.add_residual(Distance { distance }, &[a, b], Sigma::Uniform(sigma), None)
+    }
+
+    /// Defines the datum of a free network by inner constraints on `points` (3-coordinate
+    /// blocks, free, at least 3 not collinear): the solver and [`crate::adjust::statistics`]
+    /// then return the minimum-trace solution of these points (see [`crate::adjust::datum`]).
+    /// `defect` says which similarity parameters the observations leave free: 7
+    /// ([`DatumDefect::Similarity`]) or 6 with the scale defined ([`DatumDefect::Rigid`]).
+    ///
+    /// # Errors
+    /// [`AdjustError::UnknownBlock`], [`AdjustError::InvalidDatum`] for a block that is not a
+    /// 3-vector or fewer than 3 points. Fixed parameters, collinear points and a defect that
+    /// the observations do not have are reported by the solver.
+    pub fn set_inner_constraints(
+        &mut self,
+        points: &[BlockId],
+        defect: DatumDefect,
+    ) -> Result<(), AdjustError> {
+        validate_points(self, points)?;
+        self.datum = Some(InnerConstraints {
+            points: points.to_vec(),
+            defect,
+        });
+        Ok(())
+    }
+
+    /// Removes the inner-constraint datum (the datum is then defined by fixings and priors).
+    pub fn clear_inner_constraints(&mut self) {
+        self.datum = None;
+    }
+
+    /// The inner-constraint datum, if set.
+    #[must_use]
+    pub fn inner_constraints(&self) -> Option<&InnerConstraints> {
+        self.datum.as_ref()
     }
 
     /// Activates or deactivates a residual block (deactivated blocks are ignored by the

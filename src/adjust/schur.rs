@@ -193,6 +193,11 @@ pub(crate) struct Structure {
     pub row_idx: Vec<usize>,
     pub cam_fixed: Vec<bool>,
     pub pt_fixed: Vec<bool>,
+    /// Coordinates held by the linear solver: fixed ones plus those a datum definition
+    /// holds (minimal constraints of the inner-constraint datum, see `super::datum`).
+    /// Held coordinates that are not fixed keep their Jacobian columns.
+    pub cam_held: Vec<bool>,
+    pub pt_held: Vec<bool>,
     pub num_residual_components: usize,
 }
 
@@ -419,6 +424,8 @@ impl Structure {
             col_ptr,
             row_lookup,
             row_idx,
+            cam_held: cam_fixed.clone(),
+            pt_held: pt_fixed.clone(),
             cam_fixed,
             pt_fixed,
             num_residual_components,
@@ -820,7 +827,7 @@ impl System {
             };
             vd.copy_from_slice(&v[st.v_off[p]..st.v_off[p] + n * n]);
             for a in 0..n {
-                if st.pt_fixed[o + a] {
+                if st.pt_held[o + a] {
                     for b in 0..n {
                         vd[a * n + b] = 0.0;
                         vd[b * n + a] = 0.0;
@@ -837,17 +844,26 @@ impl System {
             }
             let vg = unsafe { vgp.slice(o, n) };
             for a in 0..n {
-                vg[a] = (0..n).map(|b| vinv[a * n + b] * gp[o + b]).sum();
+                vg[a] = if st.pt_held[o + a] {
+                    0.0
+                } else {
+                    (0..n).map(|b| vinv[a * n + b] * gp[o + b]).sum()
+                };
             }
             for q in st.pt_pair_start[p]..st.pt_pair_start[p + 1] {
                 let nc = st.cam_size[st.pair_cam[q]];
                 let wq = &w[st.w_off[q]..st.w_off[q] + nc * n];
                 let eq = unsafe { ep.slice(st.w_off[q], n * nc) };
                 for k in 0..n {
+                    // A held coordinate does not move: its row of E is zero (its W column
+                    // need not be, for coordinates held by a datum definition).
+                    let held = st.pt_held[o + k];
                     for b in 0..nc {
                         let mut acc = 0.0;
-                        for l in 0..n {
-                            acc += vinv[k * n + l] * wq[b * n + l];
+                        if !held {
+                            for l in 0..n {
+                                acc += vinv[k * n + l] * wq[b * n + l];
+                            }
                         }
                         eq[k * nc + b] = acc;
                     }
@@ -905,7 +921,7 @@ impl System {
                 }
             }
             for b in 0..nj {
-                if st.cam_fixed[c0 + b] {
+                if st.cam_held[c0 + b] {
                     let base = st.col_ptr[c0 + b] - lo;
                     let end = st.col_ptr[c0 + b + 1] - lo;
                     s[base..end].fill(0.0);
@@ -915,10 +931,10 @@ impl System {
             }
         });
         // Fixed camera rows inside other columns: zero them too.
-        if st.cam_fixed.iter().any(|&f| f) {
+        if st.cam_held.iter().any(|&f| f) {
             for c in 0..st.nc {
                 for k in st.col_ptr[c] + 1..st.col_ptr[c + 1] {
-                    if st.cam_fixed[st.row_idx[k]] {
+                    if st.cam_held[st.row_idx[k]] {
                         self.s[k] = 0.0;
                     }
                 }
@@ -1027,5 +1043,49 @@ impl System {
     /// scaling off), valid after [`System::solve`].
     pub(crate) fn e_of(&self, st: &Structure, q: usize, np: usize, nc: usize) -> &[f64] {
         &self.e[st.w_off[q]..st.w_off[q] + np * nc]
+    }
+}
+
+impl System {
+    /// y = Ñ x with Ñ the undamped (scaled) normal matrix of the last [`System::assemble`]:
+    /// `yc = U xc + W xp`, `yp = Wᵀ xc + V xp`.
+    pub(crate) fn mul_normal(
+        &self,
+        st: &Structure,
+        xc: &[f64],
+        xp: &[f64],
+        yc: &mut [f64],
+        yp: &mut [f64],
+    ) {
+        yc.fill(0.0);
+        yp.fill(0.0);
+        for c in 0..st.nc {
+            for k in st.col_ptr[c]..st.col_ptr[c + 1] {
+                let r = st.row_idx[k];
+                yc[r] += self.u[k] * xc[c];
+                if r != c {
+                    yc[c] += self.u[k] * xc[r];
+                }
+            }
+        }
+        for p in 0..st.pt_block.len() {
+            let n = st.pt_size[p];
+            let o = st.pt_off[p];
+            let v = &self.v[st.v_off[p]..st.v_off[p] + n * n];
+            for a in 0..n {
+                yp[o + a] += (0..n).map(|b| v[a * n + b] * xp[o + b]).sum::<f64>();
+            }
+            for q in st.pt_pair_start[p]..st.pt_pair_start[p + 1] {
+                let c = st.pair_cam[q];
+                let (ncs, co) = (st.cam_size[c], st.cam_off[c]);
+                let wq = &self.w[st.w_off[q]..st.w_off[q] + ncs * n];
+                for a in 0..ncs {
+                    for b in 0..n {
+                        yc[co + a] += wq[a * n + b] * xp[o + b];
+                        yp[o + b] += wq[a * n + b] * xc[co + a];
+                    }
+                }
+            }
+        }
     }
 }

@@ -1,5 +1,6 @@
 //! Levenberg–Marquardt with the Schur complement: [`SolverOptions`], [`solve`], [`Solution`].
 
+use super::datum::DatumPlan;
 use super::error::AdjustError;
 use super::loss::Corrector;
 use super::problem::{Problem, MAX_BLOCKS_PER_RESIDUAL};
@@ -298,7 +299,15 @@ fn solve_in_pool(
     threads: usize,
 ) -> Result<Solution, AdjustError> {
     let t0 = Instant::now();
-    let st = Structure::new(problem);
+    let mut st = Structure::new(problem);
+    let plan = match &problem.datum {
+        Some(ic) => {
+            let plan = DatumPlan::new(problem, &st, ic)?;
+            plan.hold(&mut st);
+            Some(plan)
+        }
+        None => None,
+    };
     let mut evals = new_evals(problem, &st);
     let mut sys = System::new(&st, o.linear_solver, o.dense_schur_max_size, threads)?;
     let mut cand: Vec<Vec<f64>> = problem.blocks.iter().map(|b| b.values.clone()).collect();
@@ -321,6 +330,10 @@ fn solve_in_pool(
         o.min_lm_diagonal,
         o.max_lm_diagonal,
     );
+    let mut null_space = match &plan {
+        Some(plan) => Some(plan.null_space(problem, &st, &mut sys)?),
+        None => None,
+    };
     lin_time += tl.elapsed().as_secs_f64();
 
     let mut log = vec![IterationLog {
@@ -397,21 +410,8 @@ fn solve_in_pool(
             let mut step_sq = 0.0;
             let mut x_sq = 0.0;
             if solved {
-                for (b, role) in st.roles.iter().enumerate() {
-                    let (xs, scale, off, n) = match *role {
-                        Role::Cam(k) => (&sys.xc, &sys.sc, st.cam_off[k], st.cam_size[k]),
-                        Role::Point(p) => (&sys.xp, &sys.sp, st.pt_off[p], st.pt_size[p]),
-                        Role::Const => continue,
-                    };
-                    let x = &problem.blocks[b].values;
-                    let c = &mut cand[b];
-                    for a in 0..n {
-                        let d = xs[off + a] * scale[off + a];
-                        c[a] = x[a] + d;
-                        step_sq += d * d;
-                        x_sq += x[a] * x[a];
-                    }
-                }
+                // Predicted decrease of the damped step (before the datum projection, which
+                // moves along the null space and leaves the model unchanged).
                 let (mut gd, mut dd) = (0.0, 0.0);
                 for (k, x) in sys.xc.iter().enumerate() {
                     gd += sys.gc[k] * x;
@@ -427,6 +427,24 @@ fn solve_in_pool(
                 }
                 model_change = -0.5 * gd + 0.5 * mu * dd;
                 valid = model_change.is_finite() && model_change > 0.0;
+                if let Some(ns) = &null_space {
+                    ns.project_step(&st, &mut sys);
+                }
+                for (b, role) in st.roles.iter().enumerate() {
+                    let (xs, scale, off, n) = match *role {
+                        Role::Cam(k) => (&sys.xc, &sys.sc, st.cam_off[k], st.cam_size[k]),
+                        Role::Point(p) => (&sys.xp, &sys.sp, st.pt_off[p], st.pt_size[p]),
+                        Role::Const => continue,
+                    };
+                    let x = &problem.blocks[b].values;
+                    let c = &mut cand[b];
+                    for a in 0..n {
+                        let d = xs[off + a] * scale[off + a];
+                        c[a] = x[a] + d;
+                        step_sq += d * d;
+                        x_sq += x[a] * x[a];
+                    }
+                }
             }
             entry.step_norm = step_sq.sqrt();
             if valid
@@ -525,6 +543,20 @@ fn solve_in_pool(
                         o.min_lm_diagonal,
                         o.max_lm_diagonal,
                     );
+                    if let Some(plan) = &plan {
+                        match plan.null_space(problem, &st, &mut sys) {
+                            Ok(ns) => null_space = Some(ns),
+                            Err(e) => {
+                                entry.iteration_time_s = ti.elapsed().as_secs_f64();
+                                entry.total_time_s = t0.elapsed().as_secs_f64();
+                                log.push(entry);
+                                break 'outer (
+                                    TerminationType::Failure,
+                                    format!("inner-constraint datum at the accepted state: {e}"),
+                                );
+                            }
+                        }
+                    }
                     lin_time += tl.elapsed().as_secs_f64();
                     entry.gradient_max_norm = sys.gradient_max_norm;
                 }

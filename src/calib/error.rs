@@ -86,6 +86,15 @@ pub enum CalibError {
         /// What is degenerate.
         reason: String,
     },
+    /// The normal equations are singular and these parameters make up the undetermined
+    /// direction (largest share first): the data cannot separate them.
+    #[error("the calibration cannot determine {}: {hint}", parameters.join(", "))]
+    Undetermined {
+        /// The parameters, by name (`k3`, `image 2 (left03.jpg) t_z`, `object point 17 Z`).
+        parameters: Vec<String>,
+        /// What to do about it.
+        hint: String,
+    },
     /// The closed-form initialisation failed.
     #[error("initialisation failed: {reason}")]
     Initialisation {

@@ -82,12 +82,13 @@ pub mod init;
 pub mod residual;
 pub mod result;
 mod selfcal;
+pub mod uncertainty;
 pub mod workflow;
 
 pub use error::CalibError;
 pub use result::{CalibResultError, CalibrationMethod, RigCalibration, SystemCalibration};
 pub use selfcal::{
     calibrate, lens_from_pinhole, CalibrationInput, CalibrationOptions, CalibrationOutput,
-    ImageObservations, ImagePose, ModelFamily, NamedCorrelation, ObjectPoint, Observation,
-    ParamEstimate, PointResidual, PointStatus, ResidualSpace,
+    ImageObservations, ImagePose, IntrinsicsPoseCovariance, ModelFamily, NamedCorrelation,
+    ObjectPoint, Observation, ParamEstimate, PointResidual, PointStatus, ResidualSpace,
 };

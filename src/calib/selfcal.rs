@@ -205,6 +205,24 @@ pub struct PointResidual {
     pub ey_px: f64,
 }
 
+/// The a-posteriori covariance (σ0²·Q, Q from the bundle's normal equations) of the free
+/// intrinsics and the free pose parameters, in one matrix: the input of
+/// [`super::uncertainty::projection_uncertainty`]. Object points are not included (fixed
+/// points are the datum; the cross-covariance with adjusted points is not kept).
+#[derive(Debug, Clone, Default, PartialEq, Serialize)]
+pub struct IntrinsicsPoseCovariance {
+    /// Matrix index of each lens parameter ([`LensModel::param_specs`] order), `None` when
+    /// fixed.
+    pub intrinsics: Vec<Option<usize>>,
+    /// Per image (input order), the matrix index of `[r_x, r_y, r_z, t_x, t_y, t_z]`
+    /// (angle-axis rad, translation in object units), `None` when fixed.
+    pub poses: Vec<[Option<usize>; 6]>,
+    /// Matrix size n.
+    pub size: usize,
+    /// The covariance, n × n row-major, in parameter units².
+    pub matrix: Vec<f64>,
+}
+
 /// Result of [`calibrate`].
 #[derive(Debug, Clone, Serialize)]
 pub struct CalibrationOutput {
@@ -234,6 +252,10 @@ pub struct CalibrationOutput {
     pub residuals: Vec<Vec<PointResidual>>,
     /// The bundle's solver summary.
     pub summary: Summary,
+    /// Covariance of the intrinsics and poses (not serialised: its size grows with the
+    /// square of the image count).
+    #[serde(skip)]
+    pub covariance: IntrinsicsPoseCovariance,
 }
 
 fn finite(field: impl Fn() -> String, v: f64) -> Result<(), CalibError> {
@@ -721,6 +743,25 @@ pub fn calibrate(input: &CalibrationInput) -> Result<CalibrationOutput, CalibErr
         }
     }
     let sol = solve(&mut pr, &opts.solver)?;
+    // Names of the non-point parameters (and of point coordinates, for diagnoses).
+    let pose_names = ["r_x", "r_y", "r_z", "t_x", "t_y", "t_z"];
+    let label_of: HashMap<BlockId, u64> = point_blocks.iter().map(|(l, b)| (*b, *l)).collect();
+    let name_of = |b: BlockId, k: usize| -> String {
+        if b == ib {
+            specs
+                .get(k)
+                .map_or_else(|| format!("lens {k}"), |s| s.name.to_string())
+        } else if let Some(label) = label_of.get(&b) {
+            format!(
+                "object point {label} {}",
+                ["X", "Y", "Z"].get(k).unwrap_or(&"?")
+            )
+        } else {
+            let i = pbs.iter().position(|&x| x == b).unwrap_or(usize::MAX);
+            let nm = input.images.get(i).map_or("?", |im| im.name.as_str());
+            format!("image {i} ({nm}) {}", pose_names.get(k).unwrap_or(&"?"))
+        }
+    };
     let stats = statistics(
         &pr,
         &StatisticsOptions {
@@ -729,7 +770,13 @@ pub fn calibrate(input: &CalibrationInput) -> Result<CalibrationOutput, CalibErr
         },
     )
     .map_err(|e| match e {
-        AdjustError::Singular { reason } => CalibError::Degenerate {
+        AdjustError::Singular { parameters, .. } if !parameters.is_empty() => {
+            CalibError::Undetermined {
+                parameters: parameters.iter().map(|p| name_of(p.block, p.index)).collect(),
+                hint: "the images cannot separate these parameters (e.g. coplanar control with a full distortion model, or too few or too similar views); fix some of them (--fix) or add views at other distances and angles".into(),
+            }
+        }
+        AdjustError::Singular { reason, .. } => CalibError::Degenerate {
             reason: format!(
                 "the normal equations are singular ({reason}): the images cannot determine all free parameters (e.g. coplanar control seen from too few or too similar views with a full distortion model); fix parameters or add views"
             ),
@@ -741,24 +788,30 @@ pub fn calibrate(input: &CalibrationInput) -> Result<CalibrationOutput, CalibErr
     })?;
     let mut cam_lens = lens.clone();
     cam_lens.set_params(pr.values(ib)?)?;
-    // Names and σ of the non-point parameters.
-    let pose_names = ["r_x", "r_y", "r_z", "t_x", "t_y", "t_z"];
-    let name_of = |b: BlockId, k: usize| -> String {
-        if b == ib {
-            specs
-                .get(k)
-                .map_or_else(|| format!("lens {k}"), |s| s.name.to_string())
-        } else {
-            let i = pbs.iter().position(|&x| x == b).unwrap_or(usize::MAX);
-            let nm = input.images.get(i).map_or("?", |im| im.name.as_str());
-            format!("image {i} ({nm}) {}", pose_names.get(k).unwrap_or(&"?"))
-        }
-    };
     let s0 = stats.sigma0;
     let mut sig: HashMap<(BlockId, usize), f64> = HashMap::new();
     for (p, s) in stats.parameters.iter().zip(&stats.sigmas) {
         sig.insert((p.block, p.index), s * s0);
     }
+    let covariance = {
+        let index: HashMap<(BlockId, usize), usize> = stats
+            .parameters
+            .iter()
+            .enumerate()
+            .map(|(k, p)| ((p.block, p.index), k))
+            .collect();
+        IntrinsicsPoseCovariance {
+            intrinsics: (0..specs.len())
+                .map(|k| index.get(&(ib, k)).copied())
+                .collect(),
+            poses: pbs
+                .iter()
+                .map(|&pb| std::array::from_fn(|k| index.get(&(pb, k)).copied()))
+                .collect(),
+            size: stats.parameters.len(),
+            matrix: stats.cofactor.iter().map(|q| q * s0 * s0).collect(),
+        }
+    };
     let values = cam_lens.params();
     let intrinsics = specs
         .iter()
@@ -810,7 +863,6 @@ pub fn calibrate(input: &CalibrationInput) -> Result<CalibrationOutput, CalibErr
         object_points.insert(*label, x);
     }
     let mut object_point_sigmas = BTreeMap::new();
-    let label_of: HashMap<BlockId, u64> = point_blocks.iter().map(|(l, b)| (*b, *l)).collect();
     for (b, sg) in &stats.point_sigmas {
         if let Some(label) = label_of.get(b) {
             if sg.len() == 3 {
@@ -877,5 +929,6 @@ pub fn calibrate(input: &CalibrationInput) -> Result<CalibrationOutput, CalibErr
         per_image_rms_px,
         residuals,
         summary: sol.summary,
+        covariance,
     })
 }
