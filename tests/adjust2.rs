@@ -605,3 +605,372 @@ fn intrinsics_normalised_errors_have_unit_spread() {
     assert!((sd - 1.0).abs() < 0.15, "standard deviation {sd}");
     assert!(mean.abs() < 0.3, "mean {mean}");
 }
+
+// ---------------------------------------------------------------------------------------
+// Honest failure
+
+use boresight::calib::CalibError;
+
+/// A block that no residual touches (a camera seen by no point) is named by the covariance
+/// step; so is a point seen by one camera only.
+#[test]
+fn unobserved_parameters_are_named() {
+    let s = scene(4);
+    let mut n = network(&s, false);
+    n.problem
+        .set_inner_constraints(&n.points, DatumDefect::Similarity)
+        .expect("datum");
+    let lonely = n.problem.add_block(vec![0.1, 0.2, 0.3, 0.0, 0.0, 5.0]);
+    // The inner-constraint solve already needs every other parameter determined.
+    match solve(&mut n.problem, &tight()) {
+        Err(AdjustError::Singular { parameters, .. }) => {
+            assert_eq!(parameters.len(), 1, "{parameters:?}");
+            assert_eq!(parameters[0].block, lonely);
+        }
+        other => panic!("expected Singular, got {other:?}"),
+    }
+    // Without a datum the solve runs (damped) and the covariance step names the block.
+    n.problem.clear_inner_constraints();
+    let _ = solve(&mut n.problem, &tight()).expect("solve");
+    n.problem
+        .fix_parameters(n.points[0], &[0, 1, 2])
+        .expect("fix");
+    n.problem
+        .fix_parameters(n.points[1], &[0, 1, 2])
+        .expect("fix");
+    n.problem.fix_parameters(n.points[2], &[0]).expect("fix");
+    match statistics(&n.problem, &StatisticsOptions::default()) {
+        Err(AdjustError::Singular { parameters, .. }) => {
+            assert_eq!(parameters.len(), 1, "{parameters:?}");
+            assert_eq!(parameters[0].block, lonely);
+        }
+        other => panic!("expected Singular, got {other:?}"),
+    }
+    // A point seen by one camera: its block is not positive definite.
+    let mut n = network(&s, false);
+    let ib = n.problem.add_block(s.lens.params());
+    n.problem.set_constant(ib, true).expect("constant");
+    let (r, t) = &s.poses[0];
+    let rv = angle_axis_from_rotation(r);
+    let pose = n.problem.add_block(vec![rv.x, rv.y, rv.z, t.x, t.y, t.z]);
+    n.problem.set_constant(pose, true).expect("constant");
+    let x = Vector3::new(0.3, 0.2, 0.1);
+    let q = s.lens.project(&(r * x + t)).expect("visible");
+    let single = n.problem.add_point_block(vec![x.x, x.y, x.z]);
+    n.problem
+        .add_residual(
+            Reprojection::new(s.lens.clone(), [q.x, q.y], None),
+            &[ib, pose, single],
+            Sigma::Uniform(0.5),
+            None,
+        )
+        .expect("residual");
+    n.problem
+        .set_inner_constraints(&n.points, DatumDefect::Similarity)
+        .expect("datum");
+    let err = match solve(&mut n.problem, &tight()) {
+        Err(e) => e,
+        Ok(_) => statistics(&n.problem, &StatisticsOptions::default()).expect_err("singular"),
+    };
+    match err {
+        AdjustError::Singular { parameters, .. } => {
+            assert_eq!(parameters.first().map(|p| p.block), Some(single));
+        }
+        other => panic!("expected Singular, got {other:?}"),
+    }
+}
+
+/// Degenerate calibrations: coplanar control seen only fronto-parallel at one distance
+/// cannot separate the focal length, the distortion and the distance (exactly: f·s, k1·s²,
+/// … with Z·s give the same image), and the error names those parameters; an image without
+/// observations, too few known points and NaN are named too.
+#[test]
+fn degenerate_calibrations_name_the_cause() {
+    let truth =
+        OpenCv::new(800.0, 800.0, 320.0, 240.0, vec![-0.1, 0.02, 0.0, 0.0, 0.0]).expect("lens");
+    let board: Vec<ObjectPoint> = (0..48u64)
+        .map(|k| ObjectPoint {
+            label: k,
+            xyz: [(k % 8) as f64 * 0.05, (k / 8) as f64 * 0.05, 0.0],
+            status: PointStatus::Fixed,
+        })
+        .collect();
+    let mut rng = Rng::new(3, 3);
+    let images: Vec<ImageObservations> = [[-0.2, -0.1], [-0.15, -0.15], [-0.25, -0.05]]
+        .iter()
+        .enumerate()
+        .map(|(i, shift)| ImageObservations {
+            name: format!("fronto {i}"),
+            observations: board
+                .iter()
+                .map(|p| {
+                    let pc = Vector3::new(p.xyz[0] + shift[0], p.xyz[1] + shift[1], 1.0);
+                    let q = truth.project(&pc).expect("visible");
+                    // Noise-free: the solution stays on the degenerate family.
+                    Observation {
+                        label: p.label,
+                        x_px: q.x + 0.0 * rng.normal(),
+                        y_px: q.y + 0.0 * rng.normal(),
+                        sigma_px: 0.2,
+                    }
+                })
+                .collect(),
+        })
+        .collect();
+    let input = CalibrationInput {
+        model: ModelFamily::OpenCv(5),
+        width_px: 640,
+        height_px: 480,
+        images,
+        object_points: board,
+        options: CalibrationOptions {
+            initial_lens: Some(AnyLens::OpenCv(
+                OpenCv::new(780.0, 780.0, 318.0, 242.0, vec![0.0; 5]).expect("lens"),
+            )),
+            ..CalibrationOptions::default()
+        },
+    };
+    match calibrate(&input) {
+        Err(e @ CalibError::Undetermined { .. }) => {
+            println!("{e}");
+            let CalibError::Undetermined { parameters, .. } = &e else {
+                unreachable!()
+            };
+            assert!(
+                parameters
+                    .iter()
+                    .any(|p| ["fx", "fy", "k1", "k2"].contains(&p.as_str()) || p.ends_with("t_z")),
+                "{parameters:?}"
+            );
+        }
+        Err(e) => panic!("expected Undetermined, got {e}"),
+        Ok(o) => panic!("expected an error, got σ0 {}, {:?}", o.sigma0, o.intrinsics),
+    }
+    // An image without observations.
+    let mut bad = input.clone();
+    bad.images[1].observations.clear();
+    match calibrate(&bad) {
+        Err(CalibError::ImageTooFewPoints {
+            image, name, found, ..
+        }) => assert_eq!((image, name.as_str(), found), (1, "fronto 1", 0)),
+        other => panic!("expected ImageTooFewPoints, got {other:?}"),
+    }
+    // Too few known points.
+    let mut bad = input.clone();
+    bad.object_points.truncate(3);
+    for im in &mut bad.images {
+        im.observations.truncate(3);
+    }
+    assert!(matches!(
+        calibrate(&bad),
+        Err(CalibError::Degenerate { .. })
+    ));
+    // NaN.
+    let mut bad = input;
+    bad.images[2].observations[4].x_px = f64::NAN;
+    match calibrate(&bad) {
+        Err(CalibError::NonFinite { field, .. }) => {
+            assert!(
+                field.contains("image 2") && field.contains("point 4"),
+                "{field}"
+            )
+        }
+        other => panic!("expected NonFinite, got {other:?}"),
+    }
+}
+
+// ---------------------------------------------------------------------------------------
+// `boresight calibrate-camera` on simulator datasets
+
+use serde_json::{json, Value};
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+fn run_bin(args: &[&str]) -> Output {
+    let out = Command::new(env!("CARGO_BIN_EXE_boresight"))
+        .args(args)
+        .output()
+        .expect("run boresight");
+    eprintln!(
+        "boresight {}: {:?}\n{}",
+        args.join(" "),
+        out.status,
+        String::from_utf8_lossy(&out.stderr)
+    );
+    out
+}
+
+fn ps(p: &Path) -> &str {
+    p.to_str().expect("utf-8 path")
+}
+
+fn read_json(p: &Path) -> Value {
+    serde_json::from_str(&std::fs::read_to_string(p).expect("file")).expect("json")
+}
+
+/// `boresight simulate terrestrial --no-render` into `dir`, then obs.json: the true
+/// projections plus N(0, σ²) noise; `empty_image` clears one image's targets.
+fn simulated_obs(dir: &Path, images: usize, sigma_px: f64, empty_image: Option<usize>) -> PathBuf {
+    let out = run_bin(&[
+        "simulate",
+        "terrestrial",
+        "--no-render",
+        "--size",
+        "1200x800",
+        "--images",
+        &images.to_string(),
+        "--out",
+        ps(dir),
+    ]);
+    assert!(out.status.success(), "simulate failed");
+    let truth = read_json(&dir.join("truth.json"));
+    let (w, h) = (
+        truth["width_px"].as_f64().expect("w"),
+        truth["height_px"].as_f64().expect("h"),
+    );
+    let mut rng = Rng::new(11, 5);
+    let mut imgs = Vec::new();
+    for (i, im) in truth["images"]
+        .as_array()
+        .expect("images")
+        .iter()
+        .enumerate()
+    {
+        let mut targets = Vec::new();
+        for t in im["targets"].as_array().expect("targets") {
+            let (x, y) = (t["x"].as_f64().expect("x"), t["y"].as_f64().expect("y"));
+            if !(0.0..w).contains(&x) || !(0.0..h).contains(&y) || empty_image == Some(i) {
+                continue;
+            }
+            targets.push(json!({
+                "id": t["id"], "family": t["family"], "kind": "coded",
+                "x": x + sigma_px * rng.normal(), "y": y + sigma_px * rng.normal(),
+                "sigma_px": sigma_px, "radius_px": t["radius_px"], "confidence": 1.0
+            }));
+        }
+        imgs.push(
+            json!({"path": im["name"], "width": w as u64, "height": h as u64, "targets": targets}),
+        );
+    }
+    let obs = dir.join("obs.json");
+    std::fs::write(&obs, json!({ "images": imgs }).to_string()).expect("write obs");
+    obs
+}
+
+/// calibrate-camera writes the projection uncertainty into calibration.json and the report
+/// summary; a solve stopped by the iteration limit says so (exit 1) and still writes its last
+/// state; an image seen by no target is skipped and named; NaN in the cage is an error that
+/// names the file.
+#[test]
+fn calibrate_camera_uncertainty_non_convergence_and_bad_input() {
+    let dir = tempfile::tempdir().expect("tmp");
+    let d = dir.path();
+    let obs = simulated_obs(d, 6, 0.2, Some(2));
+    let cage = d.join("cage.toml");
+    let out = d.join("cal");
+    let r = run_bin(&[
+        "calibrate-camera",
+        "--observations",
+        ps(&obs),
+        "--cage",
+        ps(&cage),
+        "--out",
+        ps(&out),
+    ]);
+    assert!(r.status.success());
+    let stdout = String::from_utf8_lossy(&r.stdout);
+    assert!(stdout.contains("projection sigma at infinity"), "{stdout}");
+    let cal = read_json(&out.join("calibration.json"));
+    let skipped = cal["input"]["skipped"].as_array().expect("skipped");
+    assert_eq!(skipped.len(), 1, "{skipped:?}");
+    assert!(skipped[0]["reason"]
+        .as_str()
+        .expect("reason")
+        .contains("0 cage targets"));
+    let pu = cal["projection_uncertainty"]
+        .as_array()
+        .expect("uncertainty");
+    assert_eq!(pu.len(), 2);
+    assert!(pu[0]["distance_m"].is_null());
+    let wd = pu[1]["distance_m"].as_f64().expect("working distance");
+    assert!(wd > 1.0 && wd < 10.0, "working distance {wd}");
+    for u in pu {
+        let c = u["centre_sigma_px"].as_f64().expect("centre");
+        let m = u["max_sigma_px"].as_f64().expect("max");
+        assert!(c > 0.0 && c < m, "centre {c}, max {m}");
+        let grid = &u["grid"]["sigma_px"];
+        assert_eq!(grid.as_array().expect("rows").len(), 11);
+        assert_eq!(grid[0].as_array().expect("cols").len(), 16);
+    }
+    let rep = read_json(&out.join("report.json"));
+    let items = rep["summary"]["items"].as_array().expect("items");
+    assert!(
+        items.iter().any(|i| i["name"]
+            .as_str()
+            .is_some_and(|n| n.contains("Projection sigma"))),
+        "{items:?}"
+    );
+
+    // Non-convergence: exit 1, the last state written and flagged.
+    let out1 = d.join("cal1");
+    let r = run_bin(&[
+        "calibrate-camera",
+        "--observations",
+        ps(&obs),
+        "--cage",
+        ps(&cage),
+        "--out",
+        ps(&out1),
+        "--max-iterations",
+        "1",
+    ]);
+    assert_eq!(r.status.code(), Some(1));
+    assert!(String::from_utf8_lossy(&r.stdout).contains("NOT converged"));
+    let cal1 = read_json(&out1.join("calibration.json"));
+    assert_eq!(cal1["solver"]["converged"], false);
+    assert!(cal1["solver"]["message"]
+        .as_str()
+        .expect("message")
+        .contains("maximum number of iterations"));
+    assert_eq!(cal1["solver"]["iterations"], 1);
+    assert!(out1.join("camera.yml").exists() && out1.join("report.html").exists());
+    assert_eq!(
+        read_json(&out1.join("report.json"))["summary"]["converged"],
+        false
+    );
+
+    // NaN in the cage.
+    let text = std::fs::read_to_string(&cage).expect("cage");
+    let bad_cage = d.join("bad_cage.toml");
+    let mut replaced = false;
+    let bad: String = text
+        .lines()
+        .map(|l| {
+            if !replaced && l.trim_start().starts_with("xyz_m") {
+                replaced = true;
+                "xyz_m = [nan, 0.0, 0.0]".to_string()
+            } else {
+                l.to_string()
+            }
+        })
+        .collect::<Vec<_>>()
+        .join("\n");
+    assert!(replaced, "no xyz_m line in the cage file");
+    std::fs::write(&bad_cage, bad).expect("write");
+    let r = run_bin(&[
+        "calibrate-camera",
+        "--observations",
+        ps(&obs),
+        "--cage",
+        ps(&bad_cage),
+        "--out",
+        ps(&d.join("cal2")),
+    ]);
+    assert_eq!(r.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&r.stderr);
+    assert!(
+        err.contains("bad_cage.toml") && err.contains("xyz_m"),
+        "{err}"
+    );
+    assert!(!d.join("cal2").join("calibration.json").exists());
+}

@@ -32,6 +32,11 @@ pub struct StatisticsOptions {
     pub redundancy_numbers: bool,
     /// Refuse a dense covariance larger than this many non-point parameters. Default 5000.
     pub max_dense_parameters: usize,
+    /// A parameter whose variance inflation S_ii·(S⁻¹)_ii (1 for a parameter uncorrelated
+    /// with all others, 1/(1 − R²) in general; independent of units) exceeds this makes the
+    /// reduced system numerically singular ([`AdjustError::Singular`]). Default 1e10
+    /// (|ρ| ≈ 1 − 5e-11 with the best combination of the others).
+    pub max_variance_inflation: f64,
 }
 
 impl Default for StatisticsOptions {
@@ -42,6 +47,7 @@ impl Default for StatisticsOptions {
             point_sigmas: true,
             redundancy_numbers: true,
             max_dense_parameters: 5000,
+            max_variance_inflation: 1e10,
         }
     }
 }
@@ -274,6 +280,26 @@ pub fn statistics(problem: &Problem, o: &StatisticsOptions) -> Result<Statistics
         })?;
         use faer::linalg::solvers::DenseSolveCore;
         q = llt.inverse();
+        // Near-singular: the variance inflation S_ii·Q_ii (scale-free) of some parameter.
+        let (worst, vif) = (0..nc)
+            .filter(|&c| !st.cam_held[c])
+            .map(|c| (c, s[(c, c)] * q[(c, c)]))
+            .fold((usize::MAX, 0.0f64), |a, b| {
+                if b.1 > a.1 || b.1.is_nan() {
+                    b
+                } else {
+                    a
+                }
+            });
+        if worst != usize::MAX && (vif.is_nan() || vif > o.max_variance_inflation) {
+            return Err(AdjustError::Singular {
+                reason: format!(
+                    "the reduced system is numerically singular (variance inflation {vif:.1e} > {:.1e})",
+                    o.max_variance_inflation
+                ),
+                parameters: diagnose_reduced(&st, &s),
+            });
+        }
         for c in 0..nc {
             if st.cam_held[c] {
                 for k in 0..nc {
@@ -459,9 +485,20 @@ pub fn statistics(problem: &Problem, o: &StatisticsOptions) -> Result<Statistics
     })
 }
 
+/// The parameters of an undetermined direction after a failed [`System::solve`]: a point
+/// block that is not positive definite, else the near-null direction of the reduced system.
+pub(crate) fn diagnose(st: &Structure, sys: &System) -> Vec<ParamRef> {
+    let p = diagnose_points(st, sys);
+    if p.is_empty() {
+        diagnose_reduced(st, &sys.dense_s(st))
+    } else {
+        p
+    }
+}
+
 /// The first point block whose normal block is not positive definite, as its coordinate with
 /// the smallest diagonal.
-fn diagnose_points(st: &Structure, sys: &System) -> Vec<ParamRef> {
+pub(crate) fn diagnose_points(st: &Structure, sys: &System) -> Vec<ParamRef> {
     for p in 0..st.pt_block.len() {
         let n = st.pt_size[p];
         let o = st.pt_off[p];
@@ -493,7 +530,7 @@ fn diagnose_points(st: &Structure, sys: &System) -> Vec<ParamRef> {
 /// The parameters of the (near-)null direction of the reduced system: the eigenvector of the
 /// smallest eigenvalue of D^-½ S D^-½ (D = diag S), components ≥ 30 % of the largest, at most
 /// 8, largest first. A parameter with a zero diagonal (unobserved) is reported alone.
-fn diagnose_reduced(st: &Structure, s: &Mat<f64>) -> Vec<ParamRef> {
+pub(crate) fn diagnose_reduced(st: &Structure, s: &Mat<f64>) -> Vec<ParamRef> {
     let nc = st.nc;
     let param = |c: usize| -> ParamRef {
         let k = st.cam_off.partition_point(|&o| o <= c) - 1;

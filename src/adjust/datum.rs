@@ -347,7 +347,7 @@ impl DatumPlan {
                              is still singular: a parameter other than the datum is \
                              undetermined"
                         .into(),
-                    parameters: Vec::new(),
+                    parameters: super::covariance::diagnose(st, sys),
                 });
                 break;
             }

@@ -505,15 +505,18 @@ pub(crate) struct System {
     pub gradient_max_norm: f64,
 }
 
-/// Cholesky inverse of a small SPD n×n row-major matrix `a` into `out`; false if not PD.
+/// Cholesky inverse of a small SPD n×n row-major matrix `a` into `out`; false if not PD,
+/// numerically included: a pivot below 1e-13 of its diagonal entry (a rank-deficient block
+/// that rounding made barely positive, e.g. a point seen by one ray).
 pub(crate) fn inv_spd(a: &mut [f64], n: usize, out: &mut [f64]) -> bool {
     // In-place lower Cholesky.
     for j in 0..n {
-        let mut d = a[j * n + j];
+        let ajj = a[j * n + j];
+        let mut d = ajj;
         for k in 0..j {
             d -= a[j * n + k] * a[j * n + k];
         }
-        if d.is_nan() || d <= 0.0 || !d.is_finite() {
+        if d.is_nan() || d <= 1e-13 * ajj.abs() || !d.is_finite() {
             return false;
         }
         let d = d.sqrt();

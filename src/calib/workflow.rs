@@ -25,6 +25,7 @@ use std::path::{Path, PathBuf};
 use nalgebra::{Point2, Vector3};
 use serde::Serialize;
 
+use super::uncertainty::{projection_uncertainty, projection_uncertainty_grid, UncertaintyGrid};
 use super::{
     CalibError, CalibrationInput, CalibrationOptions, CalibrationOutput, ImageObservations,
     ModelFamily, NamedCorrelation, ObjectPoint, Observation, PointStatus,
@@ -381,8 +382,100 @@ pub struct CalibrationSummary {
     pub input: InputStats,
     /// Solver summary.
     pub solver: SolverJson,
+    /// mrcal-style projection uncertainty over the imager ([`super::uncertainty`]): at
+    /// infinity and at the median working distance. Empty when it cannot be computed.
+    pub projection_uncertainty: Vec<ProjectionUncertaintyJson>,
     /// Pixel convention.
     pub conventions: &'static str,
+}
+
+/// The projection uncertainty at one distance, as written to `calibration.json`.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct ProjectionUncertaintyJson {
+    /// `infinity` or `median working distance`.
+    pub at: &'static str,
+    /// Distance along the ray, metres (cage units); `None` at infinity.
+    pub distance_m: Option<f64>,
+    /// Worst-direction σ at the image centre, px.
+    pub centre_sigma_px: Option<f64>,
+    /// Mean of the grid, px.
+    pub mean_sigma_px: Option<f64>,
+    /// Largest σ of the grid, px.
+    pub max_sigma_px: Option<f64>,
+    /// The grid: cell centres and σ per cell (rows = y).
+    pub grid: UncertaintyGrid,
+    /// How it is computed.
+    pub method: &'static str,
+}
+
+/// Columns of the projection-uncertainty grid (rows follow the aspect ratio).
+pub const UNCERTAINTY_GRID_COLUMNS: usize = 16;
+
+/// The median distance from the camera to the observed object points, object units.
+#[must_use]
+pub fn working_distance(input: &CalibrationInput, output: &CalibrationOutput) -> Option<f64> {
+    let mut d = Vec::new();
+    for (im, pose) in input.images.iter().zip(&output.poses) {
+        let r = crate::geom::rotation_from_angle_axis(&Vector3::from(pose.rvec_rad));
+        let t = Vector3::from(pose.t);
+        for o in &im.observations {
+            if let Some(x) = output.object_points.get(&o.label) {
+                d.push((r * Vector3::from(*x) + t).norm());
+            }
+        }
+    }
+    d.retain(|v| v.is_finite());
+    if d.is_empty() {
+        return None;
+    }
+    d.sort_by(f64::total_cmp);
+    Some(d[d.len() / 2])
+}
+
+/// The mrcal-style projection uncertainty of a calibration at infinity and at the median
+/// working distance, over a grid of [`UNCERTAINTY_GRID_COLUMNS`] columns.
+#[must_use]
+pub fn projection_uncertainty_summary(
+    input: &CalibrationInput,
+    output: &CalibrationOutput,
+) -> Vec<ProjectionUncertaintyJson> {
+    let cam = &output.camera;
+    let nx = UNCERTAINTY_GRID_COLUMNS;
+    let ny = ((nx as f64 * f64::from(cam.height_px) / f64::from(cam.width_px.max(1))).round()
+        as usize)
+        .max(2);
+    let centre = [
+        (f64::from(cam.width_px) - 1.0) / 2.0,
+        (f64::from(cam.height_px) - 1.0) / 2.0,
+    ];
+    let mut out = Vec::new();
+    for (at, distance) in [
+        ("infinity", None),
+        ("median working distance", working_distance(input, output)),
+    ] {
+        if at != "infinity" && distance.is_none() {
+            continue;
+        }
+        let Ok(grid) =
+            projection_uncertainty_grid(cam, &output.poses, &output.covariance, nx, ny, distance)
+        else {
+            continue;
+        };
+        let centre_sigma_px =
+            projection_uncertainty(cam, &output.poses, &output.covariance, centre, distance)
+                .ok()
+                .map(|u| u.sigma_px);
+        out.push(ProjectionUncertaintyJson {
+            at,
+            distance_m: distance,
+            centre_sigma_px,
+            mean_sigma_px: grid.mean_sigma_px(),
+            max_sigma_px: grid.max_sigma_px(),
+            grid,
+            method: "mrcal-style: sqrt of the largest eigenvalue of the 2x2 covariance of projecting the world point seen at this pixel (mean over the calibration poses), from the a-posteriori covariance of intrinsics and poses with their cross-covariances",
+        });
+    }
+    out
 }
 
 /// The unit label of a parameter.
@@ -470,6 +563,7 @@ pub fn calibration_summary(
             num_residuals: s.num_residuals,
             total_time_s: s.total_time_s,
         },
+        projection_uncertainty: projection_uncertainty_summary(input, output),
         conventions: "pixels: OpenCV (centre of the top-left pixel is (0,0)); residuals projected - observed; poses cam_from_world, p_cam = R(rvec) p_cage + t, camera x right, y down, z forward; sigma a-posteriori (sigma0-scaled)",
     }
 }
@@ -625,7 +719,14 @@ pub fn report_data(
                     name: "Redundancy".into(),
                     value: output.redundancy.to_string(),
                 },
-            ],
+            ]
+            .into_iter()
+            .chain(
+                projection_uncertainty_summary(input, output)
+                    .into_iter()
+                    .map(uncertainty_item),
+            )
+            .collect(),
         },
         parameters,
         sensor: Some(SensorSize {
@@ -638,5 +739,23 @@ pub fn report_data(
             .collect(),
         correlation: intrinsic_correlations(output),
         ..ReportData::default()
+    }
+}
+
+fn uncertainty_item(u: ProjectionUncertaintyJson) -> SummaryItem {
+    let f = |v: Option<f64>| v.map_or_else(|| "n/a".to_string(), |x| format!("{x:.3}"));
+    SummaryItem {
+        name: match u.distance_m {
+            None => "Projection sigma at infinity (mrcal-style)".into(),
+            Some(d) => format!("Projection sigma at {d:.2} m (mrcal-style)"),
+        },
+        value: format!(
+            "centre {} px, mean {} px, max {} px over a {}x{} grid of the imager",
+            f(u.centre_sigma_px),
+            f(u.mean_sigma_px),
+            f(u.max_sigma_px),
+            u.grid.x_px.len(),
+            u.grid.y_px.len()
+        ),
     }
 }

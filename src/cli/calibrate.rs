@@ -6,7 +6,7 @@
 //! (`camera.yml`, `camera.xml`, `camera.cameramodel`, `camera_metashape.xml`, `cameras.txt`,
 //! `camera.json`; formats that cannot hold it are skipped and named on stderr),
 //! `calibration.json` (intrinsics with σ, high correlations, RMS, σ0, per-image RMS, solver
-//! summary), `report.json` and the rendered report (`report.html`, `figures/`, `tables/`).
+//! summary, mrcal-style projection uncertainty over the imager), `report.json` and the rendered report (`report.html`, `figures/`, `tables/`).
 //! Existing files are never replaced without `--force` (all are checked before any is
 //! written).
 //!
@@ -56,6 +56,10 @@ pub struct CalibrateArgs {
     /// Correlations with |ρ| above this are listed in calibration.json.
     #[arg(long, default_value_t = 0.9)]
     pub correlation_threshold: f64,
+    /// Iteration limit of the bundle (a solve that hits it is reported as not converged,
+    /// exit code 1, and its last state is written).
+    #[arg(long, default_value_t = 200)]
+    pub max_iterations: usize,
 }
 
 /// Up to this many images every correlation is computed for the report's heatmap; beyond,
@@ -90,11 +94,12 @@ pub fn run(a: CalibrateArgs, quiet: bool) -> anyhow::Result<ExitCode> {
     let model = parse_model(&a.model, a.pixel_pitch_mm)?;
     let detections = read_observations(&a.observations)?;
     let cage = read_cage(&a.cage)?;
-    let options = CalibrationOptions {
+    let mut options = CalibrationOptions {
         fixed_params: a.fix.iter().map(|s| s.trim().to_string()).collect(),
         correlation_threshold: a.correlation_threshold,
         ..CalibrationOptions::default()
     };
+    options.solver.max_iterations = a.max_iterations;
     let (mut input, stats) =
         input_from_detections(&detections, &a.observations, &cage, model, options)?;
     // List every correlation when the problem is small enough (the pairs grow with the square
@@ -178,6 +183,19 @@ pub fn run(a: CalibrateArgs, quiet: bool) -> anyhow::Result<ExitCode> {
                 Some(s) => println!("  {:>6} = {:.6} ± {:.6} {}", p.name, p.value, s, p.unit),
                 None => println!("  {:>6} = {:.6} (fixed) {}", p.name, p.value, p.unit),
             }
+        }
+        for u in &summary.projection_uncertainty {
+            let f = |v: Option<f64>| v.map_or_else(|| "n/a".to_string(), |x| format!("{x:.3}"));
+            println!(
+                "  projection sigma at {}: centre {} px, max {} px",
+                u.distance_m
+                    .map_or_else(|| "infinity".to_string(), |d| format!("{d:.2} m")),
+                f(u.centre_sigma_px),
+                f(u.max_sigma_px)
+            );
+        }
+        if !converged {
+            println!("  NOT converged: {}", summary.solver.message);
         }
         let intrinsic = |n: &str| summary.intrinsics.iter().any(|p| p.name == n);
         for c in summary
