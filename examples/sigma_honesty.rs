@@ -8,8 +8,8 @@
 //! Run: `cargo run --release --example sigma_honesty [RUNS] [SIGMA_PX]`.
 
 use boresight::calib::{
-    calibrate, CalibrationInput, CalibrationOptions, ImageObservations, ModelFamily,
-    ObjectPoint, Observation, PointStatus,
+    calibrate, CalibrationInput, CalibrationOptions, ImageObservations, ModelFamily, ObjectPoint,
+    Observation, PointStatus,
 };
 use boresight::camera::{AnyLens, LensModel, OpenCv};
 use boresight::sim::rng::Rng;
@@ -59,8 +59,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                 continue;
             }
             let Ok(q) = lens.project(&p) else { continue };
-            if q.x >= 0.0 && q.y >= 0.0 && q.x <= f64::from(w) - 1.0 && q.y <= f64::from(h) - 1.0
-            {
+            if q.x >= 0.0 && q.y >= 0.0 && q.x <= f64::from(w) - 1.0 && q.y <= f64::from(h) - 1.0 {
                 obs.push((u64::from(tg.label), [q.x, q.y]));
             }
         }

@@ -373,6 +373,69 @@ fn real_chain_simulate_detect_calibrate_recovers_the_camera() {
     assert!((0.3..5.0).contains(&s0), "sigma0 {s0}");
     assert!(cal["rms_reprojection_px"].as_f64().expect("rms") < 0.3);
     assert!(out.join("report.html").exists());
+    // The complete output folder of the real chain (issue 5: a complete report on a
+    // simulator dataset): every camera file, calibration.json with the projection
+    // uncertainty, report.json with every section, every figure as SVG and PNG, the tables.
+    for f in [
+        "camera.yml",
+        "camera.xml",
+        "camera.cameramodel",
+        "camera_metashape.xml",
+        "cameras.txt",
+        "camera.json",
+        "report.json",
+        "tables/parameters.csv",
+        "tables/parameters.md",
+        "tables/parameters.txt",
+        "tables/image_rms.csv",
+    ] {
+        assert!(out.join(f).is_file(), "{f} missing");
+    }
+    let n_obs = cal["n_observations"].as_u64().expect("n") as usize;
+    let pu = cal["projection_uncertainty"]
+        .as_array()
+        .expect("uncertainty");
+    assert_eq!(pu.len(), 2, "at infinity and at the working distance");
+    for u in pu {
+        let c = u["centre_sigma_px"].as_f64().expect("centre σ");
+        assert!(c > 0.0 && c < 1.0, "centre projection σ {c}");
+    }
+    let rep = read_json(&out.join("report.json"));
+    assert_eq!(rep["summary"]["converged"], true);
+    assert_eq!(rep["parameters"].as_array().expect("params").len(), 9);
+    assert_eq!(
+        rep["image_residuals"].as_array().expect("residuals").len(),
+        n_obs
+    );
+    assert!(!rep["distortion"].as_array().expect("distortion").is_empty());
+    assert_eq!(
+        rep["correlation"]["names"].as_array().expect("names").len(),
+        9
+    );
+    let rms_rows = std::fs::read_to_string(out.join("tables/image_rms.csv")).expect("csv");
+    assert_eq!(rms_rows.lines().count(), 1 + 6, "{rms_rows}");
+    let html = std::fs::read_to_string(out.join("report.html")).expect("html");
+    for key in [
+        "image_residuals",
+        "sensor_residuals",
+        "coverage",
+        "distortion",
+        "correlation",
+    ] {
+        for ext in ["svg", "png"] {
+            let f = out.join("figures").join(format!("{key}.{ext}"));
+            assert!(
+                std::fs::metadata(&f).is_ok_and(|m| m.len() > 100),
+                "{} missing or empty",
+                f.display()
+            );
+        }
+        assert!(html.contains(key), "report.html does not show {key}");
+    }
+    assert!(
+        html.contains("Projection sigma"),
+        "no projection σ in the report"
+    );
 }
 
 #[test]
