@@ -20,7 +20,19 @@
 //!    (priors) and unknown points (no prior), the [`residual::Reprojection`] residual whitened
 //!    by each observation's σ, an optional robust loss.
 //! 5. **Statistics**: σ0, σ of every intrinsic (a-posteriori, σ0-scaled), correlations above a
-//!    threshold, OpenCV's RMS `sqrt(Σ|e|²/N_points)` and per-image RMS.
+//!    threshold, OpenCV's RMS `sqrt(Σ|e|²/N_points)` and per-image RMS, and the covariance of
+//!    intrinsics and poses ([`IntrinsicsPoseCovariance`]) from which [`uncertainty`] gives
+//!    mrcal-style projection uncertainty over the imager.
+//!
+//! # Honest failure
+//! Invalid input is refused with a typed [`CalibError`] naming the image, point or field
+//! (NaN, σ ≤ 0, unknown or duplicate labels, an image with too few known points — also one
+//! seen by no point —, an unknown point seen once, fewer than 4 known points). Geometry that
+//! cannot determine the free parameters (singular or numerically singular normal equations,
+//! e.g. coplanar control seen fronto-parallel at one distance) gives
+//! [`CalibError::Undetermined`] naming the parameters of the undetermined direction. A solve
+//! that stops at the iteration limit is not an error: the output holds the last state and its
+//! [`CalibrationOutput::summary`] says it did not converge.
 //!
 //! # Conventions
 //! Pixels: OpenCV (centre of the top-left pixel at (0, 0)). Camera frame x right, y down,

@@ -15,6 +15,12 @@
 //! ([`PointStatus::Weighted`]), otherwise as a fixed one. The world frame is the cage frame,
 //! metres.
 //!
+//! # Projection uncertainty
+//! `calibration.json` carries the mrcal-style projection uncertainty
+//! ([`super::uncertainty`]) over a grid of [`UNCERTAINTY_GRID_COLUMNS`] columns, at infinity
+//! and at the median working distance ([`working_distance`]); the report summary lists its
+//! centre, mean and maximum.
+//!
 //! # Conventions
 //! Pixels in the OpenCV convention (centre of the top-left pixel at (0, 0)); residuals are
 //! `projected − observed`, px; `rms_reprojection_px` = sqrt(Σ|e|²/N_points).
