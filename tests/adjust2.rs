@@ -35,6 +35,11 @@ struct Scene {
 }
 
 fn scene(seed: u64) -> Scene {
+    scene_with_noise(seed, seed)
+}
+
+/// [`scene`] with the geometry of `seed` and the observation noise of `noise_seed`.
+fn scene_with_noise(seed: u64, noise_seed: u64) -> Scene {
     let mut rng = Rng::new(seed, 1);
     let points: Vec<Vector3<f64>> = (0..30)
         .map(|_| {
@@ -57,6 +62,11 @@ fn scene(seed: u64) -> Scene {
         .collect();
     let lens = AnyLens::Pinhole(Pinhole::new(1000.0, 1000.0, 500.0, 500.0).expect("lens"));
     let sigma_px = 0.5;
+    let mut noise = if noise_seed == seed {
+        rng.clone()
+    } else {
+        Rng::new(noise_seed, 4)
+    };
     let mut obs = Vec::new();
     for (c, (r, t)) in poses.iter().enumerate() {
         for (p, x) in points.iter().enumerate() {
@@ -64,7 +74,10 @@ fn scene(seed: u64) -> Scene {
             obs.push((
                 c,
                 p,
-                [q.x + sigma_px * rng.normal(), q.y + sigma_px * rng.normal()],
+                [
+                    q.x + sigma_px * noise.normal(),
+                    q.y + sigma_px * noise.normal(),
+                ],
             ));
         }
     }
@@ -271,6 +284,50 @@ fn free_network_inner_constraints_minimum_trace() {
             trace_inner < trace_min,
             "inner trace {trace_inner} ≥ minimal-constraint trace {trace_min}"
         );
+    }
+}
+
+/// The inner-constraint point σ against a Monte Carlo: the same network (geometry and
+/// approximate coordinates, which define the datum) with 40 noise draws; the spread of the
+/// adjusted coordinates matches the predicted σ (pooled over all 90 coordinates within 12 %,
+/// and coordinate by coordinate within 45 %).
+#[test]
+fn free_network_point_sigmas_match_monte_carlo() {
+    let runs = 40;
+    let mut xs: Vec<Vec<Vector3<f64>>> = Vec::new();
+    let mut pred = vec![0.0; 90];
+    for k in 0..runs {
+        let s = scene_with_noise(6, 300 + k);
+        let mut n = network(&s, false);
+        n.problem
+            .set_inner_constraints(&n.points, DatumDefect::Similarity)
+            .expect("datum");
+        let sol = solve(&mut n.problem, &tight()).expect("solve");
+        assert!(sol.summary.converged(), "{}", sol.summary.message);
+        let st = statistics(&n.problem, &StatisticsOptions::default()).expect("stats");
+        for (i, (_, sg)) in st.point_sigmas.iter().enumerate() {
+            for c in 0..3 {
+                // A-priori σ (σ0 = 1 by construction of the noise).
+                pred[3 * i + c] += sg[c] * sg[c] / runs as f64;
+            }
+        }
+        xs.push(coords(&n));
+    }
+    let mut emp = vec![0.0; 90];
+    for i in 0..30 {
+        let mean: Vector3<f64> = xs.iter().map(|x| x[i]).sum::<Vector3<f64>>() / runs as f64;
+        for x in &xs {
+            for c in 0..3 {
+                emp[3 * i + c] += (x[i][c] - mean[c]).powi(2) / (runs - 1) as f64;
+            }
+        }
+    }
+    let ratio = (emp.iter().sum::<f64>() / pred.iter().sum::<f64>()).sqrt();
+    println!("inner-constraint point σ: Monte Carlo / predicted (pooled) = {ratio:.3}");
+    assert!((ratio - 1.0).abs() < 0.12, "pooled ratio {ratio}");
+    for (k, (e, p)) in emp.iter().zip(&pred).enumerate() {
+        let r = (e / p).sqrt();
+        assert!((r - 1.0).abs() < 0.45, "coordinate {k}: ratio {r}");
     }
 }
 
