@@ -238,6 +238,24 @@ fn free_network_inner_constraints_minimum_trace() {
     // The translation constraint is linear: the centroid is kept exactly.
     assert!((centroid(&xi) - centroid(&start)).norm() < 1e-9);
     let trace_inner = point_trace(&si);
+    // The sparse reduced solver gives the same inner-constraint solution.
+    let mut sparse = network(&s, false);
+    sparse
+        .problem
+        .set_inner_constraints(&sparse.points, DatumDefect::Similarity)
+        .expect("datum");
+    let opts = SolverOptions {
+        linear_solver: boresight::adjust::LinearSolverType::SparseSchur,
+        ..tight()
+    };
+    let sol = solve(&mut sparse.problem, &opts).expect("sparse solve");
+    assert_eq!(
+        sol.summary.linear_solver_used,
+        boresight::adjust::LinearSolverType::SparseSchur
+    );
+    for (a, b) in coords(&sparse).iter().zip(&xi) {
+        assert!((a - b).norm() < 1e-8, "sparse {a} vs dense {b}");
+    }
 
     for (a, b, c) in [(0, 1, 2), (3, 17, 25), (10, 11, 29)] {
         let mut min = network(&s, false);
