@@ -665,9 +665,25 @@ pub fn integrated(
         },
     )
     .map_err(|e| match e {
-        AdjustError::Singular { reason } => SystemError::Degenerate {
+        AdjustError::Singular { reason, parameters } => SystemError::Degenerate {
             reason: format!(
-                "the normal equations are singular ({reason}): the measurements cannot determine every free parameter (e.g. the principal point together with the boresight without control, strip offsets without control in that strip, a latency while the vehicle stands still, the vertical lever arm of a level vehicle without control); fix parameters, add control or add manoeuvres{}",
+                "the normal equations are singular ({reason}){}: the measurements cannot determine every free parameter (e.g. the principal point together with the boresight without control, strip offsets without control in that strip, a latency while the vehicle stands still, the vertical lever arm of a level vehicle without control); fix parameters, add control or add manoeuvres{}",
+                if parameters.is_empty() {
+                    String::new()
+                } else {
+                    format!(
+                        "; undetermined: {}",
+                        parameters
+                            .iter()
+                            .take(8)
+                            .map(|p| block_names.get(&p.block).map_or_else(
+                                || format!("block {}[{}]", p.block.index(), p.index),
+                                |n| format!("{n}[{}]", p.index)
+                            ))
+                            .collect::<Vec<_>>()
+                            .join(", ")
+                    )
+                },
                 before.as_ref().map_or(String::new(), |b| coupled(b, &block_names))
             ),
         },
