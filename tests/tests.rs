@@ -18,3 +18,6 @@ mod project;
 mod report;
 mod sim;
 mod targets;
+mod xcheck_data;
+#[cfg(feature = "opencv")]
+mod xcheck_opencv;

@@ -22,6 +22,10 @@
 //! 5. **Statistics**: σ0, σ of every intrinsic (a-posteriori, σ0-scaled), correlations above a
 //!    threshold, OpenCV's RMS `sqrt(Σ|e|²/N_points)` and per-image RMS.
 //!
+//! # Resection
+//! [`resect`] estimates the pose of one image with a fixed lens (space resection, OpenCV's
+//! `solvePnP(SOLVEPNP_ITERATIVE)`), by the same homography/DLT start and LM as step 2.
+//!
 //! # Conventions
 //! Pixels: OpenCV (centre of the top-left pixel at (0, 0)). Camera frame x right, y down,
 //! z forward. Poses: p_cam = R(r)·p_world + t (`cam_from_world`), r angle-axis in radians,
@@ -87,7 +91,7 @@ pub mod workflow;
 pub use error::CalibError;
 pub use result::{CalibResultError, CalibrationMethod, RigCalibration, SystemCalibration};
 pub use selfcal::{
-    calibrate, lens_from_pinhole, CalibrationInput, CalibrationOptions, CalibrationOutput,
+    calibrate, lens_from_pinhole, resect, CalibrationInput, CalibrationOptions, CalibrationOutput,
     ImageObservations, ImagePose, ModelFamily, NamedCorrelation, ObjectPoint, Observation,
-    ParamEstimate, PointResidual, PointStatus, ResidualSpace,
+    ParamEstimate, PointResidual, PointStatus, Resection, ResidualSpace,
 };

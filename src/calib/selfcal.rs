@@ -461,6 +461,39 @@ fn initial_pinhole(
     Ok(out)
 }
 
+/// The initial Kannala–Brandt lens: the pinhole start `k` (Zhang or DLT) when it succeeded
+/// and unprojects every observation, otherwise OpenCV's `fisheye::calibrate` start,
+/// f = max(W, H)/π (an equidistant lens whose image diagonal sees about ±90°… for a 4:3
+/// imager) with the principal point at the image centre: a pinhole fitted to a strongly
+/// distorted image can put the outer points beyond 90° from the axis, where the undistorted
+/// model cannot unproject them.
+fn fisheye_start(
+    input: &CalibrationInput,
+    prep: &Prepared,
+    k: Result<[f64; 4], CalibError>,
+) -> Result<AnyLens, CalibError> {
+    let (w, h) = (input.width_px, input.height_px);
+    if let Ok(k) = k {
+        let lens = lens_from_pinhole(&input.model, k, w, h)?;
+        let all = prep
+            .obs
+            .iter()
+            .flatten()
+            .all(|o| lens.unproject(&Point2::new(o.x_px, o.y_px)).is_ok());
+        if all {
+            return Ok(lens);
+        }
+    }
+    let (wf, hf) = (f64::from(w), f64::from(h));
+    let f = wf.max(hf) / std::f64::consts::PI;
+    lens_from_pinhole(
+        &input.model,
+        [f, f, (wf - 1.0) / 2.0, (hf - 1.0) / 2.0],
+        w,
+        h,
+    )
+}
+
 /// Initial pose of one image from its known points, then refined by LM with the lens fixed.
 fn initial_pose(
     lens: &AnyLens,
@@ -470,13 +503,31 @@ fn initial_pose(
     prep: &Prepared,
     plane: Option<&(Vector3<f64>, Matrix3<f64>)>,
 ) -> Result<[f64; 6], CalibError> {
-    let known: Vec<(Vector3<f64>, &Observation)> = obs
+    let known: Vec<(Vector3<f64>, Observation)> = obs
         .iter()
         .filter_map(|o| {
             let p = prep.points.get(&o.label)?;
-            is_known(p).then(|| (v3(p.xyz), o))
+            is_known(p).then(|| (v3(p.xyz), *o))
         })
         .collect();
+    let opts = SolverOptions {
+        max_iterations: 100,
+        ..SolverOptions::default()
+    };
+    Ok(resect_known(lens, image, name, &known, plane, &opts)?.0)
+}
+
+/// Closed-form pose (homography in the plane frame `plane`, or DLT) from known points in
+/// normalised coordinates, then LM on the pose alone with the lens fixed. Returns the pose
+/// `[r, t]` and the LM summary (`None` when the LM could not start: the closed form is kept).
+fn resect_known(
+    lens: &AnyLens,
+    image: usize,
+    name: &str,
+    known: &[(Vector3<f64>, Observation)],
+    plane: Option<&(Vector3<f64>, Matrix3<f64>)>,
+    opts: &SolverOptions,
+) -> Result<([f64; 6], Option<Summary>), CalibError> {
     let (needed, why) = if plane.is_some() {
         (4, "planar resection by homography")
     } else {
@@ -492,7 +543,7 @@ fn initial_pose(
         });
     }
     let mut norm = Vec::with_capacity(known.len());
-    for (_, o) in &known {
+    for (_, o) in known {
         let n = lens.unproject(&Point2::new(o.x_px, o.y_px)).map_err(|e| {
             CalibError::Initialisation {
                 reason: format!(
@@ -528,7 +579,7 @@ fn initial_pose(
     let ib = pr.add_block(lens.params());
     pr.set_constant(ib, true)?;
     let pb = pr.add_block(pose.to_vec());
-    for (x, o) in &known {
+    for (x, o) in known {
         pr.add_residual(
             Reprojection::new(lens.clone(), [o.x_px, o.y_px], Some(*x)),
             &[ib, pb],
@@ -536,22 +587,167 @@ fn initial_pose(
             None,
         )?;
     }
-    let opts = SolverOptions {
-        max_iterations: 100,
-        ..SolverOptions::default()
-    };
-    match solve(&mut pr, &opts) {
-        Ok(_) => {
+    match solve(&mut pr, opts) {
+        Ok(sol) => {
             let v = pr.values(pb)?;
             if v.iter().all(|x| x.is_finite()) {
                 pose.copy_from_slice(v);
             }
+            Ok((pose, Some(sol.summary)))
         }
         // A pose whose points project badly with the initial lens is still a usable start.
-        Err(AdjustError::InitialEvaluation { .. }) => {}
-        Err(e) => return Err(e.into()),
+        Err(AdjustError::InitialEvaluation { .. }) => Ok((pose, None)),
+        Err(e) => Err(e.into()),
     }
-    Ok(pose)
+}
+
+/// The result of [`resect`]: the pose of one image.
+#[derive(Debug, Clone, Serialize)]
+pub struct Resection {
+    /// `cam_from_world` rotation as angle-axis (rad); p_cam = R·p_world + t (camera x right,
+    /// y down, z forward).
+    pub rvec_rad: [f64; 3],
+    /// `cam_from_world` translation (object units).
+    pub t: [f64; 3],
+    /// The rotation matrix R (row-major rows).
+    pub rotation: [[f64; 3]; 3],
+    /// RMS sqrt(Σ|e|²/n) of the reprojection residuals, px.
+    pub rms_reprojection_px: f64,
+    /// Residuals (projected − observed), px, in the order of the observations.
+    pub residuals: Vec<PointResidual>,
+    /// The LM summary of the pose refinement.
+    pub summary: Summary,
+}
+
+/// Single-image space resection (perspective-n-point) with a fixed lens: the pose
+/// `cam_from_world` that minimises the reprojection error of the observed object points, as
+/// OpenCV's `solvePnP(SOLVEPNP_ITERATIVE)`.
+///
+/// Initialisation: for coplanar points (relative thickness ≤ 1e-6) a homography in the
+/// points' plane, otherwise the normalised DLT, both on the lens's unprojected (normalised)
+/// pixels; then Levenberg–Marquardt on the six pose parameters, residuals whitened by each
+/// observation's σ. Observations are matched to `object_points` by label; points with
+/// [`PointStatus::Unknown`] are not used. Pixels in the OpenCV convention, world frame and
+/// unit those of the object points.
+///
+/// # Errors
+/// [`CalibError`] for non-finite values, σ ≤ 0, unknown or duplicate labels, fewer than 4
+/// coplanar (6 non-coplanar) known points, a pixel the lens cannot unproject, a degenerate
+/// closed form, or a solver failure.
+///
+/// ```
+/// use boresight::calib::{resect, ObjectPoint, Observation, PointStatus};
+/// use boresight::camera::{AnyLens, LensModel, Pinhole};
+/// use nalgebra::Vector3;
+/// let lens = AnyLens::Pinhole(Pinhole::new(800.0, 800.0, 320.0, 240.0).unwrap());
+/// let pts: Vec<ObjectPoint> = (0..12u64)
+///     .map(|k| ObjectPoint { label: k, xyz: [(k % 4) as f64, (k / 4) as f64, 0.0],
+///                            status: PointStatus::Fixed })
+///     .collect();
+/// let t = Vector3::new(-1.5, -1.0, 8.0);
+/// let obs: Vec<Observation> = pts
+///     .iter()
+///     .map(|p| {
+///         let q = lens.project(&(Vector3::from(p.xyz) + t)).unwrap();
+///         Observation { label: p.label, x_px: q.x, y_px: q.y, sigma_px: 1.0 }
+///     })
+///     .collect();
+/// let r = resect(&lens, &pts, &obs).unwrap();
+/// assert!((r.t[2] - 8.0).abs() < 1e-9 && r.rvec_rad[0].abs() < 1e-9);
+/// ```
+pub fn resect(
+    lens: &AnyLens,
+    object_points: &[ObjectPoint],
+    observations: &[Observation],
+) -> Result<Resection, CalibError> {
+    let mut points: HashMap<u64, ObjectPoint> = HashMap::new();
+    for p in object_points {
+        if points.insert(p.label, *p).is_some() {
+            return Err(CalibError::DuplicateLabel {
+                label: p.label,
+                context: "in the object points".into(),
+            });
+        }
+    }
+    let mut seen = std::collections::HashSet::new();
+    let mut known: Vec<(Vector3<f64>, Observation)> = Vec::with_capacity(observations.len());
+    for o in observations {
+        let f = |c: &str| format!("observation of point {}: {c}", o.label);
+        finite(|| f("x"), o.x_px)?;
+        finite(|| f("y"), o.y_px)?;
+        if !(o.sigma_px.is_finite() && o.sigma_px > 0.0) {
+            return Err(CalibError::BadValue {
+                field: f("sigma_px"),
+                value: o.sigma_px,
+                expected: "a finite σ > 0",
+            });
+        }
+        if !seen.insert(o.label) {
+            return Err(CalibError::DuplicateLabel {
+                label: o.label,
+                context: "in the observations".into(),
+            });
+        }
+        let Some(p) = points.get(&o.label) else {
+            return Err(CalibError::UnknownLabel {
+                image: 0,
+                name: "resection".into(),
+                label: o.label,
+            });
+        };
+        if is_known(p) {
+            for (k, v) in p.xyz.iter().enumerate() {
+                finite(|| format!("object point {} coordinate {k}", p.label), *v)?;
+            }
+            known.push((v3(p.xyz), *o));
+        }
+    }
+    let xyz: Vec<Vector3<f64>> = known.iter().map(|(x, _)| *x).collect();
+    let plane = if xyz.len() >= 3 {
+        plane_frame(&xyz)
+    } else {
+        None
+    };
+    let opts = CalibrationOptions::default().solver;
+    let (pose, summary) = resect_known(lens, 0, "resection", &known, plane.as_ref(), &opts)?;
+    let Some(summary) = summary else {
+        return Err(CalibError::Initialisation {
+            reason: "the closed-form pose does not project the points".into(),
+        });
+    };
+    let r = rotation_from_angle_axis(&Vector3::new(pose[0], pose[1], pose[2]));
+    let t = Vector3::new(pose[3], pose[4], pose[5]);
+    let mut residuals = Vec::with_capacity(known.len());
+    let mut ss = 0.0;
+    for (x, o) in &known {
+        let q = lens
+            .project(&(r * x + t))
+            .map_err(|e| CalibError::Degenerate {
+                reason: format!(
+                    "point {} does not project after the resection: {e}",
+                    o.label
+                ),
+            })?;
+        let (ex, ey) = (q.x - o.x_px, q.y - o.y_px);
+        ss += ex * ex + ey * ey;
+        residuals.push(PointResidual {
+            label: o.label,
+            ex_px: ex,
+            ey_px: ey,
+        });
+    }
+    Ok(Resection {
+        rvec_rad: [pose[0], pose[1], pose[2]],
+        t: [pose[3], pose[4], pose[5]],
+        rotation: [
+            [r[(0, 0)], r[(0, 1)], r[(0, 2)]],
+            [r[(1, 0)], r[(1, 1)], r[(1, 2)]],
+            [r[(2, 0)], r[(2, 1)], r[(2, 2)]],
+        ],
+        rms_reprojection_px: (ss / known.len().max(1) as f64).sqrt(),
+        residuals,
+        summary,
+    })
 }
 
 /// Self-calibrates a camera: closed-form initialisation (Zhang for planar known points, DLT for
@@ -598,8 +794,12 @@ pub fn calibrate(input: &CalibrationInput) -> Result<CalibrationOutput, CalibErr
             l.clone()
         }
         None => {
-            let k = initial_pinhole(input, &prep, plane.as_ref())?;
-            lens_from_pinhole(&input.model, k, input.width_px, input.height_px)?
+            let k = initial_pinhole(input, &prep, plane.as_ref());
+            if input.model == ModelFamily::KannalaBrandt {
+                fisheye_start(input, &prep, k)?
+            } else {
+                lens_from_pinhole(&input.model, k?, input.width_px, input.height_px)?
+            }
         }
     };
     let specs = lens.param_specs();
