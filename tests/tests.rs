@@ -19,5 +19,9 @@ mod report;
 mod sim;
 mod targets;
 mod xcheck_data;
+mod xcheck_e2e;
+mod xcheck_export;
+#[cfg(feature = "mrcal")]
+mod xcheck_mrcal;
 #[cfg(feature = "opencv")]
 mod xcheck_opencv;

@@ -82,6 +82,7 @@
 //! enough. Four fixed coplanar points already fix it (DBAT's camcal demo).
 
 pub mod error;
+pub mod export;
 pub mod init;
 pub mod residual;
 pub mod result;

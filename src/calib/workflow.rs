@@ -6,7 +6,9 @@
 //! # Matching
 //! A detection with an `id` of kind `coded` observes the cage target whose label equals the
 //! id (a coded target's number). Uncoded dots, chessboard corners and ids absent from the
-//! cage are not used and are counted in [`InputStats`]. Images with an `error`, or with fewer
+//! cage are not used and are counted in [`InputStats`]. With a chessboard instead of a cage
+//! ([`input_from_chessboard_detections`]), the detections of kind `chessboard` are used
+//! the same way, their id being the corner index. Images with an `error`, or with fewer
 //! than [`MIN_POINTS_PER_IMAGE`] matched targets, are skipped (listed in
 //! [`InputStats::skipped`]).
 //!
@@ -99,6 +101,12 @@ pub enum WorkflowError {
         /// Needed.
         needed: usize,
     },
+    /// A chessboard description that cannot be a board.
+    #[error("chessboard {board}: expected at least 2x2 inner corners and a positive square size")]
+    BadBoard {
+        /// The board as given.
+        board: String,
+    },
     /// The calibration failed.
     #[error(transparent)]
     Calib(#[from] CalibError),
@@ -113,9 +121,10 @@ pub struct InputStats {
     pub skipped: Vec<SkippedImage>,
     /// Observations used.
     pub observations_used: usize,
-    /// Detections without an id or not coded (dots, chessboard corners): not used.
+    /// Detections without an id or of another kind (dots, chessboard corners for a cage;
+    /// coded targets for a board): not used.
     pub unlabelled_detections: usize,
-    /// Coded detections whose id is not a cage label: not used.
+    /// Detections whose id is not a cage label (not a board corner): not used.
     pub unknown_ids: usize,
 }
 
@@ -176,6 +185,111 @@ pub fn input_from_detections(
     model: ModelFamily,
     options: CalibrationOptions,
 ) -> Result<(CalibrationInput, InputStats), WorkflowError> {
+    let object_points = cage
+        .targets
+        .iter()
+        .map(|t| {
+            let s = t.sigma_m;
+            let status = if s.iter().all(|v| v.is_finite() && *v > 0.0) {
+                PointStatus::Weighted {
+                    sigma: [s.x, s.y, s.z],
+                }
+            } else {
+                PointStatus::Fixed
+            };
+            ObjectPoint {
+                label: u64::from(t.label),
+                xyz: [t.xyz_m.x, t.xyz_m.y, t.xyz_m.z],
+                status,
+            }
+        })
+        .collect();
+    match_detections(
+        detections,
+        path,
+        DetectionKind::Coded,
+        object_points,
+        model,
+        options,
+    )
+}
+
+/// A planar chessboard as a calibration target: `cols × rows` inner corners (OpenCV's
+/// `patternSize`, e.g. 9 × 6), square side `square` in the unit the poses are to be in.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Chessboard {
+    /// Inner corners per row.
+    pub cols: u32,
+    /// Inner corners per column.
+    pub rows: u32,
+    /// Square side (object units, e.g. metres).
+    pub square: f64,
+}
+
+impl Chessboard {
+    /// The board's corners: corner `k` (the detection id, row-major as OpenCV orders them) is
+    /// the fixed point `(k % cols, k / cols, 0)·square`, the board frame of OpenCV and mrcal.
+    #[must_use]
+    pub fn object_points(&self) -> Vec<ObjectPoint> {
+        let n = u64::from(self.cols) * u64::from(self.rows);
+        let cols = u64::from(self.cols.max(1));
+        (0..n)
+            .map(|k| ObjectPoint {
+                label: k,
+                xyz: [
+                    (k % cols) as f64 * self.square,
+                    (k / cols) as f64 * self.square,
+                    0.0,
+                ],
+                status: PointStatus::Fixed,
+            })
+            .collect()
+    }
+}
+
+/// Builds the calibration input from the chessboard corners of a detection output
+/// (`boresight detect --chessboard`): a detection of kind `chessboard` with id `k` observes
+/// corner `k` of `board` ([`Chessboard::object_points`]). Coded and uncoded detections and
+/// ids beyond the board are counted in [`InputStats`] and not used. A corner with
+/// `sigma_px = 0` (the detector's "no estimate") gets σ = 1 px, so that a board detected
+/// without per-corner σ is an unweighted least-squares problem, as OpenCV's
+/// `calibrateCamera`.
+///
+/// # Errors
+/// As [`input_from_detections`].
+pub fn input_from_chessboard_detections(
+    detections: &DetectionOutput,
+    path: &Path,
+    board: Chessboard,
+    model: ModelFamily,
+    options: CalibrationOptions,
+) -> Result<(CalibrationInput, InputStats), WorkflowError> {
+    if !(board.square.is_finite() && board.square > 0.0) || board.cols < 2 || board.rows < 2 {
+        return Err(WorkflowError::BadBoard {
+            board: format!("{}x{} square {}", board.cols, board.rows, board.square),
+        });
+    }
+    match_detections(
+        detections,
+        path,
+        DetectionKind::Chessboard,
+        board.object_points(),
+        model,
+        options,
+    )
+}
+
+/// The matching shared by cages and boards: detections of `kind` whose id is the label of
+/// one of `object_points`.
+fn match_detections(
+    detections: &DetectionOutput,
+    path: &Path,
+    kind: DetectionKind,
+    object_points: Vec<ObjectPoint>,
+    model: ModelFamily,
+    options: CalibrationOptions,
+) -> Result<(CalibrationInput, InputStats), WorkflowError> {
+    let labels: std::collections::BTreeSet<u64> = object_points.iter().map(|p| p.label).collect();
     let mut stats = InputStats::default();
     let mut size: Option<(u32, u32)> = None;
     let mut images = Vec::new();
@@ -208,15 +322,21 @@ pub fn input_from_detections(
         let mut obs: BTreeMap<u32, Observation> = BTreeMap::new();
         let mut duplicates = 0usize;
         for d in &im.targets {
-            let Some(id) = d.id.filter(|_| d.kind == DetectionKind::Coded) else {
+            let Some(id) = d.id.filter(|_| d.kind == kind) else {
                 stats.unlabelled_detections += 1;
                 continue;
             };
-            if cage.target(id).is_none() {
+            if !labels.contains(&u64::from(id)) {
                 stats.unknown_ids += 1;
                 continue;
             }
-            if !(d.sigma_px.is_finite() && d.sigma_px > 0.0) {
+            // A chessboard corner without a σ estimate (0): 1 px, equal weights.
+            let sigma_px = if kind == DetectionKind::Chessboard && d.sigma_px == 0.0 {
+                1.0
+            } else {
+                d.sigma_px
+            };
+            if !(sigma_px.is_finite() && sigma_px > 0.0) {
                 return Err(WorkflowError::BadSigma {
                     path: path.to_path_buf(),
                     image: im.path.clone(),
@@ -228,7 +348,7 @@ pub fn input_from_detections(
                 label: u64::from(id),
                 x_px: d.x,
                 y_px: d.y,
-                sigma_px: d.sigma_px,
+                sigma_px,
             };
             if obs.insert(id, o).is_some() {
                 duplicates += 1;
@@ -238,7 +358,7 @@ pub fn input_from_detections(
             // The same code read twice: ambiguous, drop that id from this image.
             let mut seen: BTreeMap<u32, usize> = BTreeMap::new();
             for d in &im.targets {
-                if let Some(id) = d.id.filter(|_| d.kind == DetectionKind::Coded) {
+                if let Some(id) = d.id.filter(|_| d.kind == kind) {
                     *seen.entry(id).or_default() += 1;
                 }
             }
@@ -248,8 +368,13 @@ pub fn input_from_detections(
             stats.skipped.push(SkippedImage {
                 image: im.path.clone(),
                 reason: format!(
-                    "{} cage targets (at least {MIN_POINTS_PER_IMAGE} needed)",
-                    obs.len()
+                    "{} {} (at least {MIN_POINTS_PER_IMAGE} needed)",
+                    obs.len(),
+                    if kind == DetectionKind::Chessboard {
+                        "board corners"
+                    } else {
+                        "cage targets"
+                    }
                 ),
             });
             continue;
@@ -268,25 +393,6 @@ pub fn input_from_detections(
             needed: 2,
         });
     };
-    let object_points = cage
-        .targets
-        .iter()
-        .map(|t| {
-            let s = t.sigma_m;
-            let status = if s.iter().all(|v| v.is_finite() && *v > 0.0) {
-                PointStatus::Weighted {
-                    sigma: [s.x, s.y, s.z],
-                }
-            } else {
-                PointStatus::Fixed
-            };
-            ObjectPoint {
-                label: u64::from(t.label),
-                xyz: [t.xyz_m.x, t.xyz_m.y, t.xyz_m.z],
-                status,
-            }
-        })
-        .collect();
     Ok((
         CalibrationInput {
             model,
@@ -360,6 +466,9 @@ pub struct CalibrationSummary {
     pub width_px: u32,
     /// Image height, px.
     pub height_px: u32,
+    /// The calibrated camera in boresight's camera JSON (the serde form of [`Camera`], as
+    /// `camera.json`): what `boresight export` reads.
+    pub camera: Camera,
     /// Every lens parameter.
     pub intrinsics: Vec<IntrinsicJson>,
     /// Correlations with |ρ| above `correlation_threshold` that involve at least one
@@ -443,6 +552,7 @@ pub fn calibration_summary(
         model: output.camera.lens.model_name().to_string(),
         width_px: output.camera.width_px,
         height_px: output.camera.height_px,
+        camera: output.camera.clone(),
         intrinsics,
         high_correlations: output
             .high_correlations

@@ -1,10 +1,12 @@
-//! `boresight calibrate-camera --observations OBS.json --cage CAGE.toml --model M --out DIR`:
-//! camera self-calibration from detections of a cage (library:
-//! `boresight::calib::workflow` and `boresight::calib::calibrate`).
+//! `boresight calibrate-camera --observations OBS.json (--cage CAGE.toml | --chessboard 9x6)
+//! --model M --out DIR`: camera self-calibration from detections of a cage or of a
+//! chessboard (library: `boresight::calib::workflow` and `boresight::calib::calibrate`).
 //!
 //! Writes into DIR: the camera in every format that holds the model without loss
 //! (`camera.yml`, `camera.xml`, `camera.cameramodel`, `camera_metashape.xml`, `cameras.txt`,
-//! `camera.json`; formats that cannot hold it are skipped and named on stderr),
+//! `camera.json`; formats that cannot hold it are skipped and named on stderr) — or, with
+//! `--export FORMAT` (repeatable), in exactly those formats, where a format that cannot hold
+//! the model is an error (lossy ones only with `--allow-lossy`),
 //! `calibration.json` (intrinsics with σ, high correlations, RMS, σ0, per-image RMS, solver
 //! summary), `report.json` and the rendered report (`report.html`, `figures/`, `tables/`).
 //! Existing files are never replaced without `--force` (all are checked before any is
@@ -14,7 +16,8 @@
 use anyhow::Context;
 use boresight::cage::read_cage;
 use boresight::calib::workflow::{
-    calibration_summary, input_from_detections, parse_model, report_data,
+    calibration_summary, input_from_chessboard_detections, input_from_detections, parse_model,
+    report_data, Chessboard,
 };
 use boresight::calib::{calibrate, CalibrationOptions};
 use boresight::camera::io::{write_camera, CameraFormat, WriteOptions};
@@ -32,8 +35,19 @@ pub struct CalibrateArgs {
     #[arg(long)]
     pub observations: PathBuf,
     /// Cage or control field file (TOML).
-    #[arg(long)]
-    pub cage: PathBuf,
+    #[arg(
+        long,
+        required_unless_present = "chessboard",
+        conflicts_with = "chessboard"
+    )]
+    pub cage: Option<PathBuf>,
+    /// Calibrate from chessboard corners (`detect --chessboard`) of a board with WxH inner
+    /// corners (OpenCV's patternSize), e.g. 9x6, instead of a cage.
+    #[arg(long, value_parser = parse_pattern, value_name = "WxH")]
+    pub chessboard: Option<(u32, u32)>,
+    /// Chessboard square size, in the unit the poses are to be in (e.g. metres).
+    #[arg(long, default_value_t = 1.0, requires = "chessboard")]
+    pub square_size: f64,
     /// Lens model: pinhole, opencv4, opencv5, opencv8, opencv12, opencv14, brown_fraser,
     /// kannala_brandt.
     #[arg(long, default_value = "opencv5")]
@@ -56,6 +70,25 @@ pub struct CalibrateArgs {
     /// Correlations with |ρ| above this are listed in calibration.json.
     #[arg(long, default_value_t = 0.9)]
     pub correlation_threshold: f64,
+    /// Write the camera in this format only (repeatable: opencv, opencv-xml, mrcal,
+    /// metashape, colmap, json); a format that cannot hold the model is then an error.
+    /// Default: every format that holds it without loss.
+    #[arg(long = "export", value_name = "FORMAT")]
+    pub export: Vec<CameraFormat>,
+    /// With --export: write formats that drop non-zero parameters (named on stderr).
+    #[arg(long, requires = "export")]
+    pub allow_lossy: bool,
+}
+
+fn parse_pattern(s: &str) -> Result<(u32, u32), String> {
+    let bad = || format!("{s:?}: expected WxH inner corners, e.g. 9x6");
+    let (w, h) = s.split_once(['x', 'X']).ok_or_else(bad)?;
+    let w: u32 = w.trim().parse().map_err(|_| bad())?;
+    let h: u32 = h.trim().parse().map_err(|_| bad())?;
+    if w < 2 || h < 2 {
+        return Err(bad());
+    }
+    Ok((w, h))
 }
 
 /// Up to this many images every correlation is computed for the report's heatmap; beyond,
@@ -71,6 +104,15 @@ const CAMERA_FILES: [(&str, CameraFormat); 6] = [
     ("cameras.txt", CameraFormat::Colmap),
     ("camera.json", CameraFormat::Json),
 ];
+
+/// The file name of a camera format in an output folder (`camera.yml`, …), as
+/// `calibrate-camera` writes it and `export` names it by default.
+pub(crate) fn camera_file_name(format: CameraFormat) -> &'static str {
+    CAMERA_FILES
+        .iter()
+        .find(|(_, f)| *f == format)
+        .map_or("camera.json", |(n, _)| n)
+}
 
 fn refuse_existing(files: &[(PathBuf, Vec<u8>)], extra: &[PathBuf]) -> anyhow::Result<()> {
     for p in files.iter().map(|(p, _)| p).chain(extra) {
@@ -89,14 +131,38 @@ fn read_observations(path: &Path) -> anyhow::Result<DetectionOutput> {
 pub fn run(a: CalibrateArgs, quiet: bool) -> anyhow::Result<ExitCode> {
     let model = parse_model(&a.model, a.pixel_pitch_mm)?;
     let detections = read_observations(&a.observations)?;
-    let cage = read_cage(&a.cage)?;
     let options = CalibrationOptions {
         fixed_params: a.fix.iter().map(|s| s.trim().to_string()).collect(),
         correlation_threshold: a.correlation_threshold,
         ..CalibrationOptions::default()
     };
-    let (mut input, stats) =
-        input_from_detections(&detections, &a.observations, &cage, model, options)?;
+    let (target, (mut input, stats)) = match (&a.cage, a.chessboard) {
+        (Some(cage_path), _) => {
+            let cage = read_cage(cage_path)?;
+            (
+                cage_path.display().to_string(),
+                input_from_detections(&detections, &a.observations, &cage, model, options)?,
+            )
+        }
+        (None, Some((cols, rows))) => {
+            let board = Chessboard {
+                cols,
+                rows,
+                square: a.square_size,
+            };
+            (
+                format!("a {cols}x{rows} chessboard"),
+                input_from_chessboard_detections(
+                    &detections,
+                    &a.observations,
+                    board,
+                    model,
+                    options,
+                )?,
+            )
+        }
+        (None, None) => anyhow::bail!("give --cage FILE or --chessboard WxH"),
+    };
     // List every correlation when the problem is small enough (the pairs grow with the square
     // of the pose count): the report's heatmap then shows the full intrinsic matrix;
     // calibration.json keeps those above --correlation-threshold either way.
@@ -109,9 +175,8 @@ pub fn run(a: CalibrateArgs, quiet: bool) -> anyhow::Result<ExitCode> {
     }
     let output = calibrate(&input).with_context(|| {
         format!(
-            "calibrating from {} with {}",
-            a.observations.display(),
-            a.cage.display()
+            "calibrating from {} with {target}",
+            a.observations.display()
         )
     })?;
     let summary = calibration_summary(&input, &output, &stats, a.correlation_threshold);
@@ -133,10 +198,30 @@ pub fn run(a: CalibrateArgs, quiet: bool) -> anyhow::Result<ExitCode> {
 
     let mut files: Vec<(PathBuf, Vec<u8>)> = Vec::new();
     let mut skipped_formats = Vec::new();
-    for (name, format) in CAMERA_FILES {
-        match write_camera(&output.camera, format, &WriteOptions::default()) {
-            Ok(w) => files.push((a.out.join(name), w.text.into_bytes())),
-            Err(e) => skipped_formats.push(format!("{name} ({format}): {e}")),
+    if a.export.is_empty() {
+        for (name, format) in CAMERA_FILES {
+            match write_camera(&output.camera, format, &WriteOptions::default()) {
+                Ok(w) => files.push((a.out.join(name), w.text.into_bytes())),
+                Err(e) => skipped_formats.push(format!("{name} ({format}): {e}")),
+            }
+        }
+    } else {
+        let opts = WriteOptions {
+            allow_lossy: a.allow_lossy,
+        };
+        let mut seen = Vec::new();
+        for &format in &a.export {
+            if seen.contains(&format) {
+                continue;
+            }
+            seen.push(format);
+            let name = camera_file_name(format);
+            let w = write_camera(&output.camera, format, &opts)
+                .with_context(|| format!("--export {format}: cannot write {name}"))?;
+            for l in &w.lost {
+                eprintln!("boresight: warning: {name}: dropped {l}");
+            }
+            files.push((a.out.join(name), w.text.into_bytes()));
         }
     }
     let mut cal = serde_json::to_string_pretty(&summary)?;

@@ -8,6 +8,7 @@ mod calibrate;
 mod camera;
 mod compare;
 mod detect;
+mod export;
 mod init;
 mod report;
 mod simulate;
@@ -43,6 +44,8 @@ enum Command {
     CalibrateCamera(calibrate::CalibrateArgs),
     /// Projection difference of two camera files (mrcal's projection_diff), with figures.
     Compare(compare::CompareArgs),
+    /// Write the camera of a calibration result in another tool's format.
+    Export(export::ExportArgs),
     /// Camera files: show, convert, project, unproject.
     #[command(subcommand)]
     Camera(camera::CameraCommand),
@@ -70,5 +73,6 @@ pub fn run() -> anyhow::Result<ExitCode> {
         Command::Detect(a) => detect::run(a, cli.quiet),
         Command::Compare(a) => compare::run(a, cli.quiet),
         Command::CalibrateCamera(a) => calibrate::run(a, cli.quiet),
+        Command::Export(a) => export::run(a, cli.quiet),
     }
 }
