@@ -146,7 +146,8 @@ fn assert_agree(case: &str, ours: &CalibrationOutput, model: &Path, mrcal_rms: f
     }
 }
 
-/// A synthetic 10 × 7 board (4 cm squares) seen 14 times through an OpenCV 5 lens, 0.3 px
+/// A synthetic 10 × 7 board (squares of 2⁻⁵ m = 3.125 cm, exact in `f32` and in mrcal's
+/// `--object-spacing`, so that both sides see the same board) seen 14 times through an OpenCV 5 lens, 0.3 px
 /// noise: `LENSMODEL_OPENCV5`. (With an OpenCV 8 lens and `LENSMODEL_OPENCV8` mrcal stopped
 /// at a higher cost than ours, in another minimum of the weakly determined rational terms:
 /// see docs/cross-checks.md.)
@@ -171,9 +172,9 @@ fn mrcal_calibrate_cameras_agrees_on_a_synthetic_board() {
     };
     let input = views(
         &scene,
-        &board_points(10, 7, 0.04),
+        &board_points(10, 7, 0.03125),
         14,
-        (0.35, 0.8),
+        (0.3, 0.7),
         0.2,
         0.6,
         41,
@@ -186,7 +187,7 @@ fn mrcal_calibrate_cameras_agrees_on_a_synthetic_board() {
         dir.path(),
         "LENSMODEL_OPENCV5",
         1200.0,
-        (10, 7, 0.04),
+        (10, 7, 0.03125),
         "frame*.png",
     );
     assert_agree("synthetic board opencv5", &ours, &model, rms, 1e-3);

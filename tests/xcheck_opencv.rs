@@ -326,6 +326,7 @@ fn solve_pnp_agrees_with_resection() {
     };
     let mut rng = Rng(77);
     let mut n = 0;
+    let (mut max_angle, mut max_dt, mut max_drms) = (0.0f64, 0.0f64, 0.0f64);
     for (kind, points, dist_range) in [
         ("planar", board_points(8, 6, 0.05), (0.4, 1.2)),
         ("non-planar", cage_points(), (3.0, 6.0)),
@@ -399,10 +400,16 @@ fn solve_pnp_agrees_with_resection() {
                 im.name
             );
             assert!(ours.summary.converged(), "{}", ours.summary.message);
+            max_angle = max_angle.max(angle);
+            max_dt = max_dt.max(dt);
+            max_drms = max_drms.max(rms_cv - ours.rms_reprojection_px);
             n += 1;
         }
     }
     assert!(n >= 30, "only {n} cases");
+    println!(
+        "solvePnP vs resect, {n} cases: max rotation difference {max_angle:.2e} rad, max relative t difference {max_dt:.2e}, max RMS(OpenCV) - RMS(ours) {max_drms:.2e} px"
+    );
     // Labels that are not object points are an error, not a silent skip.
     let pts = board_points(4, 3, 1.0);
     let obs: Vec<Observation> = (0..12u64)
