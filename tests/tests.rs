@@ -18,6 +18,7 @@ mod project;
 mod report;
 mod sim;
 mod targets;
+mod xcheck_calib;
 mod xcheck_data;
 mod xcheck_e2e;
 mod xcheck_export;

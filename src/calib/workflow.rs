@@ -92,7 +92,7 @@ pub enum WorkflowError {
         sigma: f64,
     },
     /// Too few usable images.
-    #[error("{path}: {usable} usable images (at least {needed} with {MIN_POINTS_PER_IMAGE} or more cage targets are needed)")]
+    #[error("{path}: {usable} usable images (at least {needed} with {MIN_POINTS_PER_IMAGE} or more matched targets are needed)")]
     TooFewImages {
         /// The observations file.
         path: PathBuf,
