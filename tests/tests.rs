@@ -22,3 +22,11 @@ mod sim;
 mod system;
 mod system_cli;
 mod targets;
+mod xcheck_calib;
+mod xcheck_data;
+mod xcheck_e2e;
+mod xcheck_export;
+#[cfg(feature = "mrcal")]
+mod xcheck_mrcal;
+#[cfg(feature = "opencv")]
+mod xcheck_opencv;

@@ -34,6 +34,10 @@
 //! that stops at the iteration limit is not an error: the output holds the last state and its
 //! [`CalibrationOutput::summary`] says it did not converge.
 //!
+//! # Resection
+//! [`resect`] estimates the pose of one image with a fixed lens (space resection, OpenCV's
+//! `solvePnP(SOLVEPNP_ITERATIVE)`), by the same homography/DLT start and LM as step 2.
+//!
 //! # Conventions
 //! Pixels: OpenCV (centre of the top-left pixel at (0, 0)). Camera frame x right, y down,
 //! z forward. Poses: p_cam = R(r)·p_world + t (`cam_from_world`), r angle-axis in radians,
@@ -90,6 +94,7 @@
 //! enough. Four fixed coplanar points already fix it (DBAT's camcal demo).
 
 pub mod error;
+pub mod export;
 pub mod init;
 pub mod residual;
 pub mod result;
@@ -100,7 +105,7 @@ pub mod workflow;
 pub use error::CalibError;
 pub use result::{CalibResultError, CalibrationMethod, RigCalibration, SystemCalibration};
 pub use selfcal::{
-    calibrate, lens_from_pinhole, CalibrationInput, CalibrationOptions, CalibrationOutput,
+    calibrate, lens_from_pinhole, resect, CalibrationInput, CalibrationOptions, CalibrationOutput,
     ImageObservations, ImagePose, IntrinsicsPoseCovariance, ModelFamily, NamedCorrelation,
-    ObjectPoint, Observation, ParamEstimate, PointResidual, PointStatus, ResidualSpace,
+    ObjectPoint, Observation, ParamEstimate, PointResidual, PointStatus, Resection, ResidualSpace,
 };

@@ -9,6 +9,7 @@ mod camera;
 mod compare;
 mod demo;
 mod detect;
+mod export;
 mod init;
 mod report;
 mod simulate;
@@ -51,6 +52,8 @@ enum Command {
     Georef(system::GeorefArgs),
     /// Projection difference of two camera files (mrcal's projection_diff), with figures.
     Compare(compare::CompareArgs),
+    /// Write the camera of a calibration result in another tool's format.
+    Export(export::ExportArgs),
     /// Camera files: show, convert, project, unproject.
     #[command(subcommand)]
     Camera(camera::CameraCommand),
@@ -81,5 +84,6 @@ pub fn run() -> anyhow::Result<ExitCode> {
         Command::Demo(a) => demo::run(a, cli.quiet),
         Command::Calibrate(a) => system::run_calibrate(&a, cli.quiet),
         Command::Georef(a) => system::run_georef(&a, cli.quiet),
+        Command::Export(a) => export::run(a, cli.quiet),
     }
 }
