@@ -28,6 +28,7 @@ pub mod adjust;
 pub mod cage;
 pub mod calib;
 pub mod camera;
+pub mod capi;
 pub mod detect;
 pub mod font;
 pub mod geom;

@@ -1,10 +1,16 @@
 //! `boresight bal`: solve a Bundle Adjustment in the Large problem with the `adjust` engine.
+use super::ui::{self, Tone};
 use boresight::adjust::bal::BalProblem;
 use boresight::adjust::{solve, LinearSolverType, SolverOptions};
 use std::process::ExitCode;
 
 /// Arguments of `boresight bal`.
 #[derive(clap::Args, Debug)]
+#[command(after_help = "Examples:
+  boresight bal problem-49-7776-pre.txt.bz2
+  boresight bal problem-49-7776-pre.txt.bz2 --linear-solver sparse --threads 2 --json
+
+Exit code 1 when the solve did not converge.")]
 pub struct BalArgs {
     /// The BAL problem file (plain text or .bz2).
     pub file: std::path::PathBuf,
@@ -97,7 +103,9 @@ pub fn run(a: BalArgs) -> anyhow::Result<ExitCode> {
                 if l.step_accepted { "" } else { " (rejected)" }
             );
         }
-        println!(
+        ui::summary(
+            if s.converged() { Tone::Good } else { Tone::Bad },
+            &format!(
             "initial cost {:.6e}, final cost {:.6e}, {} iterations, {:.3} s, {:?} ({}), {:?} on {} threads",
             s.initial_cost,
             s.final_cost,
@@ -107,6 +115,7 @@ pub fn run(a: BalArgs) -> anyhow::Result<ExitCode> {
             s.message,
             s.linear_solver_used,
             s.threads_used
+            ),
         );
     }
     Ok(if s.converged() {

@@ -11,6 +11,7 @@
 //! written).
 //!
 //! Exit codes: 0 converged, 1 outputs written but the solver did not converge, 2 errors.
+use super::ui::{self, Tone};
 use anyhow::Context;
 use boresight::cage::read_cage;
 use boresight::calib::workflow::{
@@ -27,6 +28,16 @@ use std::process::ExitCode;
 
 /// Arguments of `boresight calibrate-camera`.
 #[derive(clap::Args, Debug)]
+#[command(after_help = "Examples:
+  boresight calibrate-camera --observations detections.json --cage cage.toml --out cal
+  boresight calibrate-camera --observations detections.json --cage cage.toml --model opencv8 \\
+      --fix k3,p1,p2 --out cal --force
+  boresight calibrate-camera --observations det.json --cage cage.toml --model brown_fraser \\
+      --pixel-pitch-mm 0.0039 --out cal --json
+
+Exit code 1 when the adjustment did not converge (outputs are still written).
+--json prints calibration.json to stdout (keys: model, intrinsics [{name, value, sigma}],
+rms_reprojection_px, sigma0, n_observations, converged, ...).")]
 pub struct CalibrateArgs {
     /// Detection output (JSON of `boresight detect`); coded target ids are cage labels.
     #[arg(long)]
@@ -198,10 +209,20 @@ pub fn run(a: CalibrateArgs, quiet: bool) -> anyhow::Result<ExitCode> {
                 "  {n_pose} intrinsic/pose correlations above the threshold: see calibration.json"
             );
         }
-        println!(
-            "{} files in {}",
-            files.len() + report_files.len(),
-            a.out.display()
+        ui::summary(
+            if converged { Tone::Good } else { Tone::Bad },
+            &format!(
+                "{}, rms_reprojection_px {:.4}, sigma0 {:.3}; {} files in {}",
+                if converged {
+                    "converged"
+                } else {
+                    "NOT converged"
+                },
+                summary.rms_reprojection_px,
+                summary.sigma0,
+                files.len() + report_files.len(),
+                a.out.display()
+            ),
         );
     }
     Ok(if converged {

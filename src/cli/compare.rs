@@ -11,6 +11,10 @@ use std::process::ExitCode;
 
 /// Arguments of `boresight compare`.
 #[derive(clap::Args, Debug)]
+#[command(after_help = "Examples:
+  boresight compare cal/camera.yml sim/camera.yml
+  boresight compare a.cameramodel b.yml --heatmap diff.png --vectors diff_vectors.png
+  boresight compare a.yml b.yml --focus-radius 0 --json")]
 pub struct CompareArgs {
     /// Camera A (any supported camera file): the grid spans its imager.
     pub a: PathBuf,

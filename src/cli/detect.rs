@@ -4,13 +4,14 @@
 //! Exit codes: 0 when every image was processed, 1 when some image failed (its entry carries
 //! an `"error"`, and stderr names the file), 2 on usage errors and when the output cannot be
 //! written.
+use super::ui::{self, Tone, Verbosity};
 use anyhow::Context;
 use boresight::detect::batch::{
     detect_image_file_with, merge_outputs, sorted_paths, BatchOptions, DetectionOutput,
     ImageDetections, Shard,
 };
 use boresight::detect::overlay::write_overlay;
-use boresight::detect::{ChessboardOptions, CodeBook, DetectOptions};
+use boresight::detect::{ChessboardOptions, CodeBook, DetectOptions, DetectionKind};
 use boresight::io_util::write_text_atomic;
 use boresight::targets::Family;
 use rayon::prelude::*;
@@ -23,7 +24,18 @@ use std::process::ExitCode;
 #[command(
     after_help = "Images are processed and listed sorted by path. --shard i/n \
     (0-based) takes the images at sorted positions i, i+n, i+2n, ...; run n shards on the \
-    same list and recombine with `boresight detect --merge S0.json S1.json ... --out ALL.json`."
+    same list and recombine with `boresight detect --merge S0.json S1.json ... --out ALL.json`.
+
+Examples:
+  boresight detect images/*.png --out detections.json
+  boresight detect images/*.jpg --family aicon14 --out detections.csv
+  boresight detect left*.jpg --chessboard 9x6 --overlay overlays --out corners.json
+  boresight detect images/*.png --shard 0/2 --out s0.json
+  boresight detect --merge s0.json s1.json --out detections.json
+  boresight detect images/*.png --out detections.json --json | jq .targets
+
+--json prints a summary to stdout: {\"out\", \"images\", \"targets\", \"failed\", \"per_image\": \
+[{\"path\", \"targets\", \"coded\", \"error\"}]}. Exit code 1 when some image failed."
 )]
 pub struct DetectArgs {
     /// Image files (JPEG, PNG, TIFF; 8/16 bit; grey or colour), or with --merge the
@@ -59,6 +71,9 @@ pub struct DetectArgs {
     /// Merge detection outputs (the inputs) into --out instead of detecting.
     #[arg(long)]
     pub merge: bool,
+    /// Print a JSON summary (counts per image) to stdout instead of the text summary.
+    #[arg(long)]
+    pub json: bool,
     /// Smallest dot radius to detect, px.
     #[arg(long, default_value_t = 3.0)]
     pub min_radius_px: f64,
@@ -131,8 +146,69 @@ fn overlay_path(dir: &Path, image: &Path, used_index: usize) -> PathBuf {
     dir.join(format!("{stem}.overlay.png"))
 }
 
+/// The `--json` summary of a run (the detections themselves are in `--out`).
+fn json_summary(out: &Path, result: &DetectionOutput) -> serde_json::Value {
+    let per_image: Vec<serde_json::Value> = result
+        .images
+        .iter()
+        .map(|i| {
+            serde_json::json!({
+                "path": i.path,
+                "targets": i.targets.len(),
+                "coded": i.targets.iter().filter(|t| t.kind == DetectionKind::Coded).count(),
+                "error": i.error,
+            })
+        })
+        .collect();
+    serde_json::json!({
+        "out": out.display().to_string(),
+        "images": result.images.len(),
+        "targets": result.images.iter().map(|i| i.targets.len()).sum::<usize>(),
+        "failed": result.failed(),
+        "per_image": per_image,
+    })
+}
+
+/// Prints the closing summary: JSON (`--json`), or the coloured text line unless quiet.
+fn report_run(
+    a: &DetectArgs,
+    result: &DetectionOutput,
+    what: &str,
+    ui: Verbosity,
+) -> anyhow::Result<()> {
+    if a.json {
+        println!(
+            "{}",
+            serde_json::to_string_pretty(&json_summary(&a.out, result))?
+        );
+        return Ok(());
+    }
+    if ui.verbose > 0 {
+        for i in &result.images {
+            match &i.error {
+                Some(e) => eprintln!("  {}: error: {e}", i.path),
+                None => eprintln!("  {}: {} targets", i.path, i.targets.len()),
+            }
+        }
+    }
+    if !ui.quiet {
+        let failed = result.failed();
+        let targets: usize = result.images.iter().map(|i| i.targets.len()).sum();
+        ui::summary_stderr(
+            if failed > 0 { Tone::Warn } else { Tone::Good },
+            &format!(
+                "{what}{} images, {targets} targets, {failed} failed -> {}",
+                result.images.len(),
+                a.out.display()
+            ),
+        );
+    }
+    Ok(())
+}
+
 /// Runs `boresight detect`.
-pub fn run(a: DetectArgs, quiet: bool) -> anyhow::Result<ExitCode> {
+pub fn run(a: DetectArgs, ui: Verbosity) -> anyhow::Result<ExitCode> {
+    let quiet = ui.quiet || a.json;
     if a.threads == Some(0) {
         anyhow::bail!("--threads must be at least 1");
     }
@@ -146,14 +222,12 @@ pub fn run(a: DetectArgs, quiet: bool) -> anyhow::Result<ExitCode> {
         }
         let merged = merge_outputs(outputs, &names)?;
         write_outputs(&a, &merged)?;
-        if !quiet {
-            eprintln!(
-                "merged {} outputs: {} images, {} failed",
-                names.len(),
-                merged.images.len(),
-                merged.failed()
-            );
-        }
+        report_run(
+            &a,
+            &merged,
+            &format!("merged {} outputs: ", names.len()),
+            ui,
+        )?;
         return Ok(if merged.failed() > 0 {
             ExitCode::from(1)
         } else {
@@ -230,14 +304,7 @@ pub fn run(a: DetectArgs, quiet: bool) -> anyhow::Result<ExitCode> {
     let result = DetectionOutput { images };
     write_outputs(&a, &result)?;
     let failed = result.failed();
-    if !quiet {
-        let targets: usize = result.images.iter().map(|i| i.targets.len()).sum();
-        eprintln!(
-            "{} images, {targets} targets, {failed} failed -> {}",
-            result.images.len(),
-            a.out.display()
-        );
-    }
+    report_run(&a, &result, "", ui)?;
     Ok(if failed > 0 {
         ExitCode::from(1)
     } else {

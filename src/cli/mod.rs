@@ -1,7 +1,8 @@
 //! Subcommands. Each lives in its own file with its `Args` struct and a `run` function.
 //!
 //! Exit codes: 0 success, 1 the job ran but its result failed a check (e.g. not converged),
-//! 2 error (bad input, I/O), as [`EXIT_ERROR`].
+//! 2 error (bad input, I/O), as [`EXIT_ERROR`]; usage errors (clap) also exit 2. The list is
+//! in [`CONVENTIONS`], shown by `boresight --help`.
 
 mod bal;
 mod calibrate;
@@ -12,6 +13,7 @@ mod init;
 mod report;
 mod simulate;
 mod targets;
+mod ui;
 
 use clap::{Parser, Subcommand};
 use std::process::ExitCode;
@@ -19,14 +21,40 @@ use std::process::ExitCode;
 /// Exit code for errors (bad input, I/O).
 pub const EXIT_ERROR: u8 = 2;
 
+/// The conventions every subcommand follows, shown after `boresight --help`.
+pub const CONVENTIONS: &str = "\
+Exit codes:
+  0  success
+  1  the command ran but its result failed a check: the solve did not converge
+     (calibrate-camera, bal), some images could not be read (detect)
+  2  error: bad usage (unknown option, missing argument), bad input (missing, unreadable or
+     malformed file, invalid value; the message names the file, line or field), or an output
+     that cannot be written or exists already without --force
+
+Conventions:
+  --json     machine-readable output on stdout (detect, calibrate-camera, compare, camera
+             show, bal, simulate, targets list, init, report); errors still go to stderr
+  -q, -v     print less (errors only) / more
+  --force    overwrite existing outputs; without it nothing is ever overwritten, and every
+             output is written atomically (a temporary file renamed into place)
+  NO_COLOR   set it to disable colour (colour is used only on a terminal)
+  Pixels are in the OpenCV convention: the centre of the top-left pixel is (0, 0).
+
+Examples:
+  boresight simulate terrestrial --images 6 --out sim
+  boresight detect sim/images/*.png --out sim/detections.json
+  boresight calibrate-camera --observations sim/detections.json --cage sim/cage.toml --out sim/cal
+  boresight camera show sim/cal/camera.yml
+  boresight <command> --help";
+
 /// Photogrammetric camera and boresight calibration.
 #[derive(Parser, Debug)]
-#[command(name = "boresight", version, about, long_about = None)]
+#[command(name = "boresight", version, about, long_about = None, after_help = CONVENTIONS)]
 pub struct Cli {
-    /// Print less.
-    #[arg(short, long, global = true)]
+    /// Print less: errors only (and --json output).
+    #[arg(short, long, global = true, conflicts_with = "verbose")]
     pub quiet: bool,
-    /// Print more (repeat for more detail).
+    /// Print more: per-image lines, files written (repeat for more detail).
     #[arg(short, long, global = true, action = clap::ArgAction::Count)]
     pub verbose: u8,
     #[command(subcommand)]
@@ -60,14 +88,18 @@ enum Command {
 /// Parses the command line and runs the subcommand.
 pub fn run() -> anyhow::Result<ExitCode> {
     let cli = Cli::parse();
+    let verbosity = ui::Verbosity {
+        quiet: cli.quiet,
+        verbose: cli.verbose,
+    };
     match cli.command {
         Command::Camera(c) => camera::run(c),
         Command::Targets(c) => targets::run(c),
         Command::Bal(a) => bal::run(a),
-        Command::Report(a) => report::run(a, cli.quiet),
-        Command::Init(a) => init::run(a),
-        Command::Simulate(a) => simulate::run(a, cli.quiet),
-        Command::Detect(a) => detect::run(a, cli.quiet),
+        Command::Report(a) => report::run(a, verbosity),
+        Command::Init(a) => init::run(a, verbosity),
+        Command::Simulate(a) => simulate::run(a, verbosity),
+        Command::Detect(a) => detect::run(a, verbosity),
         Command::Compare(a) => compare::run(a, cli.quiet),
         Command::CalibrateCamera(a) => calibrate::run(a, cli.quiet),
     }

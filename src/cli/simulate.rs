@@ -4,6 +4,7 @@
 use std::path::PathBuf;
 use std::process::ExitCode;
 
+use super::ui::{self, Tone, Verbosity};
 use anyhow::Context;
 use boresight::camera::{AnyLens, Camera, OpenCv};
 use boresight::sim::dataset::camera_files;
@@ -22,6 +23,16 @@ pub enum Kind {
 
 /// Arguments of `boresight simulate`.
 #[derive(clap::Args, Debug)]
+#[command(after_help = "Examples:
+  boresight simulate terrestrial --out sim
+  boresight simulate terrestrial --images 6 --size 1500x1000 --occlusions 3 --distractors --out sim
+  boresight simulate airborne --no-render --out flight
+  boresight simulate terrestrial --camera my_camera.yml --bits 16 --tiff --out sim16
+
+Writes images/ (PNG with EXIF time, or TIFF), pos/ (SBET, SMRMSG, CSV, events), cage.toml,
+the true camera (camera.yml, camera.cameramodel, camera.json) and truth.json (every target's
+true image position, pose and hazard). --json prints {\"kind\", \"out\", \"exposures\",
+\"images\", \"files\"} to stdout.")]
 pub struct SimulateArgs {
     /// The experiment to simulate.
     pub kind: Kind,
@@ -76,6 +87,9 @@ pub struct SimulateArgs {
     /// Hazard: motion blur of this length, px.
     #[arg(long, default_value_t = 0.0, value_name = "PX")]
     pub motion_blur: f64,
+    /// Print a JSON summary (exposures, images, files written) to stdout.
+    #[arg(long)]
+    pub json: bool,
 }
 
 fn parse_size(s: &str) -> Result<(u32, u32), String> {
@@ -107,7 +121,8 @@ fn default_camera(w: u32, h: u32) -> anyhow::Result<Camera> {
 }
 
 /// Runs `boresight simulate`.
-pub fn run(a: SimulateArgs, quiet: bool) -> anyhow::Result<ExitCode> {
+pub fn run(a: SimulateArgs, ui: Verbosity) -> anyhow::Result<ExitCode> {
+    let quiet = ui.quiet || a.json;
     let (w, h) = a.size;
     let camera = match &a.camera {
         Some(p) => {
@@ -170,17 +185,34 @@ pub fn run(a: SimulateArgs, quiet: bool) -> anyhow::Result<ExitCode> {
     let summary = write_dataset(&scenario, &a.out, &opts, |i, _| bar.set_position(i as u64))
         .with_context(|| format!("writing the dataset to {}", a.out.display()))?;
     bar.finish_and_clear();
-    if !quiet {
-        println!(
-            "{}: {} exposures, {} images, {} files in {}",
-            match a.kind {
-                Kind::Terrestrial => "terrestrial",
-                Kind::Airborne => "airborne",
-            },
-            scenario.exposures.len(),
-            summary.images,
-            summary.files.len(),
-            a.out.display()
+    let kind = match a.kind {
+        Kind::Terrestrial => "terrestrial",
+        Kind::Airborne => "airborne",
+    };
+    if a.json {
+        let v = serde_json::json!({
+            "kind": kind,
+            "out": a.out.display().to_string(),
+            "exposures": scenario.exposures.len(),
+            "images": summary.images,
+            "files": summary.files.iter().map(|p| p.display().to_string()).collect::<Vec<_>>(),
+        });
+        println!("{}", serde_json::to_string_pretty(&v)?);
+    } else if !quiet {
+        if ui.verbose > 0 {
+            for f in &summary.files {
+                println!("  {}", f.display());
+            }
+        }
+        ui::summary(
+            Tone::Good,
+            &format!(
+                "{kind}: {} exposures, {} images, {} files in {}",
+                scenario.exposures.len(),
+                summary.images,
+                summary.files.len(),
+                a.out.display()
+            ),
         );
     }
     Ok(ExitCode::SUCCESS)

@@ -12,8 +12,14 @@ use std::process::ExitCode;
 pub enum TargetsCommand {
     /// Print the code table of a family: one `number code` line per target (decimal
     /// canonical code; sector s filled iff bit s is set, counter-clockwise from 3 o'clock).
+    #[command(after_help = "Examples:
+  boresight targets list --family metashape12
+  boresight targets list --family aicon14 --json")]
     List(ListArgs),
     /// Write a printable sheet (SVG at exact scale, or PDF for a `.pdf` name).
+    #[command(after_help = "Examples:
+  boresight targets print --family metashape12 --ids 1-60 --dot-radius-mm 4 -o sheet.pdf
+  boresight targets print --family uncoded --dot-radius-mm 3 --page A3 -o dots.svg")]
     Print(PrintArgs),
 }
 
