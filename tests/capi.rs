@@ -307,3 +307,10 @@ fn c_program_detects_projects_and_unprojects() {
         }
     }
 }
+
+#[test]
+fn camera_handles_may_be_shared_between_threads() {
+    fn send_sync<T: Send + Sync>() {}
+    send_sync::<boresight::capi::bs_camera>();
+    send_sync::<boresight::capi::bs_detection>();
+}

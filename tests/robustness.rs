@@ -560,3 +560,98 @@ fn detect_and_calibrate_never_modify_their_inputs() {
         "observations modified"
     );
 }
+
+// ---- the C ABI's camera functions on hostile input ----
+
+fn c_path(p: &Path) -> std::ffi::CString {
+    std::ffi::CString::new(p.to_str().expect("utf-8 path")).expect("no NUL")
+}
+
+/// A camera loaded through the C ABI from an OpenCV-5 YAML file.
+fn c_camera(dir: &Path) -> *mut boresight::capi::bs_camera {
+    use boresight::camera::io::{write_camera, CameraFormat, WriteOptions};
+    use boresight::camera::{AnyLens, Camera, OpenCv};
+    let lens = OpenCv::new(
+        800.0,
+        801.0,
+        319.5,
+        239.5,
+        vec![-0.2, 0.05, 1e-3, -1e-3, 0.01],
+    )
+    .expect("lens");
+    let cam = Camera {
+        lens: AnyLens::OpenCv(lens),
+        width_px: 640,
+        height_px: 480,
+    };
+    let p = dir.join("cam.yml");
+    let text = write_camera(&cam, CameraFormat::OpenCvYaml, &WriteOptions::default())
+        .expect("yaml")
+        .text;
+    std::fs::write(&p, text).expect("write");
+    let mut out = std::ptr::null_mut();
+    // SAFETY: NUL-terminated path, writable out-pointer.
+    let rc = unsafe { boresight::capi::bs_camera_load(c_path(&p).as_ptr(), -1, &mut out) };
+    assert_eq!(rc, boresight::capi::BS_OK);
+    out
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(cases()))]
+
+    /// Any doubles (NaN, infinities, huge, behind the camera): each point gets a pixel or NaN,
+    /// the status is BS_OK or BS_ERR_POINT, never an internal error; round trips hold for the
+    /// points that project.
+    #[test]
+    fn c_camera_functions_survive_any_numbers(
+        pts in prop::collection::vec(prop_oneof![any::<f64>(), -3.0..3.0f64], 0..30),
+    ) {
+        use boresight::capi::{bs_camera_free, bs_camera_project, bs_camera_unproject, BS_ERR_POINT, BS_OK};
+        let dir = tempfile::tempdir().expect("tmp");
+        let cam = c_camera(dir.path());
+        let n = pts.len() / 3;
+        let mut px = vec![0.0; 2 * n];
+        let mut back = vec![0.0; 2 * n];
+        // SAFETY: sizes 3n and 2n as the API requires; the camera is live.
+        let (rc, rc2) = unsafe {
+            (
+                bs_camera_project(cam, pts.as_ptr(), n, px.as_mut_ptr()),
+                bs_camera_unproject(cam, px.as_ptr(), n, back.as_mut_ptr()),
+            )
+        };
+        prop_assert!(rc == BS_OK || rc == BS_ERR_POINT, "{rc}");
+        prop_assert!(rc2 == BS_OK || rc2 == BS_ERR_POINT, "{rc2}");
+        for i in 0..n {
+            let (x, y, z) = (pts[3 * i], pts[3 * i + 1], pts[3 * i + 2]);
+            let ok = px[2 * i].is_finite() && back[2 * i].is_finite();
+            if ok && z > 0.1 && (x / z).hypot(y / z) < 0.5 {
+                prop_assert!((back[2 * i] - x / z).abs() < 1e-8, "{x} {y} {z}");
+                prop_assert!((back[2 * i + 1] - y / z).abs() < 1e-8, "{x} {y} {z}");
+            }
+        }
+        // SAFETY: from bs_camera_load, freed once.
+        unsafe { bs_camera_free(cam) };
+    }
+
+    /// Random file contents through bs_camera_load: BS_OK or BS_ERR_FILE naming the file.
+    #[test]
+    fn c_camera_load_survives_random_files(bytes in prop::collection::vec(any::<u8>(), 0..300)) {
+        use boresight::capi::{bs_camera_free, bs_camera_load, bs_last_error_message, BS_ERR_FILE, BS_OK};
+        let dir = tempfile::tempdir().expect("tmp");
+        let p = dir.path().join("random.yml");
+        std::fs::write(&p, &bytes).expect("write");
+        let mut cam = std::ptr::null_mut();
+        // SAFETY: NUL-terminated path, writable out-pointer; the message is copied at once.
+        let (rc, msg) = unsafe {
+            let rc = bs_camera_load(c_path(&p).as_ptr(), -1, &mut cam);
+            (rc, std::ffi::CStr::from_ptr(bs_last_error_message()).to_string_lossy().into_owned())
+        };
+        prop_assert!(rc == BS_OK || rc == BS_ERR_FILE, "{rc}");
+        if rc == BS_ERR_FILE {
+            prop_assert!(cam.is_null());
+            prop_assert!(msg.contains("random.yml"), "{msg}");
+        }
+        // SAFETY: NULL or from bs_camera_load.
+        unsafe { bs_camera_free(cam) };
+    }
+}
