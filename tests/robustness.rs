@@ -655,3 +655,95 @@ proptest! {
         unsafe { bs_camera_free(cam) };
     }
 }
+
+// ---- the detector on random target-like scenes ----
+
+/// One random dot with a partial code ring: centre as a fraction of the image size (may lie
+/// outside it), dot radius, ring sector mask, ellipse squash and angle, grey levels (mostly
+/// dark on bright, sometimes any).
+type Blob = (f64, f64, f64, u32, f64, f64, u8, u8);
+
+fn blob() -> impl Strategy<Value = Blob> {
+    (
+        -0.1..1.1f64,
+        -0.1..1.1f64,
+        1.5..16.0f64,
+        any::<u32>(),
+        prop_oneof![0.3..1.0f64, 0.85..1.0f64],
+        0.0..std::f64::consts::PI,
+        prop_oneof![0u8..90, any::<u8>()],
+        prop_oneof![160u8..=255, any::<u8>()],
+    )
+}
+
+/// Renders dots with code rings (2.25–3.5 dot radii, Metashape geometry, 12 random sectors),
+/// squashed into ellipses, over a random background with noise.
+fn scene(w: usize, h: usize, blobs: &[Blob], noise: u8, seed: u64) -> Vec<f32> {
+    let mut state = seed | 1;
+    let mut img = vec![0f32; w * h];
+    for (i, px) in img.iter_mut().enumerate() {
+        state ^= state << 13;
+        state ^= state >> 7;
+        state ^= state << 17;
+        let n = (state % (u64::from(noise) + 1)) as f32;
+        *px = 200.0 + n - f32::from(noise) / 2.0 + (i % 7) as f32;
+    }
+    for &(fx, fy, r, code, squash, angle, fg, bg) in blobs {
+        let (cx, cy) = (fx * w as f64, fy * h as f64);
+        let (s, c) = angle.sin_cos();
+        for y in 0..h {
+            for x in 0..w {
+                let (dx, dy) = (x as f64 - cx, y as f64 - cy);
+                let u = c * dx + s * dy;
+                let v = (-s * dx + c * dy) / squash;
+                let rho = u.hypot(v) / r;
+                let sector = ((v.atan2(u).rem_euclid(std::f64::consts::TAU))
+                    / std::f64::consts::TAU
+                    * 12.0) as u32;
+                let val = if rho < 1.0 || ((2.25..3.5).contains(&rho) && code >> sector & 1 == 1) {
+                    Some(fg)
+                } else if rho < 4.5 {
+                    Some(bg)
+                } else {
+                    None
+                };
+                if let Some(v) = val {
+                    img[y * w + x] = f32::from(v);
+                }
+            }
+        }
+    }
+    img
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(cases()))]
+
+    /// Dots, rings, partial targets cut by the border, squashed ellipses, any contrast and
+    /// noise: the detectors never panic, and every detection is finite, inside the image,
+    /// with 0 <= confidence <= 1 and a finite non-negative sigma.
+    #[test]
+    fn detector_survives_random_target_scenes(
+        w in prop_oneof![1usize..200, 60usize..200],
+        h in prop_oneof![1usize..200, 60usize..200],
+        blobs in prop::collection::vec(blob(), 0..6),
+        noise in prop_oneof![0u8..20, any::<u8>()],
+        seed in any::<u64>(),
+    ) {
+        let data = scene(w, h, &blobs, noise, seed);
+        let gray = boresight::detect::GrayImageF32::new(w, h, data).expect("sizes");
+        let opts = DetectOptions {
+            codebook: Some(CodeBook::from_family(Family::Metashape12)),
+            min_dot_radius_px: 2.0,
+            ..DetectOptions::default()
+        };
+        let res = detect_coded_targets(&gray, &opts).expect("valid options");
+        for d in &res.targets {
+            prop_assert!(d.x.is_finite() && d.y.is_finite(), "{d:?}");
+            prop_assert!(d.x >= -0.5 && d.y >= -0.5 && d.x <= w as f64 - 0.5 && d.y <= h as f64 - 0.5, "{d:?}");
+            prop_assert!((0.0..=1.0).contains(&d.confidence), "{d:?}");
+            prop_assert!(d.sigma_px.is_finite() && d.sigma_px >= 0.0, "{d:?}");
+        }
+        detect_chessboard(&gray, &ChessboardOptions::new(3, 3)).expect("valid pattern");
+    }
+}
