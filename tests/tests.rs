@@ -9,6 +9,7 @@ mod camera_models;
 mod compare;
 mod detect;
 mod detect_cli;
+mod figueroa;
 mod geom;
 mod georef;
 #[cfg(feature = "opencv")]

@@ -77,6 +77,7 @@
 //! The known points define the datum: fixed points, or weighted points whose priors are strong
 //! enough. Four fixed coplanar points already fix it (DBAT's camcal demo).
 
+pub mod board;
 pub mod error;
 pub mod init;
 pub mod residual;
@@ -87,7 +88,7 @@ pub mod workflow;
 pub use error::CalibError;
 pub use result::{CalibResultError, CalibrationMethod, RigCalibration, SystemCalibration};
 pub use selfcal::{
-    calibrate, lens_from_pinhole, CalibrationInput, CalibrationOptions, CalibrationOutput,
-    ImageObservations, ImagePose, ModelFamily, NamedCorrelation, ObjectPoint, Observation,
-    ParamEstimate, PointResidual, PointStatus, ResidualSpace,
+    calibrate, lens_from_pinhole, BoardWarpEstimate, CalibrationInput, CalibrationOptions,
+    CalibrationOutput, ImageObservations, ImagePose, ModelFamily, NamedCorrelation, ObjectPoint,
+    Observation, ParamEstimate, PointResidual, PointStatus, ResidualSpace,
 };

@@ -104,6 +104,103 @@ impl Residual for Reprojection {
     }
 }
 
+/// Reprojection of a fixed corner of a warped planar board ([`crate::calib::board`]):
+/// `e = project(R(r)·(X₀ + (w_x f_x + w_y f_y)·ẑ) + t) − q_obs`, pixels (OpenCV convention),
+/// with `X₀` the flat board point (world frame, board plane z = const), `(f_x, f_y)` its warp
+/// factors ([`crate::calib::board::warp_factors`]) and ẑ the world z axis.
+///
+/// Parameter blocks, in order: the lens intrinsics ([`LensModel::param_specs`] order), the pose
+/// `cam_from_world` `[r_x, r_y, r_z, t_x, t_y, t_z]` (as [`Reprojection`]), and the warp
+/// `[w_x, w_y]` (object units). Jacobians analytic.
+#[derive(Debug, Clone)]
+pub struct WarpedBoardReprojection {
+    lens: AnyLens,
+    observed_px: [f64; 2],
+    point: Vector3<f64>,
+    factors: [f64; 2],
+}
+
+impl WarpedBoardReprojection {
+    /// The residual of pixel `observed_px` of the flat board point `point` with warp factors
+    /// `factors`; `lens` is the model template (its values are replaced by the intrinsics
+    /// block).
+    #[must_use]
+    pub fn new(
+        lens: AnyLens,
+        observed_px: [f64; 2],
+        point: Vector3<f64>,
+        factors: [f64; 2],
+    ) -> Self {
+        Self {
+            lens,
+            observed_px,
+            point,
+            factors,
+        }
+    }
+}
+
+impl Residual for WarpedBoardReprojection {
+    fn num_residuals(&self) -> usize {
+        2
+    }
+
+    fn block_sizes(&self) -> Vec<usize> {
+        vec![self.lens.param_specs().len(), 6, 2]
+    }
+
+    fn evaluate(
+        &self,
+        params: &[&[f64]],
+        residuals: &mut [f64],
+        jacobians: Option<&mut Jacobians<'_>>,
+    ) -> bool {
+        let mut lens = self.lens.clone();
+        if params.len() != 3 || params[2].len() != 2 || lens.set_params(params[0]).is_err() {
+            return false;
+        }
+        let pose = params[1];
+        let w = params[2];
+        let r = Vector3::new(pose[0], pose[1], pose[2]);
+        let t = Vector3::new(pose[3], pose[4], pose[5]);
+        let mut x = self.point;
+        x.z += w[0] * self.factors[0] + w[1] * self.factors[1];
+        let rot: Matrix3<f64> = rotation_from_angle_axis(&r);
+        let p_cam = rot * x + t;
+        let Some(jac) = jacobians else {
+            let Ok(q) = lens.project(&p_cam) else {
+                return false;
+            };
+            residuals[0] = q.x - self.observed_px[0];
+            residuals[1] = q.y - self.observed_px[1];
+            return true;
+        };
+        let Ok(pj) = lens.project_jacobians(&p_cam) else {
+            return false;
+        };
+        residuals[0] = pj.q_px.x - self.observed_px[0];
+        residuals[1] = pj.q_px.y - self.observed_px[1];
+        let n = pj.dq_dparams.ncols();
+        if let Some(b) = jac.block_mut(0) {
+            for row in 0..2 {
+                for c in 0..n {
+                    b[row * n + c] = pj.dq_dparams[(row, c)];
+                }
+            }
+        }
+        chain_pose_point(jac, &pj.dq_dp, &r, &rot, &x, false);
+        if let Some(b) = jac.block_mut(2) {
+            // ∂p_cam/∂w_k = R·ẑ·f_k.
+            let dz = pj.dq_dp * rot.column(2);
+            for row in 0..2 {
+                b[row * 2] = dz[row] * self.factors[0];
+                b[row * 2 + 1] = dz[row] * self.factors[1];
+            }
+        }
+        true
+    }
+}
+
 /// Writes the pose block (slot 1) and, if `with_point`, the point block (slot 2) of a residual
 /// whose derivative with respect to the camera-frame point is `de_dp`.
 fn chain_pose_point(

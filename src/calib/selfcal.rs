@@ -6,12 +6,13 @@ use std::collections::{BTreeMap, HashMap};
 use nalgebra::{Matrix3, Point2, Vector3};
 use serde::Serialize;
 
+use super::board::warp_factors;
 use super::error::CalibError;
 use super::init::{
     decompose_projection, dlt, homography, pose_from_homography, triangulate, zhang_intrinsics,
     View,
 };
-use super::residual::{CorrectedReprojection, Reprojection};
+use super::residual::{CorrectedReprojection, Reprojection, WarpedBoardReprojection};
 use crate::adjust::Residual;
 use crate::adjust::{
     solve, statistics, AdjustError, BlockId, Loss, Problem, Sigma, SolverOptions,
@@ -118,6 +119,12 @@ pub struct CalibrationOptions {
     /// Residual space of the bundle (default [`ResidualSpace::Image`]). σ0, the σ and the
     /// correlations refer to it; `rms_reprojection_px` is always the pixel-space RMS.
     pub residual_space: ResidualSpace,
+    /// Estimate mrcal's 2-parameter board warp ([`crate::calib::board`]): the board points
+    /// must all be [`PointStatus::Fixed`] and lie in one plane z = const of the world frame
+    /// (x, y spanning the board); each moves along z by `w_x·4x_r(1−x_r) + w_y·4y_r(1−y_r)`,
+    /// `x_r`, `y_r` ∈ [0, 1] over the extent of the points. Default false (a flat board).
+    /// Only with [`ResidualSpace::Image`].
+    pub board_warp: bool,
 }
 
 impl Default for CalibrationOptions {
@@ -136,6 +143,7 @@ impl Default for CalibrationOptions {
             solver,
             correlation_threshold: 0.9,
             residual_space: ResidualSpace::Image,
+            board_warp: false,
         }
     }
 }
@@ -205,6 +213,16 @@ pub struct PointResidual {
     pub ey_px: f64,
 }
 
+/// The estimated board warp of [`CalibrationOptions::board_warp`].
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct BoardWarpEstimate {
+    /// `[w_x, w_y]`: the deflection of the board centre line along z caused by the bow along
+    /// x and along y (object units; mrcal's `calobject_warp`).
+    pub value: [f64; 2],
+    /// A-posteriori σ (σ0-scaled) of `value`.
+    pub sigma: [f64; 2],
+}
+
 /// Result of [`calibrate`].
 #[derive(Debug, Clone, Serialize)]
 pub struct CalibrationOutput {
@@ -214,8 +232,11 @@ pub struct CalibrationOutput {
     pub intrinsics: Vec<ParamEstimate>,
     /// Per-image poses `cam_from_world`, in input order.
     pub poses: Vec<ImagePose>,
-    /// Adjusted object points (label → world coordinates), fixed ones included.
+    /// Adjusted object points (label → world coordinates), fixed ones included (with the
+    /// board warp applied when it is estimated).
     pub object_points: BTreeMap<u64, [f64; 3]>,
+    /// The board warp, when [`CalibrationOptions::board_warp`] is set.
+    pub board_warp: Option<BoardWarpEstimate>,
     /// A-posteriori σ (σ0-scaled, object units) of the adjusted (weighted or unknown) object
     /// points; fixed points are absent.
     pub object_point_sigmas: BTreeMap<u64, [f64; 3]>,
@@ -461,6 +482,63 @@ fn initial_pinhole(
     Ok(out)
 }
 
+/// The extent of a flat board in world x and y, for the warp factors.
+struct WarpGeometry {
+    x_range: [f64; 2],
+    y_range: [f64; 2],
+}
+
+impl WarpGeometry {
+    fn factors(&self, x: &Vector3<f64>) -> [f64; 2] {
+        warp_factors(x.x, x.y, self.x_range, self.y_range)
+    }
+}
+
+/// Checks that the observed object points form a flat board in a plane z = const (all fixed)
+/// and returns its extent.
+fn warp_geometry(
+    input: &CalibrationInput,
+    xyz: &HashMap<u64, Vector3<f64>>,
+) -> Result<WarpGeometry, CalibError> {
+    let mut pts = Vec::new();
+    for p in &input.object_points {
+        if !xyz.contains_key(&p.label) {
+            continue;
+        }
+        if p.status != PointStatus::Fixed {
+            return Err(CalibError::Unsupported {
+                what: format!(
+                    "the board warp needs every board point fixed; point {} is not",
+                    p.label
+                ),
+            });
+        }
+        pts.push(v3(p.xyz));
+    }
+    let (mut lo, mut hi) = (
+        Vector3::repeat(f64::INFINITY),
+        Vector3::repeat(f64::NEG_INFINITY),
+    );
+    for p in &pts {
+        lo = lo.inf(p);
+        hi = hi.sup(p);
+    }
+    let extent = (hi.x - lo.x).max(hi.y - lo.y);
+    if pts.is_empty() || extent.is_nan() || extent <= 0.0 || hi.z - lo.z > 1e-9 * extent {
+        return Err(CalibError::Unsupported {
+            what: format!(
+                "the board warp needs a flat board in a plane z = const of the world frame (z spans {:e}, x and y span {:e})",
+                hi.z - lo.z,
+                extent
+            ),
+        });
+    }
+    Ok(WarpGeometry {
+        x_range: [lo.x, hi.x],
+        y_range: [lo.y, hi.y],
+    })
+}
+
 /// Initial pose of one image from its known points, then refined by LM with the lens fixed.
 fn initial_pose(
     lens: &AnyLens,
@@ -698,6 +776,17 @@ pub fn calibrate(input: &CalibrationInput) -> Result<CalibrationOutput, CalibErr
             })
         }
     };
+    let warp = if opts.board_warp {
+        if brown.is_some() {
+            return Err(CalibError::Unsupported {
+                what: "the board warp needs the image residual space".into(),
+            });
+        }
+        let info = warp_geometry(input, &xyz)?;
+        Some((pr.add_block(vec![0.0, 0.0]), info))
+    } else {
+        None
+    };
     let mut n_points = 0usize;
     for (obs, &pb) in prep.obs.iter().zip(&pbs) {
         for o in obs {
@@ -709,13 +798,23 @@ pub fn calibrate(input: &CalibrationInput) -> Result<CalibrationOutput, CalibErr
             } else {
                 xyz.get(&o.label).copied()
             };
-            let func: Box<dyn Residual> = match &brown {
-                Some(b) => Box::new(CorrectedReprojection::new(b, q, fixed)),
-                None => Box::new(Reprojection::new(lens.clone(), q, fixed)),
+            let (func, blocks): (Box<dyn Residual>, Vec<BlockId>) = match (&brown, &warp, fixed) {
+                (_, Some((wb, info)), Some(x)) => (
+                    Box::new(WarpedBoardReprojection::new(
+                        lens.clone(),
+                        q,
+                        x,
+                        info.factors(&x),
+                    )),
+                    vec![ib, pb, *wb],
+                ),
+                (Some(b), _, _) => (Box::new(CorrectedReprojection::new(b, q, fixed)), vec![]),
+                (None, _, _) => (Box::new(Reprojection::new(lens.clone(), q, fixed)), vec![]),
             };
-            let blocks = match adjustable {
-                Some(b) => vec![ib, pb, b],
-                None => vec![ib, pb],
+            let blocks = match (blocks.is_empty(), adjustable) {
+                (false, _) => blocks,
+                (true, Some(b)) => vec![ib, pb, b],
+                (true, None) => vec![ib, pb],
             };
             pr.add_boxed_residual(func, &blocks, Sigma::Uniform(o.sigma_px), opts.loss)?;
         }
@@ -743,8 +842,11 @@ pub fn calibrate(input: &CalibrationInput) -> Result<CalibrationOutput, CalibErr
     cam_lens.set_params(pr.values(ib)?)?;
     // Names and σ of the non-point parameters.
     let pose_names = ["r_x", "r_y", "r_z", "t_x", "t_y", "t_z"];
+    let warp_block = warp.as_ref().map(|(b, _)| *b);
     let name_of = |b: BlockId, k: usize| -> String {
-        if b == ib {
+        if Some(b) == warp_block {
+            format!("board warp {}", if k == 0 { "w_x" } else { "w_y" })
+        } else if b == ib {
             specs
                 .get(k)
                 .map_or_else(|| format!("lens {k}"), |s| s.name.to_string())
@@ -798,14 +900,31 @@ pub fn calibrate(input: &CalibrationInput) -> Result<CalibrationOutput, CalibErr
             sigma,
         });
     }
+    let board_warp = match &warp {
+        Some((wb, _)) => {
+            let v = pr.values(*wb)?;
+            Some(BoardWarpEstimate {
+                value: [v[0], v[1]],
+                sigma: [
+                    sig.get(&(*wb, 0)).copied().unwrap_or(0.0),
+                    sig.get(&(*wb, 1)).copied().unwrap_or(0.0),
+                ],
+            })
+        }
+        None => None,
+    };
     let mut object_points = BTreeMap::new();
     for (label, x) in &xyz {
-        let x = match point_blocks.get(label) {
-            Some(&b) => {
+        let x = match (point_blocks.get(label), &warp, &board_warp) {
+            (Some(&b), _, _) => {
                 let v = pr.values(b)?;
                 [v[0], v[1], v[2]]
             }
-            None => [x.x, x.y, x.z],
+            (None, Some((_, info)), Some(w)) => {
+                let f = info.factors(x);
+                [x.x, x.y, x.z + w.value[0] * f[0] + w.value[1] * f[1]]
+            }
+            _ => [x.x, x.y, x.z],
         };
         object_points.insert(*label, x);
     }
@@ -869,6 +988,7 @@ pub fn calibrate(input: &CalibrationInput) -> Result<CalibrationOutput, CalibErr
         intrinsics,
         poses: out_poses,
         object_points,
+        board_warp,
         object_point_sigmas,
         high_correlations,
         rms_reprojection_px,
