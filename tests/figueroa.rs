@@ -118,6 +118,7 @@ fn input(board_warp: bool) -> (CalibrationInput, usize, usize) {
         object_points: mrcal_board_points(10, 10, SPACING_M),
         options: CalibrationOptions {
             board_warp,
+            eliminate_poses: true,
             ..CalibrationOptions::default()
         },
     };

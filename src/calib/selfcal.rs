@@ -125,6 +125,12 @@ pub struct CalibrationOptions {
     /// `x_r`, `y_r` ∈ [0, 1] over the extent of the points. Default false (a flat board).
     /// Only with [`ResidualSpace::Image`].
     pub board_warp: bool,
+    /// Eliminate the image poses by the Schur complement, as object points are, so that the
+    /// reduced system holds only the intrinsics (and the board warp): much faster for board
+    /// calibrations with many images. Pose σ are still reported; correlations are then listed
+    /// only among the intrinsics and the warp (not with pose parameters). Ignored when
+    /// adjustable (weighted or unknown) object points are observed. Default false.
+    pub eliminate_poses: bool,
 }
 
 impl Default for CalibrationOptions {
@@ -144,6 +150,7 @@ impl Default for CalibrationOptions {
             correlation_threshold: 0.9,
             residual_space: ResidualSpace::Image,
             board_warp: false,
+            eliminate_poses: false,
         }
     }
 }
@@ -748,7 +755,23 @@ pub fn calibrate(input: &CalibrationInput) -> Result<CalibrationOutput, CalibErr
     if !fixed_idx.is_empty() {
         pr.fix_parameters(ib, &fixed_idx)?;
     }
-    let pbs: Vec<BlockId> = poses.iter().map(|p| pr.add_block(p.to_vec())).collect();
+    // Poses are eliminated by the Schur complement (as points are) when asked and when no
+    // adjustable object point shares their residuals.
+    let eliminate_poses = opts.eliminate_poses
+        && !input
+            .object_points
+            .iter()
+            .any(|p| p.status != PointStatus::Fixed && xyz.contains_key(&p.label));
+    let pbs: Vec<BlockId> = poses
+        .iter()
+        .map(|p| {
+            if eliminate_poses {
+                pr.add_point_block(p.to_vec())
+            } else {
+                pr.add_block(p.to_vec())
+            }
+        })
+        .collect();
     let mut point_blocks: BTreeMap<u64, BlockId> = BTreeMap::new();
     for p in &input.object_points {
         let Some(x) = xyz.get(&p.label) else { continue };
@@ -860,6 +883,15 @@ pub fn calibrate(input: &CalibrationInput) -> Result<CalibrationOutput, CalibErr
     let mut sig: HashMap<(BlockId, usize), f64> = HashMap::new();
     for (p, s) in stats.parameters.iter().zip(&stats.sigmas) {
         sig.insert((p.block, p.index), s * s0);
+    }
+    if eliminate_poses {
+        for (b, sg) in &stats.point_sigmas {
+            if pbs.contains(b) {
+                for (k, s) in sg.iter().enumerate() {
+                    sig.insert((*b, k), s * s0);
+                }
+            }
+        }
     }
     let values = cam_lens.params();
     let intrinsics = specs
