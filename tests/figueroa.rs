@@ -204,10 +204,76 @@ fn calibration_from_scratch_reproduces_mrcal() {
     eprintln!("intrinsics: {:?}", out.camera.lens.params());
     assert!(n > 1500, "{n}");
     assert!(max <= 0.1, "{max}");
+    // mrcal's own solve of the same problem without its regularisation (mrcal_resolved.json,
+    // frozen by gen_unregularized.py): the same minimum as ours, over the whole imager; the
+    // stored solution differs from it by mrcal's light regularisation (docs/figueroa.md).
+    let resolved: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(data("mrcal_resolved.json")).expect("json"))
+            .expect("json");
+    let unreg = &resolved["solves"]["unregularized"];
+    let k = f64s(&unreg["intrinsics"]);
+    let unreg_cam = Camera {
+        lens: AnyLens::OpenCv(OpenCv::new(k[0], k[1], k[2], k[3], k[4..].to_vec()).expect("lens")),
+        width_px: W,
+        height_px: H,
+    };
+    let c2 = compare(&unreg_cam, &out.camera, &CompareOptions::default()).expect("compare");
+    eprintln!(
+        "vs mrcal without regularisation: whole imager max {:.5} mean {:.5} px",
+        c2.max_px, c2.mean_px
+    );
+    assert!(c2.max_px <= 0.005, "{}", c2.max_px);
     let w = out.board_warp.expect("warp").value;
     let mw = f64s(&scalars()["calobject_warp"]);
     eprintln!("warp {w:?} vs mrcal {mw:?}");
     for k in 0..2 {
         assert!((w[k] - mw[k]).abs() < 0.02 * mw[k].abs(), "{w:?}");
+    }
+}
+
+/// The warped-board residual's analytic Jacobians (intrinsics, pose, warp) against central
+/// finite differences, at mrcal's solution for one corner of one view.
+#[test]
+fn warped_board_residual_jacobians_match_finite_differences() {
+    use boresight::adjust::{Jacobians, Residual};
+    use boresight::calib::residual::WarpedBoardReprojection;
+    let cam = mrcal_camera();
+    let intr = cam.lens.params();
+    let pose = vec![0.568, 1.352, 0.241, 0.325, -0.648, 0.636];
+    let warp = vec![-0.00104, 0.000525];
+    let x0 = Vector3::new(3.0 * SPACING_M, 7.0 * SPACING_M, 0.0);
+    let f = warp_factors(x0.x, x0.y, [0.0, 9.0 * SPACING_M], [0.0, 9.0 * SPACING_M]);
+    let res = WarpedBoardReprojection::new(cam.lens.clone(), [1000.0, 2000.0], x0, f);
+    let sizes = res.block_sizes();
+    assert_eq!(sizes, vec![12, 6, 2]);
+    let mut buf = vec![0.0; 2 * 20];
+    let mut r = [0.0; 2];
+    {
+        let mut jac = Jacobians::new(&mut buf, &sizes, 2).expect("jac");
+        assert!(res.evaluate(&[&intr, &pose, &warp], &mut r, Some(&mut jac)));
+    }
+    let blocks = [intr.clone(), pose.clone(), warp.clone()];
+    let mut off = 0;
+    for (b, n) in sizes.iter().enumerate() {
+        for c in 0..*n {
+            let h = 1e-6 * blocks[b][c].abs().max(1e-3);
+            let eval = |d: f64| {
+                let mut p = blocks.clone();
+                p[b][c] += d;
+                let mut out = [0.0; 2];
+                assert!(res.evaluate(&[&p[0], &p[1], &p[2]], &mut out, None));
+                out
+            };
+            let (a, z) = (eval(h), eval(-h));
+            for row in 0..2 {
+                let fd = (a[row] - z[row]) / (2.0 * h);
+                let an = buf[off + row * n + c];
+                assert!(
+                    (fd - an).abs() <= 1e-5 * an.abs().max(1.0),
+                    "block {b} param {c} row {row}: fd {fd} analytic {an}"
+                );
+            }
+        }
+        off += 2 * n;
     }
 }
