@@ -12,7 +12,8 @@
 //! 2. OpenCV's left chessboard set (702 corners, `tests/data/opencv_calib/left_corners.json`):
 //!    our `calibrate` (OpenCv(5), Zhang) against `calibrateCamera(flags = 0)`.
 //!
-//! Environment: `FIGUEROA_REPEATS` (default 3; best time kept), `FIGUEROA_SKIP_OPENCV=1` skips the
+//! Environment: `FIGUEROA_REPEATS` (default 3; best time kept), `FIGUEROA_LOG=1` prints our
+//! solver's iteration log, `FIGUEROA_SKIP_OPENCV=1` skips the
 //! slow OpenCV figueroa run (~40 s), `FIGUEROA_SKIP_MRCAL=1` skips mrcal. Needs `/usr/bin/python3`
 //! with cv2 and mrcal for the peers (a missing peer is reported and skipped).
 //!
@@ -134,6 +135,21 @@ fn time_ours(
     let cpu = (cpu_s() - c0) / repeats as f64;
     let out = last.expect("one run");
     let s = &out.summary;
+    if std::env::var("FIGUEROA_LOG").is_ok_and(|v| v == "1") {
+        for l in &s.log {
+            println!(
+                "  it {:>3} cost {:.6e} |g| {:.2e} step {:.2e} λ {:.1e} ρ {:.3} {} {:.3} s",
+                l.iteration,
+                l.cost,
+                l.gradient_max_norm,
+                l.step_norm,
+                l.lambda,
+                l.relative_decrease,
+                if l.step_accepted { "ok " } else { "rej" },
+                l.total_time_s
+            );
+        }
+    }
     let info = format!(
         "{} iterations, solve {:.3} s (evaluation {:.3} s, linear {:.3} s), rms {:.4} px, {}",
         s.iterations,

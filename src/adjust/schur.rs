@@ -94,6 +94,24 @@ pub(crate) fn atb_add(x: &[f64], y: &[f64], m: usize, na: usize, nb: usize, out:
         (2, 3, 3) => atb_add_fixed::<2, 3, 3>(x, y, out),
         (2, 6, 3) => atb_add_fixed::<2, 6, 3>(x, y, out),
         (2, 6, 6) => atb_add_fixed::<2, 6, 6>(x, y, out),
+        // Camera calibration: intrinsics (4, 5, 8, 10, 12 parameters) × pose (6) / point (3) /
+        // board warp (2), with poses or points eliminated.
+        (2, 12, 12) => atb_add_fixed::<2, 12, 12>(x, y, out),
+        (2, 12, 6) => atb_add_fixed::<2, 12, 6>(x, y, out),
+        (2, 12, 3) => atb_add_fixed::<2, 12, 3>(x, y, out),
+        (2, 2, 12) => atb_add_fixed::<2, 2, 12>(x, y, out),
+        (2, 2, 6) => atb_add_fixed::<2, 2, 6>(x, y, out),
+        (2, 2, 2) => atb_add_fixed::<2, 2, 2>(x, y, out),
+        (2, 8, 8) => atb_add_fixed::<2, 8, 8>(x, y, out),
+        (2, 8, 6) => atb_add_fixed::<2, 8, 6>(x, y, out),
+        (2, 8, 3) => atb_add_fixed::<2, 8, 3>(x, y, out),
+        (2, 6, 8) => atb_add_fixed::<2, 6, 8>(x, y, out),
+        (2, 5, 5) => atb_add_fixed::<2, 5, 5>(x, y, out),
+        (2, 5, 6) => atb_add_fixed::<2, 5, 6>(x, y, out),
+        (2, 6, 5) => atb_add_fixed::<2, 6, 5>(x, y, out),
+        (2, 10, 10) => atb_add_fixed::<2, 10, 10>(x, y, out),
+        (2, 10, 6) => atb_add_fixed::<2, 10, 6>(x, y, out),
+        (2, 6, 10) => atb_add_fixed::<2, 6, 10>(x, y, out),
         _ => {
             for l in 0..m {
                 for a in 0..na {
