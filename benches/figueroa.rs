@@ -3,7 +3,10 @@
 //! 1. mrcal's figueroa observations (18,600 weighted corners, 10×10 board, 6016×4016,
 //!    LENSMODEL_OPENCV8, board warp; `tests/data/mrcal_figueroa`): our `calibrate` from no initial
 //!    guess (Zhang) to mrcal's solution, against `mrcal-calibrate-cameras` (Debian mrcal, run
-//!    with `/usr/bin/python3`, `OPENBLAS_NUM_THREADS=1 --skip-outlier-rejection`, `--focal 2000`,
+//!    with `/usr/bin/python3`, `OPENBLAS_NUM_THREADS=1 --skip-outlier-rejection`, `--focal 2000`;
+//!    mrcal 2.2 seeds the new distortion terms with unseeded `np.random`, and one unseeded run here
+//!    ended in a local minimum (RMS 1.57 px, 22 px off), so the tool runs with
+//!    `numpy.random.seed(MRCAL_SEED)` (default 0; seeds 0–3 all reproduce the stored model),
 //!    the same corners as `corners.vnl` with decimation levels = −log₂ weight and `-` for the 3
 //!    outliers) and OpenCV `calibrateCamera` with `CALIB_RATIONAL_MODEL` (python3-opencv; it needs
 //!    an initial guess, the same fx = fy = 2000 and the image centre, `CALIB_USE_INTRINSIC_GUESS`;
@@ -223,7 +226,7 @@ fn run_opencv(
 
 /// Writes the figueroa corners as mrcal's `corners.vnl` (`filename x y level`, row-major 10×10
 /// per image, `-` for outliers) and runs `mrcal-calibrate-cameras`; `(wall s, camera)`.
-fn run_mrcal(dir: &Path, text: &str) -> Option<(f64, Camera)> {
+fn run_mrcal(dir: &Path, text: &str, seed: u64) -> Option<(f64, Camera)> {
     let mut rows: Vec<Vec<Option<(f64, f64, f64)>>> = Vec::new();
     for line in text.lines() {
         let l = line.trim();
@@ -262,7 +265,10 @@ fn run_mrcal(dir: &Path, text: &str) -> Option<(f64, Camera)> {
         .arg(&timing)
         .env("OPENBLAS_NUM_THREADS", "1")
         .arg("/usr/bin/python3")
-        .arg("/usr/bin/mrcal-calibrate-cameras")
+        .arg("-c")
+        .arg(format!(
+            "import sys, numpy, runpy; numpy.random.seed({seed}); sys.argv = ['mrcal-calibrate-cameras'] + sys.argv[1:]; runpy.run_path('/usr/bin/mrcal-calibrate-cameras', run_name='__main__')"
+        ))
         .args(["--corners-cache"])
         .arg(&corners)
         .args([
@@ -409,10 +415,14 @@ fn main() {
     }
     let mut mrcal_s = None;
     if !skip("FIGUEROA_SKIP_MRCAL") {
-        if let Some((s, cam)) = run_mrcal(dir.path(), &text) {
+        let seed: u64 = std::env::var("MRCAL_SEED")
+            .ok()
+            .and_then(|s| s.parse().ok())
+            .unwrap_or(0);
+        if let Some((s, cam)) = run_mrcal(dir.path(), &text, seed) {
             let d = diff_to_mrcal(&reference, &cam, &poly);
             let py = python_startup("mrcal").unwrap_or(f64::NAN);
-            println!("figueroa mrcal-calibrate-cameras: {s:.3} s wall (python + import mrcal alone {py:.3} s), max diff to stored {d:.4} px");
+            println!("figueroa mrcal-calibrate-cameras (numpy seed {seed}): {s:.3} s wall (python + import mrcal alone {py:.3} s), max diff to stored {d:.4} px");
             mrcal_s = Some(s);
         }
     }
