@@ -277,3 +277,93 @@ fn warped_board_residual_jacobians_match_finite_differences() {
         off += 2 * n;
     }
 }
+
+/// `eliminate_poses` (poses in the Schur complement) changes only the linear algebra: on
+/// OpenCV's left chessboard set (702 corners, OPENCV5) the intrinsics, their σ and the pose σ
+/// equal those of the default solve, and correlations are listed among the intrinsics only.
+#[test]
+fn eliminating_poses_gives_the_same_solution_and_sigmas() {
+    use boresight::calib::{ImageObservations, ObjectPoint, Observation, PointStatus};
+    let corners: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(format!(
+            "{}/tests/data/opencv_calib/left_corners.json",
+            env!("CARGO_MANIFEST_DIR")
+        ))
+        .expect("corners"),
+    )
+    .expect("json");
+    let images: Vec<ImageObservations> = corners["images"]
+        .as_array()
+        .expect("images")
+        .iter()
+        .map(|im| ImageObservations {
+            name: im["name"].as_str().expect("name").to_string(),
+            observations: im["corners"]
+                .as_array()
+                .expect("corners")
+                .iter()
+                .enumerate()
+                .map(|(k, c)| Observation {
+                    label: k as u64,
+                    x_px: c[0].as_f64().expect("x"),
+                    y_px: c[1].as_f64().expect("y"),
+                    sigma_px: 0.2,
+                })
+                .collect(),
+        })
+        .collect();
+    let object_points: Vec<ObjectPoint> = (0..54u64)
+        .map(|k| ObjectPoint {
+            label: k,
+            xyz: [(k % 9) as f64, (k / 9) as f64, 0.0],
+            status: PointStatus::Fixed,
+        })
+        .collect();
+    let run = |eliminate_poses: bool| {
+        calibrate(&CalibrationInput {
+            model: ModelFamily::OpenCv(5),
+            width_px: 640,
+            height_px: 480,
+            images: images.clone(),
+            object_points: object_points.clone(),
+            options: CalibrationOptions {
+                eliminate_poses,
+                correlation_threshold: 0.5,
+                ..CalibrationOptions::default()
+            },
+        })
+        .expect("calibration")
+    };
+    let (a, b) = (run(false), run(true));
+    assert_eq!(b.summary.reduced_system_size, 9);
+    assert_eq!(a.summary.reduced_system_size, 9 + 13 * 6);
+    for (p, q) in a.intrinsics.iter().zip(&b.intrinsics) {
+        assert!(
+            (p.value - q.value).abs() <= 1e-7 * p.value.abs().max(1.0),
+            "{p:?} {q:?}"
+        );
+        let (sp, sq) = (p.sigma.expect("σ"), q.sigma.expect("σ"));
+        assert!((sp - sq).abs() <= 1e-6 * sp, "{p:?} {q:?}");
+    }
+    for (p, q) in a.poses.iter().zip(&b.poses) {
+        for k in 0..6 {
+            assert!(p.sigma[k] > 0.0);
+            assert!(
+                (p.sigma[k] - q.sigma[k]).abs() <= 1e-6 * p.sigma[k],
+                "{} {k}: {} {}",
+                p.name,
+                p.sigma[k],
+                q.sigma[k]
+            );
+        }
+    }
+    assert!((a.sigma0 - b.sigma0).abs() < 1e-9);
+    assert!(a
+        .high_correlations
+        .iter()
+        .any(|c| c.a.starts_with("image") || c.b.starts_with("image")));
+    assert!(!b
+        .high_correlations
+        .iter()
+        .any(|c| c.a.starts_with("image") || c.b.starts_with("image")));
+}
