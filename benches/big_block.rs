@@ -6,14 +6,14 @@
 //! over terrain with ±30 m relief; camera 6000 × 4000 px, fx = fy = 4000 px, OPENCV4
 //! (k1 = −0.05, k2 = 0.01, small p1, p2); 150 m base along the strips, 250 m between strips
 //! (≈ 75 % / 37 % overlap); 200,000 points uniformly over the block, each observed in every image
-//! whose frame it falls in (points seen fewer than twice are dropped); pixel noise σ = 0.5 px;
+//! whose frame it falls in (points seen fewer than twice are dropped: 199,155 remain); pixel noise σ = 0.5 px;
 //! 1 point in 400 is a ground control point with a 2 cm prior (the datum). Start: poses off by
 //! ~1 m / 0.1°, points by ~1 m, fx by +1 %, principal point by 5 px, distortion 0. Residual:
 //! [`boresight::calib::residual::Reprojection`] over [intrinsics, pose, point]; points are
 //! eliminated by the Schur complement, the 12,008-parameter reduced system is factorised by faer's
 //! sparse Cholesky.
 //!
-//! Run: `cargo bench --bench big_block` (once: it takes a minute and ~1–2 GB).
+//! Run: `cargo bench --bench big_block` (once: ~50 s of CPU and ~2 GB peak; see BENCHMARKS.md).
 
 use std::time::Instant;
 
