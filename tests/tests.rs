@@ -12,6 +12,7 @@ mod cli_conventions;
 mod compare;
 mod detect;
 mod detect_cli;
+mod figueroa;
 mod geom;
 mod georef;
 mod label;

@@ -93,6 +93,7 @@
 //! The known points define the datum: fixed points, or weighted points whose priors are strong
 //! enough. Four fixed coplanar points already fix it (DBAT's camcal demo).
 
+pub mod board;
 pub mod error;
 pub mod export;
 pub mod init;
@@ -105,7 +106,8 @@ pub mod workflow;
 pub use error::CalibError;
 pub use result::{CalibResultError, CalibrationMethod, RigCalibration, SystemCalibration};
 pub use selfcal::{
-    calibrate, lens_from_pinhole, resect, CalibrationInput, CalibrationOptions, CalibrationOutput,
-    ImageObservations, ImagePose, IntrinsicsPoseCovariance, ModelFamily, NamedCorrelation,
-    ObjectPoint, Observation, ParamEstimate, PointResidual, PointStatus, Resection, ResidualSpace,
+    calibrate, lens_from_pinhole, resect, BoardWarpEstimate, CalibrationInput,
+    CalibrationOptions, CalibrationOutput, ImageObservations, ImagePose, IntrinsicsPoseCovariance,
+    ModelFamily, NamedCorrelation, ObjectPoint, Observation, ParamEstimate, PointResidual,
+    PointStatus, Resection, ResidualSpace,
 };
