@@ -7,6 +7,7 @@ mod calibrate_cli;
 mod camera_io;
 mod camera_models;
 mod compare;
+mod detacc;
 mod detect;
 mod detect_cli;
 mod geom;

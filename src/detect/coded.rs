@@ -437,6 +437,25 @@ fn fit_support_scaled_shifted(
     result
 }
 
+/// The longest run of consecutive samples (the circle closed on itself) that pass `pred`.
+fn longest_circular_run(v: &[f64], pred: impl Fn(f64) -> bool) -> usize {
+    let n = v.len();
+    if v.iter().all(|&x| pred(x)) {
+        return n;
+    }
+    let (mut best, mut cur) = (0usize, 0usize);
+    // Two turns cover a run through the start; no run exceeds n − 1 here.
+    for i in 0..2 * n {
+        if pred(v[i % n]) {
+            cur += 1;
+            best = best.max(cur);
+        } else {
+            cur = 0;
+        }
+    }
+    best.min(n)
+}
+
 fn median(v: &mut [f64]) -> f64 {
     v.sort_by(f64::total_cmp);
     let n = v.len();
@@ -636,11 +655,23 @@ fn process_candidate(img: &GrayImageF32, b: &Blob, opts: &DetectOptions) -> Opti
         .map(|i| TAU * (i as f64 + 0.5) / n_gap as f64)
         .collect();
     if sample_circle(img, c, &a, gap_rho, &gap_phis, &mut buf).is_none() {
-        return if ring.is_some() {
-            reject(RejectReason::BorderCut, radius * gap_rho)
-        } else {
-            None
-        };
+        if ring.is_some() {
+            return reject(RejectReason::BorderCut, radius * gap_rho);
+        }
+        // A plain dot close to the border (its edge fit is already complete): the background
+        // from the part of the circle inside the image, if that is most of it.
+        buf.clear();
+        for &phi in &gap_phis {
+            let (s, co) = phi.sin_cos();
+            let x = c.0 + gap_rho * (a[0][0] * co - a[0][1] * s);
+            let y = c.1 + gap_rho * (a[1][0] * co - a[1][1] * s);
+            if let Some(v) = img.sample(x, y) {
+                buf.push(f64::from(v));
+            }
+        }
+        if buf.len() * 3 < gap_phis.len() * 2 {
+            return None;
+        }
     }
     let mut gap_vals = buf.clone();
     let bg = median(&mut gap_vals);
@@ -701,7 +732,12 @@ fn process_candidate(img: &GrayImageF32, b: &Blob, opts: &DetectOptions) -> Opti
     if sample_circle(img, c, &a, quiet_rho, &phis, &mut buf).is_none() {
         return reject(RejectReason::BorderCut, radius * ro);
     }
-    let quiet_ok = buf.iter().filter(|&&v| norm(v) > 0.5).count() as f64 >= 0.9 * buf.len() as f64;
+    // Clean: ≥ 90 % of the circle is background, and no dark run is longer than a third of a
+    // sector. An object reaching into the ring from outside (an occluding edge, a neighbour's
+    // print) crosses this circle on a wider arc than the one it covers on the ring, so a run
+    // of that length is the sign of an intrusion that could fill an empty sector.
+    let quiet_ok = buf.iter().filter(|&&v| norm(v) > 0.5).count() as f64 >= 0.9 * buf.len() as f64
+        && longest_circular_run(&buf, |v| norm(v) <= 0.5) <= SAMPLES_PER_SECTOR / 3;
     // Sector alignment: the phase whose whole-sector means are most decided (a misaligned
     // grid mixes neighbouring sectors at every transition), refined to a fraction of a sample.
     let sector_score = |off: usize| -> f64 {

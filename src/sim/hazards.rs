@@ -163,8 +163,9 @@ pub fn scenario_prints<L>(s: &Scenario<L>) -> Vec<(Print, PrintRole)> {
                     PrintPattern::Target(TargetPattern::uncoded(Polarity::BlackOnWhite, r))
                 }
                 PrintRole::InvalidCode => {
-                    // An odd number of filled sectors is never a code of any family.
-                    let code = 0b111 | (1 << (bits / 2));
+                    // An odd number of filled sectors is never a code of any family (the
+                    // earlier 0b111 | 1 << (bits / 2) had four: metashape12's id 1).
+                    let code = 0b11 | (1 << (bits / 2));
                     let mut t = TargetPattern::uncoded(Polarity::BlackOnWhite, r);
                     t.family = Some(fam);
                     t.code = code;

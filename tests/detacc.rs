@@ -1,0 +1,266 @@
+//! Detection accuracy (issue 4, deliverable 6): a fast subset of the simulator benchmark
+//! `benches/detect_accuracy.rs` (same scenes and scoring, fewer and smaller images), and the
+//! real-data checks: OpenCV's chessboard images calibrated from our own corners, and our centres
+//! of the PhotoModeler sheet's dots against PhotoModeler's marks (DBAT's camcal data).
+
+#[path = "../benches/detect_accuracy/scenes.rs"]
+mod scenes;
+
+use boresight::calib::{
+    calibrate, CalibrationInput, CalibrationOptions, ImageObservations, ModelFamily, ObjectPoint,
+    Observation, PointStatus,
+};
+use boresight::detect::{
+    detect_chessboard, detect_coded_targets, ChessboardOptions, DetectOptions, DetectionKind,
+    GrayImageF32, Polarity,
+};
+use scenes::{centre_rms, recall, run_scene, scenes_for_seed, SceneKind, TargetRecord};
+
+fn data(rel: &str) -> String {
+    format!("{}/tests/data/{rel}", env!("CARGO_MANIFEST_DIR"))
+}
+
+fn load_gray(path: &str) -> GrayImageF32 {
+    GrayImageF32::from_dynamic(&image::open(path).unwrap_or_else(|e| panic!("{path}: {e}")))
+}
+
+/// Four simulator scenes (recall, blurred with 2 DN noise, low contrast, motion blur) of seed
+/// 11, three 1200 × 800 exposures each, with every hazard: recall of the fully visible coded
+/// targets (r ≥ 4 px, ≤ 60°) ≥ 98 %, no ids on distractors, no wrong id on a target that is
+/// not occluded, at most 2 wrong ids on partly hidden targets (a known miss of the goal "zero
+/// wrong ids": a nearer print's white carrier covering filled sectors is white on white, so the
+/// ring shows another valid code; see BENCHMARKS.md), centre RMS of the r ≥ 5 px targets
+/// ≤ 0.03 px. The thresholds leave room for the small sample; the benchmark holds the goals.
+#[test]
+fn simulator_subset_recall_ids_and_centres() {
+    let mut records: Vec<TargetRecord> = Vec::new();
+    let mut bad = Vec::new();
+    for spec in scenes_for_seed(11, 1200, 800, 3, false) {
+        let (scores, _) = run_scene(&spec);
+        assert_eq!(scores.len(), 3, "{}", spec.kind.name());
+        for s in scores {
+            records.extend(s.targets);
+            bad.extend(s.wrong);
+            bad.extend(s.on_distractors);
+        }
+    }
+    let r = recall(&records, scenes::goal_recall_60);
+    let r70 = recall(&records, scenes::goal_recall_70);
+    let (rms, n) = centre_rms(&records, |t| {
+        t.radius_px >= 5.0 && t.angle_deg <= 60.0 && t.kind != SceneKind::Motion
+    });
+    eprintln!(
+        "recall ≤60°: {}/{} ({:.2} %), 60–70°: {}/{}; centre RMS r ≥ 5 px: {rms:.4} px (n = {n}); bad ids: {bad:?}",
+        r.found,
+        r.total,
+        r.percent(),
+        r70.found,
+        r70.total
+    );
+    for t in records
+        .iter()
+        .filter(|t| t.excluded.is_none() && t.error_px.is_none() && scenes::goal_recall_60(t))
+    {
+        eprintln!(
+            "miss {} image {} target {} r {:.2} angle {:.1}: {:?}",
+            t.kind.name(),
+            t.image,
+            t.label,
+            t.radius_px,
+            t.angle_deg,
+            t.note
+        );
+    }
+    assert!(r.total >= 120, "population {}", r.total);
+    assert!(r.percent() >= 98.0, "recall {:.2} %", r.percent());
+    let hidden = bad.iter().filter(|b| b.occluded).count();
+    assert!(
+        bad.iter().all(|b| b.occluded) && hidden <= 2,
+        "bad ids: {bad:?}"
+    );
+    assert!(n >= 50 && rms <= 0.03, "centre RMS {rms} over {n}");
+}
+
+/// OpenCV's left chessboard set (13 images, 9 × 6 inner corners): our own corners — every
+/// image, all 702 corners — calibrated with OpenCV's model and flags 0 (fx, fy, cx, cy, k1, k2,
+/// p1, p2, k3 free; `ModelFamily::OpenCv(5)`) give a reprojection RMS no worse than OpenCV's own
+/// `calibrateCamera` on its `cornerSubPix` corners (0.19643 px, frozen in
+/// `opencv_calib/left_calibrate.json`).
+#[test]
+fn own_chessboard_corners_calibrate_no_worse_than_opencv() {
+    let reference: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(data("opencv_calib/left_calibrate.json")).expect("reference"),
+    )
+    .expect("json");
+    let rms_cv = reference["rms"].as_f64().expect("rms");
+    assert!(
+        (rms_cv - 0.19643).abs() < 1e-5,
+        "frozen OpenCV RMS {rms_cv}"
+    );
+    let dir = data("opencv_calib/stereo_chessboard_9x6");
+    let mut names: Vec<String> = std::fs::read_dir(&dir)
+        .expect("dir")
+        .filter_map(|e| {
+            let n = e.ok()?.file_name().to_string_lossy().to_string();
+            (n.starts_with("left") && n.ends_with(".jpg")).then_some(n)
+        })
+        .collect();
+    names.sort();
+    assert_eq!(names.len(), 13);
+    let mut object_points = Vec::new();
+    for j in 0..6u64 {
+        for i in 0..9u64 {
+            object_points.push(ObjectPoint {
+                label: j * 9 + i,
+                xyz: [i as f64, j as f64, 0.0],
+                status: PointStatus::Fixed,
+            });
+        }
+    }
+    let mut images = Vec::new();
+    let (mut w, mut h) = (0, 0);
+    for name in &names {
+        let img = load_gray(&format!("{dir}/{name}"));
+        (w, h) = (img.width() as u32, img.height() as u32);
+        let corners = detect_chessboard(&img, &ChessboardOptions::new(9, 6))
+            .expect("options")
+            .unwrap_or_else(|| panic!("{name}: board not found"));
+        assert_eq!(corners.len(), 54, "{name}");
+        images.push(ImageObservations {
+            name: name.clone(),
+            observations: corners
+                .iter()
+                .enumerate()
+                .map(|(k, c)| Observation {
+                    label: k as u64,
+                    x_px: c.0,
+                    y_px: c.1,
+                    sigma_px: 1.0,
+                })
+                .collect(),
+        });
+    }
+    let input = CalibrationInput {
+        model: ModelFamily::OpenCv(5),
+        width_px: w,
+        height_px: h,
+        images,
+        object_points,
+        options: CalibrationOptions::default(),
+    };
+    let out = calibrate(&input).expect("calibrate");
+    let used: usize = out.residuals.iter().map(Vec::len).sum();
+    assert_eq!(used, 702, "observations in the solution");
+    eprintln!(
+        "our corners: RMS {:.5} px vs OpenCV {rms_cv:.5} px",
+        out.rms_reprojection_px
+    );
+    assert!(out.summary.converged(), "{}", out.summary.message);
+    assert!(
+        out.rms_reprojection_px <= rms_cv,
+        "RMS {} worse than OpenCV's {rms_cv}",
+        out.rms_reprojection_px
+    );
+}
+
+/// DBAT's camcal images of the PhotoModeler calibration sheet (21 images, 2272 × 1704, Olympus
+/// C4040Z) and PhotoModeler's 2074 sub-pixel marks of its dots (`markpts.txt`, 96 plain dots
+/// and the 4 control marks, whose centre dot is measured): our uncoded-dot centres agree with
+/// the marks to a median ≤ 0.11 px, every mark has a detection.
+///
+/// The issue's goal is a median ≤ 0.1 px; we reach 0.107 px, a miss recorded in
+/// BENCHMARKS.md ("Detection accuracy"): after the half-pixel conversion our centres still sit
+/// (+0.04, −0.05) px from PhotoModeler's in every image, a constant offset of unknown origin
+/// (the same with BT.601 luma, i.e. the JPEG's own Y); without it the median would be 0.091 px.
+/// The threshold guards the current level against regressions.
+///
+/// Pixel convention: PhotoModeler (and DBAT, which takes the marks as they are) put the origin
+/// at the top-left *corner* of the image, so the centre of the top-left pixel is (0.5, 0.5);
+/// ours is OpenCV's (0, 0). The marks are converted at the boundary, `x_ours = x_pm − 0.5`.
+/// The test also checks that this is the convention of the data: the median offset of our
+/// centres from the raw marks is (−0.5, −0.5) within 0.1 px per axis, and not (0, 0) or (−1, −1).
+#[test]
+fn photomodeler_sheet_dots_match_photomodeler_marks() {
+    let marks: Vec<(usize, u32, f64, f64)> =
+        std::fs::read_to_string(data("dbat_camcal/camcal_script/measurements/markpts.txt"))
+            .expect("marks")
+            .lines()
+            .filter(|l| !l.trim().is_empty() && !l.trim_start().starts_with('#'))
+            .map(|l| {
+                let f: Vec<&str> = l.split(',').map(str::trim).collect();
+                (
+                    f[0].parse().expect("image"),
+                    f[1].parse().expect("point"),
+                    f[2].parse().expect("x"),
+                    f[3].parse().expect("y"),
+                )
+            })
+            .collect();
+    assert_eq!(marks.len(), 2074);
+    let paths: Vec<(usize, String)> =
+        std::fs::read_to_string(data("dbat_camcal/camcal_script/images/images.txt"))
+            .expect("images")
+            .lines()
+            .filter(|l| !l.trim().is_empty() && !l.trim_start().starts_with('#'))
+            .map(|l| {
+                let (id, p) = l.split_once(',').expect("id, path");
+                let file = p.trim().rsplit('/').next().expect("file").to_string();
+                (id.trim().parse().expect("id"), file)
+            })
+            .collect();
+    assert_eq!(paths.len(), 21);
+    let opts = DetectOptions {
+        codebook: None,
+        polarity: Some(Polarity::BlackOnWhite),
+        min_dot_radius_px: 5.0,
+        ..DetectOptions::default()
+    };
+    let mut raw_dx = Vec::new();
+    let mut raw_dy = Vec::new();
+    let mut dist = Vec::new();
+    let mut unmatched = Vec::new();
+    for (id, file) in &paths {
+        let img = load_gray(&data(&format!("dbat_camcal/images/{file}")));
+        let dets = detect_coded_targets(&img, &opts).expect("detect").targets;
+        let dots: Vec<_> = dets
+            .iter()
+            .filter(|d| d.kind == DetectionKind::Uncoded)
+            .collect();
+        for &(_, point, xm, ym) in marks.iter().filter(|m| m.0 == *id) {
+            // Nearest detection to the mark (in either convention: 1 px is far below the dot
+            // radius of ~20 px).
+            let best = dots
+                .iter()
+                .map(|d| (d, (d.x - xm).hypot(d.y - ym)))
+                .min_by(|a, b| a.1.total_cmp(&b.1));
+            match best {
+                Some((d, r)) if r < 0.5 * d.radius_px => {
+                    raw_dx.push(d.x - xm);
+                    raw_dy.push(d.y - ym);
+                    // PhotoModeler (0.5, 0.5) convention -> ours.
+                    let (x, y) = (xm - 0.5, ym - 0.5);
+                    dist.push((d.x - x).hypot(d.y - y));
+                }
+                _ => unmatched.push((*id, point)),
+            }
+        }
+    }
+    let med = |v: &mut Vec<f64>| {
+        v.sort_by(f64::total_cmp);
+        v[v.len() / 2]
+    };
+    let (mdx, mdy) = (med(&mut raw_dx), med(&mut raw_dy));
+    let n = dist.len();
+    let median = med(&mut dist);
+    let p90 = dist[(n * 9) / 10];
+    eprintln!(
+        "{n} of 2074 marks matched, unmatched {unmatched:?}; raw median offset ours − PM ({mdx:.3}, {mdy:.3}) px; after conversion: median {median:.4} px, 90 % {p90:.4} px, max {:.4} px",
+        dist[n - 1]
+    );
+    assert!(unmatched.is_empty(), "unmatched marks {unmatched:?}");
+    assert!(
+        (mdx + 0.5).abs() < 0.1 && (mdy + 0.5).abs() < 0.1,
+        "offset ({mdx}, {mdy}) is not the (0.5, 0.5) convention"
+    );
+    assert!(median <= 0.11, "median {median} px");
+}
