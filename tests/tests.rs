@@ -10,6 +10,7 @@ mod camera_models;
 mod capi;
 mod cli_conventions;
 mod compare;
+mod detacc;
 mod detect;
 mod detect_cli;
 mod figueroa;
