@@ -106,8 +106,8 @@ pub mod workflow;
 pub use error::CalibError;
 pub use result::{CalibResultError, CalibrationMethod, RigCalibration, SystemCalibration};
 pub use selfcal::{
-    calibrate, lens_from_pinhole, resect, BoardWarpEstimate, CalibrationInput,
-    CalibrationOptions, CalibrationOutput, ImageObservations, ImagePose, IntrinsicsPoseCovariance,
-    ModelFamily, NamedCorrelation, ObjectPoint, Observation, ParamEstimate, PointResidual,
-    PointStatus, Resection, ResidualSpace,
+    calibrate, lens_from_pinhole, resect, BoardWarpEstimate, CalibrationInput, CalibrationOptions,
+    CalibrationOutput, ImageObservations, ImagePose, IntrinsicsPoseCovariance, ModelFamily,
+    NamedCorrelation, ObjectPoint, Observation, ParamEstimate, PointResidual, PointStatus,
+    Resection, ResidualSpace,
 };

@@ -435,6 +435,10 @@ fn airborne(a: &DemoArgs, quiet: bool, t0: std::time::Instant) -> anyhow::Result
     };
     let mut cam = c.camera.clone();
     cam.initial = initial_camera(&c.true_camera);
+    // From one flying height the lever arm is not separable from the principal distance and
+    // the GNSS heights: as in the seed, it is measured (1 cm) and held.
+    cam.lever_arm_body_m = c.true_lever_arm_m.map(|v| (v * 100.0).round() / 100.0);
+    cam.free_lever_arm = [false; 3];
     let r2 = integrated(
         &c.frame,
         std::slice::from_ref(&cam),
