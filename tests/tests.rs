@@ -11,6 +11,7 @@ mod detect;
 mod detect_cli;
 mod geom;
 mod georef;
+mod montecarlo;
 #[cfg(feature = "opencv")]
 mod opencv_live;
 mod pos;

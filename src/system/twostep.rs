@@ -58,6 +58,10 @@ fn family_of(lens: &AnyLens) -> ModelFamily {
     }
 }
 
+/// Fewest control points an image must see to take part in Method 1 (a DLT resection of a
+/// non-planar point set needs 6).
+const MIN_SURVEYED_PER_IMAGE: usize = 6;
+
 /// Huber weights of residual norms with a robust scale (1.4826·MAD, floored).
 fn huber_weights(norms: &[f64], floor: f64) -> Vec<f64> {
     let mut v = norms.to_vec();
@@ -100,18 +104,47 @@ pub fn two_step(
     super::integrated::check_inputs(cameras, images, points)?;
     let mut out = Vec::with_capacity(cameras.len());
     for (ci, cam) in cameras.iter().enumerate() {
-        let imgs: Vec<&SystemImage> = images.iter().filter(|i| i.camera == ci).collect();
+        // Step 1 resects every image from the surveyed points: images that see fewer than
+        // 6 control points (airborne images beyond the control field) cannot take part.
+        let surveyed: std::collections::BTreeSet<u64> = points
+            .iter()
+            .filter(|p| matches!(p.role, PointRole::Control { .. }))
+            .map(|p| p.label)
+            .collect();
+        let imgs: Vec<&SystemImage> = images
+            .iter()
+            .filter(|i| i.camera == ci)
+            .filter(|i| {
+                i.points
+                    .iter()
+                    .filter(|q| surveyed.contains(&q.label))
+                    .count()
+                    >= MIN_SURVEYED_PER_IMAGE
+            })
+            .collect();
         if imgs.len() < 2 {
             return Err(SystemError::Input {
                 what: format!("camera {}", cam.id),
                 reason: format!(
-                    "{} image(s): the two-step method needs at least 2",
+                    "{} image(s) seeing at least {MIN_SURVEYED_PER_IMAGE} control points: the two-step method needs at least 2",
                     imgs.len()
                 ),
             });
         }
+        // Checkpoints are unknowns of step 1: those seen in fewer than 2 of the images
+        // cannot be intersected and are left out.
+        let mut seen_in: std::collections::BTreeMap<u64, usize> = std::collections::BTreeMap::new();
+        for i in &imgs {
+            for q in &i.points {
+                *seen_in.entry(q.label).or_default() += 1;
+            }
+        }
         let object_points: Vec<ObjectPoint> = points
             .iter()
+            .filter(|p| {
+                matches!(p.role, PointRole::Control { .. })
+                    || seen_in.get(&p.label).copied().unwrap_or(0) >= 2
+            })
             .map(|p| ObjectPoint {
                 label: p.label,
                 xyz: [p.position_map_m.x, p.position_map_m.y, p.position_map_m.z],
@@ -126,7 +159,8 @@ pub fn two_step(
                 },
             })
             .collect();
-        let known: std::collections::BTreeSet<u64> = points.iter().map(|p| p.label).collect();
+        let known: std::collections::BTreeSet<u64> =
+            object_points.iter().map(|p| p.label).collect();
         let input = CalibrationInput {
             model: family_of(&cam.initial.lens),
             width_px: cam.initial.width_px,
