@@ -148,7 +148,7 @@ pos_correlation_time_s = 60.0
 max_iterations = 100
 [outputs]
 formats = ["opencv", "json"]
-report = false
+report = true
 "#,
         s.tangent.lat_rad.to_degrees(),
         s.tangent.lon_rad.to_degrees(),
@@ -222,6 +222,7 @@ fn calibrate_project_by_both_methods_then_georef() {
             "tables.csv",
             "camera_cam0.yml",
             "camera_cam0.json",
+            "report.html",
         ] {
             assert!(d.join(f).exists(), "{m}: {f}");
         }

@@ -254,6 +254,23 @@ report = false
     Ok(p)
 }
 
+/// Prints the overall tables and the first `models` per-model tables (the seed's layout).
+fn print_tables(tables: &[boresight::report::stats::StatsTable], models: usize, decimals: usize) {
+    let overall: Vec<_> = tables
+        .iter()
+        .filter(|t| t.model.is_none())
+        .cloned()
+        .collect();
+    print!("{}", tables_to_text(&overall, decimals));
+    let per: Vec<_> = tables
+        .iter()
+        .filter(|t| t.model.is_some())
+        .take(models)
+        .cloned()
+        .collect();
+    print!("{}", tables_to_text(&per, decimals));
+}
+
 /// Runs `boresight demo`.
 pub fn run(a: DemoArgs, quiet: bool) -> anyhow::Result<ExitCode> {
     let t0 = std::time::Instant::now();
@@ -361,19 +378,7 @@ pub fn run(a: DemoArgs, quiet: bool) -> anyhow::Result<ExitCode> {
             &GeorefOptions::default(),
         )?;
         println!("\nDirect georeferencing with {name}'s calibration (no control; estimated − surveyed, m):");
-        let overall: Vec<_> = tables
-            .iter()
-            .filter(|t| t.model.is_none())
-            .cloned()
-            .collect();
-        print!("{}", tables_to_text(&overall, 4));
-        let models: Vec<_> = tables
-            .iter()
-            .filter(|t| t.model.is_some())
-            .take(2)
-            .cloned()
-            .collect();
-        print!("{}", tables_to_text(&models, 4));
+        print_tables(&tables, 2, 4);
     }
     if a.terrestrial_to_air {
         terrestrial_to_air(&a, &c2[0], quiet)?;
@@ -403,6 +408,8 @@ fn airborne_campaign(
         &s,
         &CampaignOptions {
             pixel_sigma_px: 0.1,
+            // The ground marks are about 2 px in radius from 500 m.
+            min_radius_px: 0.0,
             seed,
             ..CampaignOptions::default()
         },
@@ -490,12 +497,7 @@ fn airborne(a: &DemoArgs, quiet: bool, t0: std::time::Instant) -> anyhow::Result
             &GeorefOptions::default(),
         )?;
         println!("\nDay 2 directly georeferenced with day-1 {name} parameters (estimated − surveyed, m):");
-        let overall: Vec<_> = tables
-            .iter()
-            .filter(|t| t.model.is_none())
-            .cloned()
-            .collect();
-        print!("{}", tables_to_text(&overall, 3));
+        print_tables(&tables, 0, 3);
     }
     println!("\nfinished in {:.1} s", t0.elapsed().as_secs_f64());
     Ok(ExitCode::SUCCESS)
@@ -533,18 +535,6 @@ fn terrestrial_to_air(a: &DemoArgs, cal: &SystemCalibration, quiet: bool) -> any
         &GeorefOptions::default(),
     )?;
     println!("\nTerrestrial calibration applied to the flight (the seed's Tables 5 and 6; estimated − surveyed, m):");
-    let overall: Vec<_> = tables
-        .iter()
-        .filter(|t| t.model.is_none())
-        .cloned()
-        .collect();
-    print!("{}", tables_to_text(&overall, 3));
-    let models: Vec<_> = tables
-        .iter()
-        .filter(|t| t.model.is_some())
-        .take(2)
-        .cloned()
-        .collect();
-    print!("{}", tables_to_text(&models, 3));
+    print_tables(&tables, 2, 3);
     Ok(())
 }

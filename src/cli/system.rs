@@ -268,6 +268,24 @@ pub fn run_calibrate(a: &CalibrateArgs, quiet: bool) -> anyhow::Result<ExitCode>
                 }
             }
         }
+        if project.outputs.report {
+            let rows: Vec<_> = dg
+                .as_ref()
+                .map(|(run, _)| run.residuals.iter().map(|r| r.to_report()).collect())
+                .unwrap_or_default();
+            let data = boresight::system::run::report_data(
+                &format!("{}: {}", project.name, result.name()),
+                &prepared.images,
+                &result,
+                &rows,
+            );
+            files.extend(boresight::report::write_report(
+                &dir,
+                &data,
+                &boresight::report::ReportOptions::default(),
+                a.force,
+            )?);
+        }
         if first_json.is_none() {
             first_json = Some(std::fs::read_to_string(dir.join("result.json"))?);
         }

@@ -211,3 +211,141 @@ pub fn write_method_outputs(
     }
     Ok(written)
 }
+
+/// The report of a system calibration ([`crate::report::write_report`]): summary (σ0, RMS,
+/// convergence, the boresight and lever arm with σ, warnings), the parameters per camera, the
+/// direct-georeferencing residuals of `georef_rows` (the seed's Figures 5 and 6 and its
+/// tables), the image residuals of Method 2 over the sensor, and the exposure stations with
+/// the IMU positions as the trajectory (the seed's Figures 3 and 10).
+#[must_use]
+pub fn report_data(
+    title: &str,
+    images: &[SystemImage],
+    result: &MethodResult,
+    georef_rows: &[CheckpointResidual],
+) -> crate::report::data::ReportData {
+    use crate::camera::LensModel;
+    use crate::report::data::{
+        ExposureStation, ImageResidual, ParameterEstimate, ReportData, SensorSize, Summary,
+        SummaryItem, TrajectoryPoint,
+    };
+    let calibs = result.calibrations();
+    let mut summary = Summary::default();
+    let mut parameters = Vec::new();
+    let mut image_residuals = Vec::new();
+    let mut exposures = Vec::new();
+    let mut trajectory = Vec::new();
+    for c in &calibs {
+        let id = c.camera_id.clone().unwrap_or_else(|| "camera".into());
+        let sg = c.sigma();
+        let th = [
+            c.angles.theta_x_rad,
+            c.angles.theta_y_rad,
+            c.angles.theta_z_rad,
+        ];
+        for (k, n) in ["Θx", "Θy", "Θz"].iter().enumerate() {
+            parameters.push(ParameterEstimate {
+                group: Some(format!("boresight {id}")),
+                name: (*n).into(),
+                value: th[k].to_degrees(),
+                sigma: sg.map(|s| s[k].to_degrees()),
+                unit: "deg".into(),
+                fixed: false,
+            });
+            summary.items.push(SummaryItem {
+                name: format!("{id} boresight {n}"),
+                value: match sg {
+                    Some(s) => format!("{:.5}° ± {:.5}°", th[k].to_degrees(), s[k].to_degrees()),
+                    None => format!("{:.5}°", th[k].to_degrees()),
+                },
+            });
+        }
+        for (k, n) in ["x", "y", "z"].iter().enumerate() {
+            parameters.push(ParameterEstimate {
+                group: Some(format!("lever arm {id}")),
+                name: (*n).into(),
+                value: c.lever_arm_body_m[k],
+                sigma: sg.map(|s| s[3 + k]),
+                unit: "m".into(),
+                fixed: false,
+            });
+        }
+    }
+    let intrinsics: Vec<Vec<crate::calib::ParamEstimate>> = match result {
+        MethodResult::Integrated(r) => r.intrinsics.clone(),
+        MethodResult::TwoStep(v) => v.iter().map(|r| r.bundle.intrinsics.clone()).collect(),
+    };
+    for (c, ps) in calibs.iter().zip(&intrinsics) {
+        let id = c.camera_id.clone().unwrap_or_else(|| "camera".into());
+        let specs = c.camera.lens.param_specs();
+        for (p, s) in ps.iter().zip(specs) {
+            parameters.push(ParameterEstimate {
+                group: Some(format!("camera {id}")),
+                name: p.name.into(),
+                value: p.value,
+                sigma: p.sigma,
+                unit: crate::calib::workflow::unit_label(s.unit),
+                fixed: p.sigma.is_none(),
+            });
+        }
+    }
+    if let MethodResult::Integrated(r) = result {
+        summary.sigma0 = Some(r.sigma0);
+        summary.rms_reprojection_px = Some(r.rms_reprojection_px);
+        summary.converged =
+            Some(r.summary.termination == crate::adjust::TerminationType::Convergence);
+        summary.iterations = u32::try_from(r.summary.iterations).ok();
+        summary.termination = Some(r.summary.message.clone());
+        for w in &r.warnings {
+            summary.items.push(SummaryItem {
+                name: "warning".into(),
+                value: w.clone(),
+            });
+        }
+        for (img, res) in images.iter().zip(&r.images) {
+            for (label, e) in &res.residuals_px {
+                if let Some(q) = img.points.iter().find(|q| q.label == *label) {
+                    image_residuals.push(ImageResidual {
+                        image: img.name.clone(),
+                        x_px: q.x_px,
+                        y_px: q.y_px,
+                        ex_px: e[0],
+                        ey_px: e[1],
+                    });
+                }
+            }
+            let c = res.pose.centre_map_m;
+            exposures.push(ExposureStation {
+                image: img.name.clone(),
+                x_m: c.x,
+                y_m: c.y,
+                z_m: c.z,
+                heading_rad: Some(img.pos.heading_rad),
+            });
+        }
+        for e in &r.epochs {
+            trajectory.push(TrajectoryPoint {
+                t_s: Some(e.time_s),
+                x_m: e.position_map_m[0],
+                y_m: e.position_map_m[1],
+                z_m: e.position_map_m[2],
+            });
+        }
+        summary.n_observations = Some(image_residuals.len() as u64);
+    }
+    ReportData {
+        title: title.into(),
+        summary,
+        parameters,
+        checkpoints: georef_rows.to_vec(),
+        sensor: calibs.first().map(|c| SensorSize {
+            width_px: c.camera.width_px,
+            height_px: c.camera.height_px,
+        }),
+        image_residuals,
+        distortion: Vec::new(),
+        correlation: None,
+        trajectory,
+        exposures,
+    }
+}

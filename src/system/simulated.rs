@@ -133,9 +133,32 @@ where
             strip: Some(e.group.clone()),
         };
         let mut points = Vec::new();
+        let pose = s.camera_pose(i);
+        // Only targets really in view: in front of the camera and inside the lens's valid
+        // (monotonic) region — a strongly distorting model folds far points back into the
+        // image, and the simulator's truth lists such phantoms.
+        let in_view = |label: u32| -> bool {
+            let (Some(pose), Some(t)) = (pose, c.cage.target(label)) else {
+                return false;
+            };
+            let p = pose.to_cam(&s.world_from_cage(&t.xyz_m));
+            if p.z <= 0.0 {
+                return false;
+            }
+            // A folded projection does not unproject back onto its own ray.
+            let Ok(q) = c.lens.project(&p) else {
+                return false;
+            };
+            c.lens.unproject(&q).is_ok_and(|n| {
+                (n.x - p.x / p.z).abs() + (n.y - p.y / p.z).abs() < 1e-6 * (1.0 + p.x.abs() / p.z)
+            })
+        };
         if let Some(t) = truth.images.get(i) {
             for tt in &t.targets {
                 let Some(id) = tt.id else { continue };
+                if !in_view(id) {
+                    continue;
+                }
                 if tt.cut_by_border
                     || tt.occluded
                     || tt.radius_px < o.min_radius_px
