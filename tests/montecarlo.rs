@@ -45,10 +45,18 @@ fn integrated_sigma_are_honest_over_seeds() {
     }
 }
 
-/// A lever arm with the wrong sign of y, held fixed, fails the χ² test; the correct one
-/// passes.
+/// The residual-check warnings of a result (σ0 χ² failure, systematic POS residuals).
+fn fault_warnings(r: &boresight::system::IntegratedResult) -> Vec<&String> {
+    r.warnings
+        .iter()
+        .filter(|w| w.contains("χ² test") || w.contains("systematic"))
+        .collect()
+}
+
+/// A lever arm with the wrong sign of y, held fixed, fails the χ² test and leaves
+/// systematic POS position residuals, said in words; the correct one passes unflagged.
 #[test]
-fn wrong_lever_arm_sign_fails_the_chi2_test() {
+fn wrong_lever_arm_sign_is_flagged_by_the_residuals() {
     let setup = terrestrial(None);
     let sc = mc::seed_campaign(&setup, 7);
     let c = &sc.campaign;
@@ -74,9 +82,68 @@ fn wrong_lever_arm_sign_fails_the_chi2_test() {
     )
     .unwrap();
     assert!(good.chi2_passed, "correct campaign: σ0 {}", good.sigma0);
+    assert!(fault_warnings(&good).is_empty(), "{:?}", good.warnings);
     assert!(
         !bad.chi2_passed && bad.sigma0 > 1.5,
         "wrong sign: σ0 {}",
         bad.sigma0
     );
+    let w = fault_warnings(&bad);
+    assert!(w.iter().any(|w| w.contains("χ² test")), "{w:?}");
+    assert!(
+        w.iter()
+            .any(|w| w.contains("position residuals are systematic") && w.contains("lever arm")),
+        "{w:?}"
+    );
+}
+
+/// Roll and pitch swapped in the POS (terrestrial: the stations turn the vehicle in roll and
+/// pitch) are flagged: σ0 fails the χ² test and the attitude residuals are systematic.
+#[test]
+fn swapped_roll_and_pitch_are_flagged_by_the_residuals() {
+    let setup = terrestrial(None);
+    let sc = mc::seed_campaign(&setup, 8);
+    let c = &sc.campaign;
+    let opts = mc::options(c);
+    let good = integrated(
+        &c.frame,
+        std::slice::from_ref(&c.camera),
+        &c.images,
+        &c.points,
+        &opts,
+    )
+    .unwrap();
+    assert!(fault_warnings(&good).is_empty(), "{:?}", good.warnings);
+    let mut images = c.images.clone();
+    for i in &mut images {
+        std::mem::swap(&mut i.pos.roll_rad, &mut i.pos.pitch_rad);
+    }
+    match integrated(
+        &c.frame,
+        std::slice::from_ref(&c.camera),
+        &images,
+        &c.points,
+        &opts,
+    ) {
+        Ok(bad) => {
+            assert!(!bad.chi2_passed, "σ0 {}", bad.sigma0);
+            let w = fault_warnings(&bad);
+            assert!(w.iter().any(|w| w.contains("χ² test")), "{w:?}");
+            assert!(
+                w.iter()
+                    .any(|w| w.contains("attitude residuals are systematic")),
+                "{w:?}"
+            );
+        }
+        // Wildly wrong attitudes put measured points behind the camera at the start: the
+        // adjustment refuses with the likely cause in words, which flags the fault too.
+        Err(e) => {
+            let m = e.to_string();
+            assert!(
+                matches!(e, boresight::system::SystemError::Degenerate { .. })
+                    && m.contains("swapped roll and pitch"),
+                "{m}"
+            );
+        }
+    }
 }

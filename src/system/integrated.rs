@@ -621,7 +621,15 @@ pub fn integrated(
     if let Some(b) = latency_block {
         block_names.insert(b, "latency".into());
     }
-    let mut sol = solve(&mut pr, &options.solver)?;
+    let mut sol = solve(&mut pr, &options.solver).map_err(|e| match e {
+        // Points behind the camera at the POS-derived start: a gross model error.
+        AdjustError::InitialEvaluation { residual } => SystemError::Degenerate {
+            reason: format!(
+                "residual {residual}: a measured point is behind the camera or outside the lens's domain at the poses from the POS and the initial mount: the POS attitude, the nominal mount and the lever arm do not point the camera at its measurements; check the order and signs of roll, pitch and heading (swapped roll and pitch?), the mount matrix and the exposure times"
+            ),
+        },
+        e => SystemError::Adjust(e),
+    })?;
     // Free points whose adjusted camera centres turned out (nearly) coincident — several
     // exposures from one station — have no depth: drop them and solve again.
     let mut again = false;
@@ -901,6 +909,17 @@ pub fn integrated(
             pos_residual_normalised: std::array::from_fn(|i| res[i] / s[i]),
         });
     }
+    // Residual checks: a model error (a wrong lever-arm sign, swapped or mis-signed
+    // attitude angles, an exposure-time offset) shows as a σ0 that fails the χ² test and as
+    // POS residuals far beyond their σ.
+    fault_warnings(
+        s0,
+        stats.chi2_passed,
+        stats.redundancy,
+        &epochs,
+        &epoch_obs,
+        &mut warnings,
+    );
     // Images.
     let point_value = |l: u64| -> Option<Vector3<f64>> {
         point_blocks
@@ -1056,4 +1075,83 @@ fn predicted(st: &Statistics, mref: &[(BlockId, usize)]) -> Option<[f64; 6]> {
         }
     }
     Some(out)
+}
+
+/// RMS of the normalised POS residuals above which a component is called systematic.
+pub(crate) const POS_RESIDUAL_RMS_LIMIT: f64 = 3.0;
+
+/// Warnings in words when the residuals show a model error: σ0 above the χ² bound, and POS
+/// components whose normalised residuals (estimated − observed over the POS σ) have an RMS
+/// above [`POS_RESIDUAL_RMS_LIMIT`], with the likely causes; when the position residuals
+/// follow the velocity, the exposure-time offset they imply.
+fn fault_warnings(
+    sigma0: f64,
+    chi2_passed: bool,
+    redundancy: usize,
+    epochs: &[EpochResult],
+    obs: &[EpochObs],
+    warnings: &mut Vec<String>,
+) {
+    if !chi2_passed && sigma0 > 1.0 {
+        warnings.push(format!(
+            "σ0 = {sigma0:.3} fails the χ² test (redundancy {redundancy}): the measurements do not fit the model or their σ are too small; check the lever-arm signs and axes, the order and signs of roll, pitch and heading, the exposure times (latency), the nominal mount and the pixel σ"
+        ));
+    }
+    if epochs.is_empty() {
+        return;
+    }
+    let names = ["roll", "pitch", "heading", "north", "east", "down"];
+    let n = epochs.len() as f64;
+    let rms: Vec<f64> = (0..6)
+        .map(|k| {
+            (epochs
+                .iter()
+                .map(|e| e.pos_residual_normalised[k].powi(2))
+                .sum::<f64>()
+                / n)
+                .sqrt()
+        })
+        .collect();
+    let bad_att: Vec<String> = (0..3)
+        .filter(|&k| rms[k] > POS_RESIDUAL_RMS_LIMIT)
+        .map(|k| format!("{} {:.1}", names[k], rms[k]))
+        .collect();
+    if !bad_att.is_empty() {
+        warnings.push(format!(
+            "the POS attitude residuals are systematic (RMS of residual/σ: {}; limit {POS_RESIDUAL_RMS_LIMIT}): likely swapped or mis-signed roll/pitch/heading, a wrong nominal mount, or an exposure-time offset during turns",
+            bad_att.join(", ")
+        ));
+    }
+    let bad_pos: Vec<String> = (3..6)
+        .filter(|&k| rms[k] > POS_RESIDUAL_RMS_LIMIT)
+        .map(|k| format!("{} {:.1}", names[k], rms[k]))
+        .collect();
+    if !bad_pos.is_empty() {
+        // Least-squares time offset from the position residuals and the velocity:
+        // r ≈ v·dt (r = estimated − observed, the true exposure later by dt).
+        let (mut num, mut den, mut rr) = (0.0, 0.0, 0.0);
+        for (e, o) in epochs.iter().zip(obs) {
+            let r = Vector3::new(e.pos_residual[3], e.pos_residual[4], e.pos_residual[5]);
+            num += o.vel_ned.dot(&r);
+            den += o.vel_ned.norm_squared();
+            rr += r.norm_squared();
+        }
+        let timing = if den > 1e-6 && rr > 0.0 {
+            let dt = num / den;
+            let explained = dt * dt * den / rr;
+            (explained > 0.5).then(|| {
+                format!(
+                    "; they follow the velocity ({:.0} % explained): an exposure-time offset of about {dt:+.3} s",
+                    100.0 * explained
+                )
+            })
+        } else {
+            None
+        };
+        warnings.push(format!(
+            "the POS position residuals are systematic (RMS of residual/σ: {}; limit {POS_RESIDUAL_RMS_LIMIT}): likely a wrong lever arm (sign or axis), a GNSS antenna offset, or an exposure-time offset{}",
+            bad_pos.join(", "),
+            timing.unwrap_or_default()
+        ));
+    }
 }
