@@ -31,6 +31,7 @@ fn main() {
             kind,
             max_images: None,
             pixel_sigma_px: 0.05,
+            fix_intrinsics: std::env::var("MC_FIX_INTRINSICS").is_ok(),
         };
         let t = std::time::Instant::now();
         let rs = mc::run_seeds(&setup, &seeds);

@@ -13,6 +13,7 @@ fn terrestrial(max_images: Option<usize>) -> mc::Setup {
         kind: ScenarioKind::Terrestrial,
         max_images,
         pixel_sigma_px: 0.05,
+        fix_intrinsics: false,
     }
 }
 

@@ -9,7 +9,7 @@
 #![allow(dead_code)]
 
 use boresight::calib::SystemCalibration;
-use boresight::camera::{AnyLens, OpenCv};
+use boresight::camera::{AnyLens, LensModel, OpenCv};
 use boresight::georef::{
     direct_georeference, Checkpoint, GeorefOptions, ImageObs, ImuPose, PairSelection, PointObs,
 };
@@ -39,6 +39,8 @@ pub struct Setup {
     pub max_images: Option<usize>,
     /// σ of the image measurements, px.
     pub pixel_sigma_px: f64,
+    /// Hold the intrinsics at their initial (true, "lab-calibrated") values.
+    pub fix_intrinsics: bool,
 }
 
 /// A campaign of one seed, split into the calibration images and the georeferencing images
@@ -232,7 +234,17 @@ pub fn run_seed(setup: &Setup, seed: u64) -> Result<SeedResult, String> {
     let sc = seed_campaign(setup, seed);
     let c = &sc.campaign;
     let opts = options(c);
-    let cams = std::slice::from_ref(&c.camera);
+    let mut cam = c.camera.clone();
+    if setup.fix_intrinsics {
+        cam.fixed_params = cam
+            .initial
+            .lens
+            .param_specs()
+            .iter()
+            .map(|s| s.name.to_string())
+            .collect();
+    }
+    let cams = std::slice::from_ref(&cam);
     let r2 = integrated(&c.frame, cams, &sc.calib_images, &c.points, &opts)
         .map_err(|e| format!("seed {seed}: integrated: {e}"))?;
     let r1 = two_step(&c.frame, cams, &sc.calib_images, &c.points, &opts);
