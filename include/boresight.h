@@ -42,6 +42,10 @@
 // Detection kind: a chessboard inner corner (`id` = row-major corner index, OpenCV order).
 #define BS_KIND_CHESSBOARD 2
 
+// Detection kind: a ground mark measured around its predicted position (never produced by
+// `bs_detect_u8`, which has no poses; listed for completeness).
+#define BS_KIND_GROUNDMARK 3
+
 // Polarity option: detect both black-on-white and white-on-black targets.
 #define BS_POLARITY_ANY 0
 

@@ -441,7 +441,13 @@ fn airborne(a: &DemoArgs, quiet: bool, t0: std::time::Instant) -> anyhow::Result
         ..SystemOptions::default()
     };
     let mut cam = c.camera.clone();
-    cam.initial = initial_camera(&c.true_camera);
+    // A flight calibration starts from the lab calibration of the camera: here the truth
+    // with the principal distance 0.5 % off (a flat field gives the two-step resections no
+    // start from a distortion-free guess).
+    if let AnyLens::OpenCv(m) = &mut cam.initial.lens {
+        m.fx *= 1.005;
+        m.fy *= 1.005;
+    }
     // From one flying height the lever arm is not separable from the principal distance and
     // the GNSS heights: as in the seed, it is measured (1 cm) and held.
     cam.lever_arm_body_m = c.true_lever_arm_m.map(|v| (v * 100.0).round() / 100.0);
