@@ -10,9 +10,7 @@
 
 use boresight::calib::SystemCalibration;
 use boresight::camera::{AnyLens, LensModel, OpenCv};
-use boresight::georef::{
-    direct_georeference, Checkpoint, GeorefOptions, ImageObs, ImuPose, PairSelection, PointObs,
-};
+use boresight::georef::{direct_georeference, Checkpoint, GeorefOptions, PairSelection};
 use boresight::sim::{build_scenario, ScenarioConfig, ScenarioKind};
 use boresight::system::simulated::{simulated_campaign, Campaign, CampaignOptions};
 use boresight::system::{integrated, two_step, PointRole, SystemImage, SystemOptions};
@@ -139,30 +137,7 @@ pub fn georef_residuals(
     cal: &SystemCalibration,
     images: &[SystemImage],
 ) -> Vec<([f64; 3], [f64; 3])> {
-    let obs: Vec<ImageObs> = images
-        .iter()
-        .map(|i| ImageObs {
-            image: i.name.clone(),
-            camera: 0,
-            pose: ImuPose {
-                geodetic: i.pos.geodetic,
-                roll_rad: i.pos.roll_rad,
-                pitch_rad: i.pos.pitch_rad,
-                heading_rad: i.pos.heading_rad,
-                sigma: Some(i.pos.sigma),
-            },
-            observations: i
-                .points
-                .iter()
-                .map(|q| PointObs {
-                    label: q.label.to_string(),
-                    x_px: q.x_px,
-                    y_px: q.y_px,
-                    sigma_px: q.sigma_px,
-                })
-                .collect(),
-        })
-        .collect();
+    let obs = boresight::system::run::georef_images(images);
     let cps: Vec<Checkpoint> = c
         .points
         .iter()
