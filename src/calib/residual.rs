@@ -79,27 +79,14 @@ impl Residual for Reprojection {
         let rot: Matrix3<f64> = rotation_from_angle_axis(&r);
         let p_cam = rot * x + t;
         let Some(jac) = jacobians else {
-            let Ok(q) = lens.project(&p_cam) else {
-                return false;
-            };
-            residuals[0] = q.x - self.observed_px[0];
-            residuals[1] = q.y - self.observed_px[1];
-            return true;
+            return project_residual(&lens, &p_cam, self.observed_px, residuals);
         };
-        let Ok(pj) = lens.project_jacobians(&p_cam) else {
+        let Some(dq_dp) =
+            project_residual_intrinsics(&lens, &p_cam, self.observed_px, residuals, jac)
+        else {
             return false;
         };
-        residuals[0] = pj.q_px.x - self.observed_px[0];
-        residuals[1] = pj.q_px.y - self.observed_px[1];
-        let n = pj.dq_dparams.ncols();
-        if let Some(b) = jac.block_mut(0) {
-            for row in 0..2 {
-                for c in 0..n {
-                    b[row * n + c] = pj.dq_dparams[(row, c)];
-                }
-            }
-        }
-        chain_pose_point(jac, &pj.dq_dp, &r, &rot, &x, self.fixed_point.is_none());
+        chain_pose_point(jac, &dq_dp, &r, &rot, &x, self.fixed_point.is_none());
         true
     }
 }
@@ -168,30 +155,17 @@ impl Residual for WarpedBoardReprojection {
         let rot: Matrix3<f64> = rotation_from_angle_axis(&r);
         let p_cam = rot * x + t;
         let Some(jac) = jacobians else {
-            let Ok(q) = lens.project(&p_cam) else {
-                return false;
-            };
-            residuals[0] = q.x - self.observed_px[0];
-            residuals[1] = q.y - self.observed_px[1];
-            return true;
+            return project_residual(&lens, &p_cam, self.observed_px, residuals);
         };
-        let Ok(pj) = lens.project_jacobians(&p_cam) else {
+        let Some(dq_dp) =
+            project_residual_intrinsics(&lens, &p_cam, self.observed_px, residuals, jac)
+        else {
             return false;
         };
-        residuals[0] = pj.q_px.x - self.observed_px[0];
-        residuals[1] = pj.q_px.y - self.observed_px[1];
-        let n = pj.dq_dparams.ncols();
-        if let Some(b) = jac.block_mut(0) {
-            for row in 0..2 {
-                for c in 0..n {
-                    b[row * n + c] = pj.dq_dparams[(row, c)];
-                }
-            }
-        }
-        chain_pose_point(jac, &pj.dq_dp, &r, &rot, &x, false);
+        chain_pose_point(jac, &dq_dp, &r, &rot, &x, false);
         if let Some(b) = jac.block_mut(2) {
             // ∂p_cam/∂w_k = R·ẑ·f_k.
-            let dz = pj.dq_dp * rot.column(2);
+            let dz = dq_dp * rot.column(2);
             for row in 0..2 {
                 b[row * 2] = dz[row] * self.factors[0];
                 b[row * 2 + 1] = dz[row] * self.factors[1];
@@ -199,6 +173,45 @@ impl Residual for WarpedBoardReprojection {
         }
         true
     }
+}
+
+/// `residuals = project(p_cam) − observed` (px); `false` when the point cannot be projected.
+pub(crate) fn project_residual(
+    lens: &AnyLens,
+    p_cam: &Vector3<f64>,
+    observed_px: [f64; 2],
+    residuals: &mut [f64],
+) -> bool {
+    let Ok(q) = lens.project(p_cam) else {
+        return false;
+    };
+    residuals[0] = q.x - observed_px[0];
+    residuals[1] = q.y - observed_px[1];
+    true
+}
+
+/// [`project_residual`] with the Jacobian: writes the intrinsics block (slot 0, the lens's
+/// parameters) and returns d pixel / d p_cam for the caller's chain rule; `None` when the
+/// point cannot be projected.
+pub(crate) fn project_residual_intrinsics(
+    lens: &AnyLens,
+    p_cam: &Vector3<f64>,
+    observed_px: [f64; 2],
+    residuals: &mut [f64],
+    jac: &mut Jacobians<'_>,
+) -> Option<Matrix2x3<f64>> {
+    let pj = lens.project_jacobians(p_cam).ok()?;
+    residuals[0] = pj.q_px.x - observed_px[0];
+    residuals[1] = pj.q_px.y - observed_px[1];
+    let n = pj.dq_dparams.ncols();
+    if let Some(b) = jac.block_mut(0) {
+        for row in 0..2 {
+            for c in 0..n {
+                b[row * n + c] = pj.dq_dparams[(row, c)];
+            }
+        }
+    }
+    Some(pj.dq_dp)
 }
 
 /// Writes the pose block (slot 1) and, if `with_point`, the point block (slot 2) of a residual

@@ -21,6 +21,7 @@
 use nalgebra::{Matrix3, Vector3};
 
 use crate::adjust::{Jacobians, Residual};
+use crate::calib::residual::{project_residual, project_residual_intrinsics};
 use crate::camera::{AnyLens, LensModel};
 use crate::geom::BoresightAngles;
 use crate::geom::{boresight_rcb, boresight_rcb_jacobian, rot_x, rot_y, rot_z, skew, wrap_pi};
@@ -130,27 +131,13 @@ impl Residual for SystemReprojection {
             return false;
         };
         let Some(jac) = jacobians else {
-            let Ok(q) = lens.project(&ch.p_cam) else {
-                return false;
-            };
-            residuals[0] = q.x - self.observed_px[0];
-            residuals[1] = q.y - self.observed_px[1];
-            return true;
+            return project_residual(&lens, &ch.p_cam, self.observed_px, residuals);
         };
-        let Ok(pj) = lens.project_jacobians(&ch.p_cam) else {
+        let Some(g) =
+            project_residual_intrinsics(&lens, &ch.p_cam, self.observed_px, residuals, jac)
+        else {
             return false;
         };
-        residuals[0] = pj.q_px.x - self.observed_px[0];
-        residuals[1] = pj.q_px.y - self.observed_px[1];
-        let g = pj.dq_dp;
-        let n = pj.dq_dparams.ncols();
-        if let Some(b) = jac.block_mut(0) {
-            for row in 0..2 {
-                for c in 0..n {
-                    b[row * n + c] = pj.dq_dparams[(row, c)];
-                }
-            }
-        }
         let r_cm = ch.r_mc.transpose();
         if let Some(b) = jac.block_mut(1) {
             for k in 0..3 {
