@@ -657,3 +657,40 @@ fn loss_derivatives_match_finite_differences() {
         assert_eq!(loss.evaluate(0.0)[1], 1.0);
     }
 }
+
+#[test]
+fn iteration_observer_sees_every_log_line_as_it_happens() {
+    use boresight::adjust::IterationObserver;
+    use std::sync::{Arc, Mutex};
+    let n = network();
+    let mut rng = Rng(7);
+    let (mut p, _, _, _) = build_network(&n, &mut rng, None);
+    let seen: Arc<Mutex<Vec<(usize, f64, bool)>>> = Arc::default();
+    let sink = Arc::clone(&seen);
+    let options = SolverOptions {
+        observer: IterationObserver::new(move |it| {
+            sink.lock()
+                .unwrap()
+                .push((it.iteration, it.cost, it.step_accepted));
+        }),
+        ..SolverOptions::default()
+    };
+    let sol = solve(&mut p, &options).unwrap();
+    assert!(sol.summary.converged(), "{}", sol.summary.message);
+    let seen = seen.lock().unwrap().clone();
+    let log: Vec<(usize, f64, bool)> = sol
+        .summary
+        .log
+        .iter()
+        .map(|l| (l.iteration, l.cost, l.step_accepted))
+        .collect();
+    assert!(log.len() >= 3, "{log:?}");
+    assert_eq!(seen, log);
+    // The first line is the initial state, the costs never increase.
+    assert_eq!(seen[0].0, 0);
+    assert!(seen.windows(2).all(|w| w[1].1 <= w[0].1));
+    // Without an observer the options still serialise (the callback is skipped).
+    assert!(serde_json::to_string(&options)
+        .unwrap()
+        .contains("max_iterations"));
+}

@@ -56,6 +56,10 @@ const SUBCOMMANDS: &[&[&str]] = &[
     &["bal"],
     &["report"],
     &["init"],
+    &["demo"],
+    &["calibrate"],
+    &["georef"],
+    &["export"],
 ];
 
 #[test]
@@ -302,10 +306,56 @@ fn json_outputs_parse_with_the_documented_keys() {
         "same camera: {v}"
     );
 
-    // targets list
+    // camera convert: the file written reads back as the same camera
+    let conv = d.join("conv.cameramodel");
+    let out = run(&["camera", "convert", s(&cam), s(&conv), "--json"]);
+    assert!(out.status.success());
+    let v = json_with(&out, &["input", "output", "format", "model", "lost"]);
+    assert_eq!(v["output"], s(&conv));
+    assert!(v["lost"].as_array().expect("lost").is_empty(), "{v}");
+    let out = run(&["compare", s(&cam), s(&conv), "--json"]);
+    assert!(json_with(&out, &["max_px"])["max_px"].as_f64().expect("max") < 1e-6);
+
+    // export of the calibration, as JSON
+    let exported = d.join("exported.yml");
+    let out = run(&[
+        "export",
+        s(&cal.join("calibration.json")),
+        "--to",
+        "opencv-yaml",
+        "--out",
+        s(&exported),
+        "--json",
+    ]);
+    assert!(out.status.success());
+    let v = json_with(&out, &["result", "kind", "output", "format", "lost"]);
+    assert_eq!(v["output"], s(&exported));
+    assert!(exported.exists());
+
+    // targets list and print
     let out = run(&["targets", "list", "--family", "metashape12", "--json"]);
     assert!(out.status.success());
     json_with(&out, &["family", "targets"]);
+    let sheet = d.join("sheet.svg");
+    let out = run(&[
+        "targets",
+        "print",
+        "--family",
+        "metashape12",
+        "--ids",
+        "1-6",
+        "--dot-radius-mm",
+        "4",
+        "-o",
+        s(&sheet),
+        "--json",
+    ]);
+    assert!(out.status.success());
+    let v = json_with(&out, &["files", "ids", "pages", "grid", "scale_bar_mm"]);
+    assert_eq!(v["ids"].as_array().expect("ids").len(), 6);
+    for f in v["files"].as_array().expect("files") {
+        assert!(Path::new(f.as_str().expect("path")).exists(), "{f}");
+    }
 
     // bal, on a tiny problem
     let bal = d.join("tiny.bal");

@@ -76,5 +76,5 @@ pub use error::AdjustError;
 pub use loss::Loss;
 pub use problem::{BlockId, BlockKind, Problem, ResidualId, Sigma};
 pub use residual::{Distance, Jacobians, Prior, Residual};
-pub use solver::{solve, Solution, SolverOptions};
+pub use solver::{solve, IterationObserver, Solution, SolverOptions};
 pub use summary::{IterationLog, LinearSolverType, Summary, TerminationType};

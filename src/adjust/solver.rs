@@ -8,7 +8,55 @@ use super::residual::Jacobians;
 use super::schur::{Evals, Role, Structure, System};
 use super::summary::{IterationLog, LinearSolverType, Summary, TerminationType};
 use rayon::prelude::*;
+use std::sync::Arc;
 use std::time::Instant;
+
+/// A callback told of every line of the iteration log as the solve runs (iteration 0 is the
+/// initial state), e.g. to drive a progress bar. It is called on the solving thread and must
+/// not block for long. No observer by default; it is not serialised.
+///
+/// ```
+/// use boresight::adjust::{IterationObserver, SolverOptions};
+/// let options = SolverOptions {
+///     observer: IterationObserver::new(|it| eprintln!("{} {:e}", it.iteration, it.cost)),
+///     ..SolverOptions::default()
+/// };
+/// assert!(options.observer.is_some());
+/// ```
+#[derive(Clone, Default)]
+pub struct IterationObserver(Option<ObserverFn>);
+
+/// The callback type of an [`IterationObserver`].
+type ObserverFn = Arc<dyn Fn(&IterationLog) + Send + Sync>;
+
+impl IterationObserver {
+    /// An observer calling `f` with each iteration's log line.
+    pub fn new(f: impl Fn(&IterationLog) + Send + Sync + 'static) -> Self {
+        Self(Some(Arc::new(f)))
+    }
+
+    /// Whether a callback is set.
+    #[must_use]
+    pub fn is_some(&self) -> bool {
+        self.0.is_some()
+    }
+
+    fn notify(&self, line: &IterationLog) {
+        if let Some(f) = &self.0 {
+            f(line);
+        }
+    }
+}
+
+impl std::fmt::Debug for IterationObserver {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(if self.0.is_some() {
+            "IterationObserver(set)"
+        } else {
+            "IterationObserver(none)"
+        })
+    }
+}
 
 /// Options of the Levenberg–Marquardt solver. Defaults are those of Ceres 2.x.
 #[derive(Clone, Debug, serde::Serialize, serde::Deserialize)]
@@ -45,6 +93,9 @@ pub struct SolverOptions {
     pub num_threads: Option<usize>,
     /// Wall-time limit, s.
     pub max_time_s: f64,
+    /// Called with every iteration's log line while solving (progress display). Not serialised.
+    #[serde(skip)]
+    pub observer: IterationObserver,
 }
 
 impl Default for SolverOptions {
@@ -66,6 +117,7 @@ impl Default for SolverOptions {
             dense_schur_max_size: 1000,
             num_threads: None,
             max_time_s: 1e9,
+            observer: IterationObserver::default(),
         }
     }
 }
@@ -336,7 +388,7 @@ fn solve_in_pool(
     };
     lin_time += tl.elapsed().as_secs_f64();
 
-    let mut log = vec![IterationLog {
+    let log0 = IterationLog {
         iteration: 0,
         cost,
         cost_change: 0.0,
@@ -347,7 +399,9 @@ fn solve_in_pool(
         step_accepted: true,
         iteration_time_s: t0.elapsed().as_secs_f64(),
         total_time_s: t0.elapsed().as_secs_f64(),
-    }];
+    };
+    o.observer.notify(&log0);
+    let mut log = vec![log0];
     let mut radius = o.initial_trust_region_radius;
     let mut decrease_factor = 2.0;
     let mut iterations = 0;
@@ -452,6 +506,7 @@ fn solve_in_pool(
             {
                 entry.iteration_time_s = ti.elapsed().as_secs_f64();
                 entry.total_time_s = t0.elapsed().as_secs_f64();
+                o.observer.notify(&entry);
                 log.push(entry);
                 break 'outer (
                     TerminationType::Convergence,
@@ -479,6 +534,7 @@ fn solve_in_pool(
                 decrease_factor *= 2.0;
                 entry.iteration_time_s = ti.elapsed().as_secs_f64();
                 entry.total_time_s = t0.elapsed().as_secs_f64();
+                o.observer.notify(&entry);
                 log.push(entry);
                 if invalid >= o.max_consecutive_invalid_steps {
                     break 'outer (
@@ -529,6 +585,7 @@ fn solve_in_pool(
                     if jac_ok.is_err() {
                         entry.iteration_time_s = ti.elapsed().as_secs_f64();
                         entry.total_time_s = t0.elapsed().as_secs_f64();
+                        o.observer.notify(&entry);
                         log.push(entry);
                         break 'outer (
                             TerminationType::Failure,
@@ -549,6 +606,7 @@ fn solve_in_pool(
                             Err(e) => {
                                 entry.iteration_time_s = ti.elapsed().as_secs_f64();
                                 entry.total_time_s = t0.elapsed().as_secs_f64();
+                                o.observer.notify(&entry);
                                 log.push(entry);
                                 break 'outer (
                                     TerminationType::Failure,
@@ -568,6 +626,7 @@ fn solve_in_pool(
             entry.total_time_s = t0.elapsed().as_secs_f64();
             let gnorm = entry.gradient_max_norm;
             let accepted = entry.step_accepted;
+            o.observer.notify(&entry);
             log.push(entry);
             if ftol_reached {
                 break 'outer (

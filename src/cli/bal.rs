@@ -55,7 +55,13 @@ pub fn run(a: BalArgs) -> anyhow::Result<ExitCode> {
         },
         ..SolverOptions::default()
     };
+    let progress = super::ui::AdjustmentProgress::new("bundle adjustment", a.json);
+    let options = SolverOptions {
+        observer: progress.observer(),
+        ..options
+    };
     let sol = solve(&mut problem, &options)?;
+    progress.finish();
     let s = &sol.summary;
     if a.json {
         let v = serde_json::json!({

@@ -189,12 +189,15 @@ pub fn run(a: CalibrateArgs, quiet: bool) -> anyhow::Result<ExitCode> {
     for s in &stats.skipped {
         eprintln!("boresight: skipping image {}: {}", s.image, s.reason);
     }
+    let progress = super::ui::AdjustmentProgress::new("camera calibration bundle", quiet || a.json);
+    input.options.solver.observer = progress.observer();
     let output = calibrate(&input).with_context(|| {
         format!(
             "calibrating from {} with {target}",
             a.observations.display()
         )
     })?;
+    progress.finish();
     let summary = calibration_summary(&input, &output, &stats, a.correlation_threshold);
     let title = format!(
         "Camera calibration ({}), {}",

@@ -34,6 +34,7 @@ pub enum CameraCommand {
   boresight camera convert cam.yml cameras.txt                # COLMAP (pixel origin shifted by 0.5)
   boresight camera convert cam.yml calib.xml --to metashape
   boresight camera convert cam.yml cam.txt --to colmap --allow-lossy --force
+  boresight camera convert cam.yml cam.cameramodel --json    # report what was written
 
 Formats: opencv-yaml (.yml/.yaml, also ROS camera_info), opencv-xml (.xml), mrcal
 (.cameramodel), metashape (XML), colmap (cameras.txt), json (.json, boresight's own,
@@ -98,6 +99,9 @@ pub struct ConvertArgs {
     /// Overwrite the output if it exists.
     #[arg(long)]
     force: bool,
+    /// Print what was written as JSON (`input`, `output`, `format`, `model`, `lost`).
+    #[arg(long)]
+    json: bool,
 }
 
 /// `camera project` / `camera unproject`.
@@ -336,6 +340,16 @@ fn convert(a: &ConvertArgs) -> anyhow::Result<ExitCode> {
         eprintln!("boresight: warning: {}: dropped {l}", a.output.display());
     }
     write_text_atomic(&a.output, &written.text, a.force)?;
+    if a.json {
+        let v = serde_json::json!({
+            "input": a.input.file.display().to_string(),
+            "output": a.output.display().to_string(),
+            "format": format.to_string(),
+            "model": file.camera.lens.model_name(),
+            "lost": written.lost,
+        });
+        println!("{}", serde_json::to_string_pretty(&v)?);
+    }
     Ok(ExitCode::SUCCESS)
 }
 

@@ -324,8 +324,8 @@ pub fn run(a: DemoArgs, quiet: bool) -> anyhow::Result<ExitCode> {
         );
     }
     let (_project, prepared) = super::system::load_prepared(&project_path, quiet)?;
-    let m2 = super::system::run_method(&prepared, Method::Integrated)?;
-    let m1 = super::system::run_method(&prepared, Method::TwoStep)?;
+    let m2 = super::system::run_method(&prepared, Method::Integrated, quiet)?;
+    let m1 = super::system::run_method(&prepared, Method::TwoStep, quiet)?;
     let (c2, c1) = (m2.calibrations(), m1.calibrations());
     let m = &s.config.mount;
     println!(
@@ -436,10 +436,12 @@ fn airborne(a: &DemoArgs, quiet: bool, t0: std::time::Instant) -> anyhow::Result
             day2.len()
         );
     }
-    let opts = SystemOptions {
+    let progress = super::ui::AdjustmentProgress::new("day-1 bundles", quiet);
+    let mut opts = SystemOptions {
         pos_correlation_time_s: c.pos_correlation_time_s,
         ..SystemOptions::default()
     };
+    opts.solver.observer = progress.observer();
     let mut cam = c.camera.clone();
     // A flight calibration starts from the lab calibration of the camera: here the truth
     // with the principal distance 0.5 % off (a flat field gives the two-step resections no
@@ -466,6 +468,7 @@ fn airborne(a: &DemoArgs, quiet: bool, t0: std::time::Instant) -> anyhow::Result
         &c.points,
         &opts,
     )?;
+    progress.finish();
     println!(
         "\nboresight demo --airborne: calibration on day 1 ({} images)\n",
         day1.len()

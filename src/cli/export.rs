@@ -18,6 +18,10 @@ use std::process::ExitCode;
 
 /// Arguments of `boresight export`.
 #[derive(clap::Args, Debug)]
+#[command(after_help = "Examples:
+  boresight export out/calibration.json --to mrcal                  # camera.cameramodel
+  boresight export out/result.json --to metashape --out cam.xml
+  boresight export rig/result.json --to colmap --camera-id left --allow-lossy --json")]
 pub struct ExportArgs {
     /// The calibration result: calibration.json (calibrate-camera) or a system calibration
     /// result JSON (one camera or a rig).
@@ -39,6 +43,10 @@ pub struct ExportArgs {
     /// Overwrite the output if it exists.
     #[arg(long)]
     pub force: bool,
+    /// Print what was written as JSON (`result`, `kind`, `camera_id`, `output`, `format`,
+    /// `lost`).
+    #[arg(long)]
+    pub json: bool,
 }
 
 /// Runs `boresight export`.
@@ -84,7 +92,17 @@ pub fn run(a: ExportArgs, quiet: bool) -> anyhow::Result<ExitCode> {
         eprintln!("boresight: warning: {}: dropped {l}", out.display());
     }
     write_text_atomic(&out, &written.text, a.force)?;
-    if !quiet {
+    if a.json {
+        let v = serde_json::json!({
+            "result": file,
+            "kind": format!("{:?}", result.kind),
+            "camera_id": chosen.camera_id,
+            "output": out.display().to_string(),
+            "format": a.to.to_string(),
+            "lost": written.lost,
+        });
+        println!("{}", serde_json::to_string_pretty(&v)?);
+    } else if !quiet {
         println!(
             "{} ({:?}) -> {} ({})",
             file,

@@ -4,6 +4,7 @@
 //!
 //! Exit codes: 0 done, 1 results written but the solver did not converge or σ0 fails the χ²
 //! test, 2 errors.
+use super::ui::AdjustmentProgress;
 use anyhow::Context;
 use boresight::adjust::TerminationType;
 use boresight::calib::result::{RigCalibration, SystemCalibration};
@@ -178,16 +179,32 @@ pub fn calibration_text(c: &SystemCalibration) -> String {
     t
 }
 
-/// Runs one method on a prepared project.
-pub fn run_method(p: &PreparedProject, method: Method) -> anyhow::Result<MethodResult> {
-    Ok(match method {
+/// Runs one method on a prepared project, with a spinner following the adjustment (hidden
+/// when `quiet`).
+pub fn run_method(
+    p: &PreparedProject,
+    method: Method,
+    quiet: bool,
+) -> anyhow::Result<MethodResult> {
+    let progress = AdjustmentProgress::new(
+        match method {
+            Method::Integrated => "integrated bundle (Method 2)",
+            Method::TwoStep => "two-step bundle (Method 1)",
+        },
+        quiet,
+    );
+    let mut options = p.options.clone();
+    options.solver.observer = progress.observer();
+    let r = match method {
         Method::Integrated => MethodResult::Integrated(Box::new(integrated(
-            &p.frame, &p.cameras, &p.images, &p.points, &p.options,
+            &p.frame, &p.cameras, &p.images, &p.points, &options,
         )?)),
         Method::TwoStep => MethodResult::TwoStep(two_step(
-            &p.frame, &p.cameras, &p.images, &p.points, &p.options,
+            &p.frame, &p.cameras, &p.images, &p.points, &options,
         )?),
-    })
+    };
+    progress.finish();
+    Ok(r)
 }
 
 /// File suffix of a camera format (`camera_<id>.<suffix>`).
@@ -223,7 +240,7 @@ pub fn run_calibrate(a: &CalibrateArgs, quiet: bool) -> anyhow::Result<ExitCode>
         } else {
             out.clone()
         };
-        let result = run_method(&prepared, *m)?;
+        let result = run_method(&prepared, *m, quiet || a.json)?;
         let calibs = result.calibrations();
         let mut tables = Vec::new();
         if let MethodResult::Integrated(r) = &result {

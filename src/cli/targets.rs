@@ -19,7 +19,8 @@ pub enum TargetsCommand {
     /// Write a printable sheet (SVG at exact scale, or PDF for a `.pdf` name).
     #[command(after_help = "Examples:
   boresight targets print --family metashape12 --ids 1-60 --dot-radius-mm 4 -o sheet.pdf
-  boresight targets print --family uncoded --dot-radius-mm 3 --page A3 -o dots.svg")]
+  boresight targets print --family uncoded --dot-radius-mm 3 --page A3 -o dots.svg
+  boresight targets print --family aicon14 --dot-radius-mm 5 -o s.svg --json   # files written, layout")]
     Print(PrintArgs),
 }
 
@@ -73,6 +74,9 @@ pub struct PrintArgs {
     /// Overwrite existing files.
     #[arg(long)]
     pub force: bool,
+    /// Print the files written and the layout as JSON instead of text.
+    #[arg(long)]
+    pub json: bool,
 }
 
 /// Runs a targets subcommand.
@@ -207,7 +211,22 @@ fn print(a: &PrintArgs) -> anyhow::Result<ExitCode> {
     }
     for (p, bytes) in &files {
         write_atomic(p, bytes, a.force)?;
-        println!("{}", p.display());
+        if !a.json {
+            println!("{}", p.display());
+        }
+    }
+    if a.json {
+        let v = serde_json::json!({
+            "files": files.iter().map(|(p, _)| p.display().to_string()).collect::<Vec<_>>(),
+            "family": family,
+            "ids": spec.ids,
+            "pages": layout.pages.len(),
+            "grid": [layout.grid.0, layout.grid.1],
+            "dot_radius_mm": spec.dot_radius_mm,
+            "scale_bar_mm": layout.scale_bar_mm,
+        });
+        println!("{}", serde_json::to_string_pretty(&v)?);
+        return Ok(ExitCode::SUCCESS);
     }
     eprintln!(
         "{} target(s) on {} page(s), {} x {} per page; print at 100 % (actual size) and check the {} mm scale bar",

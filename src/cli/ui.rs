@@ -4,6 +4,7 @@
 //! Colour only when the stream written to is a terminal and `NO_COLOR` is unset or empty
 //! (<https://no-color.org>); `--json` output is never coloured.
 
+use boresight::adjust::{IterationLog, IterationObserver};
 use std::io::IsTerminal;
 
 /// How a summary line is coloured.
@@ -65,4 +66,67 @@ pub struct Verbosity {
     pub quiet: bool,
     /// `-v` count: more detail (per-image lines, files written).
     pub verbose: u8,
+}
+
+/// A spinner on stderr that follows a running adjustment: iteration, cost, step and λ of the
+/// Levenberg–Marquardt log, fed through an [`IterationObserver`]. Hidden with `-q`, when stderr
+/// is not a terminal, and for `--json` runs.
+pub struct AdjustmentProgress {
+    bar: indicatif::ProgressBar,
+}
+
+impl AdjustmentProgress {
+    /// A spinner titled `what` (e.g. "Method 2 bundle"), hidden when `hidden` is true or stderr
+    /// is not a terminal.
+    pub fn new(what: &str, hidden: bool) -> Self {
+        let bar = if hidden || !std::io::stderr().is_terminal() {
+            indicatif::ProgressBar::hidden()
+        } else {
+            let b = indicatif::ProgressBar::new_spinner();
+            b.set_style(
+                indicatif::ProgressStyle::with_template(&format!(
+                    "{{spinner}} {what}: {{msg}} ({{elapsed}})"
+                ))
+                .unwrap_or_else(|_| indicatif::ProgressStyle::default_spinner()),
+            );
+            b.enable_steady_tick(std::time::Duration::from_millis(200));
+            b
+        };
+        Self { bar }
+    }
+
+    /// The observer to put in `SolverOptions::observer`.
+    pub fn observer(&self) -> IterationObserver {
+        let bar = self.bar.clone();
+        IterationObserver::new(move |it| bar.set_message(iteration_message(it)))
+    }
+
+    /// Removes the spinner.
+    pub fn finish(&self) {
+        self.bar.finish_and_clear();
+    }
+}
+
+impl Drop for AdjustmentProgress {
+    fn drop(&mut self) {
+        self.bar.finish_and_clear();
+    }
+}
+
+/// One line of an adjustment's progress, e.g. `iteration 3, cost 1.2340e3, decrease 5.6e1, λ 1.0e-4`.
+pub fn iteration_message(it: &IterationLog) -> String {
+    if it.iteration == 0 {
+        return format!("initial cost {:.4e}", it.cost);
+    }
+    format!(
+        "iteration {}, cost {:.4e}, {}, λ {:.1e}",
+        it.iteration,
+        it.cost,
+        if it.step_accepted {
+            format!("decrease {:.1e}", it.cost_change)
+        } else {
+            "step rejected".to_string()
+        },
+        it.lambda,
+    )
 }
