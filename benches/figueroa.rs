@@ -28,16 +28,16 @@ use std::process::Command;
 use std::time::Instant;
 
 use boresight::calib::board::{mrcal_board_points, read_mrcal_observations};
-use boresight::calib::{
-    calibrate, CalibrationInput, CalibrationOptions, ImageObservations, ModelFamily, ObjectPoint,
-    Observation, PointStatus,
-};
+use boresight::calib::{calibrate, CalibrationInput, CalibrationOptions, ModelFamily};
 use boresight::camera::compare::{compare, CompareOptions};
 use boresight::camera::io::{read_camera, ReadOptions};
 use boresight::camera::{AnyLens, Camera, OpenCv};
 
 const W: u32 = 6016;
 const H: u32 = 4016;
+
+#[path = "../tests/left_set.rs"]
+mod left_set;
 
 fn data(rel: &str) -> String {
     format!("{}/tests/data/{rel}", env!("CARGO_MANIFEST_DIR"))
@@ -319,42 +319,7 @@ fn python_startup(module: &str) -> Option<f64> {
 }
 
 fn left_input() -> CalibrationInput {
-    let corners = json("opencv_calib/left_corners.json");
-    let object_points: Vec<ObjectPoint> = (0..54u64)
-        .map(|k| ObjectPoint {
-            label: k,
-            xyz: [(k % 9) as f64, (k / 9) as f64, 0.0],
-            status: PointStatus::Fixed,
-        })
-        .collect();
-    let images = corners["images"]
-        .as_array()
-        .expect("images")
-        .iter()
-        .map(|im| ImageObservations {
-            name: im["name"].as_str().expect("name").to_string(),
-            observations: im["corners"]
-                .as_array()
-                .expect("corners")
-                .iter()
-                .enumerate()
-                .map(|(k, c)| Observation {
-                    label: k as u64,
-                    x_px: c[0].as_f64().expect("x"),
-                    y_px: c[1].as_f64().expect("y"),
-                    sigma_px: 1.0,
-                })
-                .collect(),
-        })
-        .collect();
-    CalibrationInput {
-        model: ModelFamily::OpenCv(5),
-        width_px: 640,
-        height_px: 480,
-        images,
-        object_points,
-        options: CalibrationOptions::default(),
-    }
+    left_set::left_set_input(1.0)
 }
 
 fn load_average() -> String {

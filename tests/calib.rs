@@ -27,53 +27,10 @@ fn param(out: &CalibrationOutput, name: &str) -> (f64, Option<f64>) {
 
 /// The chessboard input from the frozen OpenCV corners (`gen_left_corners.py`).
 fn opencv_left_input() -> (CalibrationInput, serde_json::Value) {
-    let corners: serde_json::Value = serde_json::from_str(
-        &std::fs::read_to_string(data("opencv_calib/left_corners.json")).expect("corners"),
+    (
+        super::left_set::left_set_input(1.0),
+        super::left_set::left_json("left_calibrate.json"),
     )
-    .expect("json");
-    let reference: serde_json::Value = serde_json::from_str(
-        &std::fs::read_to_string(data("opencv_calib/left_calibrate.json")).expect("calib"),
-    )
-    .expect("json");
-    let mut object_points = Vec::new();
-    for j in 0..6u64 {
-        for i in 0..9u64 {
-            object_points.push(ObjectPoint {
-                label: j * 9 + i,
-                xyz: [i as f64, j as f64, 0.0],
-                status: PointStatus::Fixed,
-            });
-        }
-    }
-    let images = corners["images"]
-        .as_array()
-        .expect("images")
-        .iter()
-        .map(|im| ImageObservations {
-            name: im["name"].as_str().expect("name").to_string(),
-            observations: im["corners"]
-                .as_array()
-                .expect("corners")
-                .iter()
-                .enumerate()
-                .map(|(k, c)| Observation {
-                    label: k as u64,
-                    x_px: c[0].as_f64().expect("x"),
-                    y_px: c[1].as_f64().expect("y"),
-                    sigma_px: 1.0,
-                })
-                .collect(),
-        })
-        .collect();
-    let input = CalibrationInput {
-        model: ModelFamily::OpenCv(5),
-        width_px: corners["meta"]["width"].as_u64().expect("w") as u32,
-        height_px: corners["meta"]["height"].as_u64().expect("h") as u32,
-        images,
-        object_points,
-        options: CalibrationOptions::default(),
-    };
-    (input, reference)
 }
 
 /// OpenCV 4.6 `calibrateCamera(flags = 0)` on its own 702 corners of left01..14.jpg: RMS

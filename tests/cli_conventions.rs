@@ -314,7 +314,12 @@ fn json_outputs_parse_with_the_documented_keys() {
     assert_eq!(v["output"], s(&conv));
     assert!(v["lost"].as_array().expect("lost").is_empty(), "{v}");
     let out = run(&["compare", s(&cam), s(&conv), "--json"]);
-    assert!(json_with(&out, &["max_px"])["max_px"].as_f64().expect("max") < 1e-6);
+    assert!(
+        json_with(&out, &["max_px"])["max_px"]
+            .as_f64()
+            .expect("max")
+            < 1e-6
+    );
 
     // export of the calibration, as JSON
     let exported = d.join("exported.yml");

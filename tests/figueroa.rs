@@ -283,54 +283,15 @@ fn warped_board_residual_jacobians_match_finite_differences() {
 /// equal those of the default solve, and correlations are listed among the intrinsics only.
 #[test]
 fn eliminating_poses_gives_the_same_solution_and_sigmas() {
-    use boresight::calib::{ImageObservations, ObjectPoint, Observation, PointStatus};
-    let corners: serde_json::Value = serde_json::from_str(
-        &std::fs::read_to_string(format!(
-            "{}/tests/data/opencv_calib/left_corners.json",
-            env!("CARGO_MANIFEST_DIR")
-        ))
-        .expect("corners"),
-    )
-    .expect("json");
-    let images: Vec<ImageObservations> = corners["images"]
-        .as_array()
-        .expect("images")
-        .iter()
-        .map(|im| ImageObservations {
-            name: im["name"].as_str().expect("name").to_string(),
-            observations: im["corners"]
-                .as_array()
-                .expect("corners")
-                .iter()
-                .enumerate()
-                .map(|(k, c)| Observation {
-                    label: k as u64,
-                    x_px: c[0].as_f64().expect("x"),
-                    y_px: c[1].as_f64().expect("y"),
-                    sigma_px: 0.2,
-                })
-                .collect(),
-        })
-        .collect();
-    let object_points: Vec<ObjectPoint> = (0..54u64)
-        .map(|k| ObjectPoint {
-            label: k,
-            xyz: [(k % 9) as f64, (k / 9) as f64, 0.0],
-            status: PointStatus::Fixed,
-        })
-        .collect();
+    let left = super::left_set::left_set_input(0.2);
     let run = |eliminate_poses: bool| {
         calibrate(&CalibrationInput {
-            model: ModelFamily::OpenCv(5),
-            width_px: 640,
-            height_px: 480,
-            images: images.clone(),
-            object_points: object_points.clone(),
             options: CalibrationOptions {
                 eliminate_poses,
                 correlation_threshold: 0.5,
                 ..CalibrationOptions::default()
             },
+            ..left.clone()
         })
         .expect("calibration")
     };

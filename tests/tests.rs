@@ -17,6 +17,7 @@ mod figueroa;
 mod geom;
 mod georef;
 mod label;
+mod left_set;
 mod montecarlo;
 #[cfg(feature = "opencv")]
 mod opencv_live;

@@ -195,38 +195,9 @@ pub fn data(rel: &str) -> std::path::PathBuf {
 /// The OpenCV left chessboard set (13 images, 9 × 6 corners, square 1): OpenCV 4.6's frozen
 /// `findChessboardCorners` + `cornerSubPix` corners, σ 1 px, model OpenCV 5 (`flags = 0`).
 pub fn opencv_left_input() -> CalibrationInput {
-    let corners: serde_json::Value = serde_json::from_str(
-        &std::fs::read_to_string(data("opencv_calib/left_corners.json")).expect("corners"),
-    )
-    .expect("json");
-    let images = corners["images"]
-        .as_array()
-        .expect("images")
-        .iter()
-        .map(|im| ImageObservations {
-            name: im["name"].as_str().expect("name").to_string(),
-            observations: im["corners"]
-                .as_array()
-                .expect("corners")
-                .iter()
-                .enumerate()
-                .map(|(k, c)| Observation {
-                    label: k as u64,
-                    x_px: c[0].as_f64().expect("x"),
-                    y_px: c[1].as_f64().expect("y"),
-                    sigma_px: 1.0,
-                })
-                .collect(),
-        })
-        .collect();
-    CalibrationInput {
-        model: ModelFamily::OpenCv(5),
-        width_px: 640,
-        height_px: 480,
-        images,
-        object_points: board_points(9, 6, 1.0),
-        options: CalibrationOptions::default(),
-    }
+    let mut input = super::left_set::left_set_input(1.0);
+    input.object_points = board_points(9, 6, 1.0);
+    input
 }
 
 /// Every point of an input, in image order: (object xyz, pixel) per image.
