@@ -30,6 +30,7 @@ use super::data::{
     PointRole, SensorSize, TrajectoryPoint,
 };
 use super::ReportError;
+use plotters::coord::types::RangedCoordf64;
 use plotters::coord::Shift;
 use plotters::prelude::*;
 use plotters::style::text_anchor::{HPos, Pos, VPos};
@@ -353,6 +354,39 @@ fn colour_bar<DB: DrawingBackend>(
     )
 }
 
+/// The chart type of every x–y figure.
+type XyChart<'a, DB> = ChartContext<'a, DB, Cartesian2d<RangedCoordf64, RangedCoordf64>>;
+
+/// An x–y chart on `body` with light grid, axes and (when `text`) the axis descriptions
+/// `desc` = (x, y); label area sizes `label_px` = (bottom, left).
+fn xy_chart<'a, DB: DrawingBackend>(
+    body: &DrawingArea<DB, Shift>,
+    label_px: (u32, u32),
+    x: std::ops::Range<f64>,
+    y: std::ops::Range<f64>,
+    desc: (&str, &str),
+    text: bool,
+) -> Result<XyChart<'a, DB>, DrawingAreaErrorKind<DB::ErrorType>> {
+    let mut chart = ChartBuilder::on(body)
+        .x_label_area_size(label_px.0)
+        .y_label_area_size(label_px.1)
+        .build_cartesian_2d(x, y)?;
+    let mut mesh = chart.configure_mesh();
+    mesh.light_line_style(TRANSPARENT)
+        .bold_line_style(GRID)
+        .axis_style(INK);
+    if text {
+        mesh.x_desc(desc.0)
+            .y_desc(desc.1)
+            .label_style(font(15.0))
+            .axis_desc_style(font(16.0));
+    } else {
+        mesh.x_labels(0).y_labels(0);
+    }
+    mesh.draw()?;
+    Ok(chart)
+}
+
 fn caption_text<DB: DrawingBackend>(
     root: &DrawingArea<DB, Shift>,
     text: bool,
@@ -454,23 +488,14 @@ impl Plot for ResidualMap<'_> {
         let ((x0, x1), (y0, y1)) = self.ranges();
         let (scale, scale_len, zmax) = self.scale();
         let body = root.margin(l.margin + l.caption, l.margin, l.margin, l.margin + l.right);
-        let mut chart = ChartBuilder::on(&body)
-            .x_label_area_size(l.bottom)
-            .y_label_area_size(l.left)
-            .build_cartesian_2d(x0..x1, y0..y1)?;
-        let mut mesh = chart.configure_mesh();
-        mesh.light_line_style(TRANSPARENT)
-            .bold_line_style(GRID)
-            .axis_style(INK);
-        if text {
-            mesh.x_desc("Easting (m)")
-                .y_desc("Northing (m)")
-                .label_style(font(15.0))
-                .axis_desc_style(font(16.0));
-        } else {
-            mesh.x_labels(0).y_labels(0);
-        }
-        mesh.draw()?;
+        let chart = xy_chart(
+            &body,
+            (l.bottom, l.left),
+            x0..x1,
+            y0..y1,
+            ("Easting (m)", "Northing (m)"),
+            text,
+        )?;
         let zr = if zmax > 0.0 { zmax } else { 1.0 };
         for p in &self.points {
             let c = diverging_dark(p.dz_m / zr);
@@ -1054,23 +1079,14 @@ impl Plot for DistortionPlot<'_> {
         }
         let pad = 0.06 * (hi - lo);
         let body = root.margin(46, 12, 12, 24);
-        let mut chart = ChartBuilder::on(&body)
-            .x_label_area_size(50)
-            .y_label_area_size(80)
-            .build_cartesian_2d(0.0..rmax * 1.02, (lo - pad)..(hi + pad))?;
-        let mut mesh = chart.configure_mesh();
-        mesh.light_line_style(TRANSPARENT)
-            .bold_line_style(GRID)
-            .axis_style(INK);
-        if text {
-            mesh.x_desc("Radius (px)")
-                .y_desc("Radial distortion (px)")
-                .label_style(font(15.0))
-                .axis_desc_style(font(16.0));
-        } else {
-            mesh.x_labels(0).y_labels(0);
-        }
-        mesh.draw()?;
+        let mut chart = xy_chart(
+            &body,
+            (50, 80),
+            0.0..rmax * 1.02,
+            (lo - pad)..(hi + pad),
+            ("Radius (px)", "Radial distortion (px)"),
+            text,
+        )?;
         let valid = self
             .curves
             .iter()
@@ -1287,23 +1303,14 @@ impl Plot for TrajectoryPlot<'_> {
             .chain(self.ground.iter().map(|g| (g.x_m, g.y_m)));
         let ((x0, x1), (y0, y1)) = equal_aspect_ranges(pts, l.plot_size(), 0.05);
         let body = root.margin(l.margin + l.caption, l.margin, l.margin, l.margin + l.right);
-        let mut chart = ChartBuilder::on(&body)
-            .x_label_area_size(l.bottom)
-            .y_label_area_size(l.left)
-            .build_cartesian_2d(x0..x1, y0..y1)?;
-        let mut mesh = chart.configure_mesh();
-        mesh.light_line_style(TRANSPARENT)
-            .bold_line_style(GRID)
-            .axis_style(INK);
-        if text {
-            mesh.x_desc("Easting (m)")
-                .y_desc("Northing (m)")
-                .label_style(font(15.0))
-                .axis_desc_style(font(16.0));
-        } else {
-            mesh.x_labels(0).y_labels(0);
-        }
-        mesh.draw()?;
+        let mut chart = xy_chart(
+            &body,
+            (l.bottom, l.left),
+            x0..x1,
+            y0..y1,
+            ("Easting (m)", "Northing (m)"),
+            text,
+        )?;
         let traj_c = RGBColor(120, 120, 120);
         if !self.trajectory.is_empty() {
             let s = chart.draw_series(LineSeries::new(
