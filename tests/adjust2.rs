@@ -857,31 +857,9 @@ fn degenerate_calibrations_name_the_cause() {
 // ---------------------------------------------------------------------------------------
 // `boresight calibrate-camera` on simulator datasets
 
-use serde_json::{json, Value};
+use super::cli_util::{path_str as ps, read_json, run_boresight as run_bin};
+use serde_json::json;
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
-
-fn run_bin(args: &[&str]) -> Output {
-    let out = Command::new(env!("CARGO_BIN_EXE_boresight"))
-        .args(args)
-        .output()
-        .expect("run boresight");
-    eprintln!(
-        "boresight {}: {:?}\n{}",
-        args.join(" "),
-        out.status,
-        String::from_utf8_lossy(&out.stderr)
-    );
-    out
-}
-
-fn ps(p: &Path) -> &str {
-    p.to_str().expect("utf-8 path")
-}
-
-fn read_json(p: &Path) -> Value {
-    serde_json::from_str(&std::fs::read_to_string(p).expect("file")).expect("json")
-}
 
 /// `boresight simulate terrestrial --no-render` into `dir`, then obs.json: the true
 /// projections plus N(0, σ²) noise; `empty_image` clears one image's targets.

@@ -6,35 +6,13 @@
 //! within 4σ, the σ against the actual errors, the outputs are loaded back, and overwrite
 //! protection and a malformed observations file are checked.
 
+use super::cli_util::{path_str as s, read_json, run_boresight as run};
 use boresight::camera::io::{read_camera, ReadOptions};
 use boresight::camera::LensModel;
 use boresight::sim::rng::Rng;
 use serde_json::{json, Value};
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
-
-fn bin() -> Command {
-    Command::new(env!("CARGO_BIN_EXE_boresight"))
-}
-
-fn run(args: &[&str]) -> Output {
-    let out = bin().args(args).output().expect("run boresight");
-    eprintln!(
-        "boresight {}: {:?}\n{}",
-        args.join(" "),
-        out.status,
-        String::from_utf8_lossy(&out.stderr)
-    );
-    out
-}
-
-fn s(p: &Path) -> &str {
-    p.to_str().expect("utf-8 path")
-}
-
-fn read_json(p: &Path) -> Value {
-    serde_json::from_str(&std::fs::read_to_string(p).expect("file")).expect("json")
-}
+use std::process::Output;
 
 /// Simulates a small terrestrial dataset (no images) into `dir` and writes `obs.json`: the
 /// true projections plus N(0, σ²) noise per coordinate. Returns the observations path.

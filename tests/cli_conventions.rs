@@ -3,30 +3,12 @@
 //! with the documented keys; exit codes 0 / 1 / 2 as documented; no colour when stdout is not
 //! a terminal.
 
+use super::cli_util::{path_str as s, run_boresight as run};
 use boresight::camera::io::{write_camera, CameraFormat, WriteOptions};
 use boresight::camera::{AnyLens, Camera, OpenCv};
 use serde_json::{json, Value};
 use std::path::Path;
-use std::process::{Command, Output};
-
-fn run(args: &[&str]) -> Output {
-    let out = Command::new(env!("CARGO_BIN_EXE_boresight"))
-        .args(args)
-        .env_remove("NO_COLOR")
-        .output()
-        .expect("run boresight");
-    eprintln!(
-        "boresight {}: {:?}\n{}",
-        args.join(" "),
-        out.status,
-        String::from_utf8_lossy(&out.stderr)
-    );
-    out
-}
-
-fn s(p: &Path) -> &str {
-    p.to_str().expect("utf-8 path")
-}
+use std::process::Output;
 
 /// Parses stdout as one JSON document and checks it has `keys`.
 fn json_with(out: &Output, keys: &[&str]) -> Value {

@@ -2,35 +2,12 @@
 //! targets on real images, bit depths and colour, per-file errors, shards and merging, EXIF,
 //! overwrite protection.
 
+use super::cli_util::{path_str as s, run_detect as run};
 use serde_json::Value;
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
-
-fn bin() -> Command {
-    Command::new(env!("CARGO_BIN_EXE_boresight"))
-}
 
 fn repo(rel: &str) -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join(rel)
-}
-
-fn run(args: &[&str]) -> Output {
-    let out = bin()
-        .arg("detect")
-        .args(args)
-        .output()
-        .expect("run boresight");
-    eprintln!(
-        "boresight detect {}: {:?}\n{}",
-        args.join(" "),
-        out.status,
-        String::from_utf8_lossy(&out.stderr)
-    );
-    out
-}
-
-fn s(p: &Path) -> &str {
-    p.to_str().expect("utf-8 path")
 }
 
 fn read_json(p: &Path) -> Value {

@@ -857,20 +857,7 @@ fn labelling_and_ground_marks_extend_the_json_contract() {
 
 // ---------------------------------------------------------------- command line
 
-fn detect_cli(args: &[&str]) -> std::process::Output {
-    let out = std::process::Command::new(env!("CARGO_BIN_EXE_boresight"))
-        .arg("detect")
-        .args(args)
-        .output()
-        .expect("run boresight");
-    eprintln!(
-        "boresight detect {}: {:?}\n{}",
-        args.join(" "),
-        out.status,
-        String::from_utf8_lossy(&out.stderr)
-    );
-    out
-}
+use super::cli_util::run_detect as detect_cli;
 
 fn write_camera_yaml(path: &std::path::Path, lens: &AnyLens, w: u32, h: u32) {
     use boresight::camera::io::{write_camera, CameraFormat, WriteOptions};

@@ -9,6 +9,7 @@ mod camera_io;
 mod camera_models;
 mod capi;
 mod cli_conventions;
+mod cli_util;
 mod compare;
 mod detacc;
 mod detect;

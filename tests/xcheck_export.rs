@@ -6,6 +6,7 @@
 //! existing output is kept without `--force`; a rig needs `--camera-id`; an old
 //! `calibration.json` without its `camera` key is rebuilt from the intrinsics.
 
+use super::cli_util::{path_str as s, run_boresight as run};
 use super::xcheck_data::{board_points, views, Scene};
 use boresight::calib::result::{CalibrationMethod, RigCalibration, SystemCalibration};
 use boresight::camera::io::{read_camera, read_camera_as, CameraFormat, ReadOptions};
@@ -15,24 +16,6 @@ use nalgebra::{Matrix3, Vector3};
 use serde_json::{json, Value};
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
-
-fn run(args: &[&str]) -> Output {
-    let out = Command::new(env!("CARGO_BIN_EXE_boresight"))
-        .args(args)
-        .output()
-        .expect("run boresight");
-    eprintln!(
-        "boresight {}: {:?}\n{}",
-        args.join(" "),
-        out.status,
-        String::from_utf8_lossy(&out.stderr)
-    );
-    out
-}
-
-fn s(p: &Path) -> &str {
-    p.to_str().expect("utf-8 path")
-}
 
 fn truth() -> AnyLens {
     AnyLens::OpenCv(
