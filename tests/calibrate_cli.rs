@@ -473,3 +473,74 @@ fn fisheye_and_brown_fraser_models_fit_and_formats_that_cannot_hold_them_are_ski
     assert_eq!(r.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&r.stderr).contains("--pixel-pitch-mm"));
 }
+
+/// `--data-snooping`: three observations given gross errors (4–6 px against σ 0.1 px) are
+/// rejected — exactly those, listed with their image and label in calibration.json and the
+/// report — and the RMS returns to the noise level; without snooping they stay in.
+#[test]
+fn data_snooping_rejects_the_injected_blunders() {
+    let dir = tempfile::tempdir().expect("tmp");
+    let d = dir.path();
+    let obs = simulated(d, 8, 0.1, 31);
+    let mut doc = read_json(&obs);
+    let mut blunders = Vec::new();
+    for (i, (dx, dy)) in [(1usize, (5.0, 0.0)), (4, (0.0, -4.0)), (6, (3.5, 3.5))] {
+        let im = &mut doc["images"][i];
+        let path = im["path"].as_str().expect("path").to_string();
+        let t = &mut im["targets"][3];
+        t["x"] = json!(t["x"].as_f64().expect("x") + dx);
+        t["y"] = json!(t["y"].as_f64().expect("y") + dy);
+        blunders.push((path, t["id"].as_u64().expect("id")));
+    }
+    std::fs::write(&obs, serde_json::to_string(&doc).expect("ser")).expect("write");
+    let cage = d.join("cage.toml");
+
+    let plain = calibrate(&obs, &cage, &d.join("plain"), &["--json"]);
+    assert!(plain.status.success());
+    let plain: Value = serde_json::from_slice(&plain.stdout).expect("json");
+    assert!(plain["rejected"].as_array().expect("rejected").is_empty());
+
+    let snooped = calibrate(
+        &obs,
+        &cage,
+        &d.join("snooped"),
+        &["--data-snooping", "--json"],
+    );
+    assert!(snooped.status.success());
+    let v: Value = serde_json::from_slice(&snooped.stdout).expect("json");
+    let got: Vec<(String, u64, f64)> = v["rejected"]
+        .as_array()
+        .expect("rejected")
+        .iter()
+        .map(|r| {
+            assert_eq!(r["kind"], "image point");
+            (
+                r["image"].as_str().expect("image").to_string(),
+                r["label"].as_u64().expect("label"),
+                r["w"].as_f64().expect("w").abs(),
+            )
+        })
+        .collect();
+    // The blunders are rejected first (largest |w|); Baarda's test at α0 = 0.001 per
+    // component may then reject a few good observations out of the ~600 tested, but only
+    // from the noise tail (|w| < 4.5 has probability 1 − 7e-6 per component).
+    assert!(got.len() >= 3, "{got:?}");
+    let mut first: Vec<(String, u64)> = got[..3].iter().map(|g| (g.0.clone(), g.1)).collect();
+    first.sort();
+    blunders.sort();
+    assert_eq!(first, blunders, "{got:?}");
+    assert!(got[..3].iter().all(|g| g.2 > 10.0), "{got:?}");
+    assert!(
+        got.len() <= 6 && got[3..].iter().all(|g| g.2 > 3.29 && g.2 < 4.5),
+        "{got:?}"
+    );
+    let (rms_plain, rms) = (
+        plain["rms_reprojection_px"].as_f64().expect("rms"),
+        v["rms_reprojection_px"].as_f64().expect("rms"),
+    );
+    assert!(rms < 0.16 && rms_plain > 2.0 * rms, "{rms_plain} → {rms}");
+    assert!((v["sigma0"].as_f64().expect("σ0") - 1.0).abs() < 0.2);
+    let page = std::fs::read_to_string(d.join("snooped/report.html")).expect("report");
+    assert!(page.contains("Rejected observations") && page.contains(&blunders[0].0));
+    assert!(d.join("snooped/tables/rejected.csv").is_file());
+}

@@ -207,6 +207,14 @@ fn synthetic(seed: u64) -> ReportData {
         correlation: Some(CorrelationMatrix { names, values }),
         trajectory,
         exposures,
+        rejected: vec![boresight::report::RejectedObservation {
+            kind: "image point".into(),
+            image: Some("img_0003.png".into()),
+            label: Some("17".into()),
+            w: 6.25,
+            redundancy_number: 0.61,
+            residual_px: Some([2.5, -1.0]),
+        }],
     }
 }
 
@@ -594,6 +602,9 @@ fn html_is_self_contained_and_escaped() {
     assert_eq!(page.matches("<figure class=\"fig\"").count(), 8);
     assert!(page.contains("1.021") && page.contains("0.287 px") && page.contains("converged"));
     assert!(page.contains("Statistics of Check Point Residuals for Model # 7-8"));
+    // The data-snooping rejections are listed.
+    assert!(page.contains("<section id=\"rejected\">") && page.contains("img_0003.png"));
+    assert!(page.contains("<td>6.25</td><td>0.610</td><td>(2.500, -1.000)</td>"));
     // PNG embedding: data URIs that decode to the figures' PNGs.
     let options = ReportOptions {
         embed: Embed::Png,
@@ -663,10 +674,16 @@ fn write_report_refuses_to_overwrite_without_force() {
         "tables/checkpoint_stats.csv",
         "tables/checkpoint_stats.md",
         "tables/image_rms.csv",
+        "tables/rejected.csv",
     ] {
         assert!(dir.path().join(name).is_file(), "{name}");
     }
-    assert_eq!(written.len(), 1 + 16 + 4 + 3 + 1);
+    let rejected = std::fs::read_to_string(dir.path().join("tables/rejected.csv")).unwrap();
+    assert_eq!(
+        rejected.lines().nth(1),
+        Some("1,image point,img_0003.png,17,6.25,0.61,2.5,-1")
+    );
+    assert_eq!(written.len(), 1 + 16 + 4 + 3 + 1 + 1);
     let err = write_report(dir.path(), &data, &ReportOptions::default(), false).unwrap_err();
     assert!(matches!(err, ReportError::Output(_)), "{err}");
     write_report(dir.path(), &data, &ReportOptions::default(), true).unwrap();

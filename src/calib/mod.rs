@@ -109,5 +109,5 @@ pub use selfcal::{
     calibrate, lens_from_pinhole, resect, BoardWarpEstimate, CalibrationInput, CalibrationOptions,
     CalibrationOutput, ImageObservations, ImagePose, IntrinsicsPoseCovariance, ModelFamily,
     NamedCorrelation, ObjectPoint, Observation, ParamEstimate, PointResidual, PointStatus,
-    Resection, ResidualSpace,
+    RejectedObservation, Resection, ResidualSpace,
 };

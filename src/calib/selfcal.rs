@@ -15,8 +15,8 @@ use super::init::{
 use super::residual::{CorrectedReprojection, Reprojection, WarpedBoardReprojection};
 use crate::adjust::Residual;
 use crate::adjust::{
-    solve, statistics, AdjustError, BlockId, Loss, Problem, Sigma, SolverOptions,
-    StatisticsOptions, Summary,
+    data_snooping, solve, statistics, AdjustError, BlockId, Loss, Problem, ResidualId, Sigma,
+    SnoopingOptions, SolverOptions, StatisticsOptions, Summary,
 };
 use crate::camera::{AnyLens, BrownFraser, Camera, KannalaBrandt, LensModel, OpenCv, Pinhole};
 use crate::geom::{angle_axis_from_rotation, rotation_from_angle_axis};
@@ -131,6 +131,13 @@ pub struct CalibrationOptions {
     /// only among the intrinsics and the warp (not with pose parameters). Ignored when
     /// adjustable (weighted or unknown) object points are observed. Default false.
     pub eliminate_poses: bool,
+    /// Baarda data snooping: after the solve, the observation (image point or control-point
+    /// prior) with the largest standardised residual |w| = |v|/(σ·√r) above this critical
+    /// value is rejected and the bundle re-solved, until none is left
+    /// ([`crate::adjust::data_snooping`], a-priori σ0 = 1; 3.29 is α0 = 0.001 two-sided).
+    /// The rejected observations are listed in [`CalibrationOutput::rejected`] and left out
+    /// of the RMS and residuals. `None` (default): no snooping.
+    pub data_snooping: Option<f64>,
 }
 
 impl Default for CalibrationOptions {
@@ -151,6 +158,7 @@ impl Default for CalibrationOptions {
             residual_space: ResidualSpace::Image,
             board_warp: false,
             eliminate_poses: false,
+            data_snooping: None,
         }
     }
 }
@@ -214,9 +222,9 @@ pub struct ImagePose {
 pub struct PointResidual {
     /// Object point label.
     pub label: u64,
-    /// Residual in x, px.
+    /// Residual in x, px: projected − measured.
     pub ex_px: f64,
-    /// Residual in y, px.
+    /// Residual in y, px: projected − measured.
     pub ey_px: f64,
 }
 
@@ -278,12 +286,33 @@ pub struct CalibrationOutput {
     pub per_image_rms_px: Vec<f64>,
     /// Per-image residuals.
     pub residuals: Vec<Vec<PointResidual>>,
+    /// Observations rejected by data snooping ([`CalibrationOptions::data_snooping`]), in
+    /// rejection order; empty without snooping.
+    pub rejected: Vec<RejectedObservation>,
     /// The bundle's solver summary.
     pub summary: Summary,
     /// Covariance of the intrinsics and poses (not serialised: its size grows with the
     /// square of the image count).
     #[serde(skip)]
     pub covariance: IntrinsicsPoseCovariance,
+}
+
+/// An observation rejected by Baarda's data snooping.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct RejectedObservation {
+    /// What was rejected: `"image point"` or `"control point"` (an object-point prior).
+    pub kind: &'static str,
+    /// The image (its name), for an image point.
+    pub image: Option<String>,
+    /// The point label.
+    pub label: u64,
+    /// The standardised residual w of its worst component when it was rejected.
+    pub w: f64,
+    /// That component's redundancy number r (0 … 1).
+    pub redundancy_number: f64,
+    /// Its residual in the final solution (projected − measured, px, as
+    /// [`PointResidual`]), for an image point.
+    pub residual_px: Option<[f64; 2]>,
 }
 
 fn finite(field: impl Fn() -> String, v: f64) -> Result<(), CalibError> {
@@ -995,13 +1024,17 @@ pub fn calibrate(input: &CalibrationInput) -> Result<CalibrationOutput, CalibErr
         })
         .collect();
     let mut point_blocks: BTreeMap<u64, BlockId> = BTreeMap::new();
+    // Which observation each residual block is: (image index or None for a control-point
+    // prior, point label); for the data-snooping report.
+    let mut observation_of: HashMap<ResidualId, (Option<usize>, u64)> = HashMap::new();
     for p in &input.object_points {
         let Some(x) = xyz.get(&p.label) else { continue };
         match p.status {
             PointStatus::Fixed => {}
             PointStatus::Weighted { sigma } => {
                 let b = pr.add_point_block(vec![x.x, x.y, x.z]);
-                pr.add_prior(b, &[0, 1, 2], &p.xyz, &sigma)?;
+                let rid = pr.add_prior(b, &[0, 1, 2], &p.xyz, &sigma)?;
+                observation_of.insert(rid, (None, p.label));
                 point_blocks.insert(p.label, b);
             }
             PointStatus::Unknown => {
@@ -1033,7 +1066,7 @@ pub fn calibrate(input: &CalibrationInput) -> Result<CalibrationOutput, CalibErr
         None
     };
     let mut n_points = 0usize;
-    for (obs, &pb) in prep.obs.iter().zip(&pbs) {
+    for (i, (obs, &pb)) in prep.obs.iter().zip(&pbs).enumerate() {
         for o in obs {
             n_points += 1;
             let q = [o.x_px, o.y_px];
@@ -1061,10 +1094,29 @@ pub fn calibrate(input: &CalibrationInput) -> Result<CalibrationOutput, CalibErr
                 (true, Some(b)) => vec![ib, pb, b],
                 (true, None) => vec![ib, pb],
             };
-            pr.add_boxed_residual(func, &blocks, Sigma::Uniform(o.sigma_px), opts.loss)?;
+            let rid =
+                pr.add_boxed_residual(func, &blocks, Sigma::Uniform(o.sigma_px), opts.loss)?;
+            observation_of.insert(rid, (Some(i), o.label));
         }
     }
-    let sol = solve(&mut pr, &opts.solver)?;
+    let (sol, rejections) = match opts.data_snooping {
+        None => (solve(&mut pr, &opts.solver)?, Vec::new()),
+        Some(critical_value) => {
+            let report = data_snooping(
+                &mut pr,
+                &SnoopingOptions {
+                    critical_value,
+                    solver: opts.solver.clone(),
+                    ..SnoopingOptions::default()
+                },
+            )?;
+            (report.solution, report.rejected)
+        }
+    };
+    let rejected_ids: HashMap<(Option<usize>, u64), &crate::adjust::Rejection> = rejections
+        .iter()
+        .filter_map(|r| observation_of.get(&r.residual).map(|&k| (k, r)))
+        .collect();
     // Names of the non-point parameters (and of point coordinates, for diagnoses).
     let pose_names = ["r_x", "r_y", "r_z", "t_x", "t_y", "t_z"];
     let label_of: HashMap<BlockId, u64> = point_blocks.iter().map(|(l, b)| (*b, *l)).collect();
@@ -1225,12 +1277,15 @@ pub fn calibrate(input: &CalibrationInput) -> Result<CalibrationOutput, CalibErr
     let mut residuals = Vec::with_capacity(pbs.len());
     let mut per_image_rms_px = Vec::with_capacity(pbs.len());
     let mut total = 0.0;
+    let mut n_used = 0usize;
+    let mut rejected_residual_px: HashMap<(Option<usize>, u64), [f64; 2]> = HashMap::new();
     for (i, obs) in prep.obs.iter().enumerate() {
         let v = &out_poses[i];
         let r = rotation_from_angle_axis(&v3(v.rvec_rad));
         let t = v3(v.t);
         let mut res = Vec::with_capacity(obs.len());
         let mut ss = 0.0;
+        let mut n_image = 0usize;
         for o in obs {
             let x = object_points
                 .get(&o.label)
@@ -1246,6 +1301,11 @@ pub fn calibrate(input: &CalibrationInput) -> Result<CalibrationOutput, CalibErr
                     ),
                 })?;
             let (ex, ey) = (q.x - o.x_px, q.y - o.y_px);
+            if rejected_ids.contains_key(&(Some(i), o.label)) {
+                rejected_residual_px.insert((Some(i), o.label), [ex, ey]);
+                continue;
+            }
+            n_image += 1;
             ss += ex * ex + ey * ey;
             res.push(PointResidual {
                 label: o.label,
@@ -1254,14 +1314,34 @@ pub fn calibrate(input: &CalibrationInput) -> Result<CalibrationOutput, CalibErr
             });
         }
         total += ss;
-        per_image_rms_px.push(if obs.is_empty() {
+        n_used += n_image;
+        per_image_rms_px.push(if n_image == 0 {
             0.0
         } else {
-            (ss / obs.len() as f64).sqrt()
+            (ss / n_image as f64).sqrt()
         });
         residuals.push(res);
     }
-    let rms_reprojection_px = (total / n_points.max(1) as f64).sqrt();
+    debug_assert!(n_used + rejected_residual_px.len() == n_points);
+    let rms_reprojection_px = (total / n_used.max(1) as f64).sqrt();
+    let rejected = rejections
+        .iter()
+        .filter_map(|r| {
+            let &(image, label) = observation_of.get(&r.residual)?;
+            Some(RejectedObservation {
+                kind: if image.is_some() {
+                    "image point"
+                } else {
+                    "control point"
+                },
+                image: image.and_then(|i| input.images.get(i).map(|im| im.name.clone())),
+                label,
+                w: r.w,
+                redundancy_number: r.redundancy_number,
+                residual_px: rejected_residual_px.get(&(image, label)).copied(),
+            })
+        })
+        .collect();
     finite(|| "rms_reprojection_px".into(), rms_reprojection_px)?;
     Ok(CalibrationOutput {
         camera: Camera {
@@ -1280,6 +1360,7 @@ pub fn calibrate(input: &CalibrationInput) -> Result<CalibrationOutput, CalibErr
         redundancy: stats.redundancy,
         per_image_rms_px,
         residuals,
+        rejected,
         summary: sol.summary,
         covariance,
     })

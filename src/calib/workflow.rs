@@ -497,6 +497,8 @@ pub struct CalibrationSummary {
     pub input: InputStats,
     /// Solver summary.
     pub solver: SolverJson,
+    /// Observations rejected by data snooping (`--data-snooping`), in rejection order.
+    pub rejected: Vec<super::RejectedObservation>,
     /// mrcal-style projection uncertainty over the imager ([`super::uncertainty`]): at
     /// infinity and at the median working distance. Empty when it cannot be computed.
     pub projection_uncertainty: Vec<ProjectionUncertaintyJson>,
@@ -679,6 +681,7 @@ pub fn calibration_summary(
             num_residuals: s.num_residuals,
             total_time_s: s.total_time_s,
         },
+        rejected: output.rejected.clone(),
         projection_uncertainty: projection_uncertainty_summary(input, output),
         conventions: "pixels: OpenCV (centre of the top-left pixel is (0,0)); residuals projected - observed; poses cam_from_world, p_cam = R(rvec) p_cage + t, camera x right, y down, z forward; sigma a-posteriori (sigma0-scaled)",
     }
@@ -854,6 +857,18 @@ pub fn report_data(
             .into_iter()
             .collect(),
         correlation: intrinsic_correlations(output),
+        rejected: output
+            .rejected
+            .iter()
+            .map(|r| crate::report::RejectedObservation {
+                kind: r.kind.to_string(),
+                image: r.image.clone(),
+                label: Some(r.label.to_string()),
+                w: r.w,
+                redundancy_number: r.redundancy_number,
+                residual_px: r.residual_px,
+            })
+            .collect(),
         ..ReportData::default()
     }
 }

@@ -81,6 +81,12 @@ pub struct CalibrateArgs {
     /// Correlations with |ρ| above this are listed in calibration.json.
     #[arg(long, default_value_t = 0.9)]
     pub correlation_threshold: f64,
+    /// Baarda data snooping: reject the observation with the largest standardised residual
+    /// |w| above this critical value (3.29 = α0 0.001, two-sided) and re-solve, until none is
+    /// left; the rejected ones are listed in calibration.json and the report. Give the flag
+    /// alone for 3.29.
+    #[arg(long, value_name = "W", num_args = 0..=1, default_missing_value = "3.29")]
+    pub data_snooping: Option<f64>,
     /// Iteration limit of the bundle (a solve that hits it is reported as not converged,
     /// exit code 1, and its last state is written).
     #[arg(long, default_value_t = 200)]
@@ -149,6 +155,7 @@ pub fn run(a: CalibrateArgs, quiet: bool) -> anyhow::Result<ExitCode> {
     let mut options = CalibrationOptions {
         fixed_params: a.fix.iter().map(|s| s.trim().to_string()).collect(),
         correlation_threshold: a.correlation_threshold,
+        data_snooping: a.data_snooping,
         ..CalibrationOptions::default()
     };
     options.solver.max_iterations = a.max_iterations;

@@ -74,6 +74,30 @@ pub struct ReportData {
     /// Camera exposure stations.
     #[serde(default)]
     pub exposures: Vec<ExposureStation>,
+    /// Observations rejected by data snooping (Baarda's w-test), in rejection order.
+    #[serde(default)]
+    pub rejected: Vec<RejectedObservation>,
+}
+
+/// One observation rejected by data snooping.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RejectedObservation {
+    /// What it was: `image point`, `control point`, `POS position`, …
+    pub kind: String,
+    /// The image, for an image observation.
+    #[serde(default)]
+    pub image: Option<String>,
+    /// The point label, where there is one.
+    #[serde(default)]
+    pub label: Option<String>,
+    /// Standardised residual w when it was rejected.
+    pub w: f64,
+    /// Redundancy number of its worst component (0 … 1).
+    pub redundancy_number: f64,
+    /// Its residual in the final solution (projected − measured, px), for an image point.
+    #[serde(default)]
+    pub residual_px: Option<[f64; 2]>,
 }
 
 /// The summary of the adjustment shown at the top of the report. Every item is optional.

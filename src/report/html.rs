@@ -340,6 +340,26 @@ pub fn render_with(
         }
         sections.push(("images", "Image residuals and coverage", s));
     }
+    if !data.rejected.is_empty() {
+        let mut s = String::from("<table class=\"images\"><caption>Rejected by data snooping (Baarda's w-test), in rejection order; left out of the solution and the statistics</caption><thead><tr><th>#</th><th>Kind</th><th>Image</th><th>Label</th><th>w</th><th>r</th><th>Residual (px)</th></tr></thead><tbody>");
+        for (k, r) in data.rejected.iter().enumerate() {
+            let res = r
+                .residual_px
+                .map_or_else(String::new, |e| format!("({:.3}, {:.3})", e[0], e[1]));
+            let _ = write!(
+                s,
+                "<tr><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{:.2}</td><td>{:.3}</td><td>{res}</td></tr>",
+                k + 1,
+                escape(&r.kind),
+                escape(r.image.as_deref().unwrap_or("")),
+                escape(r.label.as_deref().unwrap_or("")),
+                r.w,
+                r.redundancy_number
+            );
+        }
+        s.push_str("</tbody></table>\n");
+        sections.push(("rejected", "Rejected observations", s));
+    }
     if let Some(f) = fig("distortion") {
         sections.push(("distortion", "Distortion", figure_html(f, options.embed)));
     }

@@ -36,8 +36,8 @@ pub mod table;
 
 pub use data::{
     CheckpointResidual, CorrelationMatrix, DistortionCurve, DistortionSample, ExposureStation,
-    ImageResidual, ParameterEstimate, PointRole, ReportData, SensorSize, Summary, SummaryItem,
-    TrajectoryPoint,
+    ImageResidual, ParameterEstimate, PointRole, RejectedObservation, ReportData, SensorSize,
+    Summary, SummaryItem, TrajectoryPoint,
 };
 
 use crate::io_util::{write_atomic, OutputError};
@@ -408,6 +408,31 @@ pub fn write_report(
             csv.push_str(&format!("{name},{n},{rms}\n"));
         }
         files.push((dir.join("tables").join("image_rms.csv"), csv.into_bytes()));
+    }
+    if !data.rejected.is_empty() {
+        let q = |x: &str| {
+            if x.contains([',', '"', '\n']) {
+                format!("\"{}\"", x.replace('"', "\"\""))
+            } else {
+                x.to_string()
+            }
+        };
+        let mut csv = String::from("order,kind,image,label,w,redundancy_number,ex_px,ey_px\n");
+        for (k, r) in data.rejected.iter().enumerate() {
+            let (ex, ey) = r.residual_px.map_or((String::new(), String::new()), |e| {
+                (e[0].to_string(), e[1].to_string())
+            });
+            csv.push_str(&format!(
+                "{},{},{},{},{},{},{ex},{ey}\n",
+                k + 1,
+                q(&r.kind),
+                q(r.image.as_deref().unwrap_or("")),
+                q(r.label.as_deref().unwrap_or("")),
+                r.w,
+                r.redundancy_number
+            ));
+        }
+        files.push((dir.join("tables").join("rejected.csv"), csv.into_bytes()));
     }
     if !force {
         if let Some((p, _)) = files.iter().find(|(p, _)| p.exists()) {

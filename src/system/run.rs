@@ -347,5 +347,6 @@ pub fn report_data(
         correlation: None,
         trajectory,
         exposures,
+        rejected: Vec::new(),
     }
 }
