@@ -207,3 +207,88 @@ fn two_step_recovers_the_truth_from_exact_data_and_is_honest_with_noise() {
     }
     assert!(r[0].effective_images <= c.images.len() as f64);
 }
+
+/// Method 2 with `data_snooping`: image points given gross errors (2–3 px against σ 0.05 px)
+/// are rejected first and listed with image and label, the POS observations are not
+/// tested, and the mount stays within its σ of the truth; without snooping the blunders
+/// pull σ0 well above 1 (1.7 here).
+#[test]
+fn integrated_data_snooping_rejects_injected_blunders() {
+    let mut c = terrestrial(true, 5);
+    perturbed(&mut c);
+    let mut blunders = Vec::new();
+    for (i, (dx, dy)) in [(2usize, (2.0, 0.0)), (9, (0.0, -3.0)), (17, (2.0, 2.0))] {
+        let img = &mut c.images[i];
+        let q = &mut img.points[5];
+        q.x_px += dx;
+        q.y_px += dy;
+        blunders.push((img.name.clone(), q.label));
+    }
+    blunders.sort();
+    let opts = |snoop: Option<f64>| SystemOptions {
+        pos_correlation_time_s: c.pos_correlation_time_s,
+        data_snooping: snoop,
+        ..SystemOptions::default()
+    };
+    let run = |o: &SystemOptions| {
+        integrated(
+            &c.frame,
+            std::slice::from_ref(&c.camera),
+            &c.images,
+            &c.points,
+            o,
+        )
+        .unwrap()
+    };
+    let plain = run(&opts(None));
+    assert!(plain.rejected.is_empty());
+    assert!(plain.sigma0 > 1.4, "σ0 with blunders {}", plain.sigma0);
+    let r = run(&opts(Some(3.29)));
+    assert!(r.rejected.len() >= 3, "{:?}", r.rejected);
+    let mut first: Vec<(String, u64)> = r.rejected[..3]
+        .iter()
+        .map(|x| (x.image.clone().unwrap(), x.label))
+        .collect();
+    first.sort();
+    assert_eq!(first, blunders, "{:?}", r.rejected);
+    // Baarda's test at α0 = 0.001 per component also rejects about 0.1 % of the good
+    // observations, all from the noise tail (|w| < 4.5: probability 1 − 7e-6 each).
+    for x in &r.rejected[3..] {
+        assert!(
+            x.w.abs() < 4.5,
+            "a good observation rejected with w = {}",
+            x.w
+        );
+    }
+    let components: usize = 2 * r
+        .images
+        .iter()
+        .map(|im| im.residuals_px.len())
+        .sum::<usize>();
+    let expected = 0.001 * components as f64;
+    assert!(
+        ((r.rejected.len() - 3) as f64) < 3.0 * expected + 3.0,
+        "{} false alarms, {expected:.1} expected",
+        r.rejected.len() - 3
+    );
+    for x in &r.rejected[..3] {
+        let e = x.residual_px.expect("final residual");
+        assert!(e[0].hypot(e[1]) > 1.5, "{x:?}");
+    }
+    // The rejected observations are out of the residual lists.
+    for (name, label) in &blunders {
+        let img = r.images.iter().find(|im| &im.name == name).unwrap();
+        assert!(img.residuals_px.iter().all(|(l, _)| l != label));
+    }
+    assert!(r.sigma0 > 0.7 && r.sigma0 < 1.3, "σ0 {}", r.sigma0);
+    let cal = &r.calibrations[0];
+    let sig = cal.sigma().unwrap();
+    let e = mount_errors(&c, cal);
+    for k in 0..6 {
+        assert!(
+            (e[k] / sig[k]).abs() < 4.5,
+            "component {k}: {} σ",
+            e[k] / sig[k]
+        );
+    }
+}

@@ -830,6 +830,9 @@ pub struct SnoopingOptions {
     pub min_redundancy: f64,
     /// Solver options for each re-solve.
     pub solver: SolverOptions,
+    /// Test only these residual blocks (e.g. the image observations, not the POS chain);
+    /// `None` (default): every residual block.
+    pub only: Option<std::collections::BTreeSet<ResidualId>>,
 }
 
 impl Default for SnoopingOptions {
@@ -840,6 +843,7 @@ impl Default for SnoopingOptions {
             max_rejections: 100,
             min_redundancy: 1e-3,
             solver: SolverOptions::default(),
+            only: None,
         }
     }
 }
@@ -896,6 +900,9 @@ pub fn data_snooping(
         };
         let mut best: Option<Rejection> = None;
         for (rid, reds) in &statistics.redundancy_numbers {
+            if o.only.as_ref().is_some_and(|set| !set.contains(rid)) {
+                continue;
+            }
             let Some(v) = problem.whitened_residual(*rid) else {
                 continue;
             };

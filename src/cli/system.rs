@@ -323,6 +323,12 @@ pub fn run_calibrate(a: &CalibrateArgs, quiet: bool) -> anyhow::Result<ExitCode>
                 for w in &r.warnings {
                     println!("  warning: {w}");
                 }
+                if !r.rejected.is_empty() {
+                    println!(
+                        "  data snooping rejected {} image observation(s) (|w| > 3.29; listed in details.json, the report and tables/rejected.csv)",
+                        r.rejected.len()
+                    );
+                }
             }
             print!("{}", tables_to_text(&tables, 4));
             println!("  wrote {} files to {}", files.len(), dir.display());

@@ -11,10 +11,12 @@ use super::{
     SystemOptions,
 };
 use crate::adjust::{
-    solve, statistics, AdjustError, BlockId, Problem, Sigma, Statistics, StatisticsOptions, Summary,
+    data_snooping, solve, statistics, AdjustError, BlockId, Problem, Sigma, SnoopingOptions,
+    Statistics, StatisticsOptions, Summary,
 };
 use crate::calib::result::{CalibrationMethod, SystemCalibration};
 use crate::calib::ParamEstimate;
+use crate::calib::RejectedObservation;
 use crate::camera::{Camera, LensModel, ParamGroup};
 use crate::geom::{body_from_cam, ned_from_body_rph, BoresightAngles, LocalTangentFrame};
 use crate::georef::{intersect, CameraPose, IntersectOptions, Ray};
@@ -109,6 +111,9 @@ pub struct IntegratedResult {
     pub chi2_passed: bool,
     /// Redundancy.
     pub redundancy: usize,
+    /// Image observations rejected by data snooping ([`SystemOptions::data_snooping`]), in
+    /// rejection order; left out of `images[].residuals_px` and the RMS.
+    pub rejected: Vec<RejectedObservation>,
     /// Solver summary.
     pub summary: Summary,
 }
@@ -662,6 +667,39 @@ pub fn integrated(
     if again {
         sol = solve(&mut pr, &options.solver)?;
     }
+    // Baarda data snooping of the image observations of the points kept.
+    let mut rejected: Vec<RejectedObservation> = Vec::new();
+    let mut rejected_at: BTreeMap<(usize, u64), usize> = BTreeMap::new();
+    if let Some(critical_value) = options.data_snooping {
+        let image_obs: BTreeMap<crate::adjust::ResidualId, (usize, u64)> = residuals_of
+            .iter()
+            .filter(|(l, _)| !dropped.contains(l))
+            .flat_map(|(&l, v)| v.iter().map(move |&(i, rid)| (rid, (i, l))))
+            .collect();
+        let report = data_snooping(
+            &mut pr,
+            &SnoopingOptions {
+                critical_value,
+                solver: options.solver.clone(),
+                only: Some(image_obs.keys().copied().collect()),
+                ..SnoopingOptions::default()
+            },
+        )?;
+        sol = report.solution;
+        for r in &report.rejected {
+            if let Some(&(i, label)) = image_obs.get(&r.residual) {
+                rejected_at.insert((i, label), rejected.len());
+                rejected.push(RejectedObservation {
+                    kind: "image point",
+                    image: Some(images[i].name.clone()),
+                    label,
+                    w: r.w,
+                    redundancy_number: r.redundancy_number,
+                    residual_px: None,
+                });
+            }
+        }
+    }
     let dropped_set: BTreeSet<u64> = dropped.iter().copied().collect();
     point_blocks.retain(|l, _| !dropped_set.contains(l));
     xyz.retain(|l, _| !dropped_set.contains(l));
@@ -965,6 +1003,10 @@ pub fn integrated(
             let p_cam = pose.point_in_cam(&x);
             if let Ok(pp) = cal.camera.lens.project(&p_cam) {
                 let d = [pp.x - q.x_px, pp.y - q.y_px];
+                if let Some(&k) = rejected_at.get(&(i, q.label)) {
+                    rejected[k].residual_px = Some(d);
+                    continue;
+                }
                 ss += d[0] * d[0] + d[1] * d[1];
                 res.push((q.label, d));
             }
@@ -1041,6 +1083,7 @@ pub fn integrated(
         images: out_images,
         points: out_points,
         dropped_points: dropped,
+        rejected,
         rms_reprojection_px: (total / n_tot.max(1) as f64).sqrt(),
         sigma0: s0,
         chi2_passed: stats.chi2_passed,

@@ -199,6 +199,12 @@ pub struct SystemOptions {
     pub use_position: bool,
     /// Correlations above this are listed (default 0.9).
     pub correlation_threshold: f64,
+    /// Baarda data snooping of the image observations (Method 2; the POS observations are not
+    /// tested): reject the one with the largest standardised residual |w| above this critical
+    /// value (3.29 = α0 0.001, two-sided), re-solve, repeat. The rejected observations are
+    /// listed in [`integrated::IntegratedResult::rejected`] and left out of the residual
+    /// statistics. `None` (default): no snooping.
+    pub data_snooping: Option<f64>,
 }
 
 impl Default for SystemOptions {
@@ -219,6 +225,7 @@ impl Default for SystemOptions {
             use_attitude: true,
             use_position: true,
             correlation_threshold: 0.9,
+            data_snooping: None,
         }
     }
 }

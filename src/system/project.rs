@@ -391,6 +391,7 @@ pub fn prepare_project(
         latency_s: a.time_latency_s,
         latency_free: a.time_latency_free,
         pos_correlation_time_s: a.pos_correlation_time_s,
+        data_snooping: a.data_snooping.then_some(3.29),
         solver: crate::adjust::SolverOptions {
             max_iterations: a.max_iterations as usize,
             ..SystemOptions::default().solver

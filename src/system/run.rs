@@ -347,6 +347,20 @@ pub fn report_data(
         correlation: None,
         trajectory,
         exposures,
-        rejected: Vec::new(),
+        rejected: match result {
+            MethodResult::Integrated(r) => r
+                .rejected
+                .iter()
+                .map(|x| crate::report::data::RejectedObservation {
+                    kind: x.kind.to_string(),
+                    image: x.image.clone(),
+                    label: Some(x.label.to_string()),
+                    w: x.w,
+                    redundancy_number: x.redundancy_number,
+                    residual_px: x.residual_px,
+                })
+                .collect(),
+            MethodResult::TwoStep(_) => Vec::new(),
+        },
     }
 }
