@@ -20,7 +20,7 @@ fn main() {
     for (name, kind) in [
         ("terrestrial", ScenarioKind::Terrestrial),
         (
-            "airborne (calibrate day 1, check day 2)",
+            "airborne (calibrate on both heights, check on an independent flight)",
             ScenarioKind::Airborne,
         ),
     ] {

@@ -3,7 +3,7 @@
 //! (`benches/montecarlo/mc.rs`); truth from the simulator.
 
 #[path = "../benches/montecarlo/mc.rs"]
-mod mc;
+pub(crate) mod mc;
 
 use boresight::sim::ScenarioKind;
 use boresight::system::integrated;

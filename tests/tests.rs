@@ -16,6 +16,7 @@ mod detect_cli;
 mod figueroa;
 mod geom;
 mod georef;
+mod honest;
 mod label;
 mod montecarlo;
 #[cfg(feature = "opencv")]

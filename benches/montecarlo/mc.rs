@@ -10,10 +10,12 @@
 
 use boresight::calib::SystemCalibration;
 use boresight::camera::{AnyLens, LensModel, OpenCv};
-use boresight::georef::{direct_georeference, Checkpoint, GeorefOptions, PairSelection};
+use boresight::georef::{direct_georeference_correlated, Checkpoint, GeorefOptions, PairSelection};
 use boresight::sim::{build_scenario, ScenarioConfig, ScenarioKind};
 use boresight::system::simulated::{simulated_campaign, Campaign, CampaignOptions};
-use boresight::system::{integrated, two_step, PointRole, SystemImage, SystemOptions};
+use boresight::system::{
+    integrated, two_step, IntegratedResult, PointRole, SystemImage, SystemOptions,
+};
 use nalgebra::Vector3;
 use rayon::prelude::*;
 
@@ -31,7 +33,7 @@ pub fn lens() -> AnyLens {
 /// One scenario of the experiment.
 #[derive(Debug, Clone, Copy)]
 pub struct Setup {
-    /// Terrestrial (van and cage) or airborne (calibrate on day 1, check on day 2).
+    /// Terrestrial (van and cage) or airborne (see [`seed_campaign`]).
     pub kind: ScenarioKind,
     /// Keep at most this many exposures (`None`: the whole scenario).
     pub max_images: Option<usize>,
@@ -42,15 +44,22 @@ pub struct Setup {
 }
 
 /// A campaign of one seed, split into the calibration images and the georeferencing images
-/// (terrestrial: the same images; airborne: day 1 and day 2).
+/// (see [`seed_campaign`]).
 pub struct SeedCampaign {
     pub campaign: Campaign,
     pub calib_images: Vec<SystemImage>,
     pub check_images: Vec<SystemImage>,
+    /// The campaign the check images come from when it is not `campaign` (its surveyed
+    /// points are the checkpoints).
+    pub check_campaign: Option<Campaign>,
 }
 
-/// Builds the campaign of one seed.
-pub fn seed_campaign(setup: &Setup, seed: u64) -> SeedCampaign {
+/// Seed offset of the independent check flight of the airborne experiment.
+pub const CHECK_FLIGHT_SEED_OFFSET: u64 = 1_000_000;
+
+/// The simulated campaign of a scenario seed (POS noise) and a measurement seed (pixel and
+/// survey noise).
+pub fn campaign_of(setup: &Setup, seed: u64) -> Campaign {
     let mut c = match setup.kind {
         ScenarioKind::Terrestrial => ScenarioConfig::terrestrial(lens(), 3000, 2000),
         ScenarioKind::Airborne => ScenarioConfig::airborne(lens(), 3000, 2000),
@@ -58,7 +67,7 @@ pub fn seed_campaign(setup: &Setup, seed: u64) -> SeedCampaign {
     c.seed = seed;
     c.max_images = setup.max_images;
     let s = build_scenario(c).expect("scenario");
-    let campaign = simulated_campaign(
+    simulated_campaign(
         &s,
         &CampaignOptions {
             pixel_sigma_px: setup.pixel_sigma_px,
@@ -70,11 +79,34 @@ pub fn seed_campaign(setup: &Setup, seed: u64) -> SeedCampaign {
             },
             ..CampaignOptions::default()
         },
-    );
-    split(campaign, setup.kind)
+    )
 }
 
-/// Splits a campaign into calibration and check images (airborne: by day).
+/// Builds the campaign of one seed. Terrestrial: calibrate and check on the same images (the
+/// seed's van test). Airborne, flown as a calibration flight is: calibrate on both flying
+/// heights (day 1 at 500 m, day 2 at 800 m, each with cross strips: the heights separate
+/// the lever arm's z from the principal distance), check on day 2 of an independent flight
+/// (scenario seed + [`CHECK_FLIGHT_SEED_OFFSET`]: new POS, pixel and survey noise) — its
+/// checkpoints are then independent of the calibration.
+pub fn seed_campaign(setup: &Setup, seed: u64) -> SeedCampaign {
+    let campaign = campaign_of(setup, seed);
+    match setup.kind {
+        ScenarioKind::Terrestrial => split(campaign, ScenarioKind::Terrestrial),
+        ScenarioKind::Airborne => {
+            let check = campaign_of(setup, seed + CHECK_FLIGHT_SEED_OFFSET);
+            let check_split = split(check.clone(), ScenarioKind::Airborne);
+            SeedCampaign {
+                calib_images: campaign.images.clone(),
+                check_images: check_split.check_images,
+                check_campaign: Some(check),
+                campaign,
+            }
+        }
+    }
+}
+
+/// Splits a campaign into calibration and check images (terrestrial: the same images;
+/// airborne: day 1 and day 2, the seed's stability test).
 pub fn split(campaign: Campaign, kind: ScenarioKind) -> SeedCampaign {
     let (calib_images, check_images) = match kind {
         ScenarioKind::Terrestrial => (campaign.images.clone(), campaign.images.clone()),
@@ -105,6 +137,7 @@ pub fn split(campaign: Campaign, kind: ScenarioKind) -> SeedCampaign {
         campaign,
         calib_images,
         check_images,
+        check_campaign: None,
     }
 }
 
@@ -130,14 +163,30 @@ pub fn mount_errors(c: &Campaign, cal: &SystemCalibration) -> [f64; 6] {
 }
 
 /// Direct georeferencing of `images` with `cal`: every surveyed point is a checkpoint, one
-/// model of all images. Returns per checkpoint (residual, predicted σ of the residual) per
-/// axis.
+/// model of all images, the POS errors propagated with the campaign's correlation time and,
+/// when `r2` (the Method-2 result behind `cal`) was estimated from these very images, with
+/// their cross-covariance with the calibration. Returns per checkpoint (residual, predicted σ
+/// of the residual) per axis.
 pub fn georef_residuals(
     c: &Campaign,
     cal: &SystemCalibration,
     images: &[SystemImage],
+    r2: Option<&IntegratedResult>,
+) -> Vec<([f64; 3], [f64; 3])> {
+    georef_residuals_with(c, cal, images, r2, true)
+}
+
+/// [`georef_residuals`]; `correlated = false`: the POS errors of the images taken as
+/// independent (the model before the time correlation was propagated), for comparison.
+pub fn georef_residuals_with(
+    c: &Campaign,
+    cal: &SystemCalibration,
+    images: &[SystemImage],
+    r2: Option<&IntegratedResult>,
+    correlated: bool,
 ) -> Vec<([f64; 3], [f64; 3])> {
     let obs = boresight::system::run::georef_images(images);
+    let st = boresight::system::run::georef_stochastics(images, r2);
     let cps: Vec<Checkpoint> = c
         .points
         .iter()
@@ -162,7 +211,7 @@ pub fn georef_residuals(
             }
         })
         .collect();
-    let run = direct_georeference(
+    let run = direct_georeference_correlated(
         &c.frame,
         std::slice::from_ref(cal),
         &obs,
@@ -170,8 +219,14 @@ pub fn georef_residuals(
         &GeorefOptions {
             pairs: PairSelection::None,
             all_images: true,
+            pos_correlation_time_s: if correlated {
+                c.pos_correlation_time_s
+            } else {
+                0.0
+            },
             ..GeorefOptions::default()
         },
+        Some(st.as_slice()).filter(|_| correlated),
     )
     .expect("georef");
     run.residuals
@@ -200,8 +255,15 @@ pub struct SeedResult {
     pub m1_sigma: [f64; 6],
     /// Why Method 1 failed (then its error and σ are NaN).
     pub m1_failure: Option<String>,
+    /// Method 1's σ parts: step 1 (resection) and POS.
+    pub m1_sigma_resection: [f64; 6],
+    pub m1_sigma_pos: [f64; 6],
     /// Checkpoint residuals with the Method-2 calibration, with their predicted σ.
     pub georef: Vec<([f64; 3], [f64; 3])>,
+    /// The predicted σ of the same residuals with the POS errors taken as independent
+    /// (images and calibration), and time-correlated but without the cross-covariance.
+    pub georef_sigma_independent: Vec<[f64; 3]>,
+    pub georef_sigma_no_cross: Vec<[f64; 3]>,
 }
 
 /// Runs both methods and the georeferencing on one seed.
@@ -232,7 +294,30 @@ pub fn run_seed(setup: &Setup, seed: u64) -> Result<SeedResult, String> {
         ),
         Err(e) => ([f64::NAN; 6], [f64::NAN; 6], Some(e.to_string())),
     };
-    let georef = georef_residuals(c, cal2, &sc.check_images);
+    let (m1_sigma_resection, m1_sigma_pos) = match &r1 {
+        Ok(r) => (r[0].sigma_resection, r[0].sigma_pos),
+        Err(_) => ([f64::NAN; 6], [f64::NAN; 6]),
+    };
+    let (gc, gr2) = match &sc.check_campaign {
+        Some(cc) => (cc, None),
+        None => (c, Some(&r2)),
+    };
+    let georef = georef_residuals(gc, cal2, &sc.check_images, gr2);
+    let sig = |v: Vec<([f64; 3], [f64; 3])>| v.into_iter().map(|x| x.1).collect::<Vec<_>>();
+    let georef_sigma_independent = sig(georef_residuals_with(
+        gc,
+        cal2,
+        &sc.check_images,
+        None,
+        false,
+    ));
+    let georef_sigma_no_cross = sig(georef_residuals_with(
+        gc,
+        cal2,
+        &sc.check_images,
+        None,
+        true,
+    ));
     Ok(SeedResult {
         seed,
         m2_error: mount_errors(c, cal2),
@@ -243,7 +328,11 @@ pub fn run_seed(setup: &Setup, seed: u64) -> Result<SeedResult, String> {
         m1_error,
         m1_sigma,
         m1_failure,
+        m1_sigma_resection,
+        m1_sigma_pos,
         georef,
+        georef_sigma_independent,
+        georef_sigma_no_cross,
     })
 }
 
@@ -277,6 +366,14 @@ pub struct Summary {
     /// (sqrt of the mean predicted variance of the residuals).
     pub checkpoint_rms: [f64; 3],
     pub checkpoint_predicted_rms: [f64; 3],
+    /// The covariance-predicted RMS with the POS errors independent (the old model), and
+    /// time-correlated without the cross-covariance with the calibration.
+    pub checkpoint_predicted_rms_independent: [f64; 3],
+    pub checkpoint_predicted_rms_no_cross: [f64; 3],
+    /// Mean reported σ of Method 1 and its parts (resection, POS).
+    pub m1_reported: [f64; 6],
+    pub m1_resection: [f64; 6],
+    pub m1_pos: [f64; 6],
     pub n_checkpoints: usize,
     pub mean_sigma0: f64,
 }
@@ -288,6 +385,15 @@ fn rms(v: impl Iterator<Item = f64>) -> f64 {
         n += 1;
     }
     (s / n.max(1) as f64).sqrt()
+}
+
+fn mean(v: impl Iterator<Item = f64>) -> f64 {
+    let (mut s, mut n) = (0.0, 0usize);
+    for x in v.filter(|x| x.is_finite()) {
+        s += x;
+        n += 1;
+    }
+    s / n.max(1) as f64
 }
 
 /// Summarises the seed results.
@@ -326,6 +432,21 @@ pub fn summarise(rs: &[SeedResult]) -> Summary {
         }),
         checkpoint_rms: std::array::from_fn(|k| rms(cps.iter().map(|c| c.0[k]))),
         checkpoint_predicted_rms: std::array::from_fn(|k| rms(cps.iter().map(|c| c.1[k]))),
+        checkpoint_predicted_rms_independent: std::array::from_fn(|k| {
+            rms(rs
+                .iter()
+                .flat_map(|r| &r.georef_sigma_independent)
+                .map(|c| c[k]))
+        }),
+        checkpoint_predicted_rms_no_cross: std::array::from_fn(|k| {
+            rms(rs
+                .iter()
+                .flat_map(|r| &r.georef_sigma_no_cross)
+                .map(|c| c[k]))
+        }),
+        m1_reported: std::array::from_fn(|k| mean(rs.iter().map(|r| r.m1_sigma[k]))),
+        m1_resection: std::array::from_fn(|k| mean(rs.iter().map(|r| r.m1_sigma_resection[k]))),
+        m1_pos: std::array::from_fn(|k| mean(rs.iter().map(|r| r.m1_sigma_pos[k]))),
         n_checkpoints: cps.len(),
         mean_sigma0: rs.iter().map(|r| r.m2_sigma0).sum::<f64>() / n as f64,
     }
@@ -359,12 +480,12 @@ pub fn report(title: &str, s: &Summary) -> String {
             s.m1_failures, s.n_seeds
         );
     }
-    o += "| component | M2 err/σ sd | M1 err/σ sd | M2 RMS err | M1 RMS err | M2 better | M2 predicted σ | MC spread | predicted/spread | M2 reported σ (mean) |\n";
-    o += "|---|---|---|---|---|---|---|---|---|---|\n";
+    o += "| component | M2 err/σ sd | M1 err/σ sd | M2 RMS err | M1 RMS err | M2 better | M2 predicted σ | MC spread | predicted/spread | M2 reported σ (mean) | M1 reported σ (mean) = resection ⊕ POS |\n";
+    o += "|---|---|---|---|---|---|---|---|---|---|---|\n";
     for (k, name) in NAMES.iter().enumerate() {
         let u = if k < 3 { "mdeg" } else { "mm" };
         o += &format!(
-            "| {} | {:.2} | {:.2} | {:.3} {u} | {:.3} {u} | {} | {:.3} {u} | {:.3} {u} | {:.2} | {:.3} {u} |\n",
+            "| {} | {:.2} | {:.2} | {:.3} {u} | {:.3} {u} | {} | {:.3} {u} | {:.3} {u} | {:.2} | {:.3} {u} | {:.3} = {:.3} ⊕ {:.3} {u} |\n",
             name,
             s.m2_normalised_sd_per[k],
             s.m1_normalised_sd_per[k],
@@ -375,6 +496,9 @@ pub fn report(title: &str, s: &Summary) -> String {
             unit(k, s.m2_spread[k]),
             s.m2_predicted[k] / s.m2_spread[k],
             unit(k, s.m2_reported[k]),
+            unit(k, s.m1_reported[k]),
+            unit(k, s.m1_resection[k]),
+            unit(k, s.m1_pos[k]),
         );
     }
     o += &format!(
@@ -389,6 +513,21 @@ pub fn report(title: &str, s: &Summary) -> String {
         s.checkpoint_rms[0] / s.checkpoint_predicted_rms[0],
         s.checkpoint_rms[1] / s.checkpoint_predicted_rms[1],
         s.checkpoint_rms[2] / s.checkpoint_predicted_rms[2],
+    );
+    o += &format!(
+        "\n(d′) the same with the old prediction (POS errors of the images independent, calibration independent of them): predicted {:.1} / {:.1} / {:.1} mm, ratio {:.2} / {:.2} / {:.2}; time-correlated POS without the cross-covariance: predicted {:.1} / {:.1} / {:.1} mm, ratio {:.2} / {:.2} / {:.2}\n",
+        s.checkpoint_predicted_rms_independent[0] * 1e3,
+        s.checkpoint_predicted_rms_independent[1] * 1e3,
+        s.checkpoint_predicted_rms_independent[2] * 1e3,
+        s.checkpoint_rms[0] / s.checkpoint_predicted_rms_independent[0],
+        s.checkpoint_rms[1] / s.checkpoint_predicted_rms_independent[1],
+        s.checkpoint_rms[2] / s.checkpoint_predicted_rms_independent[2],
+        s.checkpoint_predicted_rms_no_cross[0] * 1e3,
+        s.checkpoint_predicted_rms_no_cross[1] * 1e3,
+        s.checkpoint_predicted_rms_no_cross[2] * 1e3,
+        s.checkpoint_rms[0] / s.checkpoint_predicted_rms_no_cross[0],
+        s.checkpoint_rms[1] / s.checkpoint_predicted_rms_no_cross[1],
+        s.checkpoint_rms[2] / s.checkpoint_predicted_rms_no_cross[2],
     );
     o
 }

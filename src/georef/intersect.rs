@@ -12,13 +12,23 @@
 //! The covariance of the point from the pixel noise is `N⁻¹`, `N = Σ Aᵀ A / σ²`
 //! (`A = ∂q/∂X`), with the σ_px taken as known (not scaled by the a-posteriori σ0, which is
 //! reported separately). The pose part, when the poses carry a covariance, is propagated by
-//! the implicit-function theorem, `dX = N⁻¹ Aᵢᵀ (∂eᵢ/∂poseᵢ) / σᵢ² · dposeᵢ`, with the poses of
-//! different rays taken as independent (POS errors are in fact correlated in time along a
-//! strip; the figure is then optimistic for consecutive images).
+//! the implicit-function theorem, `dX = Gᵢ dposeᵢ`, `Gᵢ = N⁻¹ Aᵢᵀ (∂eᵢ/∂poseᵢ) / σᵢ²`, with the
+//! poses of different rays taken as independent ([`intersect`]). POS errors are in fact
+//! correlated in time; [`intersect_correlated`] takes each ray's POS error model
+//! ([`RayPos`]: exposure time, `∂pose/∂POS`, POS σ) and propagates first-order Gauss–Markov
+//! errors, `Cov(δᵢ, δⱼ) = Sᵢ ρᵢⱼ Sⱼ`, `ρᵢⱼ = exp(−|tᵢ − tⱼ|/τ)`:
+//! `Σ_pose = Σᵢⱼ Gᵢ Jᵢ Sᵢ ρᵢⱼ Sⱼ Jⱼᵀ Gⱼᵀ` (the same POS error seen by several rays does not
+//! average out).
 //!
 //! The calibration part (boresight angles and lever arm, [`RayCalibration`]) is common to all
 //! rays of one camera, hence fully correlated between them: `dX = Σ_g (Σ_{i∈g} Gᵢ Jᵢ) dψ_g`
 //! with `Gᵢ` as above, `Jᵢ = ∂poseᵢ/∂ψ` and `ψ_g` the calibration parameters of camera `g`.
+//!
+//! When the calibration was estimated from the same POS errors that the rays carry (a
+//! calibration checked on its own images), `ψ̂_g` and the POS errors `δᵢ` are correlated;
+//! [`RayPos::calibration_cross_covariance`] gives `Cov(ψ̂_g − ψ_g, δᵢ)` and the cross terms
+//! `Σᵢ Gᵢ Jᵢ Cov(δᵢ, ψ̂_g) B_gᵀ + transpose` (`B_g = Σ_{i∈g} Gᵢ Jᵢ^ψ`) are added to the pose
+//! part.
 
 use super::pose::CameraPose;
 use super::GeorefError;
@@ -54,6 +64,22 @@ pub struct RayCalibration<'a> {
     pub pose_from_params: nalgebra::Matrix6<f64>,
     /// The covariance of ψ (the same for every ray of the group), units rad², rad·m, m².
     pub covariance: &'a nalgebra::Matrix6<f64>,
+}
+
+/// The POS error model of one ray's pose, for [`intersect_correlated`].
+#[derive(Debug, Clone)]
+pub struct RayPos {
+    /// Exposure time, s (any continuous time base common to the rays).
+    pub time_s: f64,
+    /// `∂(δc, δθ)/∂POS` of the ray's pose (6×6,
+    /// [`camera_pose_jacobian`](super::camera_pose_jacobian)); POS order north, east, down
+    /// (m, NED at the vehicle), roll, pitch, heading (rad).
+    pub pose_from_pos: nalgebra::Matrix6<f64>,
+    /// σ of the POS error, same order and units.
+    pub sigma: nalgebra::Vector6<f64>,
+    /// `Cov(ψ̂_g − ψ_g, δ)` (ψ rows in [`RayCalibration`] order, POS columns as above) for
+    /// each calibration group `g` estimated from this POS error; empty: independent.
+    pub calibration_cross_covariance: Vec<(usize, nalgebra::Matrix6<f64>)>,
 }
 
 /// Options of [`intersect`].
@@ -93,7 +119,8 @@ pub struct Intersection {
     /// The part due to the pixel σ, m².
     pub covariance_pixel_m2: Matrix3<f64>,
     /// The part due to the pose covariance of the rays, m² (`None` when no ray had one or
-    /// the option is off).
+    /// the option is off); with [`intersect_correlated`] it includes the time correlation of
+    /// the POS errors and their cross-covariance with the calibration.
     pub covariance_pose_m2: Option<Matrix3<f64>>,
     /// The part due to the calibration covariance (boresight, lever arm), m² (`None` when no
     /// ray had one or the option is off).
@@ -122,6 +149,25 @@ pub struct Intersection {
 /// - [`GeorefError::Project`] when a lens cannot project during the iteration;
 /// - [`GeorefError::NotConverged`] when the last step is still large.
 pub fn intersect(rays: &[Ray<'_>], opts: &IntersectOptions) -> Result<Intersection, GeorefError> {
+    intersect_correlated(rays, &[], 0.0, opts)
+}
+
+/// [`intersect`] with time-correlated POS errors (see the module documentation): `pos[i]`,
+/// when given, replaces ray `i`'s pose covariance by its POS error model; POS errors of
+/// different rays are correlated by `exp(−|tᵢ − tⱼ|/τ)` with `τ = correlation_time_s`
+/// (0: independent; rays of the same exposure time share one error). `pos` may be shorter
+/// than `rays` (missing entries: no model). The cross-covariance with the calibration is
+/// added when both the calibration covariance and
+/// [`RayPos::calibration_cross_covariance`] are present.
+///
+/// # Errors
+/// As [`intersect`].
+pub fn intersect_correlated(
+    rays: &[Ray<'_>],
+    pos: &[Option<RayPos>],
+    correlation_time_s: f64,
+    opts: &IntersectOptions,
+) -> Result<Intersection, GeorefError> {
     if rays.len() < 2 {
         return Err(GeorefError::TooFewRays { n_rays: rays.len() });
     }
@@ -253,6 +299,8 @@ pub fn intersect(rays: &[Ray<'_>], opts: &IntersectOptions) -> Result<Intersecti
     let mut any_pose = false;
     // Per calibration group: Σ Gᵢ Jᵢ (3×6) and the covariance.
     let mut groups: Vec<(usize, Matrix3x6<f64>, &nalgebra::Matrix6<f64>)> = Vec::new();
+    // Rays with a POS error model: (time, Gᵢ·Jᵢ (3×6, per unit POS error), σ, cross cov).
+    let mut correlated: Vec<(f64, Matrix3x6<f64>, nalgebra::Vector6<f64>, &RayPos)> = Vec::new();
     for (i, r) in rays.iter().enumerate() {
         let p = r.pose.point_in_cam(&x);
         let pj = r
@@ -260,7 +308,9 @@ pub fn intersect(rays: &[Ray<'_>], opts: &IntersectOptions) -> Result<Intersecti
             .project_jacobians(&p)
             .map_err(|source| GeorefError::Project { ray: i, source })?;
         residuals.push(r.pixel_px - pj.q_px);
-        let want_pose = opts.include_pose_covariance && r.pose.covariance.is_some();
+        let ray_pos = pos.get(i).and_then(Option::as_ref);
+        let want_pose =
+            opts.include_pose_covariance && (ray_pos.is_some() || r.pose.covariance.is_some());
         let want_calib = opts.include_calibration_covariance && r.calibration.is_some();
         if want_pose || want_calib {
             let w = 1.0 / (r.sigma_px * r.sigma_px);
@@ -273,9 +323,15 @@ pub fn intersect(rays: &[Ray<'_>], opts: &IntersectOptions) -> Result<Intersecti
                 .copy_from(&(r.pose.cam_from_world * skew(&(x - r.pose.centre_map_m))));
             let de = -(pj.dq_dp * dp);
             let gmat = n_inv * aj.transpose() * de * w;
-            if let (true, Some(sigma_pose)) = (want_pose, &r.pose.covariance) {
+            if want_pose {
                 any_pose = true;
-                cov_pose += gmat * sigma_pose * gmat.transpose();
+                match (ray_pos, &r.pose.covariance) {
+                    (Some(rp), _) => {
+                        correlated.push((rp.time_s, gmat * rp.pose_from_pos, rp.sigma, rp));
+                    }
+                    (None, Some(sigma_pose)) => cov_pose += gmat * sigma_pose * gmat.transpose(),
+                    (None, None) => {}
+                }
             }
             if let (true, Some(c)) = (want_calib, &r.calibration) {
                 let gj = gmat * c.pose_from_params;
@@ -286,7 +342,45 @@ pub fn intersect(rays: &[Ray<'_>], opts: &IntersectOptions) -> Result<Intersecti
             }
         }
     }
-    let cov_pose = any_pose.then(|| 0.5 * (cov_pose + cov_pose.transpose()));
+    // Time-correlated POS part: Σᵢⱼ Pᵢ Sᵢ ρᵢⱼ Sⱼ Pⱼᵀ.
+    for (a, (ta, pa, sa, _)) in correlated.iter().enumerate() {
+        let pa_s = pa * nalgebra::Matrix6::from_diagonal(sa);
+        for (tb, pb, sb, _) in &correlated[a..] {
+            let dt = (ta - tb).abs();
+            let rho = if dt < 1e-9 {
+                1.0
+            } else if correlation_time_s > 0.0 {
+                (-dt / correlation_time_s).exp()
+            } else {
+                0.0
+            };
+            if rho == 0.0 {
+                continue;
+            }
+            let term = pa_s * rho * (pb * nalgebra::Matrix6::from_diagonal(sb)).transpose();
+            cov_pose += term;
+            if !std::ptr::eq(pa, pb) {
+                cov_pose += term.transpose();
+            }
+        }
+    }
+    // Cross-covariance of the calibration with the POS errors it was estimated from:
+    // Σᵢ Pᵢ Cov(δᵢ, ψ̂_g) B_gᵀ + transpose.
+    let mut cov_cross = Matrix3::zeros();
+    if opts.include_calibration_covariance {
+        for (_, pa, _, rp) in &correlated {
+            for (g, xc) in &rp.calibration_cross_covariance {
+                if let Some((_, b, _)) = groups.iter().find(|q| q.0 == *g) {
+                    let t = pa * xc.transpose() * b.transpose();
+                    cov_cross += t + t.transpose();
+                }
+            }
+        }
+    }
+    let cov_pose = any_pose.then(|| {
+        let c = cov_pose + cov_cross;
+        0.5 * (c + c.transpose())
+    });
     let cov_calib = (!groups.is_empty()).then(|| {
         let c: Matrix3<f64> = groups.iter().map(|(_, g, s)| g * *s * g.transpose()).sum();
         0.5 * (c + c.transpose())

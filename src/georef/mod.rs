@@ -50,14 +50,17 @@ pub mod intersect;
 pub mod pose;
 pub mod run;
 
-pub use intersect::{intersect, IntersectOptions, Intersection, Ray, RayCalibration};
+pub use intersect::{
+    intersect, intersect_correlated, IntersectOptions, Intersection, Ray, RayCalibration, RayPos,
+};
 pub use pose::{
     camera_pose_calibration_jacobian, camera_pose_from_imu, camera_pose_jacobian, CameraPose,
     ImuPose, PoseSigma,
 };
 pub use run::{
-    direct_georeference, Checkpoint, CheckpointResidual, GeorefOptions, GeorefRun, ImageObs,
-    ModelFailure, ModelKind, PairSelection, PointEstimate, PointObs, ALL_IMAGES_MODEL,
+    direct_georeference, direct_georeference_correlated, Checkpoint, CheckpointResidual,
+    GeorefOptions, GeorefRun, ImageObs, ImageStochastics, ModelFailure, ModelKind, PairSelection,
+    PointEstimate, PointObs, ALL_IMAGES_MODEL,
 };
 
 use crate::calib::result::CalibResultError;

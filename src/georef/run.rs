@@ -8,8 +8,13 @@
 //! into the statistics tables. Models are intersected in parallel (rayon); the output order is
 //! deterministic (model order, then label order).
 
-use super::intersect::{intersect, IntersectOptions, Intersection, Ray, RayCalibration};
-use super::pose::{camera_pose_calibration_jacobian, camera_pose_from_imu, CameraPose, ImuPose};
+use super::intersect::{
+    intersect_correlated, IntersectOptions, Intersection, Ray, RayCalibration, RayPos,
+};
+use super::pose::{
+    camera_pose_calibration_jacobian, camera_pose_from_imu, camera_pose_jacobian, CameraPose,
+    ImuPose,
+};
 use super::GeorefError;
 use crate::calib::result::SystemCalibration;
 use crate::geom::LocalTangentFrame;
@@ -85,6 +90,12 @@ pub struct GeorefOptions {
     pub use_calibration_covariance: bool,
     /// Intersection options.
     pub intersect: IntersectOptions,
+    /// Correlation time τ of the POS errors, s: with exposure times
+    /// ([`direct_georeference_correlated`]) the POS errors of two images are correlated by
+    /// `exp(−|Δt|/τ)` (first-order Gauss–Markov, as the POS weighting of
+    /// [`crate::system::SystemOptions::pos_correlation_time_s`]). Default 0: independent.
+    #[serde(default)]
+    pub pos_correlation_time_s: f64,
 }
 
 impl Default for GeorefOptions {
@@ -95,6 +106,7 @@ impl Default for GeorefOptions {
             use_pos_sigma: true,
             use_calibration_covariance: true,
             intersect: IntersectOptions::default(),
+            pos_correlation_time_s: 0.0,
         }
     }
 }
@@ -215,6 +227,21 @@ pub struct GeorefRun {
     pub failures: Vec<ModelFailure>,
 }
 
+/// What [`direct_georeference_correlated`] knows about the POS error of one image besides
+/// its σ.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct ImageStochastics {
+    /// Exposure time, s (continuous base, e.g. GPS seconds of week), for the time
+    /// correlation of the POS errors.
+    pub time_s: f64,
+    /// `Cov(ψ̂_g − ψ_g, δ)` of calibration `g` (index into the calibration list; ψ = Θx, Θy,
+    /// Θz (rad), lever x, y, z (m)) with this image's POS error δ (north, east, down (m),
+    /// roll, pitch, heading (rad)): non-empty when that calibration was estimated from this
+    /// very POS observation (a calibration checked on its own images; e.g.
+    /// [`crate::system::EpochResult::mount_pos_cross_covariance`]). Empty: independent.
+    pub calibration_cross_covariance: Vec<(usize, nalgebra::Matrix6<f64>)>,
+}
+
 /// Directly georeferences a campaign: camera poses from the IMU poses and the calibration,
 /// intersection of every label per model (pairs and/or all images, [`GeorefOptions`]), and
 /// the residuals at the checkpoints.
@@ -235,6 +262,47 @@ pub fn direct_georeference(
     checkpoints: &[Checkpoint],
     opts: &GeorefOptions,
 ) -> Result<GeorefRun, GeorefError> {
+    direct_georeference_correlated(frame, calibs, images, checkpoints, opts, None)
+}
+
+/// [`direct_georeference`] with the POS errors propagated as time-correlated (first-order
+/// Gauss–Markov with [`GeorefOptions::pos_correlation_time_s`], by the exposure times of
+/// `stochastics`, one per image) and, where given, correlated with the calibration
+/// ([`ImageStochastics::calibration_cross_covariance`]); see
+/// [`intersect_correlated`](super::intersect_correlated). `None`: as [`direct_georeference`]
+/// (POS errors of different images independent, calibration independent of them).
+///
+/// # Errors
+/// As [`direct_georeference`]; [`GeorefError::BadPose`] when `stochastics` does not have one
+/// entry per image or a time is not finite.
+pub fn direct_georeference_correlated(
+    frame: &LocalTangentFrame,
+    calibs: &[SystemCalibration],
+    images: &[ImageObs],
+    checkpoints: &[Checkpoint],
+    opts: &GeorefOptions,
+    stochastics: Option<&[ImageStochastics]>,
+) -> Result<GeorefRun, GeorefError> {
+    if let Some(st) = stochastics {
+        if st.len() != images.len() {
+            return Err(GeorefError::BadPose {
+                field: "time_s",
+                reason: format!("{} exposure times for {} images", st.len(), images.len()),
+            });
+        }
+        if let Some((i, _)) = st.iter().enumerate().find(|(_, s)| !s.time_s.is_finite()) {
+            return Err(GeorefError::BadPose {
+                field: "time_s",
+                reason: format!("image {}: exposure time not finite", images[i].image),
+            });
+        }
+    }
+    if !(opts.pos_correlation_time_s.is_finite() && opts.pos_correlation_time_s >= 0.0) {
+        return Err(GeorefError::BadPose {
+            field: "pos_correlation_time_s",
+            reason: format!("{} is not a finite τ ≥ 0", opts.pos_correlation_time_s),
+        });
+    }
     for c in calibs {
         c.validate()
             .map_err(|source| GeorefError::Calibration { source })?;
@@ -257,6 +325,7 @@ pub fn direct_georeference(
     // Poses and per-image label maps.
     let mut poses = Vec::with_capacity(images.len());
     let mut calib_jac = Vec::with_capacity(images.len());
+    let mut ray_pos: Vec<Option<RayPos>> = Vec::with_capacity(images.len());
     let mut obs_maps: Vec<BTreeMap<&str, &PointObs>> = Vec::with_capacity(images.len());
     for img in images {
         let calib = calibs.get(img.camera).ok_or(GeorefError::UnknownCamera {
@@ -275,6 +344,22 @@ pub fn direct_georeference(
             },
             other => other,
         })?;
+        ray_pos.push(match (stochastics, &imu.sigma) {
+            (Some(st), Some(sg)) => Some(RayPos {
+                time_s: st[poses.len()].time_s,
+                pose_from_pos: camera_pose_jacobian(frame, &imu, calib),
+                sigma: nalgebra::Vector6::new(
+                    sg.north_m,
+                    sg.east_m,
+                    sg.down_m,
+                    sg.roll_rad,
+                    sg.pitch_rad,
+                    sg.heading_rad,
+                ),
+                calibration_cross_covariance: st[poses.len()].calibration_cross_covariance.clone(),
+            }),
+            _ => None,
+        });
         poses.push(pose);
         calib_jac.push(
             (opts.use_calibration_covariance && calib.covariance.is_some())
@@ -379,7 +464,15 @@ pub fn direct_georeference(
                     })
                 })
                 .collect();
-            match intersect(&rays, &opts.intersect) {
+            let pos: Vec<Option<RayPos>> = if stochastics.is_some() {
+                seen.iter()
+                    .filter(|&&i| obs_maps[i].contains_key(label))
+                    .map(|&i| ray_pos[i].clone())
+                    .collect()
+            } else {
+                Vec::new()
+            };
+            match intersect_correlated(&rays, &pos, opts.pos_correlation_time_s, &opts.intersect) {
                 Ok(x) => {
                     if let Some(cp) = cps.get(label) {
                         let d = x.point_map_m - cp.position_map_m;

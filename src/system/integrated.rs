@@ -33,6 +33,15 @@ pub struct EpochResult {
     pub pos_residual: [f64; 6],
     /// The POS residual divided by the POS σ.
     pub pos_residual_normalised: [f64; 6],
+    /// Per camera, `Cov(ψ̂ − ψ, δ)`: the a-posteriori cross-covariance of the camera's mount
+    /// estimate ψ = (Θx, Θy, Θz (rad), lever x, y, z (m)) with this epoch's POS error
+    /// δ = observed − true (north, east, down (m, NED at the vehicle), roll, pitch, heading
+    /// (rad)); for a least-squares estimate it is `σ0²·Q_ψθ·Aᵀ` with `A = ∂(POS model)/∂θ`
+    /// (whatever the POS time correlation, when the weights are its inverse covariance).
+    /// Direct georeferencing on the calibration's own images needs it
+    /// ([`crate::georef::ImageStochastics`]). Not serialised.
+    #[serde(skip)]
+    pub mount_pos_cross_covariance: Vec<Matrix6<f64>>,
 }
 
 /// The outcome for one image.
@@ -917,12 +926,53 @@ pub fn integrated(
             dp.z,
         ];
         let s = sigma_of(r);
+        // Cov(ψ̂, δ) = Σ_p cov(ψ, p)·A[δ, p] over the parameters p of the POS model of this
+        // epoch: the pose (attitude 1, position ned_from_enu), the strip offset
+        // (−ned_from_enu) and the latency (−rates, −velocity).
+        let strip_b = images[r]
+            .pos
+            .strip
+            .as_ref()
+            .and_then(|st| strip_blocks.get(st).copied());
+        let cross: Vec<Matrix6<f64>> = (0..cameras.len())
+            .map(|ci| {
+                let mref: Vec<(BlockId, usize)> = (0..3)
+                    .map(|q| (bore[ci], q))
+                    .chain((0..3).map(|q| (lever[ci], q)))
+                    .collect();
+                let mut x = Matrix6::zeros();
+                for (row, &m) in mref.iter().enumerate() {
+                    for c in 0..3 {
+                        // Position δ (NED) columns 0..3.
+                        let mut v = 0.0;
+                        for q in 0..3 {
+                            v += cov(m, (epoch_blocks[k], 3 + q)) * a_t[(c, q)];
+                            if let Some(sb) = strip_b {
+                                v -= cov(m, (sb, q)) * a_t[(c, q)];
+                            }
+                        }
+                        if let Some(lb) = latency_block {
+                            v -= cov(m, (lb, 0)) * o.vel_ned[c];
+                        }
+                        x[(row, c)] = v;
+                        // Attitude δ columns 3..6.
+                        let mut w = cov(m, (epoch_blocks[k], c));
+                        if let Some(lb) = latency_block {
+                            w -= cov(m, (lb, 0)) * o.att_rate[c];
+                        }
+                        x[(row, 3 + c)] = w;
+                    }
+                }
+                x
+            })
+            .collect();
         epochs.push(EpochResult {
             time_s: images[r].pos.time_s,
             rph_rad: [v[0], v[1], crate::geom::wrap_two_pi(v[2])],
             position_map_m: [v[3], v[4], v[5]],
             pos_residual: res,
             pos_residual_normalised: std::array::from_fn(|i| res[i] / s[i]),
+            mount_pos_cross_covariance: cross,
         });
     }
     // Residual checks: a model error (a wrong lever-arm sign, swapped or mis-signed

@@ -9,8 +9,8 @@ use super::{IntegratedResult, PointRole, SurveyedPoint, SystemImage, TwoStepResu
 use crate::calib::result::{RigCalibration, SystemCalibration};
 use crate::geom::LocalTangentFrame;
 use crate::georef::{
-    direct_georeference, Checkpoint, GeorefError, GeorefOptions, GeorefRun, ImageObs, ImuPose,
-    PointObs,
+    direct_georeference_correlated, Checkpoint, GeorefError, GeorefOptions, GeorefRun, ImageObs,
+    ImageStochastics, ImuPose, PointObs,
 };
 use crate::io_util::{write_atomic, OutputError};
 use crate::report::data::{CheckpointResidual, PointRole as ReportRole};
@@ -46,6 +46,39 @@ pub fn georef_images(images: &[SystemImage]) -> Vec<ImageObs> {
         .collect()
 }
 
+/// The exposure times of `images` for the time-correlated POS propagation of direct
+/// georeferencing and, when `calibration` (Method 2) was estimated from some of these very
+/// images (same name and exposure time), the cross-covariance of its mount estimates with
+/// their POS errors ([`super::EpochResult::mount_pos_cross_covariance`]).
+#[must_use]
+pub fn georef_stochastics(
+    images: &[SystemImage],
+    calibration: Option<&IntegratedResult>,
+) -> Vec<ImageStochastics> {
+    images
+        .iter()
+        .map(|i| {
+            let cross = calibration
+                .and_then(|r| {
+                    let ir = r.images.iter().find(|x| x.name == i.name)?;
+                    let e = r.epochs.get(ir.epoch)?;
+                    ((e.time_s - i.pos.time_s).abs() < 1e-6).then(|| {
+                        e.mount_pos_cross_covariance
+                            .iter()
+                            .copied()
+                            .enumerate()
+                            .collect()
+                    })
+                })
+                .unwrap_or_default();
+            ImageStochastics {
+                time_s: i.pos.time_s,
+                calibration_cross_covariance: cross,
+            }
+        })
+        .collect()
+}
+
 /// Every surveyed point as a checkpoint of direct georeferencing (no point is used as
 /// control there: the poses come from the POS and the calibration alone).
 #[must_use]
@@ -64,10 +97,13 @@ pub fn georef_checkpoints(points: &[SurveyedPoint]) -> Vec<Checkpoint> {
 }
 
 /// Direct georeferencing with `calibs` (one per camera, in camera order) and the seed's
-/// tables: per stereo model and overall (Mean, Min, Max, Std Dev, RMS of dX, dY, dZ).
+/// tables: per stereo model and overall (Mean, Min, Max, Std Dev, RMS of dX, dY, dZ). The
+/// POS errors are propagated with the images' exposure times, correlated by
+/// [`GeorefOptions::pos_correlation_time_s`] (0: independent), and taken as independent of
+/// the calibration (see [`georeference_with`] for a calibration checked on its own images).
 ///
 /// # Errors
-/// As [`direct_georeference`].
+/// As [`crate::georef::direct_georeference`].
 pub fn georeference(
     frame: &LocalTangentFrame,
     calibs: &[SystemCalibration],
@@ -75,12 +111,31 @@ pub fn georeference(
     points: &[SurveyedPoint],
     opts: &GeorefOptions,
 ) -> Result<(GeorefRun, Vec<StatsTable>), GeorefError> {
-    let run = direct_georeference(
+    georeference_with(frame, calibs, images, points, opts, None)
+}
+
+/// [`georeference`] with the cross-covariance of a Method-2 calibration with the POS errors
+/// of the images it shares with `images` ([`georef_stochastics`]): the rigorous predicted σ
+/// when checking a calibration on its own images.
+///
+/// # Errors
+/// As [`crate::georef::direct_georeference`].
+pub fn georeference_with(
+    frame: &LocalTangentFrame,
+    calibs: &[SystemCalibration],
+    images: &[SystemImage],
+    points: &[SurveyedPoint],
+    opts: &GeorefOptions,
+    calibration: Option<&IntegratedResult>,
+) -> Result<(GeorefRun, Vec<StatsTable>), GeorefError> {
+    let st = georef_stochastics(images, calibration);
+    let run = direct_georeference_correlated(
         frame,
         calibs,
         &georef_images(images),
         &georef_checkpoints(points),
         opts,
+        Some(&st),
     )?;
     let rows: Vec<CheckpointResidual> = run.residuals.iter().map(|r| r.to_report()).collect();
     let tables = checkpoint_tables(&rows);

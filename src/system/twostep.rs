@@ -6,7 +6,7 @@ use serde::Serialize;
 use super::{PointRole, SurveyedPoint, SystemCamera, SystemError, SystemImage, SystemOptions};
 use crate::calib::result::{CalibrationMethod, SystemCalibration};
 use crate::calib::{
-    calibrate, CalibrationInput, CalibrationOptions, CalibrationOutput, ImageObservations,
+    calibrate, resect, CalibrationInput, CalibrationOptions, CalibrationOutput, ImageObservations,
     ModelFamily, ObjectPoint, Observation, PointStatus,
 };
 use crate::camera::AnyLens;
@@ -40,8 +40,18 @@ pub struct TwoStepResult {
     /// Robust standard deviation over the images of Θx, Θy, Θz (rad) and of the lever arm
     /// (m): the spread the seed reports.
     pub spread: [f64; 6],
-    /// The effective number of independent images behind the σ of the means.
+    /// The effective number of independent images of the POS part of the σ,
+    /// `(Σw)² / Σᵢⱼ wᵢ wⱼ ρᵢⱼ` (a diagnostic: the σ do not divide the spread by it).
     pub effective_images: f64,
+    /// The part of the σ of the means due to step 1 (the resected poses, with their full
+    /// covariance), Θx, Θy, Θz (rad), lever x, y, z (m).
+    pub sigma_resection: [f64; 6],
+    /// The part of the σ of the means due to the POS errors (time-correlated by
+    /// `exp(−|Δt|/τ)`), same order and units.
+    pub sigma_pos: [f64; 6],
+    /// Images left out of step 1 because their space resection from the control with the
+    /// initial lens failed or was far worse than the others' (name, reason).
+    pub excluded_images: Vec<(String, String)>,
     /// Step 1: the self-calibrating bundle adjustment on the control.
     pub bundle: CalibrationOutput,
 }
@@ -83,9 +93,15 @@ fn huber_weights(norms: &[f64], floor: f64) -> Vec<f64> {
 /// tangent space of SO(3) from the chordal mean). Θ are read from the average `R_c^b =
 /// body_from_cam · Mᵀ`.
 ///
-/// The σ of the means use the spread over the images and the number of independent images:
-/// with `options.pos_correlation_time_s = τ > 0`, the variance of a mean of errors correlated
-/// by `exp(−|Δt|/τ)` is `σ²·Σᵢⱼρᵢⱼ/n²` instead of `σ²/n`.
+/// The covariance of the means (in [`SystemCalibration::covariance`]) is propagated from the
+/// two independent error sources of the per-image values `x_i = (Θ_i, a_i)`, with the robust
+/// weights `w_i` held fixed: the step-1 bundle's full a-posteriori covariance of all poses
+/// (`Σᵢⱼ wᵢwⱼ Hᵢ Cᵢⱼ Hⱼᵀ / (Σw)²`, `Hᵢ = ∂xᵢ/∂poseᵢ`; the poses are correlated through the
+/// common intrinsics and object points, which a spread over the images cannot show), plus
+/// the POS errors (`Σᵢⱼ wᵢwⱼ Kᵢ Sᵢ ρᵢⱼ Sⱼ Kⱼᵀ / (Σw)²`, `Kᵢ = ∂xᵢ/∂POSᵢ`, `Sᵢ` the POS σ,
+/// `ρᵢⱼ = exp(−|tᵢ − tⱼ|/τ)` with `τ = options.pos_correlation_time_s`, 0: independent).
+/// The spread over the images (the seed's figure) is reported separately in
+/// [`TwoStepResult::spread`]; it is not used for the σ.
 ///
 /// Only the camera's intrinsics, `fixed_params` and `mount` are used from each
 /// [`SystemCamera`]; the initial boresight and lever arm play no role.
@@ -120,6 +136,64 @@ pub fn two_step(
                     .filter(|q| surveyed.contains(&q.label))
                     .count()
                     >= MIN_SURVEYED_PER_IMAGE
+            })
+            .collect();
+        // Each image must be resectable from the control alone with the initial lens: an
+        // image whose closed-form resection does not project its control points (a nearly
+        // planar control field seen by one image, a DLT that fails) or whose resection RMS
+        // is far above the others' would stop the step-1 bundle at its start; it is left
+        // out and listed.
+        let control_points: Vec<ObjectPoint> = points
+            .iter()
+            .filter_map(|p| match p.role {
+                PointRole::Control { .. } => Some(ObjectPoint {
+                    label: p.label,
+                    xyz: [p.position_map_m.x, p.position_map_m.y, p.position_map_m.z],
+                    status: PointStatus::Fixed,
+                }),
+                PointRole::Check => None,
+            })
+            .collect();
+        let resected: Vec<Result<f64, String>> = imgs
+            .iter()
+            .map(|i| {
+                let obs: Vec<Observation> = i
+                    .points
+                    .iter()
+                    .filter(|q| surveyed.contains(&q.label))
+                    .map(|q| Observation {
+                        label: q.label,
+                        x_px: q.x_px,
+                        y_px: q.y_px,
+                        sigma_px: q.sigma_px,
+                    })
+                    .collect();
+                resect(&cam.initial.lens, &control_points, &obs)
+                    .map(|r| r.rms_reprojection_px)
+                    .map_err(|e| e.to_string())
+            })
+            .collect();
+        let mut rms_ok: Vec<f64> = resected.iter().filter_map(|r| r.clone().ok()).collect();
+        rms_ok.sort_by(f64::total_cmp);
+        let median_rms = rms_ok.get(rms_ok.len() / 2).copied().unwrap_or(0.0);
+        let rms_limit = (20.0 * median_rms).max(1.0);
+        let mut excluded = Vec::new();
+        let imgs: Vec<&SystemImage> = imgs
+            .into_iter()
+            .zip(&resected)
+            .filter_map(|(i, r)| match r {
+                Ok(rms) if *rms <= rms_limit => Some(i),
+                Ok(rms) => {
+                    excluded.push((
+                        i.name.clone(),
+                        format!("resection RMS {rms:.3} px > {rms_limit:.3} px (20 × the median)"),
+                    ));
+                    None
+                }
+                Err(e) => {
+                    excluded.push((i.name.clone(), format!("resection failed: {e}")));
+                    None
+                }
             })
             .collect();
         if imgs.len() < 2 {
@@ -238,21 +312,77 @@ pub fn two_step(
         // Unbiased weighted sample covariance (weights as frequencies).
         sample /= (sw - 1.0).max(1.0);
         let spread = std::array::from_fn(|i| sample[(i, i)].max(0.0).sqrt());
-        // Effective number of independent images.
+        // The variance of the weighted means (weights held fixed), from the two independent
+        // error sources of the per-image values x_i = h(pose_i, POS_i):
+        // (1) step 1: the full a-posteriori covariance of all resected poses (correlated
+        //     between images through the common intrinsics and object points),
+        //     Σ_ij w_i w_j H_i C_ij H_jᵀ / (Σw)², H_i = ∂x_i/∂(r_i, t_i);
+        // (2) the POS: Σ_ij w_i w_j K_i S_i ρ_ij S_j K_jᵀ / (Σw)², K_i = ∂x_i/∂POS_i,
+        //     S_i = diag(POS σ), ρ_ij = exp(−|Δt|/τ) (first-order Gauss–Markov; τ = 0:
+        //     independent images).
         let tau = options.pos_correlation_time_s;
+        let rho = |a: usize, b: usize| -> f64 {
+            if a == b {
+                1.0
+            } else if tau > 0.0 {
+                (-(imgs[a].pos.time_s - imgs[b].pos.time_s).abs() / tau).exp()
+            } else {
+                0.0
+            }
+        };
+        let jac: Vec<(Matrix6<f64>, Matrix6<f64>)> = imgs
+            .iter()
+            .zip(&bundle.poses)
+            .map(|(img, pose)| per_image_jacobians(frame, &cam.mount, img, pose))
+            .collect();
+        let c1 = &bundle.covariance;
+        let block = |i: usize, j: usize| -> Matrix6<f64> {
+            let mut m = Matrix6::zeros();
+            let (Some(pi), Some(pj)) = (c1.poses.get(i), c1.poses.get(j)) else {
+                return m;
+            };
+            for (a, ia) in pi.iter().enumerate() {
+                for (b, jb) in pj.iter().enumerate() {
+                    if let (Some(x), Some(y)) = (ia, jb) {
+                        m[(a, b)] = c1.matrix.get(x * c1.size + y).copied().unwrap_or(0.0);
+                    }
+                }
+            }
+            m
+        };
+        let pos_sd = |i: usize| -> Matrix6<f64> {
+            let s = &imgs[i].pos.sigma;
+            Matrix6::from_diagonal(&Vector6::new(
+                s.north_m,
+                s.east_m,
+                s.down_m,
+                s.roll_rad,
+                s.pitch_rad,
+                s.heading_rad,
+            ))
+        };
+        let mut resection = Matrix6::zeros();
+        let mut pos_part = Matrix6::zeros();
         let mut rho_sum = 0.0;
-        for (a, ia) in imgs.iter().enumerate() {
-            for (b, ib) in imgs.iter().enumerate() {
-                let rho = if a == b {
-                    1.0
-                } else if tau > 0.0 {
-                    (-(ia.pos.time_s - ib.pos.time_s).abs() / tau).exp()
-                } else {
-                    0.0
-                };
-                rho_sum += w[a] * w[b] * rho;
+        for a in 0..imgs.len() {
+            let ha = jac[a].0 * w[a];
+            let ka = jac[a].1 * pos_sd(a) * w[a];
+            for b in 0..imgs.len() {
+                let hb = jac[b].0 * w[b];
+                resection += ha * block(a, b) * hb.transpose();
+                let r = rho(a, b);
+                rho_sum += w[a] * w[b] * r;
+                if r > 0.0 {
+                    let kb = jac[b].1 * pos_sd(b) * w[b];
+                    pos_part += ka * kb.transpose() * r;
+                }
             }
         }
+        let s2 = (sw * sw).max(1e-300);
+        let resection_cov = resection / s2;
+        let pos_cov = pos_part / s2;
+        let cov = 0.5 * ((resection_cov + pos_cov) + (resection_cov + pos_cov).transpose());
+        // Effective number of independent images of the POS part (a diagnostic).
         let effective = (sw * sw / rho_sum.max(1e-300)).min(n);
         let mut sc = SystemCalibration::new(
             bundle.camera.clone(),
@@ -262,16 +392,79 @@ pub fn two_step(
             CalibrationMethod::TwoStep,
         );
         sc.camera_id = Some(cam.id.clone());
-        sc.covariance = Some(sample / effective.max(1.0));
+        sc.covariance = Some(cov);
         out.push(TwoStepResult {
             calibration: sc,
             images: per,
             spread,
             effective_images: effective,
+            sigma_resection: std::array::from_fn(|i| resection_cov[(i, i)].max(0.0).sqrt()),
+            sigma_pos: std::array::from_fn(|i| pos_cov[(i, i)].max(0.0).sqrt()),
+            excluded_images: excluded,
             bundle,
         });
     }
     Ok(out)
+}
+
+/// The Jacobians of one image's `(Θx, Θy, Θz, a_x, a_y, a_z)` with respect to its step-1 pose
+/// `(r, t)` (angle-axis of `cam_from_world`, rad, and its translation, m) and to its POS
+/// `(north, east, down (m, NED at the vehicle), roll, pitch, heading (rad))`: central
+/// differences (step 1e-6 rad / 1e-4 m) except the POS position columns (analytic,
+/// `−map_from_bodyᵀ · enu_from_ned_at`).
+fn per_image_jacobians(
+    frame: &LocalTangentFrame,
+    mount: &Matrix3<f64>,
+    img: &SystemImage,
+    pose: &crate::calib::ImagePose,
+) -> (Matrix6<f64>, Matrix6<f64>) {
+    let p = &img.pos;
+    let p_imu = frame.enu_from_geodetic(&p.geodetic);
+    let value = |pose6: &[f64; 6], att: &[f64; 3]| -> Vector6<f64> {
+        let r = rotation_from_angle_axis(&Vector3::new(pose6[0], pose6[1], pose6[2]));
+        let t = Vector3::new(pose6[3], pose6[4], pose6[5]);
+        let map_from_cam = r.transpose();
+        let centre = -(r.transpose() * t);
+        let mfb = frame.map_from_body(&p.geodetic, att[0], att[1], att[2]);
+        let th = boresight_angles_from_rcb(&(mfb.transpose() * map_from_cam * mount.transpose()));
+        let a = mfb.transpose() * (centre - p_imu);
+        Vector6::new(
+            th.theta_x_rad,
+            th.theta_y_rad,
+            th.theta_z_rad,
+            a.x,
+            a.y,
+            a.z,
+        )
+    };
+    let pose6 = [
+        pose.rvec_rad[0],
+        pose.rvec_rad[1],
+        pose.rvec_rad[2],
+        pose.t[0],
+        pose.t[1],
+        pose.t[2],
+    ];
+    let att = [p.roll_rad, p.pitch_rad, p.heading_rad];
+    let mut h = Matrix6::zeros();
+    for k in 0..6 {
+        let step = if k < 3 { 1e-6 } else { 1e-4 };
+        let (mut a, mut b) = (pose6, pose6);
+        a[k] += step;
+        b[k] -= step;
+        h.set_column(k, &((value(&a, &att) - value(&b, &att)) / (2.0 * step)));
+    }
+    let mut kmat = Matrix6::zeros();
+    let mfb = frame.map_from_body(&p.geodetic, att[0], att[1], att[2]);
+    let da_dp = -(mfb.transpose() * frame.enu_from_ned_at(&p.geodetic));
+    kmat.fixed_view_mut::<3, 3>(3, 0).copy_from(&da_dp);
+    for k in 0..3 {
+        let (mut a, mut b) = (att, att);
+        a[k] += 1e-6;
+        b[k] -= 1e-6;
+        kmat.set_column(3 + k, &((value(&pose6, &a) - value(&pose6, &b)) / 2e-6));
+    }
+    (h, kmat)
 }
 
 /// Robust mean of rotations: the chordal mean, then Huber-weighted steps on the tangent
