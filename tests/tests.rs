@@ -17,6 +17,7 @@ mod detect_cli;
 mod figueroa;
 mod geom;
 mod georef;
+mod honest;
 mod label;
 mod left_set;
 mod montecarlo;
