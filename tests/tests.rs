@@ -21,6 +21,7 @@ mod montecarlo;
 #[cfg(feature = "opencv")]
 mod opencv_live;
 mod pos;
+mod proj2;
 mod project;
 mod report;
 mod robustness;

@@ -87,6 +87,9 @@
 mod angle_axis;
 mod boresight;
 mod geodesy;
+#[cfg(feature = "proj")]
+pub mod proj_crs;
+pub mod projection;
 mod rotation;
 
 pub use angle_axis::{
@@ -128,6 +131,14 @@ pub enum GeomError {
         field: &'static str,
         /// Its value.
         value: f64,
+    },
+    /// A UTM zone that is not one (`"33N"`: zone 1–60 and the hemisphere N or S).
+    #[error("invalid UTM zone \"{zone}\": {reason}")]
+    BadUtmZone {
+        /// The zone as written.
+        zone: String,
+        /// What is wrong.
+        reason: &'static str,
     },
     /// A matrix that cannot be turned into a rotation.
     #[error("matrix is not usable as a rotation: {reason}")]

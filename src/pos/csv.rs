@@ -603,6 +603,20 @@ impl CsvTrajectory {
         })
     }
 
+    /// The trajectory, converting each position with `convert`, which returns the geodetic
+    /// position (ellipsoidal height) and a correction added to the heading, rad (the
+    /// meridian convergence γ for a grid heading, `true = grid + γ`; else 0). An
+    /// `Err(message)` becomes a [`PosError::Text`] naming the record's line.
+    ///
+    /// # Errors
+    /// As [`CsvTrajectory::to_trajectory`].
+    pub fn to_trajectory_converted(
+        &self,
+        convert: impl Fn(&CsvPosition) -> Result<(Geodetic, f64), String>,
+    ) -> Result<Trajectory, PosError> {
+        self.build(convert)
+    }
+
     fn build(
         &self,
         convert: impl Fn(&CsvPosition) -> Result<(Geodetic, f64), String>,

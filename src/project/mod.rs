@@ -22,6 +22,9 @@ pub use template::{template, write_template};
 
 use crate::camera::io::{read_camera_as, CameraFileError, CameraFormat, ReadOptions};
 use crate::camera::{Camera, LensModel, ParamGroup};
+use crate::geom::projection::{
+    CoordinateConverter, HeightReference, ProjectedCrs, ProjectionError, TransverseMercator,
+};
 use crate::geom::Geodetic;
 use crate::pos::{AngleUnit, CsvColumn, CsvColumns, CsvFormat, CsvPositionColumns, Delimiter};
 use crate::targets::Family;
@@ -196,6 +199,9 @@ pub struct ProjectCamera {
     pub family: Family,
     /// Names of the intrinsics held fixed, in the model's parameter order; the others are free.
     pub fixed: Vec<String>,
+    /// This camera's mount: `[mount]` with the keys of its own `[camera.mount]` (if any)
+    /// applied over it. Every camera has its own boresight and lever arm in the adjustment.
+    pub mount: ProjectMount,
 }
 
 /// The trajectory source.
@@ -248,6 +254,42 @@ pub struct ProjectPos {
     pub trajectory: TrajectorySource,
     /// Exposure times.
     pub exposure: ExposureSource,
+    /// CRS (for `easting`/`northing` columns) and height reference of a CSV trajectory
+    /// (ellipsoidal for SBET).
+    pub reference: PositionReference,
+    /// Whether a CSV trajectory's heading is a grid heading (corrected by the meridian
+    /// convergence γ of `reference.crs`: `true = grid + γ`); false: true heading.
+    pub grid_heading: bool,
+}
+
+/// The horizontal CRS and the height reference of positions in an input file.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PositionReference {
+    /// The projected CRS of easting/northing, `None` for geodetic (or local/ECEF) positions.
+    pub crs: Option<ProjectedCrs>,
+    /// How heights are given.
+    pub heights: HeightReference,
+}
+
+impl Default for PositionReference {
+    /// No projection, ellipsoidal heights.
+    fn default() -> Self {
+        Self {
+            crs: None,
+            heights: HeightReference::Ellipsoidal,
+        }
+    }
+}
+
+impl PositionReference {
+    /// The converter to WGS84 geodetic positions with ellipsoidal heights.
+    ///
+    /// # Errors
+    /// As [`CoordinateConverter::new`] (a PROJ CRS or geoid grid without the `proj`
+    /// feature, or one PROJ refuses).
+    pub fn converter(&self) -> Result<CoordinateConverter, ProjectionError> {
+        CoordinateConverter::new(self.crs.as_ref(), &self.heights)
+    }
 }
 
 /// The coordinate type of the control file.
@@ -259,6 +301,9 @@ pub enum ControlCoordinates {
     Geodetic,
     /// WGS84 ECEF, m.
     Ecef,
+    /// Easting, northing (m) in a projected CRS (`utm_zone` or `crs`) and a height;
+    /// converted exactly (inverse projection → geodetic → ECEF → ENU).
+    Projected,
 }
 
 /// A set of point labels.
@@ -298,6 +343,8 @@ pub struct ProjectControl {
     pub file: PathBuf,
     /// Its coordinate type.
     pub coordinates: ControlCoordinates,
+    /// CRS (for `projected`) and height reference (for `geodetic` and `projected`).
+    pub reference: PositionReference,
     /// Control points (used in the adjustment).
     pub control: LabelSet,
     /// Checkpoints (held out, for verification).
@@ -622,6 +669,15 @@ impl<'a> Locator<'a> {
     }
 }
 
+/// The CRS and height keys of a table, as written.
+struct RawReference<'a> {
+    utm_zone: Option<&'a str>,
+    crs: Option<&'a str>,
+    heights: Option<&'a str>,
+    geoid_undulation_m: Option<f64>,
+    geoid_grid: Option<&'a str>,
+}
+
 /// Validation context: the project file, its text locator and folder.
 struct Ctx<'a> {
     path: &'a Path,
@@ -812,9 +868,10 @@ impl Ctx<'_> {
                 "at least one [[camera]] is required",
             ));
         }
+        let mount = self.mount(&f.mount, None, &|k| FieldPath::new("mount", k))?;
         let mut cameras: Vec<ProjectCamera> = Vec::with_capacity(f.camera.len());
         for (i, c) in f.camera.iter().enumerate() {
-            let cam = self.camera(i, c)?;
+            let cam = self.camera(i, c, &mount)?;
             if cameras.iter().any(|o| o.id == cam.id) {
                 return Err(self.invalid(
                     FieldPath::camera(i, "id"),
@@ -825,7 +882,6 @@ impl Ctx<'_> {
         }
         let pos = f.pos.as_ref().map(|p| self.pos(p)).transpose()?;
         let control = f.control.as_ref().map(|c| self.control(c)).transpose()?;
-        let mount = self.mount(&f.mount)?;
         let adjustment = self.adjustment(&f.adjustment)?;
         let outputs = self.outputs(&f.outputs)?;
 
@@ -838,7 +894,8 @@ impl Ctx<'_> {
                 "method \"two-step\" needs control points: add a [control] section with a non-empty `control`",
             ));
         }
-        if pos.is_none() && (mount.free.any() || adjustment.time_latency_free) {
+        let any_free = mount.free.any() || cameras.iter().any(|c| c.mount.free.any());
+        if pos.is_none() && (any_free || adjustment.time_latency_free) {
             return Err(self.invalid(
                 FieldPath::new("mount", "free"),
                 "estimating the boresight, lever arm or time latency needs POS data: add a [pos] section or set free = []",
@@ -859,7 +916,12 @@ impl Ctx<'_> {
         })
     }
 
-    fn camera(&self, i: usize, c: &raw::CameraSection) -> Result<ProjectCamera, ProjectError> {
+    fn camera(
+        &self,
+        i: usize,
+        c: &raw::CameraSection,
+        base_mount: &ProjectMount,
+    ) -> Result<ProjectCamera, ProjectError> {
         let fp = |k: &str| FieldPath::camera(i, k);
         if c.id.trim().is_empty() {
             return Err(self.invalid(fp("id"), "must not be empty"));
@@ -936,7 +998,14 @@ impl Ctx<'_> {
             .filter(|(_, &m)| m)
             .map(|(s, _)| s.name.to_string())
             .collect();
+        let mount = match &c.mount {
+            None => base_mount.clone(),
+            Some(m) => self.mount(m, Some(base_mount), &|k| {
+                FieldPath::camera(i, &format!("mount.{k}"))
+            })?,
+        };
         Ok(ProjectCamera {
+            mount,
             id: c.id.clone(),
             initial_path,
             format,
@@ -1080,6 +1149,42 @@ impl Ctx<'_> {
             false,
             &[("events", false), ("exif", true)],
         )?;
+        let (projected, heights_allowed, kind_key) = match &trajectory {
+            TrajectorySource::Csv { columns, .. } => match columns.position {
+                CsvPositionColumns::Projected { .. } => (true, true, "columns"),
+                CsvPositionColumns::Geodetic { .. } => (false, true, "columns"),
+                CsvPositionColumns::Local { .. } => (false, false, "columns"),
+            },
+            TrajectorySource::Sbet { .. } => (false, false, "sbet"),
+        };
+        let reference = self.reference(
+            "pos.trajectory",
+            &RawReference {
+                utm_zone: t.utm_zone.as_deref(),
+                crs: t.crs.as_deref(),
+                heights: t.heights.as_deref(),
+                geoid_undulation_m: t.geoid_undulation_m,
+                geoid_grid: t.geoid_grid.as_deref(),
+            },
+            projected,
+            heights_allowed,
+            kind_key,
+            // Kept loadable for files written before `utm_zone`/`crs` existed: a projected
+            // CSV without them fails in `prepare_project`, naming `[pos.trajectory] utm_zone`.
+            true,
+        )?;
+        let grid_heading = self.choice(
+            tf("heading_reference"),
+            t.heading_reference.as_deref(),
+            false,
+            &[("true", false), ("grid", true)],
+        )?;
+        if grid_heading && !projected {
+            return Err(self.invalid(
+                tf("heading_reference"),
+                "a grid heading needs projected positions (easting/northing columns with `utm_zone` or `crs`)",
+            ));
+        }
         let exposure = if source {
             for (k, set) in [
                 ("csv", e.csv.is_some()),
@@ -1148,6 +1253,8 @@ impl Ctx<'_> {
             gps_week: p.gps_week,
             trajectory,
             exposure,
+            reference,
+            grid_heading,
         })
     }
 
@@ -1285,6 +1392,124 @@ impl Ctx<'_> {
         }
     }
 
+    /// Validates the CRS and height keys of `table`: a projection (exactly one of
+    /// `utm_zone`, `crs`; none allowed with `crs_optional`) iff `projected`; height keys only if `heights_allowed`; checks
+    /// that the converter can be built (PROJ present and accepting the CRS and grid).
+    fn reference(
+        &self,
+        table: &str,
+        r: &RawReference<'_>,
+        projected: bool,
+        heights_allowed: bool,
+        kind_key: &str,
+        crs_optional: bool,
+    ) -> Result<PositionReference, ProjectError> {
+        let f = |k: &str| FieldPath::new(table, k);
+        let crs = match (r.utm_zone, r.crs, projected) {
+            (Some(_), Some(_), _) => {
+                return Err(self.invalid(f("crs"), "give either `utm_zone` or `crs`, not both"))
+            }
+            (None, None, true) if !crs_optional => {
+                return Err(self.invalid(
+                    f("utm_zone"),
+                    "projected coordinates need `utm_zone` (e.g. \"33N\") or `crs` (e.g. \"EPSG:25833\", with the `proj` feature)",
+                ))
+            }
+            (Some(_), None, false) | (None, Some(_), false) => {
+                let k = if r.utm_zone.is_some() { "utm_zone" } else { "crs" };
+                return Err(self.invalid(
+                    f(k),
+                    format!("`{k}` is only for projected coordinates (easting/northing), see `{kind_key}`"),
+                ));
+            }
+            (None, None, _) => None,
+            (Some(z), None, true) => Some(ProjectedCrs::TransverseMercator(
+                TransverseMercator::utm_from_str(z)
+                    .map_err(|e| self.invalid(f("utm_zone"), e.to_string()))?,
+            )),
+            (None, Some(c), true) => {
+                if c.trim().is_empty() {
+                    return Err(self.invalid(f("crs"), "expected a CRS, got an empty string"));
+                }
+                Some(ProjectedCrs::from_crs_str(c))
+            }
+        };
+        let orthometric = self.choice(
+            f("heights"),
+            r.heights,
+            false,
+            &[("ellipsoidal", false), ("orthometric", true)],
+        )?;
+        if !heights_allowed {
+            for (k, set) in [
+                ("heights", r.heights.is_some()),
+                ("geoid_undulation_m", r.geoid_undulation_m.is_some()),
+                ("geoid_grid", r.geoid_grid.is_some()),
+            ] {
+                if set {
+                    return Err(self.invalid(
+                        f(k),
+                        format!(
+                            "`{k}` is only for geodetic or projected coordinates, see `{kind_key}`"
+                        ),
+                    ));
+                }
+            }
+        }
+        let heights = match (orthometric, r.geoid_undulation_m, r.geoid_grid) {
+            (false, None, None) => HeightReference::Ellipsoidal,
+            (false, Some(_), _) | (false, _, Some(_)) => {
+                let k = if r.geoid_undulation_m.is_some() {
+                    "geoid_undulation_m"
+                } else {
+                    "geoid_grid"
+                };
+                return Err(self.invalid(
+                    f(k),
+                    format!("`{k}` is for orthometric heights: add heights = \"orthometric\""),
+                ));
+            }
+            (true, Some(_), Some(_)) => {
+                return Err(self.invalid(
+                    f("geoid_grid"),
+                    "give either `geoid_undulation_m` or `geoid_grid`, not both",
+                ))
+            }
+            (true, None, None) => {
+                return Err(self.invalid(
+                    f("heights"),
+                    "orthometric heights need `geoid_undulation_m` (a constant N, h = H + N) or `geoid_grid` (a PROJ geoid grid, `proj` feature)",
+                ))
+            }
+            (true, Some(n), None) => {
+                let n = self.finite(f("geoid_undulation_m"), n)?;
+                if n.abs() > 150.0 {
+                    return Err(self.invalid(
+                        f("geoid_undulation_m"),
+                        format!("expected |N| ≤ 150 m (the geoid is within about ±110 m of WGS84), got {n}"),
+                    ));
+                }
+                HeightReference::ConstantUndulation { undulation_m: n }
+            }
+            (true, None, Some(g)) => HeightReference::GeoidGrid {
+                path: self.existing(f("geoid_grid"), g)?,
+            },
+        };
+        let reference = PositionReference { crs, heights };
+        if let Err(e) = reference.converter() {
+            let k = match &e {
+                ProjectionError::NeedsProj { what } | ProjectionError::ProjCreate { what, .. }
+                    if what.starts_with("geoid") =>
+                {
+                    "geoid_grid"
+                }
+                _ => "crs",
+            };
+            return Err(self.invalid(f(k), e.to_string()));
+        }
+        Ok(reference)
+    }
+
     fn control(&self, c: &raw::ControlSection) -> Result<ProjectControl, ProjectError> {
         let cf = |k: &str| FieldPath::new("control", k);
         let file = self.existing(cf("file"), &c.file)?;
@@ -1296,7 +1521,25 @@ impl Ctx<'_> {
                 ("local", ControlCoordinates::Local),
                 ("geodetic", ControlCoordinates::Geodetic),
                 ("ecef", ControlCoordinates::Ecef),
+                ("projected", ControlCoordinates::Projected),
             ],
+        )?;
+        let reference = self.reference(
+            "control",
+            &RawReference {
+                utm_zone: c.utm_zone.as_deref(),
+                crs: c.crs.as_deref(),
+                heights: c.heights.as_deref(),
+                geoid_undulation_m: c.geoid_undulation_m,
+                geoid_grid: c.geoid_grid.as_deref(),
+            },
+            coordinates == ControlCoordinates::Projected,
+            matches!(
+                coordinates,
+                ControlCoordinates::Geodetic | ControlCoordinates::Projected
+            ),
+            "coordinates",
+            false,
         )?;
         let control = self.labels(
             cf("control"),
@@ -1342,18 +1585,28 @@ impl Ctx<'_> {
         Ok(ProjectControl {
             file,
             coordinates,
+            reference,
             control,
             checkpoints,
         })
     }
 
-    fn mount(&self, m: &raw::MountSection) -> Result<ProjectMount, ProjectError> {
-        let mf = |k: &str| FieldPath::new("mount", k);
+    /// Validates `[mount]` (`base` None) or a camera's `[camera.mount]` over `base` (keys not
+    /// given are taken from `base`; `preset`/`matrix` as a pair).
+    fn mount(
+        &self,
+        m: &raw::MountSection,
+        base: Option<&ProjectMount>,
+        mf: &dyn Fn(&str) -> FieldPath,
+    ) -> Result<ProjectMount, ProjectError> {
         let (c_from_cam, preset) = match (&m.preset, &m.matrix) {
             (Some(_), Some(_)) => {
                 return Err(self.invalid(mf("matrix"), "give either `preset` or `matrix`, not both"))
             }
-            (None, None) => return Err(self.invalid(mf("preset"), "give `preset` or `matrix`")),
+            (None, None) => match base {
+                Some(b) => (b.c_from_cam, b.preset.clone()),
+                None => return Err(self.invalid(mf("preset"), "give `preset` or `matrix`")),
+            },
             (Some(p), None) => {
                 let mat = mount_preset(p).ok_or_else(|| {
                     self.invalid(
@@ -1395,10 +1648,16 @@ impl Ctx<'_> {
                 (mat, None)
             }
         };
+        let dflt = |f: fn(&ProjectMount) -> Vector3<f64>, d: [f64; 3]| {
+            base.map_or(d, |b| {
+                let v = f(b);
+                [v.x, v.y, v.z]
+            })
+        };
         let boresight_deg = self.vec3(
             mf("boresight_deg"),
             m.boresight_deg.as_ref(),
-            [0.0; 3],
+            dflt(|b| b.boresight_rad.map(f64::to_degrees), [0.0; 3]),
             false,
         )?;
         if boresight_deg.iter().any(|x| x.abs() > 360.0) {
@@ -1407,22 +1666,35 @@ impl Ctx<'_> {
         let sigma_deg = self.vec3(
             mf("boresight_sigma_deg"),
             m.boresight_sigma_deg.as_ref(),
-            [1.0; 3],
+            dflt(|b| b.boresight_sigma_rad.map(f64::to_degrees), [1.0; 3]),
             true,
         )?;
-        let lever_arm_m = self.vec3(mf("lever_arm_m"), m.lever_arm_m.as_ref(), [0.0; 3], false)?;
+        let lever_arm_m = self.vec3(
+            mf("lever_arm_m"),
+            m.lever_arm_m.as_ref(),
+            dflt(|b| b.lever_arm_m, [0.0; 3]),
+            false,
+        )?;
         if lever_arm_m.iter().any(|x| x.abs() > 1000.0) {
             return Err(self.invalid(mf("lever_arm_m"), "expected components within ±1000 m"));
         }
         let lever_arm_sigma_m = self.vec3(
             mf("lever_arm_sigma_m"),
             m.lever_arm_sigma_m.as_ref(),
-            [0.1; 3],
+            dflt(|b| b.lever_arm_sigma_m, [0.1; 3]),
             true,
         )?;
         let mut free = MountFree::default();
         let default_free = vec!["boresight".to_string()];
-        for name in m.free.as_ref().unwrap_or(&default_free) {
+        let names = match (&m.free, base) {
+            (Some(f), _) => f.as_slice(),
+            (None, Some(b)) => {
+                free = b.free;
+                &[]
+            }
+            (None, None) => default_free.as_slice(),
+        };
+        for name in names {
             let t = name.trim().to_ascii_lowercase();
             let (target, which): (&mut [bool; 3], &str) = if let Some(rest) =
                 t.strip_prefix("boresight")
@@ -1449,11 +1721,24 @@ impl Ctx<'_> {
                 }
             }
         }
+        let keep = |new: Vector3<f64>, old: Option<Vector3<f64>>, given: bool| match old {
+            // Inherited values are kept bit for bit (no degree round trip).
+            Some(o) if !given => o,
+            _ => new.map(f64::to_radians),
+        };
         Ok(ProjectMount {
             c_from_cam,
             preset,
-            boresight_rad: boresight_deg.map(f64::to_radians),
-            boresight_sigma_rad: sigma_deg.map(f64::to_radians),
+            boresight_rad: keep(
+                boresight_deg,
+                base.map(|b| b.boresight_rad),
+                m.boresight_deg.is_some(),
+            ),
+            boresight_sigma_rad: keep(
+                sigma_deg,
+                base.map(|b| b.boresight_sigma_rad),
+                m.boresight_sigma_deg.is_some(),
+            ),
             lever_arm_m,
             lever_arm_sigma_m,
             free,

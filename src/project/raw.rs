@@ -79,6 +79,10 @@ pub struct CameraSection {
     /// `affinity`) or `all`. Default: none fixed.
     #[serde(default)]
     pub fix: Vec<String>,
+    /// This camera's own mount (`[camera.mount]` after its `[[camera]]`, or an inline
+    /// table): any key of `[mount]`; keys not given are taken from `[mount]` (`preset` and
+    /// `matrix` as a pair). For several cameras on one IMU (oblique rigs).
+    pub mount: Option<MountSection>,
 }
 
 /// `images = { folder = "...", glob = "*.jpg" }` or `images = { list = ["a.jpg"] }`.
@@ -118,6 +122,21 @@ pub struct TrajectorySection {
     pub csv: Option<String>,
     /// Column mapping of `csv`.
     pub columns: Option<TrajectoryColumnsSection>,
+    /// UTM zone of `easting`/`northing` columns, `"33N"` / `"56S"` (hemisphere letter).
+    pub utm_zone: Option<String>,
+    /// CRS of `easting`/`northing` columns for PROJ (`"EPSG:25833"`); needs the `proj`
+    /// feature unless it is a WGS84 UTM code (`EPSG:326zz`/`327zz`).
+    pub crs: Option<String>,
+    /// Whether the heading column is a `true` heading (default) or a `grid` heading (from
+    /// grid north of `utm_zone`/`crs`, corrected by the meridian convergence).
+    pub heading_reference: Option<String>,
+    /// `ellipsoidal` (default) or `orthometric` heights (with `geoid_undulation_m` or
+    /// `geoid_grid`).
+    pub heights: Option<String>,
+    /// Constant geoid undulation N, m (h = H + N).
+    pub geoid_undulation_m: Option<f64>,
+    /// Geoid grid file for PROJ (GTX, GeoTIFF), relative to the project file (`proj` feature).
+    pub geoid_grid: Option<String>,
 }
 
 /// `[pos.trajectory.columns]`: columns by 0-based index or header name.
@@ -183,8 +202,19 @@ pub struct ExposureSection {
 pub struct ControlSection {
     /// Cage / control-point file (TOML, see `src/cage`).
     pub file: String,
-    /// `local` (default), `geodetic` or `ecef`.
+    /// `local` (default), `geodetic`, `ecef` or `projected`.
     pub coordinates: Option<String>,
+    /// UTM zone of `projected` coordinates, `"33N"` / `"56S"` (hemisphere letter).
+    pub utm_zone: Option<String>,
+    /// CRS of `projected` coordinates for PROJ (`"EPSG:25833"`); needs the `proj` feature
+    /// unless it is a WGS84 UTM code (`EPSG:326zz`/`327zz`).
+    pub crs: Option<String>,
+    /// `ellipsoidal` (default) or `orthometric` heights of `geodetic`/`projected` points.
+    pub heights: Option<String>,
+    /// Constant geoid undulation N, m (h = H + N).
+    pub geoid_undulation_m: Option<f64>,
+    /// Geoid grid file for PROJ (GTX, GeoTIFF), relative to the project file (`proj` feature).
+    pub geoid_grid: Option<String>,
     /// Control labels: `"all"`, or a list of integers and `"a-b"` ranges. Default `"all"`.
     pub control: Option<RawLabels>,
     /// Checkpoint labels: a list, or `"all-others"`. Default none.
@@ -211,7 +241,7 @@ pub enum RawLabel {
     Text(String),
 }
 
-/// `[mount]`.
+/// `[mount]` (and a camera's own `[camera.mount]`).
 #[derive(Debug, Clone, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct MountSection {

@@ -38,6 +38,14 @@ family = "metashape12"
 # (fx, fy, cx, cy, k1, k2, p1, p2, k3, …; Brown: c, xp, yp, K1, …), groups (focal,
 # principal_point, radial, tangential, thin_prism, tilt, affinity) or "all". Default [].
 fix = ["k3"]
+# This camera's own mount, for several cameras on one IMU (oblique rigs): any key of the
+# project's mount table below; keys not given are taken from it (`preset`/`matrix` as a
+# pair). Write it right after this camera's table, e.g.:
+# [camera.mount]
+# matrix = [[0, 0, 1], [1, 0, 0], [0, 1, 0]]
+# boresight_deg = [0.5, -0.2, 1.0]
+# lever_arm_m = [0.05, 0.3, -0.2]
+# free = ["boresight", "lever_arm"]
 
 [pos]
 # GPS week of the flight (weeks since 1980-01-06), for seconds-of-week time stamps.
@@ -55,6 +63,21 @@ smrmsg = "smrmsg.out"
 #             pitch = "pitch", heading = "heading", angle_unit = "degrees",
 #             delimiter = "comma", header = true, skip_lines = 0 }
 # (positions may also be easting + northing, m, or local x + y, m, instead of lat + lon)
+# For easting + northing: the map projection, a UTM zone ("33N", "56S": the letter is the
+# hemisphere) or a CRS (WGS84 UTM "EPSG:326zz"/"EPSG:327zz" built in; any other CRS, e.g.
+# "EPSG:25833", needs boresight built with `--features proj`). Positions are converted
+# exactly (inverse projection → WGS84 → ECEF → local ENU): no grid scale or convergence.
+# utm_zone = "33N"
+# crs = "EPSG:25833"
+# The heading column: "true" (from true north, default) or "grid" (from grid north of the
+# projection; corrected by the meridian convergence γ: true = grid + γ).
+# heading_reference = "true"
+# Heights of lat/lon or easting/northing positions: "ellipsoidal" (WGS84, default) or
+# "orthometric" with a constant geoid undulation N (h = H + N, m) or a geoid grid for PROJ
+# (GTX/GeoTIFF, relative to this file; `--features proj`).
+# heights = "orthometric"
+# geoid_undulation_m = 47.3
+# geoid_grid = "egm96_15.gtx"
 
 [pos.exposure]
 # Where exposure times come from: "events" (an event CSV: image name, GPS seconds of week)
@@ -76,8 +99,19 @@ clock_offset_s = 0.0
 # Cage / control-point file (TOML, format of src/cage). Optional section.
 file = "cage.toml"
 # Coordinates in that file: "local" (ENU at the project origin, m), "geodetic"
-# (lat, lon degrees, h m) or "ecef" (m). Default "local".
+# (lat, lon degrees, h m), "ecef" (m) or "projected" (easting, northing, height m in
+# `utm_zone` or `crs`). Default "local". Geodetic and projected points are converted
+# exactly (inverse projection → WGS84 → ECEF → local ENU).
 coordinates = "local"
+# For "projected": a UTM zone ("33N", "56S": the letter is the hemisphere), or a CRS
+# (WGS84 UTM "EPSG:326zz"/"EPSG:327zz" built in; others need `--features proj`).
+# utm_zone = "33N"
+# crs = "EPSG:25833"
+# Heights of geodetic/projected points: "ellipsoidal" (default) or "orthometric" with a
+# constant geoid undulation N (h = H + N, m) or a PROJ geoid grid (`--features proj`).
+# heights = "orthometric"
+# geoid_undulation_m = 47.3
+# geoid_grid = "egm96_15.gtx"
 # Control point labels: "all", or a list of labels and "a-b" ranges. Default "all".
 control = ["1-20"]
 # Checkpoint labels (held out for verification): a list, or "all-others". Default [].
@@ -85,6 +119,7 @@ control = ["1-20"]
 checkpoints = "all-others"
 
 [mount]
+# The mount of every camera (a camera's own [camera.mount] overrides keys of it).
 # Nominal mount M, v_c = M · v_cam (body x forward, y right, z down; camera x right,
 # y down, z along the view): a preset (nadir-top-forward, nadir-top-backward,
 # nadir-top-right, nadir-top-left, forward-looking) or a rotation matrix by rows:

@@ -24,9 +24,10 @@ use crate::adjust::Loss;
 use crate::cage::read_cage;
 use crate::detect::batch::{detect_files, BatchOptions, DetectionOutput, ImageDetections};
 use crate::detect::{CodeBook, DetectOptions, DetectionKind};
+use crate::geom::projection::CoordinateConverter;
 use crate::geom::{Geodetic, LocalTangentFrame};
 use crate::georef::PoseSigma;
-use crate::pos::csv::read_csv_trajectory;
+use crate::pos::csv::{read_csv_trajectory, CsvPosition};
 use crate::pos::events::{event_from_exif_in_week, read_event_csv, ExposureEvent};
 use crate::pos::sbet::read_sbet;
 use crate::pos::smrmsg::{read_smrmsg, SigmaTrack};
@@ -117,10 +118,52 @@ fn trajectory(p: &Project, frame: &LocalTangentFrame) -> Result<Trajectory, Syst
             path,
             format,
             columns,
-        } => read_csv_trajectory(path, format, columns)
+        } => {
+            let csv = read_csv_trajectory(path, format, columns).map_err(pe)?;
+            let conv = pos
+                .reference
+                .converter()
+                .map_err(|e| err("[pos.trajectory]", e.to_string()))?;
+            let grid = pos.grid_heading;
+            let has_crs = pos.reference.crs.is_some();
+            if !has_crs
+                && matches!(
+                    columns.position,
+                    crate::pos::CsvPositionColumns::Projected { .. }
+                )
+            {
+                return Err(err(
+                    "[pos.trajectory] utm_zone",
+                    "easting/northing columns need the map projection: `utm_zone` (e.g. \"33N\") or `crs`",
+                ));
+            }
+            csv.to_trajectory_converted(|p| match p {
+                CsvPosition::Geodetic(g) => {
+                    // Latitude/longitude as read; the height through the height reference.
+                    let n = conv.undulation_m(g).map_err(|e| e.to_string())?;
+                    Ok((Geodetic::new(g.lat_rad, g.lon_rad, g.h_m + n), 0.0))
+                }
+                CsvPosition::Projected {
+                    easting_m,
+                    northing_m,
+                    height_m,
+                } => {
+                    let g = conv
+                        .geodetic(*easting_m, *northing_m, *height_m)
+                        .map_err(|e| e.to_string())?;
+                    let gamma = if grid {
+                        conv.convergence_rad(&g).map_err(|e| e.to_string())?
+                    } else {
+                        0.0
+                    };
+                    Ok((g, gamma))
+                }
+                CsvPosition::Local { enu_m } => {
+                    Ok((frame.geodetic_from_enu(&Vector3::from(*enu_m)), 0.0))
+                }
+            })
             .map_err(pe)?
-            .to_trajectory_in(Some(frame))
-            .map_err(pe)?,
+        }
     })
 }
 
@@ -168,6 +211,28 @@ fn attitude_rate(tr: &Trajectory, t: f64, name: &str) -> Vector3<f64> {
     }
 }
 
+/// A control point of a file with coordinates `kind` in the mapping frame: local as is;
+/// geodetic (latitude, longitude in degrees, height) and projected (easting, northing,
+/// height) through `conv` (inverse projection, h = H + N) then geodetic → ECEF → ENU; ECEF
+/// through ENU.
+///
+/// # Errors
+/// [`crate::geom::projection::ProjectionError`] from PROJ.
+pub fn control_in_map(
+    frame: &LocalTangentFrame,
+    kind: ControlCoordinates,
+    conv: &CoordinateConverter,
+    x: &Vector3<f64>,
+) -> Result<Vector3<f64>, crate::geom::projection::ProjectionError> {
+    Ok(match kind {
+        ControlCoordinates::Local => *x,
+        ControlCoordinates::Ecef => frame.enu_from_ecef(x),
+        ControlCoordinates::Geodetic | ControlCoordinates::Projected => {
+            frame.enu_from_geodetic(&conv.geodetic(x.x, x.y, x.z)?)
+        }
+    })
+}
+
 fn loss_of(l: RobustLoss) -> Option<Loss> {
     match l {
         RobustLoss::None => None,
@@ -203,16 +268,18 @@ pub fn prepare_project(
     let mut points = Vec::new();
     if let Some(c) = &p.control {
         let cage = read_cage(&c.file).map_err(|e| err("control", e.to_string()))?;
+        let conv = c
+            .reference
+            .converter()
+            .map_err(|e| err("[control]", e.to_string()))?;
         for t in &cage.targets {
             let label = u64::from(t.label);
-            let x = t.xyz_m;
-            let map = match c.coordinates {
-                ControlCoordinates::Local => x,
-                ControlCoordinates::Geodetic => {
-                    frame.enu_from_geodetic(&Geodetic::from_deg(x.x, x.y, x.z))
-                }
-                ControlCoordinates::Ecef => frame.enu_from_ecef(&x),
-            };
+            let map = control_in_map(&frame, c.coordinates, &conv, &t.xyz_m).map_err(|e| {
+                err(
+                    format!("control file {} target {label}", c.file.display()),
+                    e.to_string(),
+                )
+            })?;
             let is_control = c.control.contains(label)
                 && !(matches!(c.checkpoints, LabelSet::Ranges(_)) && c.checkpoints.contains(label));
             let is_check = match &c.checkpoints {
@@ -236,12 +303,13 @@ pub fn prepare_project(
         }
     }
     // Cameras and measurements.
-    let m = &p.mount;
     let mut cameras = Vec::new();
     let mut images = Vec::new();
     let mut detections = Vec::new();
     let mut skipped = Vec::new();
     for (ci, cam) in p.cameras.iter().enumerate() {
+        // Each camera's own mount (`[mount]` with its `[camera.mount]` over it).
+        let m = &cam.mount;
         cameras.push(SystemCamera {
             id: cam.id.clone(),
             initial: cam.initial.clone(),
