@@ -409,12 +409,31 @@ fn per_camera_mounts_override_the_project_mount_key_by_key() {
     assert_eq!(b.free, p.mount.free);
     // Errors name the camera entry and the key.
     let bad = |m: &str| format!("{MINIMAL}{second}[camera.mount]\n{m}\n{global}");
+    let text = bad("lever_arm_m = [0, 0, 0]\nboresight_deg = [1, 2]");
     fails(
         d,
-        &bad("boresight_deg = [1, 2]"),
+        &text,
         "[[camera]] #2 mount.boresight_deg",
         "expected 3 numbers",
     );
+    // The line is the key's line inside [camera.mount].
+    let e = parse(d, &text).unwrap_err();
+    let want = text
+        .lines()
+        .position(|l| l.starts_with("boresight_deg = [1, 2]"))
+        .unwrap()
+        + 1;
+    assert_eq!(e.line(), Some(want), "{e}");
+    // An inline mount table points at its line.
+    let inline = format!("{MINIMAL}{second}mount = {{ preset = \"sideways\" }}\n{global}");
+    let e = parse(d, &inline).unwrap_err();
+    let want = inline
+        .lines()
+        .position(|l| l.starts_with("mount = {"))
+        .unwrap()
+        + 1;
+    assert_eq!(e.line(), Some(want), "{e}");
+    assert_eq!(e.field().unwrap().to_string(), "[[camera]] #2 mount.preset");
     fails(
         d,
         &bad("preset = \"sideways\""),
@@ -738,5 +757,168 @@ max_iterations = 100
             );
         }
         assert!((cal.mount - truth.nominal_mount).abs().max() < 1e-12);
+    }
+}
+
+// ---------------------------------------------------------------------------------------
+// Live PROJ (feature `proj`, Debian's libproj-dev).
+
+#[cfg(feature = "proj")]
+mod live {
+    use super::*;
+    use boresight::geom::proj_crs::{GeoidGrid, ProjCrs};
+
+    /// Ground distance between two geodetic positions, m (small separations).
+    fn ground_m(a: &Geodetic, b: &Geodetic) -> f64 {
+        let dn = (a.lat_rad - b.lat_rad) * 6.37e6;
+        let de = boresight::geom::wrap_pi(a.lon_rad - b.lon_rad) * 6.37e6 * a.lat_rad.cos();
+        dn.hypot(de)
+    }
+
+    #[test]
+    fn proj_utm_agrees_with_our_tm_below_a_millimetre() {
+        // (PROJ CRS, our TM): WGS84 UTM by EPSG code and by PROJ string, and ETRS89 / UTM
+        // (GRS80; PROJ's ETRS89 → WGS84 is the null transformation).
+        let mut grs80_33 = TransverseMercator::utm(33, true).unwrap();
+        grs80_33.ellipsoid = Ellipsoid::GRS80;
+        let cases = [
+            ("EPSG:32633", TransverseMercator::utm(33, true).unwrap()),
+            ("EPSG:32756", TransverseMercator::utm(56, false).unwrap()),
+            (
+                "+proj=utm +zone=18 +datum=WGS84 +units=m +no_defs +type=crs",
+                TransverseMercator::utm(18, true).unwrap(),
+            ),
+            ("EPSG:25833", grs80_33),
+        ];
+        let mut n = 0;
+        for (crs, tm) in cases {
+            let p = ProjCrs::new(crs).unwrap();
+            let cm = tm.central_meridian_rad.to_degrees();
+            let south = tm.false_northing_m > 0.0;
+            for lat in [2.0, 15.0, 38.5, 52.0, 71.0] {
+                let lat = if south { -lat } else { lat };
+                for dlon in [-3.5, -1.0, 0.0, 0.4, 2.9] {
+                    let g = Geodetic::from_deg(lat, cm + dlon, 0.0);
+                    let (e, nn) = tm.forward(&g);
+                    let ours = tm.inverse(e, nn, 0.0);
+                    let theirs = p.geodetic(e, nn, 0.0).unwrap();
+                    let d = ground_m(&ours, &theirs);
+                    assert!(d < 1e-3, "{crs} at {lat}, {dlon}: {d} m");
+                    let gamma = p.convergence_rad(&g).unwrap();
+                    let ours_gamma = tm.meridian_convergence_rad(&g);
+                    assert!(
+                        (gamma - ours_gamma).abs() < 1e-6,
+                        "{crs}: γ {gamma} vs {ours_gamma}"
+                    );
+                    n += 1;
+                }
+            }
+        }
+        assert_eq!(n, 100);
+    }
+
+    /// Writes a GTX grid: big-endian header (lower-left lat, lon, Δlat, Δlon as f64; rows,
+    /// cols as i32), then f32 values row by row from the south, west to east.
+    fn write_gtx(
+        path: &Path,
+        lat0: f64,
+        lon0: f64,
+        d: f64,
+        rows: i32,
+        cols: i32,
+        f: impl Fn(f64, f64) -> f64,
+    ) {
+        let mut b = Vec::new();
+        for v in [lat0, lon0, d, d] {
+            b.extend_from_slice(&v.to_be_bytes());
+        }
+        b.extend_from_slice(&rows.to_be_bytes());
+        b.extend_from_slice(&cols.to_be_bytes());
+        for r in 0..rows {
+            for c in 0..cols {
+                let v = f(lat0 + f64::from(r) * d, lon0 + f64::from(c) * d) as f32;
+                b.extend_from_slice(&v.to_be_bytes());
+            }
+        }
+        std::fs::write(path, b).unwrap();
+    }
+
+    /// A known undulation field, linear in latitude and longitude (so PROJ's bilinear
+    /// interpolation reproduces it exactly, up to f32 rounding of the nodes).
+    fn field(lat: f64, lon: f64) -> f64 {
+        40.0 + 2.5 * (lat - 45.0) - 1.75 * (lon - 5.0)
+    }
+
+    #[test]
+    fn a_gtx_grid_written_here_is_interpolated_by_proj() {
+        let dir = tempfile::tempdir().unwrap();
+        let grid = dir.path().join("geoid.gtx");
+        write_gtx(&grid, 45.0, 5.0, 0.5, 9, 9, field);
+        let g = GeoidGrid::open(&grid).unwrap();
+        for (lat, lon) in [(45.1, 5.2), (46.77, 7.31), (48.9, 8.95), (47.0, 6.0)] {
+            let n = g.undulation_m(&Geodetic::from_deg(lat, lon, 0.0)).unwrap();
+            assert!(
+                (n - field(lat, lon)).abs() < 1e-4,
+                "{lat} {lon}: {n} vs {}",
+                field(lat, lon)
+            );
+        }
+        assert!(g.undulation_m(&Geodetic::from_deg(30.0, 5.0, 0.0)).is_err());
+        // Through the project file: control with orthometric heights on the grid, the path
+        // relative to the project file; h = H + N.
+        let d = dir.path();
+        let cam = Camera {
+            lens: lens(),
+            width_px: 3000,
+            height_px: 2000,
+        };
+        let w = write_camera(&cam, CameraFormat::Json, &CamWrite::default()).unwrap();
+        std::fs::write(d.join("cam.json"), w.text).unwrap();
+        std::fs::write(d.join("obs.json"), r#"{"images": []}"#).unwrap();
+        std::fs::write(d.join("control.toml"), "").unwrap();
+        let text = format!(
+            "{MINIMAL}[control]\nfile = \"control.toml\"\ncoordinates = \"projected\"\ncrs = \"EPSG:25832\"\nheights = \"orthometric\"\ngeoid_grid = \"geoid.gtx\"\n{MOUNT}"
+        );
+        let p = Project::parse(&text, &d.join("project.toml")).unwrap();
+        let c = p.control.unwrap();
+        assert_eq!(
+            c.reference.crs,
+            Some(ProjectedCrs::Proj("EPSG:25832".into()))
+        );
+        let conv = c.reference.converter().unwrap();
+        let mut tm = TransverseMercator::utm(32, true).unwrap();
+        tm.ellipsoid = Ellipsoid::GRS80;
+        let truth = Geodetic::from_deg(47.3, 8.1, 0.0);
+        let (e, n) = tm.forward(&truth);
+        let got = conv.geodetic(e, n, 500.0).unwrap();
+        assert!(ground_m(&got, &truth) < 1e-3);
+        assert!(
+            (got.h_m - (500.0 + field(47.3, 8.1))).abs() < 1e-4,
+            "{}",
+            got.h_m
+        );
+        // A CRS PROJ does not know is refused by name.
+        let bad = text.replace("EPSG:25832", "EPSG:999999");
+        let e = Project::parse(&bad, &d.join("project.toml")).unwrap_err();
+        assert_eq!(e.field().unwrap().to_string(), "[control] crs", "{e}");
+        assert!(e.to_string().contains("PROJ"), "{e}");
+    }
+
+    #[test]
+    fn debian_proj_data_egm96_grid_is_there_and_plausible() {
+        // Debian's proj-data ships egm96_15.gtx; this checks it is installed and that PROJ
+        // reads it (plausibility only: Switzerland lies 45–55 m above WGS84 in EGM96, the
+        // Gulf of Guinea at (0°, 0°) about 17 m).
+        let grid = Path::new("/usr/share/proj/egm96_15.gtx");
+        assert!(
+            grid.exists(),
+            "install proj-data (Debian) for {}",
+            grid.display()
+        );
+        let g = GeoidGrid::open(grid).unwrap();
+        let ch = g.undulation_m(&Geodetic::from_deg(46.9, 7.4, 0.0)).unwrap();
+        assert!((45.0..55.0).contains(&ch), "Bern: {ch}");
+        let gg = g.undulation_m(&Geodetic::from_deg(0.0, 0.0, 0.0)).unwrap();
+        assert!((15.0..19.0).contains(&gg), "(0, 0): {gg}");
     }
 }

@@ -599,6 +599,10 @@ impl<'a> Locator<'a> {
         let mut array_count: Option<usize> = None;
         let mut header_line = None;
         let first_key = field.key.split('.').next().unwrap_or("");
+        // `mount.preset` of a `[[camera]]` may sit in a `[camera.mount]` sub-table after it.
+        let sub_key = field.key.split_once('.').map(|(_, k)| k);
+        let sub_table = format!("{}.{first_key}", field.table);
+        let mut in_sub = false;
         for (i, line) in self.lines.iter().enumerate() {
             if let Some((table, is_array)) = Self::header(line) {
                 if is_array && table == field.table {
@@ -611,12 +615,25 @@ impl<'a> Locator<'a> {
                     };
                 if here {
                     header_line = Some(i + 1);
+                } else if header_line.is_some()
+                    && !in_sub
+                    && !is_array
+                    && sub_key.is_some()
+                    && table == sub_table
+                {
+                    in_sub = true;
                 } else if header_line.is_some() {
                     break;
                 }
                 continue;
             }
-            if header_line.is_some() && !first_key.is_empty() && Self::key(line) == Some(first_key)
+            if in_sub {
+                if Self::key(line) == sub_key {
+                    return Some(i + 1);
+                }
+            } else if header_line.is_some()
+                && !first_key.is_empty()
+                && Self::key(line) == Some(first_key)
             {
                 return Some(i + 1);
             }
