@@ -14,8 +14,8 @@
 //!   the map z axis, and [`LocalTangentFrame::enu_from_ned_at`] contains that exactly (meridian
 //!   convergence and the tilt between the two ellipsoid normals), composed through ECEF.
 //!
-//! Heights are ellipsoidal throughout; geoid undulations (orthometric heights) are not handled
-//! here.
+//! Heights are ellipsoidal throughout; orthometric heights (geoid undulations) and map
+//! projections are turned into ellipsoidal WGS84 positions by [`super::projection`].
 
 use super::rotation::ned_from_body_rph;
 use super::GeomError;

@@ -19,23 +19,25 @@ use std::path::Path;
 pub struct ProjCrs {
     definition: String,
     to_wgs84: Proj,
+    from_wgs84: Proj,
 }
 
 impl ProjCrs {
-    /// Opens the transformation from `crs` to `EPSG:4326`.
+    /// Opens the transformations from `crs` to `EPSG:4326` and back.
     ///
     /// # Errors
     /// [`ProjectionError::ProjCreate`] with PROJ's message.
     pub fn new(crs: &str) -> Result<Self, ProjectionError> {
-        let to_wgs84 = Proj::new_known_crs(crs, "EPSG:4326", None).map_err(|e| {
-            ProjectionError::ProjCreate {
+        let create = |from: &str, to: &str| {
+            Proj::new_known_crs(from, to, None).map_err(|e| ProjectionError::ProjCreate {
                 what: format!("crs \"{crs}\""),
                 message: e.to_string(),
-            }
-        })?;
+            })
+        };
         Ok(Self {
             definition: crs.to_string(),
-            to_wgs84,
+            to_wgs84: create(crs, "EPSG:4326")?,
+            from_wgs84: create("EPSG:4326", crs)?,
         })
     }
 
@@ -66,27 +68,22 @@ impl ProjCrs {
     }
 
     /// Meridian convergence at `g` (rad, grid north clockwise from true north): the
-    /// geodetic bearing of a 1 m grid-north step. Needs the forward projection, so it opens
-    /// the reverse transformation once per call.
+    /// geodetic bearing of a 1 m grid-north step (forward projection of `g`, then two
+    /// inverse projections).
     ///
     /// # Errors
-    /// [`ProjectionError::ProjCreate`] / [`ProjectionError::ProjConvert`] from PROJ.
+    /// [`ProjectionError::ProjConvert`] from PROJ.
     pub fn convergence_rad(&self, g: &Geodetic) -> Result<f64, ProjectionError> {
-        let fwd = Proj::new_known_crs("EPSG:4326", &self.definition, None).map_err(|e| {
-            ProjectionError::ProjCreate {
-                what: format!("crs \"{}\"", self.definition),
-                message: e.to_string(),
-            }
-        })?;
         let (lon, lat) = (g.lon_rad.to_degrees(), g.lat_rad.to_degrees());
-        let (x, y) = fwd
-            .convert((lon, lat))
-            .map_err(|e| ProjectionError::ProjConvert {
-                what: format!("crs \"{}\"", self.definition),
-                x: lon,
-                y: lat,
-                message: e.to_string(),
-            })?;
+        let (x, y) =
+            self.from_wgs84
+                .convert((lon, lat))
+                .map_err(|e| ProjectionError::ProjConvert {
+                    what: format!("crs \"{}\"", self.definition),
+                    x: lon,
+                    y: lat,
+                    message: e.to_string(),
+                })?;
         let g0 = self.geodetic(x, y, 0.0)?;
         let g1 = self.geodetic(x, y + 1.0, 0.0)?;
         Ok(bearing_of_step_rad(&g0, &g1, &Ellipsoid::WGS84))
