@@ -7,7 +7,7 @@
 //! with benches/ceres_bal (which prints the same) in BENCHMARKS.md, because the machine is
 //! shared and the minimum is the least disturbed run.
 //!
-//! `cargo bench --bench bal` (optionally `BAL_REPEATS=N`, `BAL_FILTER=16-22106`).
+//! `cargo bench --bench bal` (optionally `BAL_REPEATS=N`, `BAL_FILTER=16-22106`, `BAL_THREADS=1`).
 
 use boresight::adjust::bal::BalProblem;
 use boresight::adjust::{solve, SolverOptions};
@@ -36,6 +36,14 @@ fn main() {
         .unwrap_or(5)
         .max(1);
     let filter = std::env::var("BAL_FILTER").unwrap_or_default();
+    // Thread counts to run (BAL_THREADS=1 or 2 for one of them, e.g. under a profiler).
+    let thread_counts: Vec<usize> = match std::env::var("BAL_THREADS")
+        .ok()
+        .and_then(|s| s.parse().ok())
+    {
+        Some(t) => vec![t],
+        None => vec![1, 2],
+    };
     for name in [
         "problem-16-22106-pre.txt.bz2",
         "problem-21-11315-pre.txt.bz2",
@@ -51,7 +59,7 @@ fn main() {
                 continue;
             }
         };
-        for threads in [1usize, 2] {
+        for &threads in &thread_counts {
             let options = SolverOptions {
                 num_threads: Some(threads),
                 ..SolverOptions::default()
@@ -75,14 +83,17 @@ fn main() {
             if let (Some(s), Some(best)) = (last, times.first()) {
                 let s = s.summary;
                 println!(
-                    "adjust {name} {:?} threads {threads} initial {:.6e} final {:.6e} iterations {} best_s {best:.4} median_s {:.4} best_cpu_s {:.2} {:?}",
+                    "adjust {name} {:?} threads {threads} initial {:.6e} final {:.6e} iterations {} best_s {best:.4} median_s {:.4} best_cpu_s {:.2} {:?} final_exact {:e} eval_s {:.3} linear_s {:.3}",
                     s.linear_solver_used,
                     s.initial_cost,
                     s.final_cost,
                     s.iterations,
                     times[times.len() / 2],
                     cpu.first().copied().unwrap_or(0.0),
-                    s.termination
+                    s.termination,
+                    s.final_cost,
+                    s.evaluation_time_s,
+                    s.linear_solver_time_s
                 );
             }
         }

@@ -168,6 +168,110 @@ pub(crate) fn ab(x: &[f64], y: &[f64], na: usize, nl: usize, nb: usize, out: &mu
     }
 }
 
+/// Adds (`SUB` = false) or subtracts (`SUB` = true) the product xᵀy of x: L × NI and
+/// y: L × NJ (row-major) into one block of the CSC lower-triangle value array `s`: column b of
+/// the block starts at `s[cp[b] + NJ − b + pref]` (`off = Some(pref)`, a block below the
+/// diagonal block, rows 0..NI) or at `s[cp[b]]` (`off = None`, the diagonal block, rows
+/// b..NI only). `cp` holds the column pointers of the block's NJ columns. Entry (a, b) is
+/// Σ_l x[l,a]·y[l,b] summed in the order l = 0, 1, …, as in [`atb_add`] and [`ab`].
+#[inline(always)]
+fn block_update_fixed<const SUB: bool, const L: usize, const NI: usize, const NJ: usize>(
+    x: &[f64],
+    y: &[f64],
+    s: &mut [f64],
+    cp: &[usize],
+    off: Option<usize>,
+) {
+    let (x, y, cp) = (&x[..L * NI], &y[..L * NJ], &cp[..NJ]);
+    if off.is_none() && NI == NJ && NI * NJ <= 144 {
+        // Diagonal block: the full product along contiguous rows (vectorised), then its
+        // lower triangle.
+        let mut t = [0.0; 144];
+        for b in 0..NJ {
+            let yb: [f64; L] = std::array::from_fn(|l| y[l * NJ + b]);
+            let col = &mut t[b * NI..b * NI + NI];
+            for a in 0..NI {
+                let mut acc = x[a] * yb[0];
+                for l in 1..L {
+                    acc += x[l * NI + a] * yb[l];
+                }
+                col[a] = acc;
+            }
+        }
+        for b in 0..NJ {
+            let col = &mut s[cp[b]..cp[b] + NI - b];
+            for (out, &acc) in col.iter_mut().zip(&t[b * NI + b..b * NI + NI]) {
+                if SUB {
+                    *out -= acc;
+                } else {
+                    *out += acc;
+                }
+            }
+        }
+        return;
+    }
+    for b in 0..NJ {
+        let yb: [f64; L] = std::array::from_fn(|l| y[l * NJ + b]);
+        let (base, a0) = match off {
+            Some(pref) => (cp[b] + NJ - b + pref, 0),
+            None => (cp[b], b),
+        };
+        let col = &mut s[base..base + NI - a0];
+        for (a, out) in (a0..NI).zip(col.iter_mut()) {
+            let mut acc = x[a] * yb[0];
+            for l in 1..L {
+                acc += x[l * NI + a] * yb[l];
+            }
+            if SUB {
+                *out -= acc;
+            } else {
+                *out += acc;
+            }
+        }
+    }
+}
+
+/// [`block_update_fixed`] with run-time sizes and fast paths for BAL-like shapes.
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+fn block_update<const SUB: bool>(
+    x: &[f64],
+    y: &[f64],
+    l: usize,
+    ni: usize,
+    nj: usize,
+    s: &mut [f64],
+    cp: &[usize],
+    off: Option<usize>,
+) {
+    match (l, ni, nj) {
+        (2, 9, 9) => block_update_fixed::<SUB, 2, 9, 9>(x, y, s, cp, off),
+        (3, 9, 9) => block_update_fixed::<SUB, 3, 9, 9>(x, y, s, cp, off),
+        (2, 6, 6) => block_update_fixed::<SUB, 2, 6, 6>(x, y, s, cp, off),
+        (3, 6, 6) => block_update_fixed::<SUB, 3, 6, 6>(x, y, s, cp, off),
+        _ => {
+            for b in 0..nj {
+                let (base, a0) = match off {
+                    Some(pref) => (cp[b] + nj - b + pref, 0),
+                    None => (cp[b], b),
+                };
+                for a in a0..ni {
+                    let mut acc = x[a] * y[b];
+                    for k in 1..l {
+                        acc += x[k * ni + a] * y[k * nj + b];
+                    }
+                    let out = &mut s[base + a - a0];
+                    if SUB {
+                        *out -= acc;
+                    } else {
+                        *out += acc;
+                    }
+                }
+            }
+        }
+    }
+}
+
 /// Static structure of a problem for the Schur solver (built once per solve).
 pub(crate) struct Structure {
     pub roles: Vec<Role>,
@@ -475,6 +579,13 @@ impl Structure {
         self.col_rows[j][1..].binary_search(&i).ok().map(|k| k + 1)
     }
 
+    /// Range of point `p`'s W (and E) blocks in the pair buffers.
+    #[inline]
+    pub(crate) fn pair_range(&self, p: usize) -> (usize, usize) {
+        let at = |q: usize| self.w_off.get(q).copied().unwrap_or(self.w_len);
+        (at(self.pt_pair_start[p]), at(self.pt_pair_start[p + 1]))
+    }
+
     pub(crate) fn nnz(&self) -> usize {
         self.row_idx.len()
     }
@@ -519,6 +630,9 @@ pub(crate) struct System {
     factor: Factor,
     par: Par,
     pub used: LinearSolverType,
+    /// One thread: the assembly and the reduction run as plain loops in memory order (residual
+    /// by residual, point by point) instead of rayon tasks per camera column.
+    serial: bool,
     /// Unscaled ‖g‖∞ of the last assembly.
     pub gradient_max_norm: f64,
 }
@@ -560,7 +674,15 @@ pub(crate) fn inv_spd(a: &mut [f64], n: usize, out: &mut [f64]) -> bool {
         }
     }
     // out currently holds Linv (lower). Compute Linvᵀ Linv.
-    let linv: Vec<f64> = out.to_vec();
+    let mut small = [0.0; 36];
+    let big: Vec<f64>;
+    let linv: &[f64] = if n <= 6 {
+        small[..n * n].copy_from_slice(out);
+        &small[..n * n]
+    } else {
+        big = out.to_vec();
+        &big
+    };
     for i in 0..n {
         for j in 0..=i {
             let mut s = 0.0;
@@ -569,6 +691,257 @@ pub(crate) fn inv_spd(a: &mut [f64], n: usize, out: &mut [f64]) -> bool {
             }
             out[i * n + j] = s;
             out[j * n + i] = s;
+        }
+    }
+    true
+}
+
+/// Eliminates point `p` for λ = `mu`: `vinv` = (V + μD)⁻¹ (held coordinates decoupled),
+/// `vg` = V⁻¹g_p (zero on held coordinates) and `e` = the point's E = V⁻¹Wᵀ blocks (all its
+/// pairs, laid out as in W). Returns `false` if the damped block is not positive definite.
+#[allow(clippy::too_many_arguments)]
+#[inline(always)]
+fn eliminate_point(
+    st: &Structure,
+    p: usize,
+    mu: f64,
+    v: &[f64],
+    w: &[f64],
+    gp: &[f64],
+    dp: &[f64],
+    vinv: &mut [f64],
+    e: &mut [f64],
+    vg: &mut [f64],
+) -> bool {
+    let n = st.pt_size[p];
+    let o = st.pt_off[p];
+    let mut vd = [0.0; 36];
+    let mut big;
+    let vd: &mut [f64] = if n <= 6 {
+        &mut vd[..n * n]
+    } else {
+        big = vec![0.0; n * n];
+        &mut big
+    };
+    vd.copy_from_slice(&v[st.v_off[p]..st.v_off[p] + n * n]);
+    for a in 0..n {
+        if st.pt_held[o + a] {
+            for b in 0..n {
+                vd[a * n + b] = 0.0;
+                vd[b * n + a] = 0.0;
+            }
+            vd[a * n + a] = 1.0;
+        } else {
+            vd[a * n + a] += mu * dp[o + a];
+        }
+    }
+    if !inv_spd(vd, n, vinv) {
+        return false;
+    }
+    for a in 0..n {
+        vg[a] = if st.pt_held[o + a] {
+            0.0
+        } else {
+            (0..n).map(|b| vinv[a * n + b] * gp[o + b]).sum()
+        };
+    }
+    let (q0, q1) = (st.pt_pair_start[p], st.pt_pair_start[p + 1]);
+    let e0 = st.pair_range(p).0;
+    let any_held = st.pt_held[o..o + n].iter().any(|&h| h);
+    for q in q0..q1 {
+        let nc = st.cam_size[st.pair_cam[q]];
+        let wq = &w[st.w_off[q]..st.w_off[q] + nc * n];
+        let eq = &mut e[st.w_off[q] - e0..st.w_off[q] - e0 + n * nc];
+        if n == 3 && !any_held {
+            // Fast path of the loop below (same sums in the same order).
+            let vi: [f64; 9] = std::array::from_fn(|t| vinv[t]);
+            for b in 0..nc {
+                let wb = &wq[b * 3..b * 3 + 3];
+                for k in 0..3 {
+                    eq[k * nc + b] =
+                        0.0 + vi[k * 3] * wb[0] + vi[k * 3 + 1] * wb[1] + vi[k * 3 + 2] * wb[2];
+                }
+            }
+            continue;
+        }
+        for k in 0..n {
+            // A held coordinate does not move: its row of E is zero (its W column need not
+            // be, for coordinates held by a datum definition).
+            let held = st.pt_held[o + k];
+            for b in 0..nc {
+                let mut acc = 0.0;
+                if !held {
+                    for l in 0..n {
+                        acc += vinv[k * n + l] * wq[b * n + l];
+                    }
+                }
+                eq[k * nc + b] = acc;
+            }
+        }
+    }
+    true
+}
+
+/// U (lower triangle) and g_c residual by residual, for one thread; returns ‖g_c‖∞. Every
+/// entry receives the same terms in the same order (ascending residual) as in the parallel
+/// per-column assembly, so both give the same result.
+fn assemble_cams_serial(st: &Structure, ev: &Evals, u: &mut [f64], gc: &mut [f64]) -> f64 {
+    #[cfg(target_arch = "x86_64")]
+    if std::arch::is_x86_feature_detected!("avx2") {
+        // SAFETY: the CPU supports AVX2 (checked just above).
+        return unsafe { assemble_cams_serial_avx2(st, ev, u, gc) };
+    }
+    assemble_cams_serial_body(st, ev, u, gc)
+}
+
+/// [`assemble_cams_serial`] compiled with AVX2 enabled (no FMA: bit-identical results).
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn assemble_cams_serial_avx2(
+    st: &Structure,
+    ev: &Evals,
+    u: &mut [f64],
+    gc: &mut [f64],
+) -> f64 {
+    assemble_cams_serial_body(st, ev, u, gc)
+}
+
+#[inline(always)]
+fn assemble_cams_serial_body(st: &Structure, ev: &Evals, u: &mut [f64], gc: &mut [f64]) -> f64 {
+    u.fill(0.0);
+    gc.fill(0.0);
+    for &r in &st.active {
+        let m = st.m[r];
+        let jac = &ev.j[r];
+        let res = &ev.r[r];
+        let slots = &st.slots[r];
+        for sj in slots {
+            let Role::Cam(j) = sj.role else { continue };
+            let nj = sj.n;
+            let c0 = st.cam_off[j];
+            let jj = &jac[sj.joff..sj.joff + m * nj];
+            let g = &mut gc[c0..c0 + nj];
+            for b in 0..nj {
+                let mut acc = 0.0;
+                for l in 0..m {
+                    acc += jj[l * nj + b] * res[l];
+                }
+                g[b] += acc;
+            }
+            let cp = &st.col_ptr[c0..c0 + nj];
+            for t in slots {
+                let Role::Cam(i) = t.role else { continue };
+                if i < j {
+                    continue;
+                }
+                let Some(k) = st.find_row(j, i) else { continue };
+                let ni = t.n;
+                let ji = &jac[t.joff..t.joff + m * ni];
+                let off = (k != 0).then(|| st.col_pref[j][k]);
+                block_update::<false>(ji, jj, m, ni, nj, u, cp, off);
+            }
+        }
+    }
+    gc.iter().fold(0.0f64, |x, g| x.max(g.abs()))
+}
+
+/// [`System::reduce_serial`] compiled with AVX2 enabled (wider vectors for the block
+/// kernels; no FMA, so the results are bit-identical to the baseline build).
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn reduce_serial_avx2(sys: &mut System, st: &Structure, mu: f64) -> bool {
+    reduce_serial_body(sys, st, mu)
+}
+
+#[inline(always)]
+fn reduce_serial_body(sys: &mut System, st: &Structure, mu: f64) -> bool {
+    let System {
+        v,
+        w,
+        gp,
+        dp,
+        vinv,
+        e,
+        vg,
+        s,
+        rhs,
+        u,
+        gc,
+        dc,
+        ..
+    } = sys;
+    s.copy_from_slice(u);
+    for c in 0..st.nc {
+        rhs[c] = -gc[c];
+        s[st.col_ptr[c]] += mu * dc[c];
+    }
+    // W blocks of the current point, transposed (n × n_c each, same offsets as in W − e0),
+    // so that the update kernel runs along contiguous rows.
+    let mut wt: Vec<f64> = Vec::new();
+    for p in 0..st.pt_block.len() {
+        let n = st.pt_size[p];
+        let o = st.pt_off[p];
+        let (e0, e1) = st.pair_range(p);
+        let ok = eliminate_point(
+            st,
+            p,
+            mu,
+            v,
+            w,
+            gp,
+            dp,
+            &mut vinv[st.v_off[p]..st.v_off[p] + n * n],
+            &mut e[e0..e1],
+            &mut vg[o..o + n],
+        );
+        if !ok {
+            return false;
+        }
+        let (q0, q1) = (st.pt_pair_start[p], st.pt_pair_start[p + 1]);
+        wt.clear();
+        wt.resize(e1 - e0, 0.0);
+        for q in q0..q1 {
+            let nc = st.cam_size[st.pair_cam[q]];
+            let wq = &w[st.w_off[q]..st.w_off[q] + nc * n];
+            let tq = &mut wt[st.w_off[q] - e0..st.w_off[q] - e0 + n * nc];
+            for a in 0..nc {
+                for l in 0..n {
+                    tq[l * nc + a] = wq[a * n + l];
+                }
+            }
+        }
+        let vgp = &vg[o..o + n];
+        for qj in q0..q1 {
+            let j = st.pair_cam[qj];
+            let nj = st.cam_size[j];
+            let c0 = st.cam_off[j];
+            let wj = &w[st.w_off[qj]..st.w_off[qj] + nj * n];
+            for b in 0..nj {
+                let mut acc = 0.0;
+                for l in 0..n {
+                    acc += wj[b * n + l] * vgp[l];
+                }
+                rhs[c0 + b] += acc;
+            }
+            let ej = &e[st.w_off[qj]..st.w_off[qj] + n * nj];
+            let cp = &st.col_ptr[c0..c0 + nj];
+            // Pairs of a point are sorted by camera, so i ≥ j ⇔ qi ≥ qj.
+            for qi in qj..q1 {
+                let i = st.pair_cam[qi];
+                let Some(k) = st.find_row(j, i) else { continue };
+                let ni = st.cam_size[i];
+                let ti = &wt[st.w_off[qi] - e0..st.w_off[qi] - e0 + n * ni];
+                let off = (k != 0).then(|| st.col_pref[j][k]);
+                block_update::<true>(ti, ej, n, ni, nj, s, cp, off);
+            }
+        }
+    }
+    for c in 0..st.nc {
+        if st.cam_held[c] {
+            let (lo, hi) = (st.col_ptr[c], st.col_ptr[c + 1]);
+            s[lo..hi].fill(0.0);
+            s[lo] = 1.0;
+            rhs[c] = 0.0;
         }
     }
     true
@@ -649,6 +1022,7 @@ impl System {
             factor,
             par,
             used,
+            serial: threads <= 1,
             gradient_max_norm: 0.0,
         })
     }
@@ -666,54 +1040,58 @@ impl System {
         let uptr = SyncPtr(self.u.as_mut_ptr());
         let gcptr = SyncPtr(self.gc.as_mut_ptr());
         // Cameras: U (lower) and g_c, per column block (disjoint column ranges).
-        let gmax_c = (0..st.cam_block.len())
-            .into_par_iter()
-            .map(|j| {
-                let nj = st.cam_size[j];
-                let c0 = st.cam_off[j];
-                let (lo, hi) = (st.col_ptr[c0], st.col_ptr[c0 + nj]);
-                // SAFETY: column block j owns u[lo..hi] and gc[c0..c0+nj].
-                let u = unsafe { uptr.slice(lo, hi - lo) };
-                let gc = unsafe { gcptr.slice(c0, nj) };
-                u.fill(0.0);
-                gc.fill(0.0);
-                let mut tmp: Vec<f64> = Vec::with_capacity(81);
-                for &(r, s) in &st.cam_res[st.cam_res_start[j]..st.cam_res_start[j + 1]] {
-                    let m = st.m[r];
-                    let jac = &ev.j[r];
-                    let res = &ev.r[r];
-                    let sj = st.slots[r][s];
-                    let jj = &jac[sj.joff..sj.joff + m * nj];
-                    for b in 0..nj {
-                        let mut acc = 0.0;
-                        for l in 0..m {
-                            acc += jj[l * nj + b] * res[l];
-                        }
-                        gc[b] += acc;
-                    }
-                    for t in &st.slots[r] {
-                        let Role::Cam(i) = t.role else { continue };
-                        if i < j {
-                            continue;
-                        }
-                        let Some(k) = st.find_row(j, i) else { continue };
-                        let ni = t.n;
-                        let ji = &jac[t.joff..t.joff + m * ni];
-                        tmp.clear();
-                        tmp.resize(ni * nj, 0.0);
-                        atb_add(ji, jj, m, ni, nj, &mut tmp);
+        let gmax_c = if self.serial {
+            assemble_cams_serial(st, ev, &mut self.u, &mut self.gc)
+        } else {
+            (0..st.cam_block.len())
+                .into_par_iter()
+                .map(|j| {
+                    let nj = st.cam_size[j];
+                    let c0 = st.cam_off[j];
+                    let (lo, hi) = (st.col_ptr[c0], st.col_ptr[c0 + nj]);
+                    // SAFETY: column block j owns u[lo..hi] and gc[c0..c0+nj].
+                    let u = unsafe { uptr.slice(lo, hi - lo) };
+                    let gc = unsafe { gcptr.slice(c0, nj) };
+                    u.fill(0.0);
+                    gc.fill(0.0);
+                    let mut tmp: Vec<f64> = Vec::with_capacity(81);
+                    for &(r, s) in &st.cam_res[st.cam_res_start[j]..st.cam_res_start[j + 1]] {
+                        let m = st.m[r];
+                        let jac = &ev.j[r];
+                        let res = &ev.r[r];
+                        let sj = st.slots[r][s];
+                        let jj = &jac[sj.joff..sj.joff + m * nj];
                         for b in 0..nj {
-                            let a0 = if i == j { b } else { 0 };
-                            let base = st.pos(j, k, a0, b) - lo;
-                            for a in a0..ni {
-                                u[base + a - a0] += tmp[a * nj + b];
+                            let mut acc = 0.0;
+                            for l in 0..m {
+                                acc += jj[l * nj + b] * res[l];
+                            }
+                            gc[b] += acc;
+                        }
+                        for t in &st.slots[r] {
+                            let Role::Cam(i) = t.role else { continue };
+                            if i < j {
+                                continue;
+                            }
+                            let Some(k) = st.find_row(j, i) else { continue };
+                            let ni = t.n;
+                            let ji = &jac[t.joff..t.joff + m * ni];
+                            tmp.clear();
+                            tmp.resize(ni * nj, 0.0);
+                            atb_add(ji, jj, m, ni, nj, &mut tmp);
+                            for b in 0..nj {
+                                let a0 = if i == j { b } else { 0 };
+                                let base = st.pos(j, k, a0, b) - lo;
+                                for a in a0..ni {
+                                    u[base + a - a0] += tmp[a * nj + b];
+                                }
                             }
                         }
                     }
-                }
-                gc.iter().fold(0.0f64, |x, g| x.max(g.abs()))
-            })
-            .reduce(|| 0.0, f64::max);
+                    gc.iter().fold(0.0f64, |x, g| x.max(g.abs()))
+                })
+                .reduce(|| 0.0, f64::max)
+        };
         // Camera scaling.
         for c in 0..st.nc {
             let d = self.u[st.col_ptr[c]];
@@ -843,6 +1221,13 @@ impl System {
     /// Eliminates the points for λ = `mu`: V⁻¹, E = V⁻¹Wᵀ, and the reduced system S with its
     /// right-hand side. Returns `false` if a point block is not positive definite.
     pub(crate) fn reduce(&mut self, st: &Structure, mu: f64) -> bool {
+        if self.serial {
+            if !self.reduce_serial(st, mu) {
+                return false;
+            }
+            self.zero_held_rows(st);
+            return true;
+        }
         // Points: (V + μD)⁻¹, E = V⁻¹Wᵀ, V⁻¹g.
         let vinvp = SyncPtr(self.vinv.as_mut_ptr());
         let ep = SyncPtr(self.e.as_mut_ptr());
@@ -851,59 +1236,12 @@ impl System {
         let ok = (0..st.pt_block.len()).into_par_iter().all(|p| {
             let n = st.pt_size[p];
             let o = st.pt_off[p];
-            let mut vd = [0.0; 36];
-            let mut big;
-            let vd: &mut [f64] = if n <= 6 {
-                &mut vd[..n * n]
-            } else {
-                big = vec![0.0; n * n];
-                &mut big
-            };
-            vd.copy_from_slice(&v[st.v_off[p]..st.v_off[p] + n * n]);
-            for a in 0..n {
-                if st.pt_held[o + a] {
-                    for b in 0..n {
-                        vd[a * n + b] = 0.0;
-                        vd[b * n + a] = 0.0;
-                    }
-                    vd[a * n + a] = 1.0;
-                } else {
-                    vd[a * n + a] += mu * dp[o + a];
-                }
-            }
+            let (e0, e1) = st.pair_range(p);
             // SAFETY: point p owns its V⁻¹ block, its pairs' E blocks and its vg range.
             let vinv = unsafe { vinvp.slice(st.v_off[p], n * n) };
-            if !inv_spd(vd, n, vinv) {
-                return false;
-            }
             let vg = unsafe { vgp.slice(o, n) };
-            for a in 0..n {
-                vg[a] = if st.pt_held[o + a] {
-                    0.0
-                } else {
-                    (0..n).map(|b| vinv[a * n + b] * gp[o + b]).sum()
-                };
-            }
-            for q in st.pt_pair_start[p]..st.pt_pair_start[p + 1] {
-                let nc = st.cam_size[st.pair_cam[q]];
-                let wq = &w[st.w_off[q]..st.w_off[q] + nc * n];
-                let eq = unsafe { ep.slice(st.w_off[q], n * nc) };
-                for k in 0..n {
-                    // A held coordinate does not move: its row of E is zero (its W column
-                    // need not be, for coordinates held by a datum definition).
-                    let held = st.pt_held[o + k];
-                    for b in 0..nc {
-                        let mut acc = 0.0;
-                        if !held {
-                            for l in 0..n {
-                                acc += vinv[k * n + l] * wq[b * n + l];
-                            }
-                        }
-                        eq[k * nc + b] = acc;
-                    }
-                }
-            }
-            true
+            let e = unsafe { ep.slice(e0, e1 - e0) };
+            eliminate_point(st, p, mu, v, w, gp, dp, vinv, e, vg)
         });
         if !ok {
             return false;
@@ -964,7 +1302,13 @@ impl System {
                 }
             }
         });
-        // Fixed camera rows inside other columns: zero them too.
+        self.zero_held_rows(st);
+        true
+    }
+
+    /// Held camera rows inside other columns of S: zeroed (their own columns are already
+    /// unit columns).
+    fn zero_held_rows(&mut self, st: &Structure) {
         if st.cam_held.iter().any(|&f| f) {
             for c in 0..st.nc {
                 for k in st.col_ptr[c] + 1..st.col_ptr[c + 1] {
@@ -974,7 +1318,19 @@ impl System {
                 }
             }
         }
-        true
+    }
+
+    /// [`System::reduce`] for one thread: point by point, each point's elimination followed
+    /// at once by its S and right-hand-side updates (while its W and E blocks are in cache).
+    /// Every entry of S receives the same terms in the same order (ascending point) as in
+    /// the parallel per-column reduction.
+    fn reduce_serial(&mut self, st: &Structure, mu: f64) -> bool {
+        #[cfg(target_arch = "x86_64")]
+        if std::arch::is_x86_feature_detected!("avx2") {
+            // SAFETY: the CPU supports AVX2 (checked just above).
+            return unsafe { reduce_serial_avx2(self, st, mu) };
+        }
+        reduce_serial_body(self, st, mu)
     }
 
     /// Back-substitution after the reduced solve: δp = −V⁻¹g_p − E δc.

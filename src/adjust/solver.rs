@@ -173,6 +173,9 @@ pub(crate) fn evaluate(
                 };
                 if ok {
                     for (l, &is) in rb.inv_sigma.iter().enumerate() {
+                        if is == 1.0 {
+                            continue;
+                        }
                         for s in &st.slots[r] {
                             j[s.joff + l * s.n..s.joff + (l + 1) * s.n]
                                 .iter_mut()
