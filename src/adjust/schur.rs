@@ -125,55 +125,12 @@ pub(crate) fn atb_add(x: &[f64], y: &[f64], m: usize, na: usize, nb: usize, out:
     }
 }
 
-/// out (na × nb) = x y with x: na × nl and y: nl × nb (row-major).
-#[inline(always)]
-fn ab_fixed<const NA: usize, const NL: usize, const NB: usize>(
-    x: &[f64],
-    y: &[f64],
-    out: &mut [f64],
-) {
-    let (x, y, out) = (&x[..NA * NL], &y[..NL * NB], &mut out[..NA * NB]);
-    for a in 0..NA {
-        let row = &mut out[a * NB..a * NB + NB];
-        row.fill(0.0);
-        for l in 0..NL {
-            let xa = x[a * NL + l];
-            let yl = &y[l * NB..l * NB + NB];
-            for b in 0..NB {
-                row[b] += xa * yl[b];
-            }
-        }
-    }
-}
-
-/// out = x y (dynamic sizes, fast paths for BAL-like shapes).
-#[inline]
-pub(crate) fn ab(x: &[f64], y: &[f64], na: usize, nl: usize, nb: usize, out: &mut [f64]) {
-    match (na, nl, nb) {
-        (9, 3, 9) => ab_fixed::<9, 3, 9>(x, y, out),
-        (6, 3, 6) => ab_fixed::<6, 3, 6>(x, y, out),
-        _ => {
-            for a in 0..na {
-                for b in 0..nb {
-                    out[a * nb + b] = 0.0;
-                }
-                for l in 0..nl {
-                    let xa = x[a * nl + l];
-                    for b in 0..nb {
-                        out[a * nb + b] += xa * y[l * nb + b];
-                    }
-                }
-            }
-        }
-    }
-}
-
 /// Adds (`SUB` = false) or subtracts (`SUB` = true) the product xᵀy of x: L × NI and
 /// y: L × NJ (row-major) into one block of the CSC lower-triangle value array `s`: column b of
 /// the block starts at `s[cp[b] + NJ − b + pref]` (`off = Some(pref)`, a block below the
 /// diagonal block, rows 0..NI) or at `s[cp[b]]` (`off = None`, the diagonal block, rows
 /// b..NI only). `cp` holds the column pointers of the block's NJ columns. Entry (a, b) is
-/// Σ_l x[l,a]·y[l,b] summed in the order l = 0, 1, …, as in [`atb_add`] and [`ab`].
+/// Σ_l x[l,a]·y[l,b] summed in the order l = 0, 1, … (as in [`atb_add`]).
 #[inline(always)]
 fn block_update_fixed<const SUB: bool, const L: usize, const NI: usize, const NJ: usize>(
     x: &[f64],
@@ -551,18 +508,6 @@ impl Structure {
             cam_fixed,
             pt_fixed,
             num_residual_components,
-        }
-    }
-
-    /// Position in the CSC value array of entry (row `a` of block `col_rows[j][k]`, column
-    /// `b` of block `j`); for the diagonal block (k = 0) only a ≥ b is stored.
-    #[inline]
-    pub(crate) fn pos(&self, j: usize, k: usize, a: usize, b: usize) -> usize {
-        let base = self.col_ptr[self.cam_off[j] + b];
-        if k == 0 {
-            base + a - b
-        } else {
-            base + (self.cam_size[j] - b) + self.col_pref[j][k] + a
         }
     }
 
@@ -947,6 +892,165 @@ fn reduce_serial_body(sys: &mut System, st: &Structure, mu: f64) -> bool {
     true
 }
 
+/// Inputs of the per-column reduction of the parallel path (see [`System::reduce`]).
+struct ReduceColumn<'a> {
+    u: &'a [f64],
+    w: &'a [f64],
+    e: &'a [f64],
+    vg: &'a [f64],
+    gc: &'a [f64],
+    dc: &'a [f64],
+}
+
+impl ReduceColumn<'_> {
+    /// Column block j of S (`s` = its CSC values, from `col_ptr[cam_off[j]]`) and its
+    /// right-hand side `rhs`.
+    fn run(&self, st: &Structure, j: usize, mu: f64, s: &mut [f64], rhs: &mut [f64]) {
+        #[cfg(target_arch = "x86_64")]
+        if std::arch::is_x86_feature_detected!("avx2") {
+            // SAFETY: the CPU supports AVX2 (checked just above).
+            return unsafe { self.run_avx2(st, j, mu, s, rhs) };
+        }
+        self.run_body(st, j, mu, s, rhs);
+    }
+
+    /// [`ReduceColumn::run`] compiled with AVX2 (no FMA: bit-identical results).
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    unsafe fn run_avx2(&self, st: &Structure, j: usize, mu: f64, s: &mut [f64], rhs: &mut [f64]) {
+        self.run_body(st, j, mu, s, rhs);
+    }
+
+    #[inline(always)]
+    fn run_body(&self, st: &Structure, j: usize, mu: f64, s: &mut [f64], rhs: &mut [f64]) {
+        let ReduceColumn {
+            u,
+            w,
+            e,
+            vg,
+            gc,
+            dc,
+        } = *self;
+        let nj = st.cam_size[j];
+        let c0 = st.cam_off[j];
+        let (lo, hi) = (st.col_ptr[c0], st.col_ptr[c0 + nj]);
+        s.copy_from_slice(&u[lo..hi]);
+        for b in 0..nj {
+            rhs[b] = -gc[c0 + b];
+            s[st.col_ptr[c0 + b] - lo] += mu * dc[c0 + b];
+        }
+        // Column pointers relative to `s`.
+        let cp: Vec<usize> = st.col_ptr[c0..c0 + nj].iter().map(|&x| x - lo).collect();
+        // W_i transposed (n × n_i), so that the kernel runs along contiguous rows.
+        let mut wt: Vec<f64> = Vec::with_capacity(36);
+        for &(p, qj) in &st.cam_pts[st.cam_pts_start[j]..st.cam_pts_start[j + 1]] {
+            let n = st.pt_size[p];
+            let o = st.pt_off[p];
+            let wj = &w[st.w_off[qj]..st.w_off[qj] + nj * n];
+            for b in 0..nj {
+                let mut acc = 0.0;
+                for l in 0..n {
+                    acc += wj[b * n + l] * vg[o + l];
+                }
+                rhs[b] += acc;
+            }
+            let ej = &e[st.w_off[qj]..st.w_off[qj] + n * nj];
+            // Pairs of a point are sorted by camera, so i ≥ j ⇔ qi ≥ qj.
+            for qi in qj..st.pt_pair_start[p + 1] {
+                let i = st.pair_cam[qi];
+                let Some(k) = st.find_row(j, i) else { continue };
+                let ni = st.cam_size[i];
+                let wi = &w[st.w_off[qi]..st.w_off[qi] + ni * n];
+                wt.clear();
+                wt.resize(n * ni, 0.0);
+                for a in 0..ni {
+                    for l in 0..n {
+                        wt[l * ni + a] = wi[a * n + l];
+                    }
+                }
+                let off = (k != 0).then(|| st.col_pref[j][k]);
+                block_update::<true>(&wt, ej, n, ni, nj, s, &cp, off);
+            }
+        }
+        for b in 0..nj {
+            if st.cam_held[c0 + b] {
+                let base = st.col_ptr[c0 + b] - lo;
+                let end = st.col_ptr[c0 + b + 1] - lo;
+                s[base..end].fill(0.0);
+                s[base] = 1.0;
+                rhs[b] = 0.0;
+            }
+        }
+    }
+}
+
+/// Column block j of U (`u` = its CSC values, from `col_ptr[cam_off[j]]`) and its g_c
+/// range `gc`, for the parallel path; returns max |g_c| over the block.
+fn assemble_cam_column(st: &Structure, ev: &Evals, j: usize, u: &mut [f64], gc: &mut [f64]) -> f64 {
+    #[cfg(target_arch = "x86_64")]
+    if std::arch::is_x86_feature_detected!("avx2") {
+        // SAFETY: the CPU supports AVX2 (checked just above).
+        return unsafe { assemble_cam_column_avx2(st, ev, j, u, gc) };
+    }
+    assemble_cam_column_body(st, ev, j, u, gc)
+}
+
+/// [`assemble_cam_column`] compiled with AVX2 (no FMA: bit-identical results).
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn assemble_cam_column_avx2(
+    st: &Structure,
+    ev: &Evals,
+    j: usize,
+    u: &mut [f64],
+    gc: &mut [f64],
+) -> f64 {
+    assemble_cam_column_body(st, ev, j, u, gc)
+}
+
+#[inline(always)]
+fn assemble_cam_column_body(
+    st: &Structure,
+    ev: &Evals,
+    j: usize,
+    u: &mut [f64],
+    gc: &mut [f64],
+) -> f64 {
+    let nj = st.cam_size[j];
+    let c0 = st.cam_off[j];
+    let lo = st.col_ptr[c0];
+    u.fill(0.0);
+    gc.fill(0.0);
+    // Column pointers relative to `u`.
+    let cp: Vec<usize> = st.col_ptr[c0..c0 + nj].iter().map(|&x| x - lo).collect();
+    for &(r, s) in &st.cam_res[st.cam_res_start[j]..st.cam_res_start[j + 1]] {
+        let m = st.m[r];
+        let jac = &ev.j[r];
+        let res = &ev.r[r];
+        let sj = st.slots[r][s];
+        let jj = &jac[sj.joff..sj.joff + m * nj];
+        for b in 0..nj {
+            let mut acc = 0.0;
+            for l in 0..m {
+                acc += jj[l * nj + b] * res[l];
+            }
+            gc[b] += acc;
+        }
+        for t in &st.slots[r] {
+            let Role::Cam(i) = t.role else { continue };
+            if i < j {
+                continue;
+            }
+            let Some(k) = st.find_row(j, i) else { continue };
+            let ni = t.n;
+            let ji = &jac[t.joff..t.joff + m * ni];
+            let off = (k != 0).then(|| st.col_pref[j][k]);
+            block_update::<false>(ji, jj, m, ni, nj, u, &cp, off);
+        }
+    }
+    gc.iter().fold(0.0f64, |x, g| x.max(g.abs()))
+}
+
 impl System {
     pub(crate) fn new(
         st: &Structure,
@@ -1052,43 +1156,7 @@ impl System {
                     // SAFETY: column block j owns u[lo..hi] and gc[c0..c0+nj].
                     let u = unsafe { uptr.slice(lo, hi - lo) };
                     let gc = unsafe { gcptr.slice(c0, nj) };
-                    u.fill(0.0);
-                    gc.fill(0.0);
-                    let mut tmp: Vec<f64> = Vec::with_capacity(81);
-                    for &(r, s) in &st.cam_res[st.cam_res_start[j]..st.cam_res_start[j + 1]] {
-                        let m = st.m[r];
-                        let jac = &ev.j[r];
-                        let res = &ev.r[r];
-                        let sj = st.slots[r][s];
-                        let jj = &jac[sj.joff..sj.joff + m * nj];
-                        for b in 0..nj {
-                            let mut acc = 0.0;
-                            for l in 0..m {
-                                acc += jj[l * nj + b] * res[l];
-                            }
-                            gc[b] += acc;
-                        }
-                        for t in &st.slots[r] {
-                            let Role::Cam(i) = t.role else { continue };
-                            if i < j {
-                                continue;
-                            }
-                            let Some(k) = st.find_row(j, i) else { continue };
-                            let ni = t.n;
-                            let ji = &jac[t.joff..t.joff + m * ni];
-                            tmp.clear();
-                            tmp.resize(ni * nj, 0.0);
-                            atb_add(ji, jj, m, ni, nj, &mut tmp);
-                            for b in 0..nj {
-                                let a0 = if i == j { b } else { 0 };
-                                let base = st.pos(j, k, a0, b) - lo;
-                                for a in a0..ni {
-                                    u[base + a - a0] += tmp[a * nj + b];
-                                }
-                            }
-                        }
-                    }
-                    gc.iter().fold(0.0f64, |x, g| x.max(g.abs()))
+                    assemble_cam_column(st, ev, j, u, gc)
                 })
                 .reduce(|| 0.0, f64::max)
         };
@@ -1249,7 +1317,7 @@ impl System {
         // Cameras: S and the reduced right-hand side, per column block.
         let sptr = SyncPtr(self.s.as_mut_ptr());
         let rptr = SyncPtr(self.rhs.as_mut_ptr());
-        let (u, e, vg, gc, dc) = (&self.u, &self.e, &self.vg, &self.gc, &self.dc);
+        let (u, e, vg, gc, dc, w) = (&self.u, &self.e, &self.vg, &self.gc, &self.dc, &self.w);
         (0..st.cam_block.len()).into_par_iter().for_each(|j| {
             let nj = st.cam_size[j];
             let c0 = st.cam_off[j];
@@ -1257,50 +1325,15 @@ impl System {
             // SAFETY: column block j owns s[lo..hi] and rhs[c0..c0+nj].
             let s = unsafe { sptr.slice(lo, hi - lo) };
             let rhs = unsafe { rptr.slice(c0, nj) };
-            s.copy_from_slice(&u[lo..hi]);
-            for b in 0..nj {
-                rhs[b] = -gc[c0 + b];
-                s[st.col_ptr[c0 + b] - lo] += mu * dc[c0 + b];
-            }
-            let mut tmp: Vec<f64> = Vec::with_capacity(81);
-            for &(p, qj) in &st.cam_pts[st.cam_pts_start[j]..st.cam_pts_start[j + 1]] {
-                let n = st.pt_size[p];
-                let o = st.pt_off[p];
-                let wj = &w[st.w_off[qj]..st.w_off[qj] + nj * n];
-                for b in 0..nj {
-                    let mut acc = 0.0;
-                    for l in 0..n {
-                        acc += wj[b * n + l] * vg[o + l];
-                    }
-                    rhs[b] += acc;
-                }
-                let ej = &e[st.w_off[qj]..st.w_off[qj] + n * nj];
-                // Pairs of a point are sorted by camera, so i ≥ j ⇔ qi ≥ qj.
-                for qi in qj..st.pt_pair_start[p + 1] {
-                    let i = st.pair_cam[qi];
-                    let Some(k) = st.find_row(j, i) else { continue };
-                    let ni = st.cam_size[i];
-                    let wi = &w[st.w_off[qi]..st.w_off[qi] + ni * n];
-                    tmp.resize(ni * nj, 0.0);
-                    ab(wi, ej, ni, n, nj, &mut tmp);
-                    for b in 0..nj {
-                        let a0 = if i == j { b } else { 0 };
-                        let base = st.pos(j, k, a0, b) - lo;
-                        for a in a0..ni {
-                            s[base + a - a0] -= tmp[a * nj + b];
-                        }
-                    }
-                }
-            }
-            for b in 0..nj {
-                if st.cam_held[c0 + b] {
-                    let base = st.col_ptr[c0 + b] - lo;
-                    let end = st.col_ptr[c0 + b + 1] - lo;
-                    s[base..end].fill(0.0);
-                    s[base] = 1.0;
-                    rhs[b] = 0.0;
-                }
-            }
+            let col = ReduceColumn {
+                u,
+                w,
+                e,
+                vg,
+                gc,
+                dc,
+            };
+            col.run(st, j, mu, s, rhs);
         });
         self.zero_held_rows(st);
         true
