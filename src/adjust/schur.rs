@@ -206,6 +206,28 @@ fn block_update<const SUB: bool>(
         (3, 9, 9) => block_update_fixed::<SUB, 3, 9, 9>(x, y, s, cp, off),
         (2, 6, 6) => block_update_fixed::<SUB, 2, 6, 6>(x, y, s, cp, off),
         (3, 6, 6) => block_update_fixed::<SUB, 3, 6, 6>(x, y, s, cp, off),
+        // Camera calibration (U assembly): intrinsics (4, 5, 8, 10, 12 parameters), poses (6),
+        // board warps (2).
+        (2, 12, 12) => block_update_fixed::<SUB, 2, 12, 12>(x, y, s, cp, off),
+        (2, 12, 6) => block_update_fixed::<SUB, 2, 12, 6>(x, y, s, cp, off),
+        (2, 6, 12) => block_update_fixed::<SUB, 2, 6, 12>(x, y, s, cp, off),
+        (2, 2, 12) => block_update_fixed::<SUB, 2, 2, 12>(x, y, s, cp, off),
+        (2, 12, 2) => block_update_fixed::<SUB, 2, 12, 2>(x, y, s, cp, off),
+        (2, 2, 6) => block_update_fixed::<SUB, 2, 2, 6>(x, y, s, cp, off),
+        (2, 6, 2) => block_update_fixed::<SUB, 2, 6, 2>(x, y, s, cp, off),
+        (2, 2, 2) => block_update_fixed::<SUB, 2, 2, 2>(x, y, s, cp, off),
+        (2, 8, 8) => block_update_fixed::<SUB, 2, 8, 8>(x, y, s, cp, off),
+        (2, 8, 6) => block_update_fixed::<SUB, 2, 8, 6>(x, y, s, cp, off),
+        (2, 6, 8) => block_update_fixed::<SUB, 2, 6, 8>(x, y, s, cp, off),
+        (2, 5, 5) => block_update_fixed::<SUB, 2, 5, 5>(x, y, s, cp, off),
+        (2, 5, 6) => block_update_fixed::<SUB, 2, 5, 6>(x, y, s, cp, off),
+        (2, 6, 5) => block_update_fixed::<SUB, 2, 6, 5>(x, y, s, cp, off),
+        (2, 10, 10) => block_update_fixed::<SUB, 2, 10, 10>(x, y, s, cp, off),
+        (2, 10, 6) => block_update_fixed::<SUB, 2, 10, 6>(x, y, s, cp, off),
+        (2, 6, 10) => block_update_fixed::<SUB, 2, 6, 10>(x, y, s, cp, off),
+        (2, 4, 4) => block_update_fixed::<SUB, 2, 4, 4>(x, y, s, cp, off),
+        (2, 4, 6) => block_update_fixed::<SUB, 2, 4, 6>(x, y, s, cp, off),
+        (2, 6, 4) => block_update_fixed::<SUB, 2, 6, 4>(x, y, s, cp, off),
         _ => {
             for b in 0..nj {
                 let (base, a0) = match off {
