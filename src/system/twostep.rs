@@ -98,8 +98,10 @@ fn huber_weights(norms: &[f64], floor: f64) -> Vec<f64> {
 /// weights `w_i` held fixed: the step-1 bundle's full a-posteriori covariance of all poses
 /// (`Σᵢⱼ wᵢwⱼ Hᵢ Cᵢⱼ Hⱼᵀ / (Σw)²`, `Hᵢ = ∂xᵢ/∂poseᵢ`; the poses are correlated through the
 /// common intrinsics and object points, which a spread over the images cannot show), plus
-/// the POS errors (`Σᵢⱼ wᵢwⱼ Kᵢ Sᵢ ρᵢⱼ Sⱼ Kⱼᵀ / (Σw)²`, `Kᵢ = ∂xᵢ/∂POSᵢ`, `Sᵢ` the POS σ,
-/// `ρᵢⱼ = exp(−|tᵢ − tⱼ|/τ)` with `τ = options.pos_correlation_time_s`, 0: independent).
+/// the POS errors (`Σᵢⱼ wᵢwⱼ Kᵢ Cᵢⱼ Kⱼᵀ / (Σw)²`, `Kᵢ = ∂xᵢ/∂POSᵢ`, `Cᵢⱼ` the covariance of
+/// the first-order Gauss–Markov chain that Method 2 weights the POS with: per component
+/// `Var(δ_earlier)·exp(−|tᵢ − tⱼ|/τ)`, `Var(δ_k) = φ² Var(δ_{k−1}) + (1 − φ²) σ_k²`, which is
+/// `σᵢσⱼρᵢⱼ` for a constant σ; `τ = options.pos_correlation_time_s`, 0: independent).
 /// The spread over the images (the seed's figure) is reported separately in
 /// [`TwoStepResult::spread`]; it is not used for the σ.
 ///
@@ -350,31 +352,64 @@ pub fn two_step(
             }
             m
         };
-        let pos_sd = |i: usize| -> Matrix6<f64> {
+        // The POS error covariance of Method 2's weighting model (the Gauss–Markov chain
+        // `δ_k = φ_k δ_{k−1} + sqrt(1 − φ_k²) σ_k n_k` over the exposures in time order, the
+        // first of a chain with σ): Var(δ_k) = φ_k² Var(δ_{k−1}) + (1 − φ_k²) σ_k², and
+        // Cov(δ_a, δ_b) = Var(δ_earlier) · exp(−|t_a − t_b|/τ). With a constant σ this is the
+        // stationary `σ² ρ_ab`; when σ changes along the trajectory (heading σ after turns),
+        // the error keeps the variance of earlier epochs as the chain says.
+        let sd6 = |i: usize| -> [f64; 6] {
             let s = &imgs[i].pos.sigma;
-            Matrix6::from_diagonal(&Vector6::new(
+            [
                 s.north_m,
                 s.east_m,
                 s.down_m,
                 s.roll_rad,
                 s.pitch_rad,
                 s.heading_rad,
-            ))
+            ]
         };
+        let mut order: Vec<usize> = (0..imgs.len()).collect();
+        order.sort_by(|&a, &b| imgs[a].pos.time_s.total_cmp(&imgs[b].pos.time_s));
+        let mut var = vec![[0.0f64; 6]; imgs.len()];
+        let mut prev: Option<usize> = None;
+        for &i in &order {
+            let s = sd6(i);
+            let phi = match prev {
+                Some(p) if tau > 0.0 => (-(imgs[i].pos.time_s - imgs[p].pos.time_s) / tau).exp(),
+                _ => 0.0,
+            };
+            let phi = if phi > 1e-12 { phi } else { 0.0 };
+            for c in 0..6 {
+                var[i][c] = match prev {
+                    Some(p) if phi > 0.0 => phi * phi * var[p][c] + (1.0 - phi * phi) * s[c] * s[c],
+                    _ => s[c] * s[c],
+                };
+            }
+            prev = Some(i);
+        }
         let mut resection = Matrix6::zeros();
         let mut pos_part = Matrix6::zeros();
         let mut rho_sum = 0.0;
         for a in 0..imgs.len() {
             let ha = jac[a].0 * w[a];
-            let ka = jac[a].1 * pos_sd(a) * w[a];
+            let ka = jac[a].1 * w[a];
             for b in 0..imgs.len() {
                 let hb = jac[b].0 * w[b];
                 resection += ha * block(a, b) * hb.transpose();
                 let r = rho(a, b);
                 rho_sum += w[a] * w[b] * r;
                 if r > 0.0 {
-                    let kb = jac[b].1 * pos_sd(b) * w[b];
-                    pos_part += ka * kb.transpose() * r;
+                    let earlier = if imgs[a].pos.time_s <= imgs[b].pos.time_s {
+                        a
+                    } else {
+                        b
+                    };
+                    let c_ab = Matrix6::from_diagonal(&Vector6::from_iterator(
+                        var[earlier].iter().map(|v| v * r),
+                    ));
+                    let kb = jac[b].1 * w[b];
+                    pos_part += ka * c_ab * kb.transpose();
                 }
             }
         }
