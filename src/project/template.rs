@@ -77,7 +77,7 @@ smrmsg = "smrmsg.out"
 # (GTX/GeoTIFF, relative to this file; `--features proj`).
 # heights = "orthometric"
 # geoid_undulation_m = 47.3
-# geoid_grid = "egm96_15.gtx"
+# geoid_grid = "/usr/share/proj/egm96_15.gtx"
 
 [pos.exposure]
 # Where exposure times come from: "events" (an event CSV: image name, GPS seconds of week)
@@ -111,7 +111,7 @@ coordinates = "local"
 # constant geoid undulation N (h = H + N, m) or a PROJ geoid grid (`--features proj`).
 # heights = "orthometric"
 # geoid_undulation_m = 47.3
-# geoid_grid = "egm96_15.gtx"
+# geoid_grid = "/usr/share/proj/egm96_15.gtx"
 # Control point labels: "all", or a list of labels and "a-b" ranges. Default "all".
 control = ["1-20"]
 # Checkpoint labels (held out for verification): a list, or "all-others". Default [].
