@@ -4,16 +4,21 @@
 //!
 //! A plain timing main (`harness = false`):
 //! - `cargo bench --bench detect`: writes the tiled frame if missing, then times
-//!   `REPS` (default 5) repetitions of decode + grey conversion + detection and prints the median
-//!   of each stage and of the total.
-//! - `<bench binary> --once <image>`: one decode + detection, prints one line with the time
-//!   after decoding, the total and the number of coded targets; used by
+//!   `REPS` (default 5) repetitions of decode + detection and prints the median of each stage
+//!   and of the total.
+//! - Decoding is the library's file loader `boresight::detect::batch::load_gray` (JPEG straight
+//!   to its 8-bit luma channel, as OpenCV's `IMREAD_GRAYSCALE`), detection runs on that `u8`
+//!   image (no `f32` copy).
+//! - `<bench binary> --once <image>`: one decode + detection, prints one line with the wall
+//!   and CPU (user + system, `/proc/self/stat`) times of decoding and after decoding, the
+//!   peak RSS (`VmHWM`) and the number of coded targets; used by
 //!   `benches/opencv_detect/compare.sh` under `/usr/bin/time -v` for whole-process wall time
 //!   and peak RSS, back to back with the OpenCV peer `benches/opencv_detect/opencv_detect.py`.
 //! - `<bench binary> --make <image>`: only writes the tiled frame.
 
+use boresight::detect::batch::load_gray;
 use boresight::detect::{
-    detect_coded_targets, CodeBook, DetectOptions, DetectionKind, GrayImageF32,
+    detect_coded_targets, CodeBook, DetectOptions, DetectionKind, DetectionResult, GrayImageAny,
 };
 use boresight::targets::Family;
 use std::path::{Path, PathBuf};
@@ -55,18 +60,64 @@ fn make_tiled(out: &Path) -> anyhow::Result<()> {
 struct Run {
     decode_s: f64,
     detect_s: f64,
+    decode_cpu_s: f64,
+    detect_cpu_s: f64,
+    decode_peak_mb: f64,
     coded: usize,
     uncoded: usize,
 }
 
+/// CPU time (user + system, all threads) of this process so far, s, from `/proc/self/stat`
+/// (clock ticks of 10 ms); NaN where unavailable.
+fn cpu_s() -> f64 {
+    let Ok(stat) = std::fs::read_to_string("/proc/self/stat") else {
+        return f64::NAN;
+    };
+    // Fields after the parenthesised command name: state is field 3, utime 14, stime 15.
+    let Some(rest) = stat.rsplit_once(')').map(|(_, r)| r) else {
+        return f64::NAN;
+    };
+    let f: Vec<&str> = rest.split_whitespace().collect();
+    let tick = |i: usize| {
+        f.get(i)
+            .and_then(|v| v.parse::<f64>().ok())
+            .unwrap_or(f64::NAN)
+    };
+    (tick(11) + tick(12)) / 100.0
+}
+
+/// Peak resident set size of this process so far, MB (`VmHWM`); NaN where unavailable.
+fn peak_rss_mb() -> f64 {
+    std::fs::read_to_string("/proc/self/status")
+        .ok()
+        .and_then(|s| {
+            s.lines()
+                .find(|l| l.starts_with("VmHWM:"))
+                .and_then(|l| l.split_whitespace().nth(1))
+                .and_then(|v| v.parse::<f64>().ok())
+        })
+        .map_or(f64::NAN, |kb| kb / 1024.0)
+}
+
+fn detect_any(g: &GrayImageAny, opts: &DetectOptions) -> anyhow::Result<DetectionResult> {
+    Ok(match g {
+        GrayImageAny::U8(g) => detect_coded_targets(g, opts)?,
+        GrayImageAny::U16(g) => detect_coded_targets(g, opts)?,
+        GrayImageAny::F32(g) => detect_coded_targets(g, opts)?,
+    })
+}
+
 fn run_once(path: &Path, opts: &DetectOptions) -> anyhow::Result<Run> {
+    let c0 = cpu_s();
     let t0 = Instant::now();
-    let dynimg = image::open(path)?;
-    let g = GrayImageF32::from_dynamic(&dynimg);
-    drop(dynimg);
+    // Decoding as the library's file loader does it (JPEG straight to 8-bit luma).
+    let g = load_gray(path)?.gray;
     let t1 = Instant::now();
-    let r = detect_coded_targets(&g, opts)?;
+    let c1 = cpu_s();
+    let decode_peak_mb = peak_rss_mb();
+    let r = detect_any(&g, opts)?;
     let t2 = Instant::now();
+    let c2 = cpu_s();
     let coded = r
         .targets
         .iter()
@@ -75,6 +126,9 @@ fn run_once(path: &Path, opts: &DetectOptions) -> anyhow::Result<Run> {
     Ok(Run {
         decode_s: (t1 - t0).as_secs_f64(),
         detect_s: (t2 - t1).as_secs_f64(),
+        decode_cpu_s: c1 - c0,
+        detect_cpu_s: c2 - c1,
+        decode_peak_mb,
         coded,
         uncoded: r.targets.len() - coded,
     })
@@ -103,10 +157,16 @@ fn main() -> anyhow::Result<()> {
         let path = args.get(i + 1).map_or_else(tiled_path, PathBuf::from);
         let r = run_once(&path, &opts)?;
         println!(
-            "boresight decode_s={:.4} after_decode_s={:.4} total_s={:.4} coded={} uncoded={}",
+            "boresight decode_s={:.4} after_decode_s={:.4} total_s={:.4} decode_cpu_s={:.2} \
+             after_decode_cpu_s={:.2} decode_peak_rss_mb={:.1} peak_rss_mb={:.1} coded={} \
+             uncoded={}",
             r.decode_s,
             r.detect_s,
             r.decode_s + r.detect_s,
+            r.decode_cpu_s,
+            r.detect_cpu_s,
+            r.decode_peak_mb,
+            peak_rss_mb(),
             r.coded,
             r.uncoded
         );

@@ -29,7 +29,7 @@
 
 use crate::camera::io::{read_camera, ReadOptions};
 use crate::camera::{Camera, LensModel};
-use crate::detect::batch::{detect_in_image, BatchOptions};
+use crate::detect::batch::{detect_in_gray, BatchOptions};
 use crate::detect::{ChessboardOptions, CodeBook, DetectOptions, DetectionKind, ImageView};
 use crate::targets::{Family, Polarity};
 use nalgebra::{Point2, Vector3};
@@ -371,9 +371,10 @@ pub unsafe extern "C" fn bs_detect_u8(
             height,
             stride,
         }
-        .to_gray_f32()
+        // Copied as 8-bit (one byte per pixel; detection never widens it to f32).
+        .to_gray_any()
         .map_err(|e| fail(BS_ERR_INVALID_ARGUMENT, e.to_string()))?;
-        let result = detect_in_image(&gray, &batch, Path::new("<buffer>"))
+        let result = detect_in_gray(&gray, &batch, Path::new("<buffer>"))
             .map_err(|e| fail(BS_ERR_INVALID_ARGUMENT, e.to_string()))?;
         let dets: Vec<bs_detection> = result
             .targets

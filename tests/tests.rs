@@ -13,6 +13,7 @@ mod compare;
 mod detacc;
 mod detect;
 mod detect_cli;
+mod detspeed;
 mod figueroa;
 mod geom;
 mod georef;

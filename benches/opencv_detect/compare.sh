@@ -1,7 +1,8 @@
 #!/bin/sh
 # Back-to-back whole-process comparison: boresight (benches/detect.rs --once) vs the OpenCV
 # plain and accurate pipelines (opencv_detect.py), each under /usr/bin/time -v for wall time
-# and peak RSS, alternating, N rounds (default 5). Run from the crate root:
+# and peak RSS, user and system CPU time, alternating, N rounds (default 5). Run from the crate
+# root (the load average is printed before each process):
 #   sh benches/opencv_detect/compare.sh [N]
 set -eu
 N=${1:-5}
@@ -19,8 +20,10 @@ while [ "$i" -lt "$N" ]; do
       *) cmd="/usr/bin/python3 benches/opencv_detect/opencv_detect.py $IMG $who 1" ;;
     esac
     /usr/bin/time -v $cmd 2>/tmp/compare_time.$$ | tr '\n' ' '
-    grep -E 'Elapsed \(wall|Maximum resident' /tmp/compare_time.$$ \
-      | sed -e 's/.*(h:mm:ss or m:ss): /wall=/' -e 's/.*(kbytes): /maxrss_kb=/' | tr '\n' ' '
+    grep -E 'Elapsed \(wall|Maximum resident|User time|System time' /tmp/compare_time.$$ \
+      | sed -e 's/.*(h:mm:ss or m:ss): /wall=/' -e 's/.*(kbytes): /maxrss_kb=/' \
+            -e 's/.*User time (seconds): /user_s=/' -e 's/.*System time (seconds): /sys_s=/' \
+      | tr '\n' ' '
     echo
   done
   i=$((i + 1))

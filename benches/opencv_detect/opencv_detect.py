@@ -11,7 +11,8 @@ Pipelines (cv2 4.6, /usr/bin/python3):
 No ids: OpenCV has no AICON decoder; the count is of elliptic dark blobs.
 
 Usage: opencv_detect.py IMAGE plain|accurate [REPS]
-Prints one line: after_decode_s (median over REPS), decode_s, dots.
+Prints one line: decode_s, after_decode_s (median over REPS, wall), after_decode_cpu_s (median,
+process CPU time of all threads, time.process_time), dots.
 Wrap in /usr/bin/time -v with REPS = 1 for whole-process wall time and peak RSS.
 """
 import sys
@@ -76,13 +77,18 @@ def main():
     if g is None:
         sys.exit(f"cannot read {path}")
     times = []
+    cpus = []
     n = 0
     for _ in range(reps):
         ta = time.perf_counter()
+        ca = time.process_time()
         n = len(fn(g))
         times.append(time.perf_counter() - ta)
+        cpus.append(time.process_time() - ca)
     times.sort()
-    print(f"opencv-{mode} decode_s={t1 - t0:.4f} after_decode_s={times[len(times) // 2]:.4f} dots={n}")
+    cpus.sort()
+    print(f"opencv-{mode} decode_s={t1 - t0:.4f} after_decode_s={times[len(times) // 2]:.4f} "
+          f"after_decode_cpu_s={cpus[len(cpus) // 2]:.2f} dots={n}")
 
 
 if __name__ == "__main__":

@@ -22,7 +22,8 @@
 use super::exif::{read_exif_from_bytes, ImageExif};
 use super::{
     chessboard_detections, detect_chessboard, detect_coded_targets, ChessboardOptions,
-    DetectOptions, Detection, DetectionResult, GrayImageF32, ImageView,
+    DetectOptions, Detection, DetectionResult, GrayImage, GrayImageAny, GrayImageF32, ImageView,
+    Pixel,
 };
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
@@ -149,6 +150,17 @@ pub struct LoadedImage {
     pub exif: ImageExif,
 }
 
+/// A decoded image without widening: 8-bit files stay one byte per pixel (see
+/// [`load_gray_bytes`]), and its EXIF.
+#[derive(Debug, Clone)]
+pub struct LoadedGray {
+    /// Grey luminance: `u8` for 8-bit files (JPEG: its luma channel), `u16` for 16-bit ones,
+    /// `f32` (0–255) for floating-point ones.
+    pub gray: GrayImageAny,
+    /// EXIF metadata.
+    pub exif: ImageExif,
+}
+
 /// Rec. 709 luma weights (those of the `image` crate's grey conversion).
 const LUMA: [f32; 3] = [0.2126, 0.7152, 0.0722];
 
@@ -211,6 +223,86 @@ pub fn gray_from_dynamic(img: &image::DynamicImage) -> Result<GrayImageF32, supe
         other => return Ok(GrayImageF32::from_dynamic(other)),
     };
     GrayImageF32::new(w, h, data)
+}
+
+/// Rec. 709 luma of 8- or 16-bit colour samples in integer arithmetic, rounded: the value
+/// type stays that of the samples.
+fn luma_int<T: Copy + Into<u32>>(p: &[T]) -> u32 {
+    let (r, g, b) = (p[0].into(), p[1].into(), p[2].into());
+    (2126 * r + 7152 * g + 722 * b + 5000) / 10000
+}
+
+/// Converts a decoded image to grey without widening the sample type, consuming it so that
+/// grey images are moved, not copied: `Luma8` → `u8`, `Luma16` → `u16`, colour → Rec. 709
+/// luma `0.2126 R + 0.7152 G + 0.0722 B` rounded to the sample type (alpha ignored),
+/// floating-point → `f32` on the 0–255 scale.
+///
+/// # Errors
+/// [`super::DetectError::BadImageBuffer`] for an image with a zero dimension.
+pub fn gray_any_from_dynamic(img: image::DynamicImage) -> Result<GrayImageAny, super::DetectError> {
+    use image::DynamicImage as D;
+    let (w, h) = (img.width() as usize, img.height() as usize);
+    let u8_img = |v: Vec<u8>| GrayImage::new(w, h, v).map(GrayImageAny::U8);
+    let u16_img = |v: Vec<u16>| GrayImage::new(w, h, v).map(GrayImageAny::U16);
+    match img {
+        D::ImageLuma8(g) => u8_img(g.into_raw()),
+        D::ImageLuma16(g) => u16_img(g.into_raw()),
+        D::ImageLumaA8(g) => u8_img(g.as_raw().chunks_exact(2).map(|p| p[0]).collect()),
+        D::ImageLumaA16(g) => u16_img(g.as_raw().chunks_exact(2).map(|p| p[0]).collect()),
+        D::ImageRgb8(c) => u8_img(
+            c.as_raw()
+                .chunks_exact(3)
+                .map(|p| luma_int(p) as u8)
+                .collect(),
+        ),
+        D::ImageRgba8(c) => u8_img(
+            c.as_raw()
+                .chunks_exact(4)
+                .map(|p| luma_int(p) as u8)
+                .collect(),
+        ),
+        D::ImageRgb16(c) => u16_img(
+            c.as_raw()
+                .chunks_exact(3)
+                .map(|p| luma_int(p) as u16)
+                .collect(),
+        ),
+        D::ImageRgba16(c) => u16_img(
+            c.as_raw()
+                .chunks_exact(4)
+                .map(|p| luma_int(p) as u16)
+                .collect(),
+        ),
+        other => gray_from_dynamic(&other).map(GrayImageAny::F32),
+    }
+}
+
+/// Decodes JPEG data straight to its 8-bit luma channel (zune-jpeg; the chroma channels are
+/// neither upsampled nor converted, and no colour buffer is allocated), as OpenCV's
+/// `IMREAD_GRAYSCALE` does. `None` when the decoder cannot produce luma (then the caller
+/// falls back to the general path, which reports the error).
+fn decode_jpeg_luma(bytes: &[u8]) -> Option<GrayImageAny> {
+    use zune_core::bytestream::ZCursor;
+    use zune_core::colorspace::ColorSpace;
+    let options = zune_core::options::DecoderOptions::default()
+        .set_strict_mode(false)
+        .set_max_width(usize::MAX)
+        .set_max_height(usize::MAX)
+        .jpeg_set_out_colorspace(ColorSpace::Luma);
+    let mut dec = zune_jpeg::JpegDecoder::new_with_options(ZCursor::new(bytes), options);
+    dec.decode_headers().ok()?;
+    let info = dec.info()?;
+    let (w, h) = (usize::from(info.width), usize::from(info.height));
+    if dec.output_colorspace()? != ColorSpace::Luma {
+        return None;
+    }
+    let size = dec.output_buffer_size()?;
+    if size != w.checked_mul(h)? || size as u64 > MAX_DECODE_BYTES {
+        return None;
+    }
+    let mut out = vec![0u8; size];
+    dec.decode_into(&mut out).ok()?;
+    GrayImage::new(w, h, out).ok().map(GrayImageAny::U8)
 }
 
 /// For JPEG data: true when the entropy-coded data of the last scan ends with an
@@ -277,13 +369,101 @@ pub fn load_image(path: &Path) -> Result<LoadedImage, BatchError> {
     load_image_bytes(&bytes, path)
 }
 
+/// Decodes the bytes of an image file to grey without widening and reads its EXIF: the
+/// memory-lean counterpart of [`load_image_bytes`]. JPEG files decode straight to their
+/// 8-bit luma channel (no colour buffer; the luma of the file, BT.601, as OpenCV's grey
+/// decoding); PNG and TIFF decode through the `image` crate and are converted to grey of the
+/// same bit depth ([`gray_any_from_dynamic`]), the colour buffer freed right after. `path` only
+/// names the file in errors.
+///
+/// # Errors
+/// As [`load_image_bytes`].
+pub fn load_gray_bytes(bytes: &[u8], path: &Path) -> Result<LoadedGray, BatchError> {
+    if bytes.is_empty() {
+        return Err(BatchError::Empty {
+            path: path.to_path_buf(),
+        });
+    }
+    let decode = |message: String| BatchError::Decode {
+        path: path.to_path_buf(),
+        message,
+    };
+    let reader = image::ImageReader::new(std::io::Cursor::new(bytes))
+        .with_guessed_format()
+        .map_err(|e| decode(e.to_string()))?;
+    let format = reader.format();
+    if format.is_none() {
+        return Err(decode("unknown image format".into()));
+    }
+    if format == Some(image::ImageFormat::Jpeg) {
+        if !jpeg_is_complete(bytes) {
+            return Err(decode(
+                "truncated JPEG: no end-of-image marker after the last scan".into(),
+            ));
+        }
+        if let Some(gray) = decode_jpeg_luma(bytes) {
+            return Ok(LoadedGray {
+                gray,
+                exif: read_exif_from_bytes(bytes),
+            });
+        }
+    }
+    let mut reader = reader;
+    let mut limits = image::Limits::default();
+    limits.max_alloc = Some(MAX_DECODE_BYTES);
+    reader.limits(limits);
+    let img = reader.decode().map_err(|e| decode(e.to_string()))?;
+    let gray = gray_any_from_dynamic(img).map_err(|e| decode(e.to_string()))?;
+    Ok(LoadedGray {
+        gray,
+        exif: read_exif_from_bytes(bytes),
+    })
+}
+
+/// Reads and decodes an image file to grey without widening ([`load_gray_bytes`]); the file's
+/// bytes are freed before returning.
+///
+/// # Errors
+/// [`BatchError::Io`] when the file cannot be read; as [`load_gray_bytes`].
+pub fn load_gray(path: &Path) -> Result<LoadedGray, BatchError> {
+    let bytes = std::fs::read(path).map_err(|source| BatchError::Io {
+        path: path.to_path_buf(),
+        source,
+    })?;
+    load_gray_bytes(&bytes, path)
+}
+
+/// The image as `f32`: borrowed when it already is, converted otherwise.
+fn as_f32<P: Pixel>(gray: &GrayImage<P>) -> std::borrow::Cow<'_, GrayImageF32> {
+    match (gray as &dyn std::any::Any).downcast_ref::<GrayImageF32>() {
+        Some(g) => std::borrow::Cow::Borrowed(g),
+        None => std::borrow::Cow::Owned(gray.to_f32()),
+    }
+}
+
+/// [`detect_in_image`] on a grey image of any sample type.
+///
+/// # Errors
+/// As [`detect_in_image`].
+pub fn detect_in_gray(
+    gray: &GrayImageAny,
+    options: &BatchOptions,
+    path: &Path,
+) -> Result<DetectionResult, BatchError> {
+    match gray {
+        GrayImageAny::U8(g) => detect_in_image(g, options, path),
+        GrayImageAny::U16(g) => detect_in_image(g, options, path),
+        GrayImageAny::F32(g) => detect_in_image(g, options, path),
+    }
+}
+
 /// Runs the detectors of `options` on a grey image: coded targets and dots (with their
 /// rejected candidates), then the chessboard corners (none when no complete board is found).
 ///
 /// # Errors
 /// [`BatchError::Detect`] (naming `path`) for invalid options.
-pub fn detect_in_image(
-    gray: &GrayImageF32,
+pub fn detect_in_image<P: Pixel>(
+    gray: &GrayImage<P>,
     options: &BatchOptions,
     path: &Path,
 ) -> Result<DetectionResult, BatchError> {
@@ -296,7 +476,9 @@ pub fn detect_in_image(
         None => DetectionResult::default(),
     };
     if let Some(c) = &options.chessboard {
-        if let Some(corners) = detect_chessboard(gray, c).map_err(|e| fail(e.to_string()))? {
+        // The chessboard detector works on `f32` (converted here for other sample types).
+        let g = as_f32(gray);
+        if let Some(corners) = detect_chessboard(&g, c).map_err(|e| fail(e.to_string()))? {
             result.targets.extend(chessboard_detections(&corners));
         }
     }
@@ -332,7 +514,7 @@ pub fn detect_image_file_post(
         path: path.to_string_lossy().into_owned(),
         ..ImageDetections::default()
     };
-    let loaded = match load_image(path) {
+    let loaded = match load_gray(path) {
         Ok(l) => l,
         Err(e) => {
             out.error = Some(e.to_string());
@@ -342,10 +524,13 @@ pub fn detect_image_file_post(
     out.exif = loaded.exif;
     out.width = Some(loaded.gray.width() as u32);
     out.height = Some(loaded.gray.height() as u32);
-    match detect_in_image(&loaded.gray, options, path) {
+    match detect_in_gray(&loaded.gray, options, path) {
         Ok(mut res) => {
-            post(&loaded.gray, &mut out, &mut res);
-            if let Err(m) = then(&loaded.gray, &res) {
+            // The callbacks take the `f32` image: converted once, after detection (the
+            // narrow image is freed by the conversion).
+            let gray = loaded.gray.into_f32();
+            post(&gray, &mut out, &mut res);
+            if let Err(m) = then(&gray, &res) {
                 out.error = Some(format!("{}: {m}", path.display()));
             }
             out.targets = res.targets;
@@ -355,10 +540,34 @@ pub fn detect_image_file_post(
     out
 }
 
+/// Loads one image file and detects in it without callbacks, on the narrow grey image (no
+/// `f32` copy at any point: peak memory about the 8-bit image plus the file's bytes).
+fn detect_image_file_lean(path: &Path, options: &BatchOptions) -> ImageDetections {
+    let mut out = ImageDetections {
+        path: path.to_string_lossy().into_owned(),
+        ..ImageDetections::default()
+    };
+    let loaded = match load_gray(path) {
+        Ok(l) => l,
+        Err(e) => {
+            out.error = Some(e.to_string());
+            return out;
+        }
+    };
+    out.exif = loaded.exif;
+    out.width = Some(loaded.gray.width() as u32);
+    out.height = Some(loaded.gray.height() as u32);
+    match detect_in_gray(&loaded.gray, options, path) {
+        Ok(res) => out.targets = res.targets,
+        Err(e) => out.error = Some(e.to_string()),
+    }
+    out
+}
+
 /// [`detect_image_file_with`] without a callback.
 #[must_use]
 pub fn detect_image_file(path: &Path, options: &BatchOptions) -> ImageDetections {
-    detect_image_file_with(path, options, |_, _| Ok(()))
+    detect_image_file_lean(path, options)
 }
 
 /// The image paths sorted by their string form with duplicates removed: the order of the

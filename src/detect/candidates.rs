@@ -1,16 +1,31 @@
 //! Candidate blobs: a local min/max threshold on tiles, then connected components of the dark
-//! and of the bright pixels, in one linear pass over run-length encoded rows.
+//! and of the bright pixels, from run-length encoded rows, in horizontal bands in parallel.
 //!
 //! The threshold follows AprilTag's idea: the image is cut into `tile × tile` tiles, the
 //! minimum and maximum of each tile are dilated over the neighbouring tiles, and a pixel is
 //! *dark* below the mid-value, *bright* above it, and *unknown* where the local contrast is
 //! below `min_contrast` (flat regions, such as the interior of a large dot, stay unknown;
 //! components are then annuli, whose centroid and extent are still good starting values).
-//! Rows are classified in parallel (rayon); labelling is union-find over runs, so memory is
-//! proportional to the number of runs, not of pixels.
+//!
+//! ## Memory
+//! Nothing of image size is allocated here: the threshold lives on the coarse tile grid
+//! (two `f32` per 8 × 8 tile, 1/16 of the 8-bit image), and labelling is union-find over runs
+//! rather than a label per pixel. The image is cut into horizontal bands of [`BAND_ROWS`]
+//! rows, each extended by `max_extent + 1` rows above and below; bands are labelled
+//! independently in parallel (rayon) with band-local buffers (one row of classes, the runs,
+//! their parents and moment accumulators) that are freed when the band is done. A band keeps
+//! only the components whose top row lies in its own rows and that touch neither extended
+//! edge: a component no taller than `max_extent` that starts in the band lies entirely inside
+//! the extended band, so it is found whole, exactly once, as by a labelling of the whole
+//! image; a component touching an extended edge either starts in another band or is taller
+//! than `max_extent` and would be dropped anyway. Peak memory is therefore a few bands' runs
+//! (a small fraction of the image), independent of the image height.
 
-use super::image::GrayImageF32;
+use super::image::{GrayImage, Pixel};
 use rayon::prelude::*;
+
+/// Rows of image owned by one labelling band (plus the overlap on either side).
+pub(crate) const BAND_ROWS: usize = 1024;
 
 /// A connected component of dark (`dark = true`) or bright pixels, with its moments.
 #[derive(Debug, Clone)]
@@ -39,12 +54,24 @@ pub(crate) struct Blob {
     pub y1: u32,
 }
 
+/// One run of equal class in a row: columns `start..end`, the class in the top bit of `end`.
 #[derive(Clone, Copy)]
 struct Run {
-    row: u32,
     start: u32,
-    end: u32, // exclusive
-    dark: bool,
+    end_dark: u32,
+}
+
+const DARK_BIT: u32 = 1 << 31;
+
+impl Run {
+    #[inline]
+    fn end(self) -> u32 {
+        self.end_dark & !DARK_BIT
+    }
+    #[inline]
+    fn dark(self) -> bool {
+        self.end_dark & DARK_BIT != 0
+    }
 }
 
 #[derive(Clone, Copy, Default)]
@@ -80,12 +107,15 @@ fn union(parent: &mut [u32], a: u32, b: u32) {
 }
 
 /// Per-tile (min, max) dilated over `k` tiles in each direction.
-fn tile_thresholds(img: &GrayImageF32, tile: usize, k: usize) -> (Vec<f32>, Vec<f32>, usize) {
+fn tile_thresholds<P: Pixel>(
+    img: &GrayImage<P>,
+    tile: usize,
+    k: usize,
+) -> (Vec<f32>, Vec<f32>, usize) {
     let w = img.width();
     let h = img.height();
     let tw = w.div_ceil(tile);
     let th = h.div_ceil(tile);
-    let data = img.data();
     let mut mins = vec![0f32; tw * th];
     let mut maxs = vec![0f32; tw * th];
     mins.par_chunks_mut(tw)
@@ -95,15 +125,10 @@ fn tile_thresholds(img: &GrayImageF32, tile: usize, k: usize) -> (Vec<f32>, Vec<
             mn.fill(f32::INFINITY);
             mx.fill(f32::NEG_INFINITY);
             for y in ty * tile..((ty + 1) * tile).min(h) {
-                let row = &data[y * w..(y + 1) * w];
-                for (tx, chunk) in row.chunks(tile).enumerate() {
-                    let (mut a, mut b) = (mn[tx], mx[tx]);
-                    for &v in chunk {
-                        a = a.min(v);
-                        b = b.max(v);
-                    }
-                    mn[tx] = a;
-                    mx[tx] = b;
+                for (tx, chunk) in img.row(y).chunks(tile).enumerate() {
+                    let (a, b) = P::min_max(chunk);
+                    mn[tx] = mn[tx].min(a);
+                    mx[tx] = mx[tx].max(b);
                 }
             }
         });
@@ -144,10 +169,51 @@ fn tile_thresholds(img: &GrayImageF32, tile: usize, k: usize) -> (Vec<f32>, Vec<
     (dilate(&mins, true), dilate(&maxs, false), tw)
 }
 
+/// Classifies one row and appends its runs: per tile, the mid-value and whether the local
+/// contrast reaches `min_contrast`; classes 0 = unknown, 1 = bright, 2 = dark.
+#[allow(clippy::too_many_arguments)]
+fn row_runs<P: Pixel>(
+    row: &[P],
+    tile_row_lo: &[f32],
+    tile_row_hi: &[f32],
+    tile: usize,
+    min_contrast: f32,
+    class: &mut Vec<u8>,
+    runs: &mut Vec<Run>,
+) {
+    class.resize(row.len(), 0);
+    for ((tx, chunk), cls) in row.chunks(tile).enumerate().zip(class.chunks_mut(tile)) {
+        let (lo, hi) = (tile_row_lo[tx], tile_row_hi[tx]);
+        if hi - lo < min_contrast {
+            cls.fill(0);
+        } else {
+            let mid = 0.5 * (lo + hi);
+            for (c, &v) in cls.iter_mut().zip(chunk) {
+                *c = 1 + u8::from(v.to_f32() < mid);
+            }
+        }
+    }
+    let w = class.len();
+    let mut x = 0usize;
+    while x < w {
+        let c = class[x];
+        let s = x;
+        x += class[x..].iter().position(|&v| v != c).unwrap_or(w - x);
+        if c != 0 {
+            runs.push(Run {
+                start: s as u32,
+                end_dark: x as u32 | if c == 2 { DARK_BIT } else { 0 },
+            });
+        }
+    }
+}
+
 /// Finds dark and bright connected components (4-connected) whose bounding box is between
-/// `min_extent` and `max_extent` pixels and whose area is at least `min_area`.
-pub(crate) fn find_blobs(
-    img: &GrayImageF32,
+/// `min_extent` and `max_extent` pixels and whose area is at least `min_area`, and that do not
+/// touch the image border. Bands of rows in parallel (see the module documentation); the
+/// result is sorted by (top row, left column) so that it does not depend on the band layout.
+pub(crate) fn find_blobs<P: Pixel>(
+    img: &GrayImage<P>,
     tile: usize,
     k: usize,
     min_contrast: f32,
@@ -155,121 +221,186 @@ pub(crate) fn find_blobs(
     min_extent: u32,
     max_extent: u32,
 ) -> Vec<Blob> {
-    let w = img.width();
+    find_blobs_banded(
+        img,
+        tile,
+        k,
+        min_contrast,
+        min_area,
+        min_extent,
+        max_extent,
+        BAND_ROWS,
+    )
+}
+
+/// [`find_blobs`] with bands of `band_rows` rows (the result does not depend on it).
+#[allow(clippy::too_many_arguments)]
+fn find_blobs_banded<P: Pixel>(
+    img: &GrayImage<P>,
+    tile: usize,
+    k: usize,
+    min_contrast: f32,
+    min_area: u32,
+    min_extent: u32,
+    max_extent: u32,
+    band_rows: usize,
+) -> Vec<Blob> {
     let h = img.height();
     let tile = tile.max(2);
+    let band_rows = band_rows.max(1);
     let (mins, maxs, tw) = tile_thresholds(img, tile, k);
-    let data = img.data();
-    // Classify and run-length encode each row in parallel.
-    let rows: Vec<Vec<Run>> = (0..h)
+    let overlap = max_extent as usize + 1;
+    let bands = h.div_ceil(band_rows);
+    let mut out: Vec<Blob> = (0..bands)
         .into_par_iter()
-        .map(|y| {
-            let ty = y / tile;
-            let row = &data[y * w..(y + 1) * w];
-            let mut runs = Vec::new();
-            let mut cur: Option<(u32, bool)> = None;
-            for (x, &v) in row.iter().enumerate() {
-                let t = ty * tw + x / tile;
-                let (lo, hi) = (mins[t], maxs[t]);
-                let class = if hi - lo < min_contrast {
-                    None
-                } else {
-                    Some(v < 0.5 * (lo + hi))
-                };
-                match (cur, class) {
-                    (Some((s, d)), Some(c)) if d == c => {
-                        let _ = s;
-                    }
-                    (Some((s, d)), _) => {
-                        runs.push(Run {
-                            row: y as u32,
-                            start: s,
-                            end: x as u32,
-                            dark: d,
-                        });
-                        cur = class.map(|c| (x as u32, c));
-                    }
-                    (None, Some(c)) => cur = Some((x as u32, c)),
-                    (None, None) => {}
-                }
-            }
-            if let Some((s, d)) = cur {
-                runs.push(Run {
-                    row: y as u32,
-                    start: s,
-                    end: w as u32,
-                    dark: d,
-                });
-            }
-            runs
+        .flat_map_iter(|b| {
+            let core = (b * band_rows, ((b + 1) * band_rows).min(h));
+            let ext = (core.0.saturating_sub(overlap), (core.1 + overlap).min(h));
+            label_band(
+                img,
+                (&mins, &maxs, tw, tile),
+                min_contrast,
+                core,
+                ext,
+                (min_area, min_extent, max_extent),
+            )
         })
         .collect();
-    let mut offsets = Vec::with_capacity(h + 1);
-    let mut total = 0usize;
-    for r in &rows {
-        offsets.push(total);
-        total += r.len();
+    out.sort_by_key(|b| (b.y0, b.x0, b.dark));
+    out
+}
+
+/// Labels rows `ext.0..ext.1` and returns the components owned by the band (top row in
+/// `core.0..core.1`, not touching a cut extended edge) that pass the size filters.
+fn label_band<P: Pixel>(
+    img: &GrayImage<P>,
+    (mins, maxs, tw, tile): (&[f32], &[f32], usize, usize),
+    min_contrast: f32,
+    core: (usize, usize),
+    ext: (usize, usize),
+    (min_area, min_extent, max_extent): (u32, u32, u32),
+) -> Vec<Blob> {
+    let w = img.width();
+    let h = img.height();
+    let mut class = Vec::with_capacity(w);
+    let mut runs: Vec<Run> = Vec::new();
+    // offsets[r] = first run of row ext.0 + r.
+    let mut offsets: Vec<u32> = Vec::with_capacity(ext.1 - ext.0 + 1);
+    for y in ext.0..ext.1 {
+        offsets.push(runs.len() as u32);
+        let t = (y / tile) * tw;
+        row_runs(
+            img.row(y),
+            &mins[t..t + tw],
+            &maxs[t..t + tw],
+            tile,
+            min_contrast,
+            &mut class,
+            &mut runs,
+        );
     }
-    offsets.push(total);
-    let runs: Vec<Run> = rows.into_iter().flatten().collect();
+    offsets.push(runs.len() as u32);
     let mut parent: Vec<u32> = (0..runs.len() as u32).collect();
-    for y in 1..h {
-        let (a0, a1) = (offsets[y - 1], offsets[y]);
-        let (b0, b1) = (offsets[y], offsets[y + 1]);
+    for r in 1..ext.1 - ext.0 {
+        let (a0, a1) = (offsets[r - 1] as usize, offsets[r] as usize);
+        let (b0, b1) = (offsets[r] as usize, offsets[r + 1] as usize);
         let (mut i, mut j) = (a0, b0);
         while i < a1 && j < b1 {
             let ra = runs[i];
             let rb = runs[j];
-            if ra.start < rb.end && rb.start < ra.end && ra.dark == rb.dark {
+            if ra.start < rb.end() && rb.start < ra.end() && ra.dark() == rb.dark() {
                 union(&mut parent, i as u32, j as u32);
             }
-            if ra.end < rb.end {
+            if ra.end() < rb.end() {
                 i += 1;
             } else {
                 j += 1;
             }
         }
     }
-    // Accumulate moments per root.
-    let mut acc: Vec<Acc> = vec![Acc::default(); runs.len()];
-    let mut root_of = vec![0u32; runs.len()];
-    for i in 0..runs.len() {
-        let r = find(&mut parent, i as u32);
-        root_of[i] = r;
-        let run = runs[i];
-        let n = f64::from(run.end - run.start);
-        let y = f64::from(run.row);
-        let a = f64::from(run.start);
-        let b = f64::from(run.end - 1);
-        let sx = n * (a + b) * 0.5;
-        // Σ x² over a..=b
-        let sq = |m: f64| m * (m + 1.0) * (2.0 * m + 1.0) / 6.0;
-        let sxx = sq(b) - if a > 0.0 { sq(a - 1.0) } else { 0.0 };
-        let e = &mut acc[r as usize];
-        if e.n == 0.0 {
-            e.x0 = run.start;
-            e.x1 = run.end - 1;
-            e.y0 = run.row;
-            e.y1 = run.row;
+    // Component numbers: parents always point to lower indices (the root is the lowest run
+    // of its component), so one increasing pass turns `parent` into compact component ids.
+    let mut ncomp = 0u32;
+    for i in 0..parent.len() {
+        let p = parent[i] as usize;
+        parent[i] = if p == i {
+            ncomp += 1;
+            ncomp - 1
         } else {
-            e.x0 = e.x0.min(run.start);
-            e.x1 = e.x1.max(run.end - 1);
-            e.y0 = e.y0.min(run.row);
-            e.y1 = e.y1.max(run.row);
+            parent[p]
+        };
+    }
+    let comp = parent;
+    // Areas first, so that moment accumulators (64 bytes) exist only for components large
+    // enough to be kept; `slot` then maps a component to its accumulator (u32::MAX: none).
+    let mut slot = vec![0u32; ncomp as usize];
+    for (i, r) in runs.iter().enumerate() {
+        let a = &mut slot[comp[i] as usize];
+        *a = a.saturating_add(r.end() - r.start);
+    }
+    let mut nacc = 0u32;
+    for a in &mut slot {
+        *a = if *a >= min_area {
+            nacc += 1;
+            nacc - 1
+        } else {
+            u32::MAX
+        };
+    }
+    let mut acc: Vec<Acc> = vec![Acc::default(); nacc as usize];
+    let mut first_run = vec![0u32; nacc as usize];
+    for r in 0..ext.1 - ext.0 {
+        let y = (ext.0 + r) as u32;
+        let yf = f64::from(y);
+        for i in offsets[r] as usize..offsets[r + 1] as usize {
+            let k = slot[comp[i] as usize];
+            if k == u32::MAX {
+                continue;
+            }
+            let run = runs[i];
+            let end = run.end();
+            let n = f64::from(end - run.start);
+            let a = f64::from(run.start);
+            let b = f64::from(end - 1);
+            let sx = n * (a + b) * 0.5;
+            // Σ x² over a..=b
+            let sq = |m: f64| m * (m + 1.0) * (2.0 * m + 1.0) / 6.0;
+            let sxx = sq(b) - if a > 0.0 { sq(a - 1.0) } else { 0.0 };
+            let e = &mut acc[k as usize];
+            if e.n == 0.0 {
+                first_run[k as usize] = i as u32;
+                e.x0 = run.start;
+                e.x1 = end - 1;
+                e.y0 = y;
+                e.y1 = y;
+            } else {
+                e.x0 = e.x0.min(run.start);
+                e.x1 = e.x1.max(end - 1);
+                e.y1 = e.y1.max(y);
+            }
+            e.n += n;
+            e.sx += sx;
+            e.sy += n * yf;
+            e.sxx += sxx;
+            e.sxy += sx * yf;
+            e.syy += n * yf * yf;
         }
-        e.n += n;
-        e.sx += sx;
-        e.sy += n * y;
-        e.sxx += sxx;
-        e.sxy += sx * y;
-        e.syy += n * y * y;
     }
     let mut out = Vec::new();
-    for i in 0..runs.len() {
-        if root_of[i] != i as u32 {
+    for (k, e) in acc.iter().enumerate() {
+        if e.n == 0.0 {
             continue;
         }
-        let e = acc[i];
+        let (y0, y1) = (e.y0 as usize, e.y1 as usize);
+        // Ownership: starts in the core rows; a component touching a cut extended edge is
+        // incomplete here (and either owned by another band or too tall).
+        if y0 < core.0
+            || y0 >= core.1
+            || (ext.0 > 0 && y0 == ext.0)
+            || (ext.1 < h && y1 + 1 == ext.1)
+        {
+            continue;
+        }
         let wx = e.x1 - e.x0 + 1;
         let wy = e.y1 - e.y0 + 1;
         if e.n < f64::from(min_area)
@@ -285,7 +416,7 @@ pub(crate) fn find_blobs(
         let cx = e.sx / e.n;
         let cy = e.sy / e.n;
         out.push(Blob {
-            dark: runs[i].dark,
+            dark: runs[first_run[k] as usize].dark(),
             area: e.n as u32,
             cx,
             cy,
@@ -299,4 +430,81 @@ pub(crate) fn find_blobs(
         });
     }
     out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A synthetic image with dots of many sizes (some across band boundaries), long bars
+    /// taller than any band overlap, and pseudo-random texture.
+    fn scene(w: usize, h: usize) -> GrayImage<u8> {
+        let mut data = vec![200u8; w * h];
+        let mut state = 12345u64;
+        let mut rnd = || {
+            state = state
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            (state >> 33) as u32
+        };
+        for v in &mut data {
+            *v = 180 + (rnd() % 40) as u8;
+        }
+        for k in 0..400 {
+            let cx = (rnd() as usize % w) as f64;
+            let cy = if k % 4 == 0 {
+                // On a band boundary.
+                (((rnd() as usize % (h / 64)) + 1) * 64) as f64 - 0.5
+            } else {
+                (rnd() as usize % h) as f64
+            };
+            let r = 1.5 + f64::from(rnd() % 300) / 10.0;
+            let dark = rnd() % 3 != 0;
+            for y in (cy - r).max(0.0) as usize..((cy + r + 1.0) as usize).min(h) {
+                for x in (cx - r).max(0.0) as usize..((cx + r + 1.0) as usize).min(w) {
+                    let d2 = (x as f64 - cx).powi(2) + (y as f64 - cy).powi(2);
+                    if d2 <= r * r {
+                        data[y * w + x] = if dark { 20 } else { 250 };
+                    }
+                }
+            }
+        }
+        // Vertical bars crossing several bands.
+        for x in [37usize, 38, 200, 201, 202] {
+            for y in 10..h - 10 {
+                data[y * w + x] = 10;
+            }
+        }
+        GrayImage::new(w, h, data).expect("sizes")
+    }
+
+    fn key(b: &Blob) -> (u32, u32, u32, u32, bool, u32, u64, u64) {
+        (
+            b.y0,
+            b.x0,
+            b.y1,
+            b.x1,
+            b.dark,
+            b.area,
+            b.cx.to_bits(),
+            b.cy.to_bits(),
+        )
+    }
+
+    #[test]
+    fn banded_labelling_equals_whole_image_labelling() {
+        let img = scene(400, 700);
+        for (min_area, min_extent, max_extent) in [(4, 2, 40), (2, 1, 90), (10, 3, 20)] {
+            let whole =
+                find_blobs_banded(&img, 8, 2, 12.0, min_area, min_extent, max_extent, 10_000);
+            assert!(whole.len() > 100, "scene too poor: {} blobs", whole.len());
+            for band in [13, 64, 100, 256] {
+                let banded =
+                    find_blobs_banded(&img, 8, 2, 12.0, min_area, min_extent, max_extent, band);
+                let a: Vec<_> = whole.iter().map(key).collect();
+                let b: Vec<_> = banded.iter().map(key).collect();
+                assert_eq!(a, b, "band {band} rows, max_extent {max_extent}");
+            }
+        }
+    }
 }

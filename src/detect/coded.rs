@@ -6,7 +6,7 @@ use super::ellipse::{
     concentric_centre, conic_to_ellipse, fit_dual_conic, fit_ellipse_weighted, sampson_distance,
     Ellipse,
 };
-use super::image::GrayImageF32;
+use super::image::{GrayImage, Pixel};
 use super::{
     DetectError, DetectOptions, Detection, DetectionKind, DetectionResult, Polarity, RejectReason,
     Rejected,
@@ -29,8 +29,8 @@ const SECTOR_MARGIN: usize = 3;
 ///
 /// # Errors
 /// [`DetectError::BadOption`] if the options are invalid ([`DetectOptions::validate`]).
-pub fn detect_coded_targets(
-    img: &GrayImageF32,
+pub fn detect_coded_targets<P: Pixel>(
+    img: &GrayImage<P>,
     options: &DetectOptions,
 ) -> Result<DetectionResult, DetectError> {
     options.validate()?;
@@ -126,17 +126,28 @@ struct DotFit {
     n: usize,
 }
 
+/// How the ray edge search interpolates the image.
+#[derive(Clone, Copy, PartialEq, Eq)]
+enum RaySampling {
+    /// Bilinear (4 taps): the coarse first pass, whose edge points only seed the fit.
+    Bilinear,
+    /// Bicubic (16 taps, smooth derivative): the passes whose edge points are measured.
+    Bicubic,
+}
+
 /// Finds the subpixel edge along the ray `c + t·u`, t in [t0, t1], where the intensity
-/// changes in the direction `sign` (+1: increasing outward). Returns t.
+/// changes in the direction `sign` (+1: increasing outward). Returns t. The samples are
+/// 0.5 px apart, stepped incrementally along the ray.
 #[allow(clippy::too_many_arguments)]
-fn edge_along_ray(
-    img: &GrayImageF32,
+fn edge_along_ray<P: Pixel>(
+    img: &GrayImage<P>,
     c: (f64, f64),
     u: (f64, f64),
     t0: f64,
     t1: f64,
     sign: f64,
     min_grad: f64,
+    sampling: RaySampling,
     buf: &mut Vec<f64>,
 ) -> Option<f64> {
     let h = 0.5;
@@ -145,10 +156,16 @@ fn edge_along_ray(
         return None;
     }
     buf.clear();
-    for j in 0..n {
-        let t = t0 - h + j as f64 * h;
-        let v = img.sample_cubic(c.0 + t * u.0, c.1 + t * u.1)?;
+    let (dx, dy) = (h * u.0, h * u.1);
+    let (mut x, mut y) = (c.0 + (t0 - h) * u.0, c.1 + (t0 - h) * u.1);
+    for _ in 0..n {
+        let v = match sampling {
+            RaySampling::Bilinear => img.sample(x, y)?,
+            RaySampling::Bicubic => img.sample_cubic(x, y)?,
+        };
         buf.push(f64::from(v));
+        x += dx;
+        y += dy;
     }
     // Signed central derivative at samples 1..n-1.
     let mut best = (0usize, f64::NEG_INFINITY);
@@ -174,34 +191,72 @@ fn edge_along_ray(
 }
 
 /// Edge points of an ellipse-shaped boundary: rays from `c` in the directions `A·(cos φ, sin φ)`
-/// for the given parameters φ, searching t·|A(cos φ, sin φ)| with t in [lo, hi].
+/// for `n` evenly spaced parameters φ = 2π·i/n (directions by an exact-enough rotation
+/// recurrence instead of `n` sine/cosine calls), searching t·|A(cos φ, sin φ)| with t in
+/// [lo, hi]. `None` as soon as fewer than `min_frac · n` rays can still succeed (the caller
+/// would reject the candidate anyway), which ends the search early on non-dots.
 #[allow(clippy::too_many_arguments)]
-fn ray_edges(
-    img: &GrayImageF32,
+fn ray_edges<P: Pixel>(
+    img: &GrayImage<P>,
     c: (f64, f64),
     a: &[[f64; 2]; 2],
-    phis: &[f64],
+    n: usize,
     lo: f64,
     hi: f64,
     sign: f64,
     min_grad: f64,
-) -> Vec<(f64, f64)> {
+    sampling: RaySampling,
+    min_frac: f64,
+) -> Option<Vec<(f64, f64)>> {
     let mut buf = Vec::with_capacity(64);
-    let mut pts = Vec::with_capacity(phis.len());
-    for &phi in phis {
-        let (s, co) = phi.sin_cos();
+    let mut pts = Vec::with_capacity(n);
+    let (ds, dc) = (TAU / n as f64).sin_cos();
+    let (mut s, mut co) = (0.0f64, 1.0f64);
+    let need = min_frac * n as f64;
+    let mut failed = 0usize;
+    for i in 0..n {
+        if i > 0 {
+            // Rotate by 2π/n; renormalise every 16 steps against drift.
+            let (ns, nc) = (s * dc + co * ds, co * dc - s * ds);
+            s = ns;
+            co = nc;
+            if i % 16 == 0 {
+                let r = (s * s + co * co).sqrt();
+                s /= r;
+                co /= r;
+            }
+        }
         let dx = a[0][0] * co + a[0][1] * s;
         let dy = a[1][0] * co + a[1][1] * s;
         let len = (dx * dx + dy * dy).sqrt();
-        if len <= 0.0 {
-            continue;
-        }
-        let u = (dx / len, dy / len);
-        if let Some(t) = edge_along_ray(img, c, u, lo * len, hi * len, sign, min_grad, &mut buf) {
-            pts.push((c.0 + t * u.0, c.1 + t * u.1));
+        let found = if len > 0.0 {
+            let u = (dx / len, dy / len);
+            edge_along_ray(
+                img,
+                c,
+                u,
+                lo * len,
+                hi * len,
+                sign,
+                min_grad,
+                sampling,
+                &mut buf,
+            )
+            .map(|t| (c.0 + t * u.0, c.1 + t * u.1))
+        } else {
+            None
+        };
+        match found {
+            Some(p) => pts.push(p),
+            None => {
+                failed += 1;
+                if ((n - failed) as f64) < need {
+                    return None;
+                }
+            }
         }
     }
-    pts
+    Some(pts)
 }
 
 /// Robust ellipse fit: direct fit, then gradient-weighted refits with rejection of points by
@@ -274,8 +329,8 @@ fn orient(q: [f64; 6], centre: (f64, f64)) -> [f64; 6] {
 /// Pixels within `band` px (Sampson distance) of the conic `guess` whose Sobel gradient points
 /// along the outward normal (`sign` = +1: intensity increasing outward) within ~35°, and that
 /// pass `keep(x, y)`: (x, y, gx, gy) for [`fit_dual_conic`].
-fn gradient_band(
-    img: &GrayImageF32,
+fn gradient_band<P: Pixel>(
+    img: &GrayImage<P>,
     guess: &[f64; 6],
     e: &Ellipse,
     band: f64,
@@ -284,7 +339,6 @@ fn gradient_band(
 ) -> Vec<(f64, f64, f64, f64)> {
     let w = img.width();
     let h = img.height();
-    let d = img.data();
     let reach = e.semi_major_px + band + 1.0;
     let x0 = ((e.cx - reach).floor().max(1.0)) as usize;
     let y0 = ((e.cy - reach).floor().max(1.0)) as usize;
@@ -300,13 +354,14 @@ fn gradient_band(
                 continue;
             }
             let i = y * w + x;
+            let d = |j: usize| img.at(j);
             let gx = f64::from(
-                (d[i - w + 1] + 2.0 * d[i + 1] + d[i + w + 1])
-                    - (d[i - w - 1] + 2.0 * d[i - 1] + d[i + w - 1]),
+                (d(i - w + 1) + 2.0 * d(i + 1) + d(i + w + 1))
+                    - (d(i - w - 1) + 2.0 * d(i - 1) + d(i + w - 1)),
             ) / 8.0;
             let gy = f64::from(
-                (d[i + w - 1] + 2.0 * d[i + w] + d[i + w + 1])
-                    - (d[i - w - 1] + 2.0 * d[i - w] + d[i - w + 1]),
+                (d(i + w - 1) + 2.0 * d(i + w) + d(i + w + 1))
+                    - (d(i - w - 1) + 2.0 * d(i - w) + d(i - w + 1)),
             ) / 8.0;
             let nx = 2.0 * a * xf + b * yf + dd;
             let ny = b * xf + 2.0 * c * yf + ee;
@@ -327,8 +382,8 @@ fn gradient_band(
 
 /// Refines an ellipse with the gradient dual-conic fit (two passes); `None` if the fit fails or
 /// moves implausibly far from `e`.
-fn refine_dual(
-    img: &GrayImageF32,
+fn refine_dual<P: Pixel>(
+    img: &GrayImage<P>,
     e: &Ellipse,
     band: f64,
     sign: f64,
@@ -368,8 +423,8 @@ fn refine_dual(
 /// arcs of the filled sectors. Returns the fitted ellipse, the pixel count, and the standard
 /// error of the shift (px), the residual σ floored at 0.05 px so that poorly spread arcs (e.g.
 /// two opposite sectors) show as poorly determined.
-fn fit_support_scaled_shifted(
-    img: &GrayImageF32,
+fn fit_support_scaled_shifted<P: Pixel>(
+    img: &GrayImage<P>,
     e: &Ellipse,
     k: f64,
     band_units: f64,
@@ -472,8 +527,8 @@ fn median(v: &mut [f64]) -> f64 {
 /// Samples the ellipse-normalised circle of radius `rho` at print angles `phis` (counter-
 /// clockwise on the print): image point `c + rho·A·(cos φ, −sin φ)`. `None` if any sample
 /// falls outside the image.
-fn sample_circle(
-    img: &GrayImageF32,
+fn sample_circle<P: Pixel>(
+    img: &GrayImage<P>,
     c: (f64, f64),
     a: &[[f64; 2]; 2],
     rho: f64,
@@ -492,7 +547,11 @@ fn sample_circle(
     Some(())
 }
 
-fn process_candidate(img: &GrayImageF32, b: &Blob, opts: &DetectOptions) -> Option<Outcome> {
+fn process_candidate<P: Pixel>(
+    img: &GrayImage<P>,
+    b: &Blob,
+    opts: &DetectOptions,
+) -> Option<Outcome> {
     // Initial ellipse from the blob moments (2σ semi-axes; an annulus component gives up to
     // √2 times the true radius, covered by the search range).
     let tr = b.sxx + b.syy;
@@ -548,44 +607,42 @@ fn process_candidate(img: &GrayImageF32, b: &Blob, opts: &DetectOptions) -> Opti
         let perim = TAU * (0.5 * (e.semi_major_px.powi(2) + e.semi_minor_px.powi(2))).sqrt();
         (perim * 1.5).clamp(32.0, 360.0) as usize
     };
-    let phis_for = |n: usize| -> Vec<f64> { (0..n).map(|i| TAU * i as f64 / n as f64).collect() };
-    // Pass 1: generous range around the moment ellipse.
-    let phis = phis_for(n_rays(&e0));
+    // Pass 1: generous range around the moment ellipse, bilinear sampling (its points only
+    // seed the fit; the measured passes below are bicubic).
+    let n0 = n_rays(&e0);
     let pts = ray_edges(
         img,
         (e0.cx, e0.cy),
         &e0.affine(),
-        &phis,
+        n0,
         0.3,
         1.45,
         sign,
         min_grad,
-    );
-    if (pts.len() as f64) < 0.6 * phis.len() as f64 {
-        return None;
-    }
+        RaySampling::Bilinear,
+        0.6,
+    )?;
     let fit1 = robust_fit(&pts)?;
     // Pass 2 (twice): rays from the fitted centre, narrow range.
     let mut fit = fit1;
     for _ in 0..2 {
         let e = fit.ellipse;
-        let phis = phis_for(n_rays(&e));
+        let n = n_rays(&e);
         let span = (2.0 / e.semi_minor_px).clamp(0.15, 0.5);
         let pts = ray_edges(
             img,
             (e.cx, e.cy),
             &e.affine(),
-            &phis,
+            n,
             1.0 - span,
             1.0 + span,
             sign,
             min_grad,
-        );
-        if (pts.len() as f64) < 0.75 * phis.len() as f64 {
-            return None;
-        }
+            RaySampling::Bicubic,
+            0.75,
+        )?;
         fit = robust_fit(&pts)?;
-        if (fit.n as f64) < 0.7 * phis.len() as f64 {
+        if (fit.n as f64) < 0.7 * n as f64 {
             return None;
         }
     }

@@ -1,20 +1,94 @@
-//! The grey-value image the detectors work on, and borrowed views that convert into it.
+//! The grey-value images the detectors work on, and borrowed views that convert into them.
 //!
-//! Intensities are stored as `f32` on the 8-bit scale (0 = black, 255 = white): `u8` data is
-//! taken as is, `u16` data is divided by 257, `f32` data is taken as already on that scale.
+//! [`GrayImage<P>`] stores one sample type `P` ([`Pixel`]: `u8`, `u16` or `f32`); every read
+//! ([`GrayImage::get`], [`GrayImage::sample`], [`GrayImage::sample_cubic`]) returns `f32` on the
+//! 8-bit scale (0 = black, 255 = white): `u8` data is taken as is, `u16` data is divided by 257,
+//! `f32` data is taken as already on that scale. [`GrayImageF32`] (the detectors' historical
+//! input type) is `GrayImage<f32>`; [`GrayImageU8`] is the memory-lean input (one byte per
+//! pixel, a quarter of the `f32` image) that JPEG files decode into directly
+//! ([`crate::detect::batch::load_gray_bytes`]).
 //! Pixel convention: OpenCV's, the centre of the top-left pixel is (0, 0); pixel (col, row)
 //! covers [col − ½, col + ½) × [row − ½, row + ½).
 
 use super::DetectError;
 
-/// An owned single-channel image with `f32` intensities on the 8-bit scale (0–255), row-major,
-/// no padding.
+/// A pixel sample type of [`GrayImage`]: `u8` (0–255), `u16` (0–65535) or `f32` (already on
+/// the 8-bit scale).
+pub trait Pixel: Copy + Send + Sync + std::fmt::Debug + PartialEq + 'static {
+    /// The value on the 8-bit intensity scale (0–255): `u16` is divided by 257.
+    fn to_f32(self) -> f32;
+
+    /// The minimum and maximum of `values` on the 8-bit scale, (+∞, −∞) for none. Integer
+    /// types compare in their own type (vectorised), then convert.
+    #[inline]
+    fn min_max(values: &[Self]) -> (f32, f32) {
+        values
+            .iter()
+            .fold((f32::INFINITY, f32::NEG_INFINITY), |(a, b), &v| {
+                let v = v.to_f32();
+                (a.min(v), b.max(v))
+            })
+    }
+}
+
+impl Pixel for u8 {
+    #[inline]
+    fn to_f32(self) -> f32 {
+        f32::from(self)
+    }
+
+    #[inline]
+    fn min_max(values: &[Self]) -> (f32, f32) {
+        if values.is_empty() {
+            return (f32::INFINITY, f32::NEG_INFINITY);
+        }
+        let (a, b) = values
+            .iter()
+            .fold((u8::MAX, u8::MIN), |(a, b), &v| (a.min(v), b.max(v)));
+        (a.to_f32(), b.to_f32())
+    }
+}
+
+impl Pixel for u16 {
+    #[inline]
+    fn to_f32(self) -> f32 {
+        f32::from(self) * (1.0 / 257.0)
+    }
+
+    #[inline]
+    fn min_max(values: &[Self]) -> (f32, f32) {
+        if values.is_empty() {
+            return (f32::INFINITY, f32::NEG_INFINITY);
+        }
+        let (a, b) = values
+            .iter()
+            .fold((u16::MAX, u16::MIN), |(a, b), &v| (a.min(v), b.max(v)));
+        (a.to_f32(), b.to_f32())
+    }
+}
+
+impl Pixel for f32 {
+    #[inline]
+    fn to_f32(self) -> f32 {
+        self
+    }
+}
+
+/// An owned single-channel image of samples `P`, row-major, no padding; reads return `f32` on
+/// the 8-bit scale (see the module documentation).
 #[derive(Debug, Clone, PartialEq)]
-pub struct GrayImageF32 {
+pub struct GrayImage<P: Pixel> {
     width: usize,
     height: usize,
-    data: Vec<f32>,
+    data: Vec<P>,
 }
+
+/// The grey image with `f32` intensities on the 8-bit scale (0–255).
+pub type GrayImageF32 = GrayImage<f32>;
+/// The grey image with 8-bit samples (one byte per pixel).
+pub type GrayImageU8 = GrayImage<u8>;
+/// The grey image with 16-bit samples (read as value / 257 on the 8-bit scale).
+pub type GrayImageU16 = GrayImage<u16>;
 
 /// A borrowed single-channel image buffer (row-major, `stride` elements between rows), to be
 /// converted with [`ImageView::to_gray_f32`].
@@ -75,7 +149,57 @@ fn check_len(len: usize, width: usize, height: usize, stride: usize) -> Result<(
     Ok(())
 }
 
+/// Copies rows `data[r·stride .. r·stride + width]` into a packed buffer.
+fn pack<T: Copy>(data: &[T], width: usize, height: usize, stride: usize) -> Vec<T> {
+    let mut out = Vec::with_capacity(width * height);
+    for r in 0..height {
+        out.extend_from_slice(&data[r * stride..r * stride + width]);
+    }
+    out
+}
+
 impl ImageView<'_> {
+    /// Copies the view into an owned image of the same sample type (8-bit data stays one
+    /// byte per pixel, a quarter of [`Self::to_gray_f32`]).
+    ///
+    /// # Errors
+    /// [`DetectError::BadImageBuffer`] if the width or height is zero, the stride is smaller
+    /// than the width, or the buffer is too short.
+    pub fn to_gray_any(&self) -> Result<GrayImageAny, DetectError> {
+        match *self {
+            ImageView::U8 {
+                data,
+                width,
+                height,
+                stride,
+            } => {
+                check_len(data.len(), width, height, stride)?;
+                GrayImage::new(width, height, pack(data, width, height, stride))
+                    .map(GrayImageAny::U8)
+            }
+            ImageView::U16 {
+                data,
+                width,
+                height,
+                stride,
+            } => {
+                check_len(data.len(), width, height, stride)?;
+                GrayImage::new(width, height, pack(data, width, height, stride))
+                    .map(GrayImageAny::U16)
+            }
+            ImageView::F32 {
+                data,
+                width,
+                height,
+                stride,
+            } => {
+                check_len(data.len(), width, height, stride)?;
+                GrayImage::new(width, height, pack(data, width, height, stride))
+                    .map(GrayImageAny::F32)
+            }
+        }
+    }
+
     /// Converts the view into an owned [`GrayImageF32`] on the 8-bit intensity scale.
     ///
     /// # Errors
@@ -134,12 +258,57 @@ impl ImageView<'_> {
     }
 }
 
-impl GrayImageF32 {
-    /// Wraps row-major `data` (`width · height` values on the 8-bit scale).
+/// A grey image of any of the three sample types, as decoded from a file or copied from a
+/// buffer without widening (8-bit data stays one byte per pixel).
+#[derive(Debug, Clone, PartialEq)]
+pub enum GrayImageAny {
+    /// 8-bit samples.
+    U8(GrayImageU8),
+    /// 16-bit samples.
+    U16(GrayImageU16),
+    /// `f32` samples on the 8-bit scale.
+    F32(GrayImageF32),
+}
+
+impl GrayImageAny {
+    /// Width in pixels.
+    #[must_use]
+    pub fn width(&self) -> usize {
+        match self {
+            Self::U8(g) => g.width(),
+            Self::U16(g) => g.width(),
+            Self::F32(g) => g.width(),
+        }
+    }
+
+    /// Height in pixels.
+    #[must_use]
+    pub fn height(&self) -> usize {
+        match self {
+            Self::U8(g) => g.height(),
+            Self::U16(g) => g.height(),
+            Self::F32(g) => g.height(),
+        }
+    }
+
+    /// The image as `f32` on the 8-bit scale: moved for `F32`, converted (a new buffer of 4
+    /// bytes per pixel) otherwise.
+    #[must_use]
+    pub fn into_f32(self) -> GrayImageF32 {
+        match self {
+            Self::U8(g) => g.to_f32(),
+            Self::U16(g) => g.to_f32(),
+            Self::F32(g) => g,
+        }
+    }
+}
+
+impl<P: Pixel> GrayImage<P> {
+    /// Wraps row-major `data` (`width · height` samples).
     ///
     /// # Errors
     /// [`DetectError::BadImageBuffer`] if a dimension is zero or `data.len() != width · height`.
-    pub fn new(width: usize, height: usize, data: Vec<f32>) -> Result<Self, DetectError> {
+    pub fn new(width: usize, height: usize, data: Vec<P>) -> Result<Self, DetectError> {
         if width == 0 || height == 0 || data.len() != width.saturating_mul(height) {
             return Err(DetectError::BadImageBuffer {
                 width,
@@ -155,6 +324,119 @@ impl GrayImageF32 {
         })
     }
 
+    /// Width in pixels.
+    #[must_use]
+    pub fn width(&self) -> usize {
+        self.width
+    }
+
+    /// Height in pixels.
+    #[must_use]
+    pub fn height(&self) -> usize {
+        self.height
+    }
+
+    /// The row-major samples.
+    #[must_use]
+    pub fn data(&self) -> &[P] {
+        &self.data
+    }
+
+    /// The samples of row `row` (`width` values); empty outside the image.
+    #[must_use]
+    pub fn row(&self, row: usize) -> &[P] {
+        if row < self.height {
+            &self.data[row * self.width..(row + 1) * self.width]
+        } else {
+            &[]
+        }
+    }
+
+    /// A copy with `f32` intensities on the 8-bit scale (4 bytes per pixel).
+    #[must_use]
+    pub fn to_f32(&self) -> GrayImageF32 {
+        GrayImage {
+            width: self.width,
+            height: self.height,
+            data: self.data.iter().map(|v| v.to_f32()).collect(),
+        }
+    }
+
+    /// The value of pixel (col, row) on the 8-bit scale; `None` outside the image.
+    #[inline]
+    #[must_use]
+    pub fn get(&self, col: usize, row: usize) -> Option<f32> {
+        if col < self.width && row < self.height {
+            Some(self.data[row * self.width + col].to_f32())
+        } else {
+            None
+        }
+    }
+
+    /// The value at linear index `i` (= row · width + col) on the 8-bit scale, unchecked
+    /// beyond the slice bound check (callers keep `i` inside).
+    #[inline]
+    pub(crate) fn at(&self, i: usize) -> f32 {
+        self.data[i].to_f32()
+    }
+
+    /// Bilinear interpolation at (x, y) in the OpenCV pixel convention (pixel centres at
+    /// integers), on the 8-bit scale. `None` unless the 2 × 2 neighbourhood lies inside the
+    /// image (so the last row and column are only reached by neighbouring samples).
+    #[inline(always)]
+    #[must_use]
+    pub fn sample(&self, x: f64, y: f64) -> Option<f32> {
+        if !(x >= 0.0 && y >= 0.0) {
+            return None;
+        }
+        // Truncation is the floor for x, y ≥ 0 (and avoids a libm call).
+        let (ix, iy) = (x as usize, y as usize);
+        if ix.saturating_add(1) >= self.width || iy.saturating_add(1) >= self.height {
+            return None;
+        }
+        let fx = (x - ix as f64) as f32;
+        let fy = (y - iy as f64) as f32;
+        let i = iy * self.width + ix;
+        let a = self.data[i].to_f32();
+        let b = self.data[i + 1].to_f32();
+        let c = self.data[i + self.width].to_f32();
+        let d = self.data[i + self.width + 1].to_f32();
+        let top = a + (b - a) * fx;
+        let bot = c + (d - c) * fx;
+        Some(top + (bot - top) * fy)
+    }
+
+    /// Bicubic (Catmull-Rom / Keys a = −½) interpolation at (x, y), on the 8-bit scale; `None`
+    /// unless the 4 × 4 neighbourhood lies inside the image. Smoother than [`Self::sample`]
+    /// for derivatives.
+    #[inline(always)]
+    #[must_use]
+    pub fn sample_cubic(&self, x: f64, y: f64) -> Option<f32> {
+        // floor(x) ≥ 1 ⇔ x ≥ 1; truncation is then the floor (and avoids a libm call).
+        if !(x >= 1.0 && y >= 1.0) {
+            return None;
+        }
+        let (ix, iy) = (x as usize, y as usize);
+        if ix.saturating_add(2) >= self.width || iy.saturating_add(2) >= self.height {
+            return None;
+        }
+        let wx = keys((x - ix as f64) as f32);
+        let wy = keys((y - iy as f64) as f32);
+        let mut acc = 0.0f32;
+        for (j, wyj) in wy.iter().enumerate() {
+            let s = (iy + j - 1) * self.width + ix - 1;
+            let row = &self.data[s..s + 4];
+            let r = row[0].to_f32() * wx[0]
+                + row[1].to_f32() * wx[1]
+                + row[2].to_f32() * wx[2]
+                + row[3].to_f32() * wx[3];
+            acc += r * wyj;
+        }
+        Some(acc)
+    }
+}
+
+impl GrayImageF32 {
     /// Converts a decoded image (any colour type) to grey: luma for colour images, 16-bit
     /// images scaled to the 8-bit scale.
     #[must_use]
@@ -193,89 +475,9 @@ impl GrayImageF32 {
             data,
         }
     }
-
-    /// Width in pixels.
-    #[must_use]
-    pub fn width(&self) -> usize {
-        self.width
-    }
-
-    /// Height in pixels.
-    #[must_use]
-    pub fn height(&self) -> usize {
-        self.height
-    }
-
-    /// The row-major pixel data.
-    #[must_use]
-    pub fn data(&self) -> &[f32] {
-        &self.data
-    }
-
-    /// The value of pixel (col, row); `None` outside the image.
-    #[must_use]
-    pub fn get(&self, col: usize, row: usize) -> Option<f32> {
-        if col < self.width && row < self.height {
-            Some(self.data[row * self.width + col])
-        } else {
-            None
-        }
-    }
-
-    /// Bilinear interpolation at (x, y) in the OpenCV pixel convention (pixel centres at
-    /// integers). `None` unless the 2 × 2 neighbourhood lies inside the image (so the last row
-    /// and column are only reached by neighbouring samples).
-    #[inline]
-    #[must_use]
-    pub fn sample(&self, x: f64, y: f64) -> Option<f32> {
-        if !(x >= 0.0 && y >= 0.0) {
-            return None;
-        }
-        let x0 = x.floor();
-        let y0 = y.floor();
-        let (ix, iy) = (x0 as usize, y0 as usize);
-        if ix + 1 >= self.width || iy + 1 >= self.height {
-            return None;
-        }
-        let fx = (x - x0) as f32;
-        let fy = (y - y0) as f32;
-        let i = iy * self.width + ix;
-        let a = self.data[i];
-        let b = self.data[i + 1];
-        let c = self.data[i + self.width];
-        let d = self.data[i + self.width + 1];
-        let top = a + (b - a) * fx;
-        let bot = c + (d - c) * fx;
-        Some(top + (bot - top) * fy)
-    }
-
-    /// Bicubic (Catmull-Rom / Keys a = −½) interpolation at (x, y); `None` unless the 4 × 4
-    /// neighbourhood lies inside the image. Smoother than [`Self::sample`] for derivatives.
-    #[inline]
-    #[must_use]
-    pub fn sample_cubic(&self, x: f64, y: f64) -> Option<f32> {
-        let x0 = x.floor();
-        let y0 = y.floor();
-        if !(x0 >= 1.0 && y0 >= 1.0) {
-            return None;
-        }
-        let (ix, iy) = (x0 as usize, y0 as usize);
-        if ix + 2 >= self.width || iy + 2 >= self.height {
-            return None;
-        }
-        let wx = keys((x - x0) as f32);
-        let wy = keys((y - y0) as f32);
-        let mut acc = 0.0f32;
-        for (j, wyj) in wy.iter().enumerate() {
-            let row = &self.data[(iy + j - 1) * self.width + ix - 1..];
-            let r = row[0] * wx[0] + row[1] * wx[1] + row[2] * wx[2] + row[3] * wx[3];
-            acc += r * wyj;
-        }
-        Some(acc)
-    }
 }
 
-#[inline]
+#[inline(always)]
 fn keys(t: f32) -> [f32; 4] {
     // Catmull-Rom weights for samples at -1, 0, 1, 2.
     let t2 = t * t;

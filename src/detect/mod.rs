@@ -4,8 +4,19 @@
 //! ## Conventions
 //! - **Pixels**: OpenCV's convention, the centre of the top-left pixel is (0, 0), x right,
 //!   y down. Every coordinate in this module (detections, ellipses, chessboard corners) uses it.
-//! - **Intensities**: `f32` on the 8-bit scale 0–255 ([`GrayImageF32`]); contrast thresholds
-//!   in [`DetectOptions`] are in those units.
+//! - **Intensities**: read as `f32` on the 8-bit scale 0–255 from a [`GrayImage`] of `u8`,
+//!   `u16` (value / 257) or `f32` samples ([`GrayImageU8`], [`GrayImageU16`],
+//!   [`GrayImageF32`]); contrast thresholds in [`DetectOptions`] are in those units.
+//!
+//! ## Memory
+//! The coded-target detector works on the image in its own sample type, so an 8-bit image is
+//! never widened (an `f32` copy would be 4× the 8-bit image): JPEG files decode straight to
+//! their 8-bit luma channel ([`batch::load_gray`]); the candidate stage allocates nothing of
+//! image size (threshold statistics on an 8 × 8-pixel tile grid, run-length labelling in
+//! bands of rows with band-local buffers, see `candidates`); each candidate then only
+//! samples the image around itself. Peak memory of a whole detection is about the 8-bit image
+//! plus the compressed file and a few bands' runs (issue 4, deliverable 7: ≤ 3× the 8-bit
+//! image; measured in BENCHMARKS.md, "Detection speed").
 //! - **Ring codes**: sector `s` of the code ring spans `[s·360°/N, (s+1)·360°/N)`
 //!   *counter-clockwise as seen on the print*, starting at 3 o'clock, filled iff bit `s` is set.
 //!   Because the image y axis points down, counter-clockwise on the print is *clockwise on the
@@ -17,11 +28,12 @@
 //!
 //! ## Pipeline (coded targets and dots, [`detect_coded_targets`])
 //! 1. Candidates: a tile min/max adaptive threshold and connected components of dark and
-//!    bright pixels in one linear pass over run-length encoded rows (`candidates`), rows in
-//!    parallel; cheap fill-ratio and contrast checks drop texture before any edge work.
+//!    bright pixels over run-length encoded rows (`candidates`), bands of rows in parallel;
+//!    cheap fill-ratio and contrast checks drop texture before any edge work.
 //!    Candidates are then processed in parallel (rayon).
 //! 2. Dot ellipse: subpixel edge points along rays from the blob centre (maximum of the
-//!    directional derivative of the bicubic-interpolated image, parabolic peak) and a
+//!    directional derivative of the interpolated image, parabolic peak; bilinear in the coarse
+//!    first pass, bicubic in the two measured passes) and a
 //!    gradient-weighted direct least-squares fit (Halíř–Flusser) with rejection of edge points
 //!    by their Sampson distance; then the final ellipse from image gradients without edge
 //!    points, the dual-conic fit of Ouellet & Hébert ([`ellipse::fit_dual_conic`]) over a band
@@ -68,7 +80,9 @@ pub use self::chessboard::{
 };
 pub use self::coded::detect_coded_targets;
 pub use self::ellipse::Ellipse;
-pub use self::image::{GrayImageF32, ImageView};
+pub use self::image::{
+    GrayImage, GrayImageAny, GrayImageF32, GrayImageU16, GrayImageU8, ImageView, Pixel,
+};
 
 pub use crate::targets::{canonical_code, Polarity};
 
