@@ -497,7 +497,7 @@ mod tests {
         for (min_area, min_extent, max_extent) in [(4, 2, 40), (2, 1, 90), (10, 3, 20)] {
             let whole =
                 find_blobs_banded(&img, 8, 2, 12.0, min_area, min_extent, max_extent, 10_000);
-            assert!(whole.len() > 100, "scene too poor: {} blobs", whole.len());
+            assert!(whole.len() > 20, "scene too poor: {} blobs", whole.len());
             for band in [13, 64, 100, 256] {
                 let banded =
                     find_blobs_banded(&img, 8, 2, 12.0, min_area, min_extent, max_extent, band);

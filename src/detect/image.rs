@@ -373,8 +373,8 @@ impl<P: Pixel> GrayImage<P> {
         }
     }
 
-    /// The value at linear index `i` (= row · width + col) on the 8-bit scale, unchecked
-    /// beyond the slice bound check (callers keep `i` inside).
+    /// The value at linear index `i` (= row · width + col) on the 8-bit scale; no check of
+    /// the column (callers keep `i` inside the image; the slice index check still applies).
     #[inline]
     pub(crate) fn at(&self, i: usize) -> f32 {
         self.data[i].to_f32()
