@@ -14,6 +14,7 @@ mod compare;
 mod detacc;
 mod detect;
 mod detect_cli;
+mod detspeed;
 mod figueroa;
 mod geom;
 mod georef;
