@@ -7,6 +7,11 @@ use super::ellipse::{
     Ellipse,
 };
 use super::image::GrayImageF32;
+use super::refine::{
+    eccentricity_bound_px, eccentricity_worth_applying, refine_dot_intensity, IntensityFit,
+    RefineWindow,
+};
+
 use super::{
     DetectError, DetectOptions, Detection, DetectionKind, DetectionResult, Polarity, RejectReason,
     Rejected,
@@ -18,6 +23,12 @@ use std::f64::consts::TAU;
 const SAMPLES_PER_SECTOR: usize = 12;
 /// Samples at each end of a sector that are not used for the vote (blur, phase).
 const SECTOR_MARGIN: usize = 3;
+/// Dots up to this mean radius (px) get the intensity-model refinement (`refine`): their ~20–40
+/// edge pixels are too few for the edge and gradient fits (centre RMS 0.08 px at r ≈ 3 px on
+/// the simulator, 0.02 px with the refinement). Larger dots keep the gradient fit, which is
+/// already at the noise level there and closer to PhotoModeler's marks on real prints (median
+/// 0.107 px against 0.141 px with the refinement applied to every dot).
+const SMALL_DOT_RADIUS_PX: f64 = 6.0;
 
 /// Detects ring-coded targets of `options.codebook` and uncoded dots in `img`.
 ///
@@ -437,6 +448,27 @@ fn fit_support_scaled_shifted(
     result
 }
 
+/// [`refine_dot_intensity`] on a window that stays inside the gap between the dot and its code
+/// ring (`gap_units` = gap width in dot radii).
+fn refine_dot_in_gap(
+    img: &GrayImageF32,
+    e: &Ellipse,
+    bg: f64,
+    fg: f64,
+    gap_units: f64,
+) -> Option<IntensityFit> {
+    let pixel = |col: i64, row: i64| -> Option<f64> {
+        let (c, r) = (usize::try_from(col).ok()?, usize::try_from(row).ok()?);
+        img.get(c, r).map(f64::from)
+    };
+    let win = RefineWindow {
+        q_max: 1.0 + 0.45 * gap_units,
+        inner_band_px: 4.5,
+        outer_band_px: 5.0,
+    };
+    refine_dot_intensity(&pixel, e, bg, fg, win)
+}
+
 /// The longest run of consecutive samples (the circle closed on itself) that pass `pred`.
 fn longest_circular_run(v: &[f64], pred: impl Fn(f64) -> bool) -> usize {
     let n = v.len();
@@ -681,6 +713,18 @@ fn process_candidate(img: &GrayImageF32, b: &Blob, opts: &DetectOptions) -> Opti
     }
     let norm = |v: f64| (v - fg) / (bg - fg); // 0 = dot colour, 1 = background
     let gap_ok = buf.iter().filter(|&&v| norm(v) > 0.5).count() as f64 >= 0.97 * buf.len() as f64;
+    // Small dots: intensity-model (template) least-squares refinement (`refine`), the gradient
+    // fit stays when it fails. The ring is read with the ellipse above (`c`, `a`).
+    let small = radius <= SMALL_DOT_RADIUS_PX;
+    let refined = small.then(|| refine_dot_in_gap(img, &e, bg, fg, gap_units));
+    let (e, dot_conic, sigma_dot) = match refined.flatten() {
+        Some(f) => (
+            f.ellipse,
+            orient(f.ellipse.conic(), (f.ellipse.cx, f.ellipse.cy)),
+            f.sigma_centre_px,
+        ),
+        None => (e, dot_conic, sigma_dot),
+    };
 
     let uncoded = |conf: f64| {
         Some(Outcome::Accept(
@@ -839,7 +883,11 @@ fn process_candidate(img: &GrayImageF32, b: &Blob, opts: &DetectOptions) -> Opti
                     let significant = sigma_corr <= 0.01
                         || shift > 5.0 * sigma_corr
                         || (cond >= 0.15 && shift > 1.5 * sigma_corr);
-                    if shift < 0.05 * radius + 0.2 && significant {
+                    let bound = eccentricity_bound_px(&e, img.width().max(img.height()) as f64);
+                    if shift < 0.05 * radius + 0.2
+                        && significant
+                        && eccentricity_worth_applying(shift, sigma_corr, bound)
+                    {
                         x = ux;
                         y = uy;
                         // The dot centre enters with weight k²/(k²−1); the ring fit's own

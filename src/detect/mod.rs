@@ -62,6 +62,7 @@ pub mod ground;
 mod image;
 pub mod label;
 pub mod overlay;
+mod refine;
 
 pub use self::chessboard::{
     chessboard_detections, corner_subpix, detect_chessboard, ChessboardError, ChessboardOptions,
