@@ -74,6 +74,7 @@ pub mod ground;
 mod image;
 pub mod label;
 pub mod overlay;
+mod refine;
 
 pub use self::chessboard::{
     chessboard_detections, corner_subpix, detect_chessboard, ChessboardError, ChessboardOptions,
