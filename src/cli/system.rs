@@ -15,7 +15,7 @@ use boresight::project::{Method, Project};
 use boresight::report::table::tables_to_text;
 use boresight::system::project::{prepare_project, PreparedProject};
 use boresight::system::run::{
-    bundle_point_tables, georeference, write_method_outputs, MethodResult,
+    bundle_point_tables, georeference, georeference_with, write_method_outputs, MethodResult,
 };
 use boresight::system::{integrated, two_step};
 use std::io::IsTerminal;
@@ -249,13 +249,22 @@ pub fn run_calibrate(a: &CalibrateArgs, quiet: bool) -> anyhow::Result<ExitCode>
                 code = ExitCode::from(1);
             }
         }
-        // Direct georeferencing of the same images with the new calibration.
-        let dg = georeference(
+        // Direct georeferencing of the same images with the new calibration: POS errors
+        // time-correlated as in the adjustment, and (Method 2) the calibration's
+        // cross-covariance with the POS errors of these same images.
+        let dg = georeference_with(
             &prepared.frame,
             &calibs,
             &prepared.images,
             &prepared.points,
-            &GeorefOptions::default(),
+            &GeorefOptions {
+                pos_correlation_time_s: prepared.options.pos_correlation_time_s,
+                ..GeorefOptions::default()
+            },
+            match &result {
+                MethodResult::Integrated(r) => Some(r.as_ref()),
+                MethodResult::TwoStep(_) => None,
+            },
         );
         match &dg {
             Ok((_, t)) => tables.extend(t.iter().cloned().map(|mut t| {
@@ -372,6 +381,8 @@ pub fn run_georef(a: &GeorefArgs, quiet: bool) -> anyhow::Result<ExitCode> {
             PairsArg::All => PairSelection::AllOverlapping,
             PairsArg::None => PairSelection::None,
         },
+        // The POS errors of the images are time-correlated as the project says.
+        pos_correlation_time_s: prepared.options.pos_correlation_time_s,
         ..GeorefOptions::default()
     };
     let (run, tables) = georeference(
