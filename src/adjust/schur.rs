@@ -85,6 +85,19 @@ fn atb_add_fixed<const M: usize, const NA: usize, const NB: usize>(
     }
 }
 
+/// out[b] += Σ_l j[l·n + b]·r[l] for b < n: the gradient contribution Jᵀr of one residual's
+/// m × n Jacobian block (row-major), each component summed over l before it is added.
+#[inline]
+fn jt_r_add(j: &[f64], r: &[f64], m: usize, n: usize, out: &mut [f64]) {
+    for (b, o) in out.iter_mut().enumerate().take(n) {
+        let mut acc = 0.0;
+        for l in 0..m {
+            acc += j[l * n + b] * r[l];
+        }
+        *o += acc;
+    }
+}
+
 /// out (na × nb) += xᵀ y (dynamic sizes, with fast paths for BAL-like shapes).
 #[inline]
 pub(crate) fn atb_add(x: &[f64], y: &[f64], m: usize, na: usize, nb: usize, out: &mut [f64]) {
@@ -787,14 +800,7 @@ fn assemble_cams_serial_body(st: &Structure, ev: &Evals, u: &mut [f64], gc: &mut
             let nj = sj.n;
             let c0 = st.cam_off[j];
             let jj = &jac[sj.joff..sj.joff + m * nj];
-            let g = &mut gc[c0..c0 + nj];
-            for b in 0..nj {
-                let mut acc = 0.0;
-                for l in 0..m {
-                    acc += jj[l * nj + b] * res[l];
-                }
-                g[b] += acc;
-            }
+            jt_r_add(jj, res, m, nj, &mut gc[c0..c0 + nj]);
             let cp = &st.col_ptr[c0..c0 + nj];
             for t in slots {
                 let Role::Cam(i) = t.role else { continue };
@@ -1051,13 +1057,7 @@ fn assemble_cam_column_body(
         let res = &ev.r[r];
         let sj = st.slots[r][s];
         let jj = &jac[sj.joff..sj.joff + m * nj];
-        for b in 0..nj {
-            let mut acc = 0.0;
-            for l in 0..m {
-                acc += jj[l * nj + b] * res[l];
-            }
-            gc[b] += acc;
-        }
+        jt_r_add(jj, res, m, nj, gc);
         for t in &st.slots[r] {
             let Role::Cam(i) = t.role else { continue };
             if i < j {
@@ -1247,13 +1247,7 @@ impl System {
                     let res = &ev.r[r];
                     let sp = st.slots[r][s];
                     let jp = &jac[sp.joff..sp.joff + m * n];
-                    for a in 0..n {
-                        let mut g = 0.0;
-                        for l in 0..m {
-                            g += jp[l * n + a] * res[l];
-                        }
-                        gp[a] += g;
-                    }
+                    jt_r_add(jp, res, m, n, gp);
                     atb_add(jp, jp, m, n, n, v);
                     for t in &st.slots[r] {
                         let Role::Cam(_) = t.role else { continue };

@@ -510,25 +510,15 @@ pub fn detect_image_file_post(
     post: impl FnOnce(&GrayImageF32, &mut ImageDetections, &mut DetectionResult),
     then: impl FnOnce(&GrayImageF32, &DetectionResult) -> Result<(), String>,
 ) -> ImageDetections {
-    let mut out = ImageDetections {
-        path: path.to_string_lossy().into_owned(),
-        ..ImageDetections::default()
+    let (mut out, gray) = load_for_detection(path);
+    let Some(gray) = gray else {
+        return out;
     };
-    let loaded = match load_gray(path) {
-        Ok(l) => l,
-        Err(e) => {
-            out.error = Some(e.to_string());
-            return out;
-        }
-    };
-    out.exif = loaded.exif;
-    out.width = Some(loaded.gray.width() as u32);
-    out.height = Some(loaded.gray.height() as u32);
-    match detect_in_gray(&loaded.gray, options, path) {
+    match detect_in_gray(&gray, options, path) {
         Ok(mut res) => {
             // The callbacks take the `f32` image: converted once, after detection (the
             // narrow image is freed by the conversion).
-            let gray = loaded.gray.into_f32();
+            let gray = gray.into_f32();
             post(&gray, &mut out, &mut res);
             if let Err(m) = then(&gray, &res) {
                 out.error = Some(format!("{}: {m}", path.display()));
@@ -540,24 +530,35 @@ pub fn detect_image_file_post(
     out
 }
 
-/// Loads one image file and detects in it without callbacks, on the narrow grey image (no
-/// `f32` copy at any point: peak memory about the 8-bit image plus the file's bytes).
-fn detect_image_file_lean(path: &Path, options: &BatchOptions) -> ImageDetections {
+/// Loads `path` for detection: its output record (path, EXIF, size) and the narrow grey image;
+/// without an image when loading failed (the record then carries the error).
+fn load_for_detection(path: &Path) -> (ImageDetections, Option<GrayImageAny>) {
     let mut out = ImageDetections {
         path: path.to_string_lossy().into_owned(),
         ..ImageDetections::default()
     };
-    let loaded = match load_gray(path) {
-        Ok(l) => l,
+    match load_gray(path) {
+        Ok(loaded) => {
+            out.exif = loaded.exif;
+            out.width = Some(loaded.gray.width() as u32);
+            out.height = Some(loaded.gray.height() as u32);
+            (out, Some(loaded.gray))
+        }
         Err(e) => {
             out.error = Some(e.to_string());
-            return out;
+            (out, None)
         }
+    }
+}
+
+/// Loads one image file and detects in it without callbacks, on the narrow grey image (no
+/// `f32` copy at any point: peak memory about the 8-bit image plus the file's bytes).
+fn detect_image_file_lean(path: &Path, options: &BatchOptions) -> ImageDetections {
+    let (mut out, gray) = load_for_detection(path);
+    let Some(gray) = gray else {
+        return out;
     };
-    out.exif = loaded.exif;
-    out.width = Some(loaded.gray.width() as u32);
-    out.height = Some(loaded.gray.height() as u32);
-    match detect_in_gray(&loaded.gray, options, path) {
+    match detect_in_gray(&gray, options, path) {
         Ok(res) => out.targets = res.targets,
         Err(e) => out.error = Some(e.to_string()),
     }

@@ -31,41 +31,32 @@ pub trait Pixel: Copy + Send + Sync + std::fmt::Debug + PartialEq + 'static {
     }
 }
 
-impl Pixel for u8 {
-    #[inline]
-    fn to_f32(self) -> f32 {
-        f32::from(self)
-    }
+/// `Pixel` for an unsigned integer sample: `to_f32` scales by `$scale` onto the 8-bit range;
+/// `min_max` compares the integers and converts once.
+macro_rules! integer_pixel {
+    ($t:ty, $scale:expr) => {
+        impl Pixel for $t {
+            #[inline]
+            fn to_f32(self) -> f32 {
+                f32::from(self) * $scale
+            }
 
-    #[inline]
-    fn min_max(values: &[Self]) -> (f32, f32) {
-        if values.is_empty() {
-            return (f32::INFINITY, f32::NEG_INFINITY);
+            #[inline]
+            fn min_max(values: &[Self]) -> (f32, f32) {
+                if values.is_empty() {
+                    return (f32::INFINITY, f32::NEG_INFINITY);
+                }
+                let (a, b) = values
+                    .iter()
+                    .fold((<$t>::MAX, <$t>::MIN), |(a, b), &v| (a.min(v), b.max(v)));
+                (a.to_f32(), b.to_f32())
+            }
         }
-        let (a, b) = values
-            .iter()
-            .fold((u8::MAX, u8::MIN), |(a, b), &v| (a.min(v), b.max(v)));
-        (a.to_f32(), b.to_f32())
-    }
+    };
 }
 
-impl Pixel for u16 {
-    #[inline]
-    fn to_f32(self) -> f32 {
-        f32::from(self) * (1.0 / 257.0)
-    }
-
-    #[inline]
-    fn min_max(values: &[Self]) -> (f32, f32) {
-        if values.is_empty() {
-            return (f32::INFINITY, f32::NEG_INFINITY);
-        }
-        let (a, b) = values
-            .iter()
-            .fold((u16::MAX, u16::MIN), |(a, b), &v| (a.min(v), b.max(v)));
-        (a.to_f32(), b.to_f32())
-    }
-}
+integer_pixel!(u8, 1.0);
+integer_pixel!(u16, 1.0 / 257.0);
 
 impl Pixel for f32 {
     #[inline]
