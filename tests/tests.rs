@@ -10,6 +10,7 @@ mod camera_models;
 mod capi;
 mod cli_conventions;
 mod cli_util;
+mod clilean;
 mod compare;
 mod detacc;
 mod detect;

@@ -14,7 +14,7 @@ use boresight::cage::{read_cage, Cage};
 use boresight::camera::io::{read_camera, ReadOptions};
 use boresight::camera::Camera;
 use boresight::detect::batch::{
-    detect_image_file_post, merge_outputs, sorted_paths, BatchOptions, DetectionOutput,
+    detect_image_file_any, merge_outputs, sorted_paths, BatchOptions, DetectionOutput,
     ImageDetections, Shard,
 };
 use boresight::detect::ground::{
@@ -24,13 +24,25 @@ use boresight::detect::ground::{
 use boresight::detect::label::{label_uncoded, pinhole_from_exif, LabelOptions, LabelReport};
 use boresight::detect::overlay::write_overlay;
 use boresight::detect::{ChessboardOptions, CodeBook, DetectOptions, DetectionKind};
-use boresight::detect::{DetectionResult, GrayImageF32};
+use boresight::detect::{DetectionResult, GrayImage, GrayImageAny, Pixel};
 use boresight::io_util::write_text_atomic;
 use boresight::targets::Family;
 use rayon::prelude::*;
 use std::io::IsTerminal;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
+
+/// Evaluates `$body` with `$g` bound to the [`GrayImage`] inside a [`GrayImageAny`] (the
+/// generic detection functions are monomorphised per sample type).
+macro_rules! with_gray {
+    ($gray:expr, $g:ident => $body:expr) => {
+        match $gray {
+            GrayImageAny::U8($g) => $body,
+            GrayImageAny::U16($g) => $body,
+            GrayImageAny::F32($g) => $body,
+        }
+    };
+}
 
 /// Arguments of `boresight detect`.
 #[derive(clap::Args, Debug)]
@@ -201,10 +213,10 @@ struct Marks {
 }
 
 impl Marks {
-    fn apply(
+    fn apply<P: Pixel>(
         &self,
         path: &Path,
-        gray: &GrayImageF32,
+        gray: &GrayImage<P>,
         out: &mut ImageDetections,
         res: &mut DetectionResult,
     ) {
@@ -501,17 +513,20 @@ pub fn run(a: DetectArgs, ui: Verbosity) -> anyhow::Result<ExitCode> {
             .par_iter()
             .enumerate()
             .map(|(k, p)| {
+                // The callbacks see the image in its decoded sample type (no `f32` copy).
                 let post =
-                    |gray: &GrayImageF32, out: &mut ImageDetections, res: &mut DetectionResult| {
+                    |gray: &GrayImageAny, out: &mut ImageDetections, res: &mut DetectionResult| {
                         if let Some(l) = &labelling {
                             l.apply(out, res);
                         }
                         if let Some(m) = &marks {
-                            m.apply(p, gray, out, res);
+                            with_gray!(gray, g => m.apply(p, g, out, res));
                         }
                     };
-                let r = detect_image_file_post(p, &options, post, |gray, res| match &a.overlay {
-                    Some(dir) => write_overlay(&overlay_path(dir, p, k), gray, res, a.force),
+                let r = detect_image_file_any(p, &options, post, |gray, res| match &a.overlay {
+                    Some(dir) => with_gray!(gray, g => {
+                        write_overlay(&overlay_path(dir, p, k), g, res, a.force)
+                    }),
                     None => Ok(()),
                 });
                 if let Some(e) = &r.error {

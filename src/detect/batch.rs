@@ -29,6 +29,8 @@ use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 
+mod decode;
+
 /// Largest number of bytes the decoder may allocate for one image (1 GiB: a 100-megapixel
 /// RGBA image at 16 bit per channel needs 800 MB).
 pub const MAX_DECODE_BYTES: u64 = 1 << 30;
@@ -372,9 +374,14 @@ pub fn load_image(path: &Path) -> Result<LoadedImage, BatchError> {
 /// Decodes the bytes of an image file to grey without widening and reads its EXIF: the
 /// memory-lean counterpart of [`load_image_bytes`]. JPEG files decode straight to their
 /// 8-bit luma channel (no colour buffer; the luma of the file, BT.601, as OpenCV's grey
-/// decoding); PNG and TIFF decode through the `image` crate and are converted to grey of the
-/// same bit depth ([`gray_any_from_dynamic`]), the colour buffer freed right after. `path` only
-/// names the file in errors.
+/// decoding). PNG files decode row by row and TIFF files strip by strip (or tile by tile)
+/// straight to grey of the file's bit depth (`u8`, or `u16` for 16-bit data), no full-size
+/// colour buffer; the result equals [`gray_any_from_dynamic`] of the `image` crate's full
+/// decode (integer Rec. 709 luma, rounded). Interlaced PNG and unusual TIFF layouts (floating
+/// point, planar, palette, CMYK, YCbCr) go through the `image` crate and
+/// [`gray_any_from_dynamic`]. PNG EXIF is read from an `eXIf` chunk before the image data,
+/// TIFF EXIF from the first directory and its EXIF sub-directory. `path` only names the file
+/// in errors.
 ///
 /// # Errors
 /// As [`load_image_bytes`].
@@ -388,6 +395,14 @@ pub fn load_gray_bytes(bytes: &[u8], path: &Path) -> Result<LoadedGray, BatchErr
         path: path.to_path_buf(),
         message,
     };
+    let streamed = match decode::sniff(bytes) {
+        decode::Container::Png => decode::decode_png(std::io::Cursor::new(bytes)),
+        decode::Container::Tiff => decode::decode_tiff(std::io::Cursor::new(bytes)),
+        decode::Container::Other => Ok(None),
+    };
+    if let Some((gray, exif)) = streamed.map_err(decode)? {
+        return Ok(LoadedGray { gray, exif });
+    }
     let reader = image::ImageReader::new(std::io::Cursor::new(bytes))
         .with_guessed_format()
         .map_err(|e| decode(e.to_string()))?;
@@ -420,25 +435,39 @@ pub fn load_gray_bytes(bytes: &[u8], path: &Path) -> Result<LoadedGray, BatchErr
     })
 }
 
-/// Reads and decodes an image file to grey without widening ([`load_gray_bytes`]); the file's
-/// bytes are freed before returning.
+/// Reads and decodes an image file to grey without widening ([`load_gray_bytes`]). PNG and
+/// TIFF files are streamed from the file (never held whole in memory); other files are read
+/// whole and their bytes freed before returning.
 ///
 /// # Errors
 /// [`BatchError::Io`] when the file cannot be read; as [`load_gray_bytes`].
 pub fn load_gray(path: &Path) -> Result<LoadedGray, BatchError> {
-    let bytes = std::fs::read(path).map_err(|source| BatchError::Io {
+    use std::io::{Read, Seek};
+    let io = |source| BatchError::Io {
         path: path.to_path_buf(),
         source,
-    })?;
-    load_gray_bytes(&bytes, path)
-}
-
-/// The image as `f32`: borrowed when it already is, converted otherwise.
-fn as_f32<P: Pixel>(gray: &GrayImage<P>) -> std::borrow::Cow<'_, GrayImageF32> {
-    match (gray as &dyn std::any::Any).downcast_ref::<GrayImageF32>() {
-        Some(g) => std::borrow::Cow::Borrowed(g),
-        None => std::borrow::Cow::Owned(gray.to_f32()),
+    };
+    let mut file = std::io::BufReader::new(std::fs::File::open(path).map_err(io)?);
+    let mut head = Vec::with_capacity(8);
+    (&mut file).take(8).read_to_end(&mut head).map_err(io)?;
+    file.rewind().map_err(io)?;
+    let streamed = match decode::sniff(&head) {
+        decode::Container::Png => decode::decode_png(file),
+        decode::Container::Tiff => decode::decode_tiff(file),
+        decode::Container::Other => Ok(None),
+    };
+    match streamed {
+        Ok(Some((gray, exif))) => return Ok(LoadedGray { gray, exif }),
+        Ok(None) => {}
+        Err(message) => {
+            return Err(BatchError::Decode {
+                path: path.to_path_buf(),
+                message,
+            })
+        }
     }
+    let bytes = std::fs::read(path).map_err(io)?;
+    load_gray_bytes(&bytes, path)
 }
 
 /// [`detect_in_image`] on a grey image of any sample type.
@@ -476,9 +505,7 @@ pub fn detect_in_image<P: Pixel>(
         None => DetectionResult::default(),
     };
     if let Some(c) = &options.chessboard {
-        // The chessboard detector works on `f32` (converted here for other sample types).
-        let g = as_f32(gray);
-        if let Some(corners) = detect_chessboard(&g, c).map_err(|e| fail(e.to_string()))? {
+        if let Some(corners) = detect_chessboard(gray, c).map_err(|e| fail(e.to_string()))? {
             result.targets.extend(chessboard_detections(&corners));
         }
     }
@@ -503,6 +530,10 @@ pub fn detect_image_file_with(
 /// the detections (label dots, add ground marks) and fill image-level fields such as
 /// [`ImageDetections::labelling`]; `then` (e.g. the overlay) sees the changed result.
 ///
+/// The callbacks take the `f32` image, converted once after detection (4 bytes per pixel:
+/// 4× an 8-bit image); [`detect_image_file_any`] passes the image in its own sample type
+/// instead and makes no copy.
+///
 /// Never fails: an error is recorded in [`ImageDetections::error`] (with the file name).
 pub fn detect_image_file_post(
     path: &Path,
@@ -510,17 +541,49 @@ pub fn detect_image_file_post(
     post: impl FnOnce(&GrayImageF32, &mut ImageDetections, &mut DetectionResult),
     then: impl FnOnce(&GrayImageF32, &DetectionResult) -> Result<(), String>,
 ) -> ImageDetections {
+    detect_image_file_then(path, options, |gray, out, res| {
+        // The narrow image is freed by the conversion.
+        let gray = gray.into_f32();
+        post(&gray, out, res);
+        then(&gray, res)
+    })
+}
+
+/// [`detect_image_file_post`] with callbacks on the grey image in the sample type it was
+/// decoded to (`u8` for 8-bit files, `u16` for 16-bit ones; see [`load_gray`]): no copy of
+/// the image is made, so the peak memory of detection and callbacks is that of the narrow
+/// image plus what the callbacks allocate. The generic library functions
+/// ([`super::ground::locate_ground_marks`], [`super::overlay::write_overlay`],
+/// [`detect_chessboard`]) take any [`GrayImage<P>`]; dispatch on the variant, e.g. with
+/// [`GrayImageAny::U8`] / [`GrayImageAny::U16`] / [`GrayImageAny::F32`] arms.
+///
+/// Never fails: an error is recorded in [`ImageDetections::error`] (with the file name).
+pub fn detect_image_file_any(
+    path: &Path,
+    options: &BatchOptions,
+    post: impl FnOnce(&GrayImageAny, &mut ImageDetections, &mut DetectionResult),
+    then: impl FnOnce(&GrayImageAny, &DetectionResult) -> Result<(), String>,
+) -> ImageDetections {
+    detect_image_file_then(path, options, |gray, out, res| {
+        post(&gray, out, res);
+        then(&gray, res)
+    })
+}
+
+/// Loads, detects, then runs `f` on the owned narrow image, the output entry and the full
+/// result; an error of `f` becomes the image's error (prefixed with the file name).
+fn detect_image_file_then(
+    path: &Path,
+    options: &BatchOptions,
+    f: impl FnOnce(GrayImageAny, &mut ImageDetections, &mut DetectionResult) -> Result<(), String>,
+) -> ImageDetections {
     let (mut out, gray) = load_for_detection(path);
     let Some(gray) = gray else {
         return out;
     };
     match detect_in_gray(&gray, options, path) {
         Ok(mut res) => {
-            // The callbacks take the `f32` image: converted once, after detection (the
-            // narrow image is freed by the conversion).
-            let gray = gray.into_f32();
-            post(&gray, &mut out, &mut res);
-            if let Err(m) = then(&gray, &res) {
+            if let Err(m) = f(gray, &mut out, &mut res) {
                 out.error = Some(format!("{}: {m}", path.display()));
             }
             out.targets = res.targets;

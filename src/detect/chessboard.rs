@@ -14,7 +14,7 @@
 //! order is the reverse of OpenCV's on 6 of 7 images (OpenCV's own test accepts either).
 //! Pixel convention: OpenCV's (centre of the top-left pixel at (0, 0)).
 
-use super::image::GrayImageF32;
+use super::image::{GrayImage, GrayImageF32, Pixel};
 
 /// Errors of [`detect_chessboard`].
 #[derive(Debug, thiserror::Error)]
@@ -59,7 +59,7 @@ impl ChessboardOptions {
     }
 }
 
-fn gaussian_blur(img: &GrayImageF32, sigma: f64) -> Vec<f32> {
+fn gaussian_blur<P: Pixel>(img: &GrayImage<P>, sigma: f64) -> Vec<f32> {
     let (w, h) = (img.width(), img.height());
     let rad = (3.0 * sigma).ceil() as isize;
     let k: Vec<f32> = (-rad..=rad)
@@ -75,7 +75,7 @@ fn gaussian_blur(img: &GrayImageF32, sigma: f64) -> Vec<f32> {
             let mut s = 0.0;
             for (j, kv) in k.iter().enumerate() {
                 let xx = (x as isize + j as isize - rad).clamp(0, w as isize - 1) as usize;
-                s += kv * row[xx];
+                s += kv * row[xx].to_f32();
             }
             tmp[y * w + x] = s;
         }
@@ -174,8 +174,8 @@ fn saddle_candidates(
 /// central differences of the bilinearly resampled window. Returns `None` if it leaves the
 /// window.
 #[must_use]
-pub fn corner_subpix(
-    img: &GrayImageF32,
+pub fn corner_subpix<P: Pixel>(
+    img: &GrayImage<P>,
     start: (f64, f64),
     win: usize,
     eps_px: f64,
@@ -365,8 +365,8 @@ fn unique_window(
 ///
 /// # Errors
 /// [`ChessboardError::BadPattern`] for fewer than 2 corners in either direction.
-pub fn detect_chessboard(
-    img: &GrayImageF32,
+pub fn detect_chessboard<P: Pixel>(
+    img: &GrayImage<P>,
     options: &ChessboardOptions,
 ) -> Result<Option<Vec<(f64, f64)>>, ChessboardError> {
     let (pw, ph) = (options.pattern_width, options.pattern_height);

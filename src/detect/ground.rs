@@ -30,7 +30,7 @@
 use nalgebra::{Matrix2, Matrix3, Matrix4, Matrix6, Point2, SMatrix, Vector3, Vector4};
 use serde::{Deserialize, Serialize};
 
-use super::{Detection, DetectionKind, GrayImageF32};
+use super::{Detection, DetectionKind, GrayImage, Pixel};
 use crate::cage::Cage;
 use crate::camera::LensModel;
 use crate::targets::Polarity;
@@ -354,7 +354,7 @@ fn predict(
 
 /// Bicubic (Keys a = −½) value and gradient at (x, y); `None` unless the 4 × 4 neighbourhood
 /// is inside the image.
-fn cubic_grad(img: &GrayImageF32, x: f64, y: f64) -> Option<(f64, f64, f64)> {
+fn cubic_grad<P: Pixel>(img: &GrayImage<P>, x: f64, y: f64) -> Option<(f64, f64, f64)> {
     let x0 = x.floor();
     let y0 = y.floor();
     if !(x0 >= 1.0 && y0 >= 1.0) {
@@ -373,7 +373,7 @@ fn cubic_grad(img: &GrayImageF32, x: f64, y: f64) -> Option<(f64, f64, f64)> {
         let row = &data[(iy + j - 1) * w + ix - 1..];
         let (mut r, mut rd) = (0.0, 0.0);
         for i in 0..4 {
-            let p = f64::from(row[i]);
+            let p = f64::from(row[i].to_f32());
             r += p * wx[i];
             rd += p * dwx[i];
         }
@@ -406,8 +406,8 @@ fn keys_d(t: f64) -> ([f64; 4], [f64; 4]) {
 
 /// The centre of point symmetry near `start` (see the module documentation) over offsets of
 /// length ≤ `support` px: (centre, σ per coordinate), or a reason.
-pub fn symmetry_centre(
-    img: &GrayImageF32,
+pub fn symmetry_centre<P: Pixel>(
+    img: &GrayImage<P>,
     start: Point2<f64>,
     support: f64,
 ) -> Result<(Point2<f64>, f64), String> {
@@ -529,8 +529,8 @@ fn blobs(mask: &[bool], w: usize, h: usize) -> Vec<Blob> {
 }
 
 /// Finds and measures one mark given its prediction (see the module documentation).
-fn measure(
-    img: &GrayImageF32,
+fn measure<P: Pixel>(
+    img: &GrayImage<P>,
     mark: &GroundMark,
     q0: Point2<f64>,
     ext: f64,
@@ -556,7 +556,7 @@ fn measure(
     let mut vals: Vec<f32> = Vec::with_capacity(ww * wh);
     for y in y0..=y1 {
         let row = &data[(y * w + x0) as usize..=(y * w + x1) as usize];
-        vals.extend_from_slice(row);
+        vals.extend(row.iter().map(|v| v.to_f32()));
     }
     let dark = o.polarity == Polarity::BlackOnWhite;
     // Signed so that the mark is high: m = dark ? −v : v.
@@ -639,8 +639,8 @@ fn measure(
 /// [`GroundError::BadOption`] for invalid options, [`GroundError::BadPose`] for a non-finite
 /// pose or a rotation that is not orthonormal, [`GroundError::BadMark`] for a mark with
 /// non-finite coordinates, a zero normal or an invalid shape.
-pub fn locate_ground_marks(
-    img: &GrayImageF32,
+pub fn locate_ground_marks<P: Pixel>(
+    img: &GrayImage<P>,
     lens: &dyn LensModel,
     pose: &MarkPose,
     marks: &[GroundMark],

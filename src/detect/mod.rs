@@ -11,12 +11,20 @@
 //! ## Memory
 //! The coded-target detector works on the image in its own sample type, so an 8-bit image is
 //! never widened (an `f32` copy would be 4× the 8-bit image): JPEG files decode straight to
-//! their 8-bit luma channel ([`batch::load_gray`]); the candidate stage allocates nothing of
-//! image size (threshold statistics on an 8 × 8-pixel tile grid, run-length labelling in
-//! bands of rows with band-local buffers, see `candidates`); each candidate then only
-//! samples the image around itself. Peak memory of a whole detection is about the 8-bit image
-//! plus the compressed file and a few bands' runs (issue 4, deliverable 7: ≤ 3× the 8-bit
-//! image; measured in BENCHMARKS.md, "Detection speed").
+//! their 8-bit luma channel, PNG files row by row and TIFF files strip by strip (or tile by
+//! tile) straight to grey of their bit depth, `u16` for 16-bit data, without a full-size
+//! colour buffer and without holding the file in memory ([`batch::load_gray`]); the
+//! candidate stage allocates nothing of image size (threshold statistics on an 8 × 8-pixel
+//! tile grid, run-length labelling in bands of rows with band-local buffers, see
+//! `candidates`); each candidate then only samples the image around itself. The steps after
+//! detection are generic over the sample type too ([`ground::locate_ground_marks`],
+//! [`detect_chessboard`], [`overlay::write_overlay`]; labelling reads no pixels), and
+//! `boresight detect` runs them on the narrow image ([`batch::detect_image_file_any`]), so no
+//! `f32` copy is made anywhere on the CLI path. Peak memory of a whole detection is about the
+//! grey image (1 byte per pixel, 2 for 16-bit files) plus the compressed JPEG file and a few
+//! bands' runs (issue 4, deliverable 7: ≤ 3× the 8-bit image); an overlay adds one byte per
+//! overlay pixel (an indexed-colour drawing) and its compressed PNG; a chessboard search
+//! adds two `f32` blurred copies. Measured in BENCHMARKS.md, "Detection speed".
 //! - **Ring codes**: sector `s` of the code ring spans `[s·360°/N, (s+1)·360°/N)`
 //!   *counter-clockwise as seen on the print*, starting at 3 o'clock, filled iff bit `s` is set.
 //!   Because the image y axis points down, counter-clockwise on the print is *clockwise on the

@@ -9,18 +9,46 @@
 //! sector), `unknown` (unknown code), `nocodebook`. Images smaller than 1000 px are
 //! enlarged by an integer factor (nearest neighbour) so that labels stay legible; overlay
 //! coordinates are `(x + ½)·k − ½` for image coordinates `x` (OpenCV convention).
+//!
+//! Memory: the overlay is drawn as one byte per output pixel, an index into a 210-colour
+//! palette (the dimmed grey levels 0–204 and the five drawing colours), and written as an
+//! indexed-colour PNG ([`write_overlay`]): about the size of an 8-bit image plus the
+//! compressed PNG, instead of 3 bytes per pixel for an RGB buffer. [`render_overlay`] expands
+//! the same drawing to RGB (identical pixels).
 
-use super::{Detection, DetectionKind, DetectionResult, GrayImageF32, RejectReason};
-use image::{Rgb, RgbImage};
+use super::{Detection, DetectionKind, DetectionResult, GrayImage, Pixel, RejectReason};
+use image::{Luma, Rgb, RgbImage};
 use imageproc::drawing::{draw_filled_rect_mut, draw_line_segment_mut};
 use imageproc::rect::Rect;
 use std::path::Path;
 
-const GREEN: Rgb<u8> = Rgb([40, 230, 40]);
-const CYAN: Rgb<u8> = Rgb([40, 220, 255]);
-const MAGENTA: Rgb<u8> = Rgb([255, 60, 255]);
-const RED: Rgb<u8> = Rgb([255, 40, 40]);
-const BLACK: Rgb<u8> = Rgb([0, 0, 0]);
+/// The drawing canvas: palette indices ([`PALETTE`]).
+type IndexImage = image::ImageBuffer<Luma<u8>, Vec<u8>>;
+
+/// Palette index of the brightest dimmed grey level (255 · 0.8).
+const GREY_MAX: u8 = 204;
+const GREEN: Luma<u8> = Luma([GREY_MAX + 1]);
+const CYAN: Luma<u8> = Luma([GREY_MAX + 2]);
+const MAGENTA: Luma<u8> = Luma([GREY_MAX + 3]);
+const RED: Luma<u8> = Luma([GREY_MAX + 4]);
+const BLACK: Luma<u8> = Luma([GREY_MAX + 5]);
+/// The RGB colours of the drawing indices `GREY_MAX + 1 ..`.
+const COLOURS: [[u8; 3]; 5] = [
+    [40, 230, 40],
+    [40, 220, 255],
+    [255, 60, 255],
+    [255, 40, 40],
+    [0, 0, 0],
+];
+
+/// The RGB colour of palette index `i`: grey `i` for `i ≤ 204`, then the drawing colours.
+fn palette_rgb(i: u8) -> [u8; 3] {
+    if i <= GREY_MAX {
+        [i, i, i]
+    } else {
+        COLOURS[usize::from(i - GREY_MAX - 1).min(COLOURS.len() - 1)]
+    }
+}
 
 /// 5 × 7 glyph rows of `c` ([`crate::font::glyph_5x7`]); a question mark for characters
 /// without a glyph.
@@ -29,7 +57,7 @@ fn glyph(c: char) -> [u8; 7] {
 }
 
 /// Draws `text` with its top-left corner at (x, y), glyph pixels `s` × `s`, on a black box.
-fn draw_text(img: &mut RgbImage, x: i32, y: i32, s: i32, text: &str, colour: Rgb<u8>) {
+fn draw_text(img: &mut IndexImage, x: i32, y: i32, s: i32, text: &str, colour: Luma<u8>) {
     let n = text.chars().count() as i32;
     if n == 0 {
         return;
@@ -54,7 +82,7 @@ fn draw_text(img: &mut RgbImage, x: i32, y: i32, s: i32, text: &str, colour: Rgb
     }
 }
 
-fn line(img: &mut RgbImage, a: (f32, f32), b: (f32, f32), t: i32, colour: Rgb<u8>) {
+fn line(img: &mut IndexImage, a: (f32, f32), b: (f32, f32), t: i32, colour: Luma<u8>) {
     for o in 0..t {
         let d = (o - t / 2) as f32;
         draw_line_segment_mut(img, (a.0 + d, a.1), (b.0 + d, b.1), colour);
@@ -64,7 +92,7 @@ fn line(img: &mut RgbImage, a: (f32, f32), b: (f32, f32), t: i32, colour: Rgb<u8
     }
 }
 
-fn cross(img: &mut RgbImage, c: (f32, f32), r: f32, t: i32, colour: Rgb<u8>) {
+fn cross(img: &mut IndexImage, c: (f32, f32), r: f32, t: i32, colour: Luma<u8>) {
     line(img, (c.0 - r, c.1 - r), (c.0 + r, c.1 + r), t, colour);
     line(img, (c.0 - r, c.1 + r), (c.0 + r, c.1 - r), t, colour);
 }
@@ -83,18 +111,30 @@ fn short_reason(r: RejectReason) -> &'static str {
     }
 }
 
-/// Renders the overlay of `result` on `img` (see the module documentation for the legend).
+/// Renders the overlay of `result` on `img` as RGB (see the module documentation for the
+/// legend); the same pixels as the PNG of [`write_overlay`].
 #[must_use]
-pub fn render_overlay(img: &GrayImageF32, result: &DetectionResult) -> RgbImage {
+pub fn render_overlay<P: Pixel>(img: &GrayImage<P>, result: &DetectionResult) -> RgbImage {
+    let index = render_index(img, result);
+    let mut out = RgbImage::new(index.width(), index.height());
+    for (o, i) in out.pixels_mut().zip(index.as_raw()) {
+        *o = Rgb(palette_rgb(*i));
+    }
+    out
+}
+
+/// The overlay as palette indices, one byte per output pixel.
+fn render_index<P: Pixel>(img: &GrayImage<P>, result: &DetectionResult) -> IndexImage {
     let (w, h) = (img.width(), img.height());
     let k = (1000 / w.max(h).max(1)).clamp(1, 4);
-    let mut out = RgbImage::new((w * k) as u32, (h * k) as u32);
+    let mut out = IndexImage::new((w * k) as u32, (h * k) as u32);
     let data = img.data();
-    for (x, y, p) in out.enumerate_pixels_mut() {
-        let v = data[(y as usize / k) * w + x as usize / k];
-        // Dimmed a little so that the drawing stands out on white paper.
-        let g = (v.clamp(0.0, 255.0) * 0.8) as u8;
-        *p = Rgb([g, g, g]);
+    for (y, row) in out.chunks_exact_mut(w * k).enumerate() {
+        let src = &data[(y / k) * w..(y / k + 1) * w];
+        for (x, p) in row.iter_mut().enumerate() {
+            // Dimmed a little so that the drawing stands out on white paper.
+            *p = (src[x / k].to_f32().clamp(0.0, 255.0) * 0.8) as u8;
+        }
     }
     let big = w.max(h) * k;
     let s = (big / 1500).max(1) as i32;
@@ -120,7 +160,7 @@ pub fn render_overlay(img: &GrayImageF32, result: &DetectionResult) -> RgbImage 
 }
 
 fn draw_detection(
-    out: &mut RgbImage,
+    out: &mut IndexImage,
     d: &Detection,
     map: &dyn Fn(f64, f64) -> (f32, f32),
     s: i32,
@@ -155,24 +195,34 @@ fn draw_detection(
     draw_text(out, c.0 as i32 + 2 * s, top - 9 * s, s, &label, colour);
 }
 
-/// Renders and writes the overlay as PNG to `path` atomically
-/// ([`crate::io_util::write_atomic`]).
+/// Renders and writes the overlay as an indexed-colour PNG (8-bit palette, see the module
+/// documentation) to `path` atomically ([`crate::io_util::write_atomic`]).
 ///
 /// # Errors
 /// A message naming `path` when encoding or writing fails or `path` exists and `force` is
 /// false.
-pub fn write_overlay(
+pub fn write_overlay<P: Pixel>(
     path: &Path,
-    img: &GrayImageF32,
+    img: &GrayImage<P>,
     result: &DetectionResult,
     force: bool,
 ) -> Result<(), String> {
-    let rgb = render_overlay(img, result);
+    let index = render_index(img, result);
+    let fail = |e: png::EncodingError| format!("overlay {}: {e}", path.display());
     let mut bytes = Vec::new();
-    rgb.write_to(
-        &mut std::io::Cursor::new(&mut bytes),
-        image::ImageFormat::Png,
-    )
-    .map_err(|e| format!("overlay {}: {e}", path.display()))?;
+    {
+        let mut enc = png::Encoder::new(&mut bytes, index.width(), index.height());
+        enc.set_color(png::ColorType::Indexed);
+        enc.set_depth(png::BitDepth::Eight);
+        enc.set_palette(
+            (0..=GREY_MAX + COLOURS.len() as u8)
+                .flat_map(palette_rgb)
+                .collect::<Vec<u8>>(),
+        );
+        let mut wr = enc.write_header().map_err(fail)?;
+        wr.write_image_data(index.as_raw()).map_err(fail)?;
+        wr.finish().map_err(fail)?;
+    }
+    drop(index);
     crate::io_util::write_atomic(path, &bytes, force).map_err(|e| format!("overlay: {e}"))
 }
