@@ -660,9 +660,14 @@ fn truncated_png_and_tiff_give_per_file_errors() {
     // The image crate's encoder writes the directory after the image data.
     std::fs::write(&trunc_dir, &le[..le.len() / 2]).expect("write");
     // The library path names the file too.
-    for p in [&trunc_png, &trunc_strips, &trunc_dir] {
+    for (p, what) in [
+        (&trunc_png, "PNG row"),
+        (&trunc_strips, "TIFF strip or tile"),
+        (&trunc_dir, "TIFF header or directory"),
+    ] {
         let e = load_gray(p).expect_err("must fail").to_string();
-        assert!(e.contains(s(p)), "{e}");
+        assert!(e.contains(s(p)) && e.contains(what), "{e}");
+        assert!(e.contains("truncated"), "{e}");
     }
     let out = dir.path().join("d.json");
     let o = run_detect(&[
@@ -773,4 +778,57 @@ fn tiff_and_png_exif_match_the_whole_file_reading() {
     let png_bytes = std::fs::read(&png_path).expect("read");
     assert_eq!(read_exif_from_bytes(&png_bytes), reference);
     assert_eq!(load_gray(&png_path).expect("load").exif, reference);
+}
+
+/// PNG and TIFF (8- and 16-bit RGB, and the big-endian tiled TIFF) cut at any length through
+/// the streaming decoders: an error naming the file, or (a cut that lost no pixel, e.g. in
+/// the PNG trailer) exactly the full image; never silently filled pixels, never a panic.
+#[test]
+fn streamed_decoders_never_fill_in_cut_files() {
+    let (w, h) = (37u32, 23u32);
+    let rgb16 = rgb16_pattern(w, h);
+    let mut files: Vec<(&str, Vec<u8>)> = Vec::new();
+    for (name, img, format) in [
+        (
+            "rgb8.png",
+            image::DynamicImage::ImageRgb8(
+                image::DynamicImage::ImageRgb16(rgb16.clone()).to_rgb8(),
+            ),
+            image::ImageFormat::Png,
+        ),
+        (
+            "rgb16.png",
+            image::DynamicImage::ImageRgb16(rgb16.clone()),
+            image::ImageFormat::Png,
+        ),
+        (
+            "rgb16.tif",
+            image::DynamicImage::ImageRgb16(rgb16.clone()),
+            image::ImageFormat::Tiff,
+        ),
+    ] {
+        let mut c = std::io::Cursor::new(Vec::new());
+        img.write_to(&mut c, format).expect("encode");
+        files.push((name, c.into_inner()));
+    }
+    files.push((
+        "be_tiles.tif",
+        tiff_be(w as usize, h as usize, 3, true, rgb16.as_raw(), 0, Some(16)),
+    ));
+    for (name, bytes) in &files {
+        let path = Path::new(name);
+        let full = load_gray_bytes(bytes, path).expect("complete").gray;
+        for n in (0..bytes.len())
+            .step_by(7)
+            .chain(bytes.len() - 3..bytes.len())
+        {
+            match load_gray_bytes(&bytes[..n], path) {
+                Ok(img) => assert!(
+                    img.gray == full,
+                    "{name} cut at {n} decoded to other pixels"
+                ),
+                Err(e) => assert!(e.to_string().contains(name), "{e}"),
+            }
+        }
+    }
 }

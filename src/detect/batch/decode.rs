@@ -88,6 +88,26 @@ fn gray_row<T: Sample>(samples: impl Iterator<Item = T>, channels: usize, out: &
     }
 }
 
+/// A message for a `tiff` error while reading `what`; an early end of the file says so.
+fn tiff_msg(what: &str, e: tiff::TiffError) -> String {
+    match e {
+        tiff::TiffError::IoError(io) if io.kind() == std::io::ErrorKind::UnexpectedEof => {
+            format!("TIFF {what}: the file ends early (truncated)")
+        }
+        e => format!("TIFF {what}: {e}"),
+    }
+}
+
+/// A message for a `png` error while reading `what`; an early end of the file says so.
+fn png_msg(what: &str, e: png::DecodingError) -> String {
+    match e {
+        png::DecodingError::IoError(io) if io.kind() == std::io::ErrorKind::UnexpectedEof => {
+            format!("PNG {what}: the file ends early (truncated)")
+        }
+        e => format!("PNG {what}: {e}"),
+    }
+}
+
 /// Checks that a `w × h` grey image of `bytes_per_sample` fits the decode limit.
 fn check_size(w: usize, h: usize, bytes_per_sample: usize) -> Result<(), String> {
     let n = w
@@ -121,7 +141,7 @@ pub(super) fn decode_png<R: BufRead + Seek>(
         },
     );
     dec.set_transformations(png::Transformations::EXPAND);
-    let mut reader = dec.read_info().map_err(|e| e.to_string())?;
+    let mut reader = dec.read_info().map_err(|e| png_msg("header", e))?;
     let info = reader.info();
     if info.interlaced {
         return Ok(None);
@@ -141,8 +161,8 @@ pub(super) fn decode_png<R: BufRead + Seek>(
             for (y, row_out) in out.chunks_exact_mut(w).enumerate() {
                 let row = match reader.next_row() {
                     Ok(Some(row)) => row,
-                    Ok(None) => return Err(format!("image data ends after row {y} of {h}")),
-                    Err(e) => return Err(format!("row {y} of {h}: {e}")),
+                    Ok(None) => return Err(format!("PNG image data ends after row {y} of {h}")),
+                    Err(e) => return Err(png_msg(&format!("row {y} of {h}"), e)),
                 };
                 let samples = row
                     .data()
@@ -159,8 +179,8 @@ pub(super) fn decode_png<R: BufRead + Seek>(
             for (y, row_out) in out.chunks_exact_mut(w).enumerate() {
                 let row = match reader.next_row() {
                     Ok(Some(row)) => row,
-                    Ok(None) => return Err(format!("image data ends after row {y} of {h}")),
-                    Err(e) => return Err(format!("row {y} of {h}: {e}")),
+                    Ok(None) => return Err(format!("PNG image data ends after row {y} of {h}")),
+                    Err(e) => return Err(png_msg(&format!("row {y} of {h}"), e)),
                 };
                 gray_row(row.data().iter().copied(), channels, row_out);
             }
@@ -258,11 +278,11 @@ pub(super) fn decode_tiff<R: Read + Seek>(
     let mut limits = tiff::decoder::Limits::default();
     limits.decoding_buffer_size = MAX_DECODE_BYTES as usize;
     let mut dec = tiff::decoder::Decoder::new(r)
-        .map_err(|e| e.to_string())?
+        .map_err(|e| tiff_msg("header or directory", e))?
         .with_limits(limits);
-    let (w, h) = dec.dimensions().map_err(|e| e.to_string())?;
+    let (w, h) = dec.dimensions().map_err(|e| tiff_msg("size", e))?;
     let (w, h) = (w as usize, h as usize);
-    let (channels, bits) = match dec.colortype().map_err(|e| e.to_string())? {
+    let (channels, bits) = match dec.colortype().map_err(|e| tiff_msg("colour type", e))? {
         C::Gray(b) => (1, b),
         C::GrayA(b) => (2, b),
         C::RGB(b) => (3, b),
@@ -271,7 +291,7 @@ pub(super) fn decode_tiff<R: Read + Seek>(
     };
     let planar = dec
         .find_tag_unsigned::<u16>(TT::PlanarConfiguration)
-        .map_err(|e| e.to_string())?
+        .map_err(|e| tiff_msg("planar configuration", e))?
         .unwrap_or(1);
     let float = dec
         .find_tag_unsigned_vec::<u16>(TT::SampleFormat)
@@ -287,11 +307,11 @@ pub(super) fn decode_tiff<R: Read + Seek>(
         ChunkType::Strip => dec.strip_count(),
         ChunkType::Tile => dec.tile_count(),
     }
-    .map_err(|e| e.to_string())?;
+    .map_err(|e| tiff_msg("strip or tile count", e))?;
     let (cw, ch) = dec.chunk_dimensions();
     let (cw, ch) = (cw as usize, ch as usize);
     if cw == 0 || ch == 0 {
-        return Err("zero chunk size".into());
+        return Err("TIFF strip or tile of zero size".into());
     }
     let across = w.div_ceil(cw);
     let mut out8 = if bits == 8 {
@@ -312,11 +332,11 @@ pub(super) fn decode_tiff<R: Read + Seek>(
             (index as usize / across) * ch,
         );
         if x0 + dw > w || y0 + dh > h || dw == 0 {
-            return Err(format!("chunk {index} lies outside the image"));
+            return Err(format!("TIFF strip or tile {index} lies outside the image"));
         }
         let data = dec
             .read_chunk(index)
-            .map_err(|e| format!("chunk {index} of {chunks}: {e}"))?;
+            .map_err(|e| tiff_msg(&format!("strip or tile {index} of {chunks}"), e))?;
         let row_len = dw * channels;
         match data {
             DecodingResult::U8(v) if bits == 8 => {
@@ -331,7 +351,11 @@ pub(super) fn decode_tiff<R: Read + Seek>(
                     gray_row(src.iter().copied(), channels, &mut out16[o..o + dw]);
                 }
             }
-            _ => return Err(format!("chunk {index}: unexpected sample type")),
+            _ => {
+                return Err(format!(
+                    "TIFF strip or tile {index}: unexpected sample type"
+                ))
+            }
         }
     }
     let gray = if bits == 8 {
