@@ -173,6 +173,8 @@ fn saddle_candidates(
 /// (2·win+1)² window with Gaussian weights m = exp(−(dx/win)² − (dy/win)²); gradients by
 /// central differences of the bilinearly resampled window. Returns `None` if it leaves the
 /// window.
+/// `img` may hold any sample type ([`GrayImage<P>`]: `u8`, `u16`, `f32`), read on the 8-bit
+/// scale, so an 8-bit image is never widened.
 #[must_use]
 pub fn corner_subpix<P: Pixel>(
     img: &GrayImage<P>,
@@ -362,6 +364,8 @@ fn unique_window(
 ///
 /// Returns `Ok(None)` if no complete board is found, else the corners in OpenCV's order (see
 /// the module documentation), refined to subpixel, px, OpenCV pixel convention.
+/// `img` may hold any sample type ([`GrayImage<P>`]: `u8`, `u16`, `f32`), read on the 8-bit
+/// scale, so an 8-bit image is never widened (the blurred copies of the search are `f32`).
 ///
 /// # Errors
 /// [`ChessboardError::BadPattern`] for fewer than 2 corners in either direction.

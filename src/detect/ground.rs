@@ -406,6 +406,8 @@ fn keys_d(t: f64) -> ([f64; 4], [f64; 4]) {
 
 /// The centre of point symmetry near `start` (see the module documentation) over offsets of
 /// length ≤ `support` px: (centre, σ per coordinate), or a reason.
+/// `img` may hold any sample type ([`GrayImage<P>`]: `u8`, `u16`, `f32`), read on the 8-bit
+/// scale, so an 8-bit image is never widened.
 pub fn symmetry_centre<P: Pixel>(
     img: &GrayImage<P>,
     start: Point2<f64>,
@@ -634,6 +636,8 @@ fn measure<P: Pixel>(
 /// skipped; every other mark gets a [`MarkMeasurement`], with
 /// a `reason` when it was not found (outside the image, too small, no contrast, no or several
 /// candidates, too close to the border).
+/// `img` may hold any sample type ([`GrayImage<P>`]: `u8`, `u16`, `f32`), read on the 8-bit
+/// scale, so an 8-bit image is never widened.
 ///
 /// # Errors
 /// [`GroundError::BadOption`] for invalid options, [`GroundError::BadPose`] for a non-finite
