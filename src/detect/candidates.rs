@@ -169,6 +169,28 @@ fn tile_thresholds<P: Pixel>(
     (dilate(&mins, true), dilate(&maxs, false), tw)
 }
 
+/// The end (exclusive) of the run of value `c` that starts at `s` in `class`: compares eight
+/// bytes at a time (the first byte that differs is the lowest non-zero byte of the XOR).
+#[inline]
+fn run_end(class: &[u8], s: usize, c: u8) -> usize {
+    let w = class.len();
+    let pattern = u64::from_le_bytes([c; 8]);
+    let mut x = s + 1;
+    while x + 8 <= w {
+        let mut b = [0u8; 8];
+        b.copy_from_slice(&class[x..x + 8]);
+        let diff = u64::from_le_bytes(b) ^ pattern;
+        if diff != 0 {
+            return x + (diff.trailing_zeros() / 8) as usize;
+        }
+        x += 8;
+    }
+    while x < w && class[x] == c {
+        x += 1;
+    }
+    x
+}
+
 /// Classifies one row and appends its runs: per tile, the mid-value and whether the local
 /// contrast reaches `min_contrast`; classes 0 = unknown, 1 = bright, 2 = dark.
 #[allow(clippy::too_many_arguments)]
@@ -198,7 +220,7 @@ fn row_runs<P: Pixel>(
     while x < w {
         let c = class[x];
         let s = x;
-        x += class[x..].iter().position(|&v| v != c).unwrap_or(w - x);
+        x = run_end(class, x, c);
         if c != 0 {
             runs.push(Run {
                 start: s as u32,
@@ -489,6 +511,30 @@ mod tests {
             b.cx.to_bits(),
             b.cy.to_bits(),
         )
+    }
+
+    #[test]
+    fn run_end_equals_a_byte_by_byte_scan() {
+        let mut state = 99u64;
+        for len in [1usize, 7, 8, 9, 17, 64, 200] {
+            for run_scale in [1u64, 3, 12, 40] {
+                let mut class = Vec::with_capacity(len);
+                let mut c = 0u8;
+                while class.len() < len {
+                    state = state
+                        .wrapping_mul(6364136223846793005)
+                        .wrapping_add(1442695040888963407);
+                    let n = 1 + ((state >> 33) % run_scale) as usize;
+                    c = (c + 1 + ((state >> 20) % 2) as u8) % 3;
+                    class.extend(std::iter::repeat_n(c, n.min(len - class.len())));
+                }
+                for s in 0..len {
+                    let c = class[s];
+                    let naive = s + class[s..].iter().position(|&v| v != c).unwrap_or(len - s);
+                    assert_eq!(run_end(&class, s, c), naive, "len {len} start {s}");
+                }
+            }
+        }
     }
 
     #[test]

@@ -29,6 +29,8 @@ const SECTOR_MARGIN: usize = 3;
 /// already at the noise level there and closer to PhotoModeler's marks on real prints (median
 /// 0.107 px against 0.141 px with the refinement applied to every dot).
 const SMALL_DOT_RADIUS_PX: f64 = 6.0;
+/// Most rays of the coarse (bilinear) edge pass, whose fit only seeds the measured pass.
+const COARSE_RAYS: usize = 64;
 
 /// Detects ring-coded targets of `options.codebook` and uncoded dots in `img`.
 ///
@@ -142,8 +144,40 @@ struct DotFit {
 enum RaySampling {
     /// Bilinear (4 taps): the coarse first pass, whose edge points only seed the fit.
     Bilinear,
-    /// Bicubic (16 taps, smooth derivative): the passes whose edge points are measured.
+    /// Bicubic (16 taps, smooth derivative) around the peak: the pass whose edge points are
+    /// measured. The ray is scanned bilinearly, and only the 7 samples around the bilinear
+    /// peak of the derivative are taken bicubically (the whole ray when the bicubic peak is
+    /// not among them).
     Bicubic,
+}
+
+/// The sample with the largest signed central derivative `sign·(v[j+1] − v[j−1])/(2h)` among
+/// `1..v.len()−1`: (index, derivative).
+#[inline]
+fn derivative_peak(v: &[f64], sign: f64, h: f64) -> (usize, f64) {
+    let mut best = (0usize, f64::NEG_INFINITY);
+    for j in 1..v.len().saturating_sub(1) {
+        let g = sign * (v[j + 1] - v[j - 1]) / (2.0 * h);
+        if g > best.1 {
+            best = (j, g);
+        }
+    }
+    best
+}
+
+/// Subpixel offset (samples, within ±½) of the derivative peak at sample `j` of `v` (a
+/// parabola through the central derivatives at `j − 1`, `j`, `j + 1`); `j ≥ 2`,
+/// `j + 2 < v.len()`.
+#[inline]
+fn peak_offset(v: &[f64], j: usize, g: f64, sign: f64, h: f64) -> f64 {
+    let gm = sign * (v[j] - v[j - 2]) / (2.0 * h);
+    let gp = sign * (v[j + 2] - v[j]) / (2.0 * h);
+    let den = gm - 2.0 * g + gp;
+    if den < 0.0 {
+        (0.5 * (gm - gp) / den).clamp(-0.5, 0.5)
+    } else {
+        0.0
+    }
 }
 
 /// Finds the subpixel edge along the ray `c + t·u`, t in [t0, t1], where the intensity
@@ -166,39 +200,54 @@ fn edge_along_ray<P: Pixel>(
     if n < 5 {
         return None;
     }
-    buf.clear();
     let (dx, dy) = (h * u.0, h * u.1);
-    let (mut x, mut y) = (c.0 + (t0 - h) * u.0, c.1 + (t0 - h) * u.1);
-    for _ in 0..n {
-        let v = match sampling {
-            RaySampling::Bilinear => img.sample(x, y)?,
-            RaySampling::Bicubic => img.sample_cubic(x, y)?,
-        };
-        buf.push(f64::from(v));
-        x += dx;
-        y += dy;
-    }
-    // Signed central derivative at samples 1..n-1.
-    let mut best = (0usize, f64::NEG_INFINITY);
-    for j in 1..n - 1 {
-        let g = sign * (buf[j + 1] - buf[j - 1]) / (2.0 * h);
-        if g > best.1 {
-            best = (j, g);
+    let (x0, y0) = (c.0 + (t0 - h) * u.0, c.1 + (t0 - h) * u.1);
+    let scan = |buf: &mut Vec<f64>, cubic: bool| -> Option<()> {
+        buf.clear();
+        let (mut x, mut y) = (x0, y0);
+        for _ in 0..n {
+            let v = if cubic {
+                img.sample_cubic(x, y)?
+            } else {
+                img.sample(x, y)?
+            };
+            buf.push(f64::from(v));
+            x += dx;
+            y += dy;
         }
+        Some(())
+    };
+    let at = |j: usize, g: f64, off: f64| -> Option<f64> {
+        (g >= min_grad).then_some(t0 - h + (j as f64 + off) * h)
+    };
+    let cubic_full = sampling == RaySampling::Bicubic;
+    scan(buf, false)?;
+    let (j, g) = derivative_peak(buf, sign, h);
+    if sampling == RaySampling::Bicubic && j >= 3 && j + 3 < n {
+        // Bicubic samples j−3 ..= j+3: derivatives at j−2 ..= j+2, peak among j−1 ..= j+1.
+        let mut v = [0f64; 7];
+        for (k, vk) in v.iter_mut().enumerate() {
+            let s = (j + k - 3) as f64;
+            *vk = f64::from(img.sample_cubic(x0 + s * dx, y0 + s * dy)?);
+        }
+        let (k, gk) = derivative_peak(&v, sign, h);
+        if (2..=4).contains(&k) {
+            return at(j + k - 3, gk, peak_offset(&v, k, gk, sign, h));
+        }
+    } else if !cubic_full {
+        if j < 2 || j + 2 >= n {
+            return None;
+        }
+        return at(j, g, peak_offset(buf, j, g, sign, h));
     }
-    let (j, g) = best;
-    if g < min_grad || j < 2 || j + 2 >= n {
+    // The bicubic peak is not next to the bilinear one (or too close to an end): the whole
+    // ray bicubically.
+    scan(buf, true)?;
+    let (j, g) = derivative_peak(buf, sign, h);
+    if j < 2 || j + 2 >= n {
         return None;
     }
-    let gm = sign * (buf[j] - buf[j - 2]) / (2.0 * h);
-    let gp = sign * (buf[j + 2] - buf[j]) / (2.0 * h);
-    let den = gm - 2.0 * g + gp;
-    let delta = if den < 0.0 {
-        (0.5 * (gm - gp) / den).clamp(-0.5, 0.5)
-    } else {
-        0.0
-    };
-    Some(t0 - h + (j as f64 + delta) * h)
+    at(j, g, peak_offset(buf, j, g, sign, h))
 }
 
 /// Edge points of an ellipse-shaped boundary: rays from `c` in the directions `A·(cos φ, sin φ)`
@@ -279,33 +328,35 @@ fn robust_fit(pts: &[(f64, f64)]) -> Option<DotFit> {
     let mut inl: Vec<(f64, f64)> = pts.to_vec();
     let mut w = vec![1.0; inl.len()];
     let mut conic = fit_ellipse_weighted(&inl, &w)?;
+    // Buffers reused over the iterations: |Sampson distance| of every point, and a copy for
+    // the median (selection, not a sort).
+    let mut d: Vec<f64> = Vec::with_capacity(pts.len());
+    let mut ad: Vec<f64> = Vec::with_capacity(pts.len());
     for _ in 0..4 {
-        let d: Vec<f64> = pts
-            .iter()
-            .map(|p| sampson_distance(&conic, p.0, p.1))
-            .collect();
-        let mut ad: Vec<f64> = d.iter().map(|v| v.abs()).collect();
-        ad.sort_by(f64::total_cmp);
-        let med = ad[ad.len() / 2];
+        d.clear();
+        d.extend(pts.iter().map(|p| sampson_distance(&conic, p.0, p.1).abs()));
+        ad.clear();
+        ad.extend_from_slice(&d);
+        let mid = ad.len() / 2;
+        let (_, &mut med, _) = ad.select_nth_unstable_by(mid, f64::total_cmp);
         let thr = (3.0 * 1.4826 * med).max(0.15);
-        inl = pts
-            .iter()
-            .zip(&d)
-            .filter(|(_, di)| di.abs() <= thr)
-            .map(|(p, _)| *p)
-            .collect();
+        inl.clear();
+        inl.extend(
+            pts.iter()
+                .zip(&d)
+                .filter(|(_, di)| **di <= thr)
+                .map(|(p, _)| *p),
+        );
         if inl.len() < 8 {
             return None;
         }
-        w = inl
-            .iter()
-            .map(|p| {
-                let [a, b, c, dd, e, _] = conic;
-                let gx = 2.0 * a * p.0 + b * p.1 + dd;
-                let gy = b * p.0 + 2.0 * c * p.1 + e;
-                1.0 / (gx * gx + gy * gy).max(1e-300)
-            })
-            .collect();
+        let [a, b, c, dd, e, _] = conic;
+        w.clear();
+        w.extend(inl.iter().map(|p| {
+            let gx = 2.0 * a * p.0 + b * p.1 + dd;
+            let gy = b * p.0 + 2.0 * c * p.1 + e;
+            1.0 / (gx * gx + gy * gy).max(1e-300)
+        }));
         let sw: f64 = w.iter().sum();
         w.iter_mut().for_each(|v| *v *= inl.len() as f64 / sw);
         conic = fit_ellipse_weighted(&inl, &w)?;
@@ -356,12 +407,17 @@ fn gradient_band<P: Pixel>(
     let x1 = ((e.cx + reach).ceil() as usize).min(w.saturating_sub(2));
     let y1 = ((e.cy + reach).ceil() as usize).min(h.saturating_sub(2));
     let mut out = Vec::new();
-    let [a, b, c, dd, ee, _] = *guess;
+    let [a, b, c, dd, ee, ff] = *guess;
+    let band2 = band * band;
     for y in y0..=y1 {
+        let yf = y as f64;
         for x in x0..=x1 {
-            let (xf, yf) = (x as f64, y as f64);
-            let dist = sampson_distance(guess, xf, yf);
-            if !(dist.abs() <= band) {
+            let xf = x as f64;
+            // |Sampson distance| = |v| / |∇v| ≤ band, without the root and the division.
+            let v = a * xf * xf + b * xf * yf + c * yf * yf + dd * xf + ee * yf + ff;
+            let vx = 2.0 * a * xf + b * yf + dd;
+            let vy = b * xf + 2.0 * c * yf + ee;
+            if !(v * v <= band2 * (vx * vx + vy * vy)) {
                 continue;
             }
             let i = y * w + x;
@@ -374,8 +430,7 @@ fn gradient_band<P: Pixel>(
                 (d(i + w - 1) + 2.0 * d(i + w) + d(i + w + 1))
                     - (d(i - w - 1) + 2.0 * d(i - w) + d(i - w + 1)),
             ) / 8.0;
-            let nx = 2.0 * a * xf + b * yf + dd;
-            let ny = b * xf + 2.0 * c * yf + ee;
+            let (nx, ny) = (vx, vy);
             let gn = (gx * gx + gy * gy).sqrt();
             let nn = (nx * nx + ny * ny).sqrt();
             if gn == 0.0 || nn == 0.0 {
@@ -568,8 +623,30 @@ fn sample_circle<P: Pixel>(
     out: &mut Vec<f64>,
 ) -> Option<()> {
     out.clear();
-    for &phi in phis {
-        let (s, co) = phi.sin_cos();
+    // Evenly spaced angles (the usual case) by a rotation recurrence (renormalised every 16
+    // steps), other lists by one sine and cosine per angle.
+    let step = match phis {
+        [p0, p1, ..] => p1 - p0,
+        _ => 0.0,
+    };
+    let even = phis.len() > 2
+        && phis
+            .iter()
+            .enumerate()
+            .all(|(i, &p)| (p - (phis[0] + i as f64 * step)).abs() <= 1e-12);
+    let (ds, dc) = step.sin_cos();
+    let (mut s, mut co) = phis.first().map_or((0.0, 1.0), |p| p.sin_cos());
+    for (i, &phi) in phis.iter().enumerate() {
+        if !even {
+            (s, co) = phi.sin_cos();
+        } else if i > 0 {
+            (s, co) = (s * dc + co * ds, co * dc - s * ds);
+            if i % 16 == 0 {
+                let r = (s * s + co * co).sqrt();
+                s /= r;
+                co /= r;
+            }
+        }
         // Print (cos φ, sin φ) with y up -> image y down: (cos φ, −sin φ).
         let (ux, uy) = (co, -s);
         let x = c.0 + rho * (a[0][0] * ux + a[0][1] * uy);
@@ -640,8 +717,9 @@ fn process_candidate<P: Pixel>(
         (perim * 1.5).clamp(32.0, 360.0) as usize
     };
     // Pass 1: generous range around the moment ellipse, bilinear sampling (its points only
-    // seed the fit; the measured passes below are bicubic).
-    let n0 = n_rays(&e0);
+    // seed the fit; the measured pass below is bicubic), at most `COARSE_RAYS` rays (a seed
+    // for the narrow pass needs no more: its centre is good to ~0.1 px).
+    let n0 = n_rays(&e0).min(COARSE_RAYS);
     let pts = ray_edges(
         img,
         (e0.cx, e0.cy),
@@ -655,7 +733,9 @@ fn process_candidate<P: Pixel>(
         0.6,
     )?;
     let fit1 = robust_fit(&pts)?;
-    // Pass 2 (twice): rays from the fitted centre, narrow range.
+    // Pass 2: rays from the fitted centre, narrow range, bicubic; repeated once (from the new
+    // centre) only when the centre or an axis moved by more than a fifth of the search
+    // half-width, i.e. when some edges may have been near the end of their search range.
     let mut fit = fit1;
     for _ in 0..2 {
         let e = fit.ellipse;
@@ -676,6 +756,13 @@ fn process_candidate<P: Pixel>(
         fit = robust_fit(&pts)?;
         if (fit.n as f64) < 0.7 * n as f64 {
             return None;
+        }
+        let ne = &fit.ellipse;
+        let moved = ((ne.cx - e.cx).powi(2) + (ne.cy - e.cy).powi(2)).sqrt()
+            + (ne.semi_major_px - e.semi_major_px).abs()
+            + (ne.semi_minor_px - e.semi_minor_px).abs();
+        if moved <= 0.2 * span * e.semi_minor_px {
+            break;
         }
     }
     let e = fit.ellipse;

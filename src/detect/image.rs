@@ -413,17 +413,17 @@ impl<P: Pixel> GrayImage<P> {
         }
         let wx = keys((x - ix as f64) as f32);
         let wy = keys((y - iy as f64) as f32);
-        let mut acc = 0.0f32;
-        for (j, wyj) in wy.iter().enumerate() {
-            let s = (iy + j - 1) * self.width + ix - 1;
+        // Vertical pass first (four lanes, one per column: vectorises), then horizontal.
+        let mut col = [0.0f32; 4];
+        let s0 = (iy - 1) * self.width + ix - 1;
+        for (j, &wyj) in wy.iter().enumerate() {
+            let s = s0 + j * self.width;
             let row = &self.data[s..s + 4];
-            let r = row[0].to_f32() * wx[0]
-                + row[1].to_f32() * wx[1]
-                + row[2].to_f32() * wx[2]
-                + row[3].to_f32() * wx[3];
-            acc += r * wyj;
+            for (c, &v) in col.iter_mut().zip(row) {
+                *c += v.to_f32() * wyj;
+            }
         }
-        Some(acc)
+        Some((col[0] * wx[0] + col[1] * wx[1]) + (col[2] * wx[2] + col[3] * wx[3]))
     }
 }
 

@@ -32,8 +32,10 @@
 //!    cheap fill-ratio and contrast checks drop texture before any edge work.
 //!    Candidates are then processed in parallel (rayon).
 //! 2. Dot ellipse: subpixel edge points along rays from the blob centre (maximum of the
-//!    directional derivative of the interpolated image, parabolic peak; bilinear in the coarse
-//!    first pass, bicubic in the two measured passes) and a
+//!    directional derivative of the interpolated image, parabolic peak; a coarse bilinear
+//!    pass of at most 64 rays, then a measured pass whose rays are scanned bilinearly and
+//!    resampled bicubically around the peak, repeated only when it moved the ellipse by more
+//!    than a fifth of its search range) and a
 //!    gradient-weighted direct least-squares fit (Halíř–Flusser) with rejection of edge points
 //!    by their Sampson distance; then the final ellipse from image gradients without edge
 //!    points, the dual-conic fit of Ouellet & Hébert ([`ellipse::fit_dual_conic`]) over a band

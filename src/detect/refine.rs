@@ -139,6 +139,9 @@ fn fit_once(
     let mut weights = vec![1.0; n];
     let mut lambda = 1e-3;
     let (mut cost, _) = evaluate(&pix, &p, &weights, cx0, cy0, r0, kappa, false);
+    // The normal equations at `p` with the current weights, when already known: an accepted
+    // step's trial evaluation computes them, so the next iteration need not (same numbers).
+    let mut normal: Option<Normal> = None;
     for it in 0..30 {
         if it == 3 || it == 8 {
             // Huber weights from the current residuals (robust σ by the MAD).
@@ -147,16 +150,28 @@ fn fit_once(
                 .map(|&(x, y, v)| v - model_grad(&p, x, y, cx0, cy0, r0, kappa, false).0)
                 .collect();
             let mut ar: Vec<f64> = res.iter().map(|r| r.abs()).collect();
-            ar.sort_by(f64::total_cmp);
-            let s = (1.4826 * ar[ar.len() / 2]).max(1e-3);
+            let mid = ar.len() / 2;
+            let (_, &mut med, _) = ar.select_nth_unstable_by(mid, f64::total_cmp);
+            let s = (1.4826 * med).max(1e-3);
             let k = 2.5 * s;
             for (w, r) in weights.iter_mut().zip(&res) {
                 *w = if r.abs() <= k { 1.0 } else { k / r.abs() };
             }
-            cost = evaluate(&pix, &p, &weights, cx0, cy0, r0, kappa, false).0;
+            // The cost with the new weights, summed as `evaluate` does.
+            cost = 0.0;
+            for (w, r) in weights.iter().zip(&res) {
+                cost += w * r * r;
+            }
+            normal = None;
         }
-        let (_, Some((jtj, jtr))) = evaluate(&pix, &p, &weights, cx0, cy0, r0, kappa, true) else {
-            return None;
+        let (jtj, jtr) = match normal.take() {
+            Some(n) => n,
+            None => {
+                let (_, Some(n)) = evaluate(&pix, &p, &weights, cx0, cy0, r0, kappa, true) else {
+                    return None;
+                };
+                n
+            }
         };
         let mut improved = false;
         let mut step_c = 0.0;
@@ -178,11 +193,12 @@ fn fit_once(
                 lambda *= 10.0;
                 continue;
             }
-            let cn = evaluate(&pix, &pn, &weights, cx0, cy0, r0, kappa, false).0;
+            let (cn, nn) = evaluate(&pix, &pn, &weights, cx0, cy0, r0, kappa, true);
             if cn < cost {
                 step_c = (dp[0] * dp[0] + dp[1] * dp[1]).sqrt();
                 p = pn;
                 cost = cn;
+                normal = nn;
                 lambda = (lambda * 0.3).max(1e-9);
                 improved = true;
                 break;
@@ -197,8 +213,15 @@ fn fit_once(
         }
     }
     // Covariance at the solution.
-    let (_, Some((jtj, _))) = evaluate(&pix, &p, &weights, cx0, cy0, r0, kappa, true) else {
-        return None;
+    let jtj = match normal {
+        Some((jtj, _)) => jtj,
+        None => {
+            let (_, Some((jtj, _))) = evaluate(&pix, &p, &weights, cx0, cy0, r0, kappa, true)
+            else {
+                return None;
+            };
+            jtj
+        }
     };
     let sw: f64 = weights.iter().sum();
     let s2 = cost / (sw - NP as f64).max(1.0);
@@ -285,6 +308,34 @@ fn signed_distance(g: &[f64; 5], x: f64, y: f64) -> f64 {
     (q - 1.0) * q / gm
 }
 
+/// The derivatives of [`signed_distance`] with respect to `g = [cx, cy, m11, m12, m22]`:
+/// with `u = p − c`, `m = M u`, `q² = uᵀ M u`, `d = (q² − q)/|m|`,
+/// `∂d = ((2q − 1)·∂q − d·∂|m|)/|m|`. `None` at the centre (`M u ≈ 0`), where the caller
+/// differentiates numerically.
+#[inline]
+fn signed_distance_grad(g: &[f64; 5], x: f64, y: f64) -> Option<[f64; 5]> {
+    let (ux, uy) = (x - g[0], y - g[1]);
+    let mx = g[2] * ux + g[3] * uy;
+    let my = g[3] * ux + g[4] * uy;
+    let q2 = ux * mx + uy * my;
+    let gm = (mx * mx + my * my).sqrt();
+    if gm < 1e-12 || !(q2 > 0.0) {
+        return None;
+    }
+    let q = q2.sqrt();
+    let d = (q - 1.0) * q / gm;
+    let dq2 = [-2.0 * mx, -2.0 * my, ux * ux, 2.0 * ux * uy, uy * uy];
+    let dmx = [-g[2], -g[3], ux, uy, 0.0];
+    let dmy = [-g[3], -g[4], 0.0, ux, uy];
+    let mut out = [0.0; 5];
+    for k in 0..5 {
+        let dq = dq2[k] / (2.0 * q);
+        let dgm = (mx * dmx[k] + my * dmy[k]) / gm;
+        out[k] = ((2.0 * q - 1.0) * dq - d * dgm) / gm;
+    }
+    Some(out)
+}
+
 /// Curvature (1/px) of the ellipse `g` near (x, y): the curvature of the level set
 /// `uᵀ M u = q²` through the point, times q (the level sets are scaled copies).
 #[inline]
@@ -331,16 +382,22 @@ fn model_grad(
     if grad {
         let phi = (-0.5 * z * z).exp() / (2.0 * std::f64::consts::PI).sqrt();
         let di_dz = -gl * p[7] * phi;
-        // Geometry: numerical derivatives of d (cheap, exact enough).
-        let scale = [1.0, 1.0, p[2].abs(), p[2].abs(), p[4].abs()];
-        for k in 0..5 {
-            let h = 1e-6 * scale[k].max(1e-12);
-            let mut gp = g;
-            let mut gm = g;
-            gp[k] += h;
-            gm[k] -= h;
-            let dd = (signed_distance(&gp, x, y) - signed_distance(&gm, x, y)) / (2.0 * h);
-            jac[k] = di_dz * dd / s;
+        // Geometry: the analytic derivatives of d; numerical ones at the centre itself.
+        if let Some(dd) = signed_distance_grad(&g, x, y) {
+            for k in 0..5 {
+                jac[k] = di_dz * dd[k] / s;
+            }
+        } else {
+            let scale = [1.0, 1.0, p[2].abs(), p[2].abs(), p[4].abs()];
+            for k in 0..5 {
+                let h = 1e-6 * scale[k].max(1e-12);
+                let mut gp = g;
+                let mut gm = g;
+                gp[k] += h;
+                gm[k] -= h;
+                let dd = (signed_distance(&gp, x, y) - signed_distance(&gm, x, y)) / (2.0 * h);
+                jac[k] = di_dz * dd / s;
+            }
         }
         jac[5] = di_dz * (-d / (s * s) + 0.5 * kappa);
         jac[6] = gl;
@@ -373,12 +430,22 @@ fn evaluate(
         let r = v - m;
         cost += wi * r * r;
         if grad {
-            let jv = SVector::<f64, NP>::from_column_slice(&j);
-            jtj += wi * jv * jv.transpose();
-            jtr += wi * r * jv;
+            // Upper triangle only (mirrored below): half the work of the full outer product.
+            for a in 0..NP {
+                let wa = wi * j[a];
+                for b in a..NP {
+                    jtj[(a, b)] += wa * j[b];
+                }
+                jtr[a] += wi * r * j[a];
+            }
         }
     }
     if grad {
+        for a in 0..NP {
+            for b in 0..a {
+                jtj[(a, b)] = jtj[(b, a)];
+            }
+        }
         (cost, Some((jtj, jtr)))
     } else {
         (cost, None)
@@ -519,6 +586,33 @@ mod tests {
                 fit.blur_px
             );
         }
+    }
+
+    #[test]
+    fn signed_distance_gradient_matches_finite_differences() {
+        let g = [10.3, 7.9, 0.09, -0.02, 0.05];
+        for (x, y) in [
+            (14.0, 8.0),
+            (10.0, 3.0),
+            (6.5, 12.0),
+            (11.0, 8.5),
+            (20.0, 1.0),
+        ] {
+            let an = signed_distance_grad(&g, x, y).expect("not at the centre");
+            for k in 0..5 {
+                let h = 1e-5 * if k < 2 { 1.0 } else { g[k].abs() };
+                let (mut gp, mut gm) = (g, g);
+                gp[k] += h;
+                gm[k] -= h;
+                let num = (signed_distance(&gp, x, y) - signed_distance(&gm, x, y)) / (2.0 * h);
+                assert!(
+                    (an[k] - num).abs() <= 1e-6 * (1.0 + num.abs()),
+                    "({x}, {y}) parameter {k}: analytic {} vs numerical {num}",
+                    an[k]
+                );
+            }
+        }
+        assert!(signed_distance_grad(&g, g[0], g[1]).is_none());
     }
 
     #[test]
