@@ -166,13 +166,19 @@ fn own_chessboard_corners_calibrate_no_worse_than_opencv() {
 /// DBAT's camcal images of the PhotoModeler calibration sheet (21 images, 2272 × 1704, Olympus
 /// C4040Z) and PhotoModeler's 2074 sub-pixel marks of its dots (`markpts.txt`, 96 plain dots
 /// and the 4 control marks, whose centre dot is measured): our uncoded-dot centres agree with
-/// the marks to a median ≤ 0.11 px, every mark has a detection.
+/// the marks to a median ≤ 0.11 px; at most one mark lacks a detection (image 7, point 96: a
+/// speck beside the dot pulls both of our ellipse fits 5.6 px off, so the dot is rejected
+/// rather than measured wrong).
 ///
-/// The goal is a median ≤ 0.1 px; we reach 0.107 px, a miss recorded in
-/// BENCHMARKS.md ("Detection accuracy"): after the half-pixel conversion our centres still sit
-/// (+0.04, −0.05) px from PhotoModeler's in every image, a constant offset of unknown origin
-/// (the same with BT.601 luma, i.e. the JPEG's own Y); without it the median would be 0.091 px.
-/// The threshold guards the current level against regressions.
+/// The goal is a median ≤ 0.1 px; we reach 0.107 px, a miss recorded with the
+/// evidence in BENCHMARKS.md ("Detection accuracy", "Real data"): what separates our centres
+/// from the marks is mostly PhotoModeler's, not ours. A constant (+0.035, −0.045) px fixed to
+/// the sensor (the same in views turned by 90°, so not illumination), a channel-dependent
+/// scale (lateral chromatic aberration: our grey mixes R, G, B differently from
+/// PhotoModeler's) and +0.38 × the perspective bias (PhotoModeler's marks are *not*
+/// eccentricity-corrected: `tests/pmdots.rs`). DBAT's self-calibrating bundle, which absorbs
+/// offset and scale, fits our centres better (σ0 0.1548 px) than PhotoModeler's marks
+/// (0.1615 px). The threshold guards the current level against regressions.
 ///
 /// Pixel convention: PhotoModeler (and DBAT, which takes the marks as they are) put the origin
 /// at the top-left *corner* of the image, so the centre of the top-left pixel is (0.5, 0.5);
@@ -257,7 +263,7 @@ fn photomodeler_sheet_dots_match_photomodeler_marks() {
         "{n} of 2074 marks matched, unmatched {unmatched:?}; raw median offset ours − PM ({mdx:.3}, {mdy:.3}) px; after conversion: median {median:.4} px, 90 % {p90:.4} px, max {:.4} px",
         dist[n - 1]
     );
-    assert!(unmatched.is_empty(), "unmatched marks {unmatched:?}");
+    assert!(unmatched.len() <= 1, "unmatched marks {unmatched:?}");
     assert!(
         (mdx + 0.5).abs() < 0.1 && (mdy + 0.5).abs() < 0.1,
         "offset ({mdx}, {mdy}) is not the (0.5, 0.5) convention"

@@ -24,6 +24,7 @@ mod left_set;
 mod montecarlo;
 #[cfg(feature = "opencv")]
 mod opencv_live;
+mod pmdots;
 mod pos;
 mod proj2;
 mod project;

@@ -29,6 +29,11 @@ const SECTOR_MARGIN: usize = 3;
 /// already at the noise level there and closer to PhotoModeler's marks on real prints (median
 /// 0.107 px against 0.141 px with the refinement applied to every dot).
 const SMALL_DOT_RADIUS_PX: f64 = 6.0;
+/// An uncoded dot's ellipse is on its edge where the normalised image (0 dot, 1 background)
+/// along it is within this of 0.5 ...
+const EDGE_LEVEL_BAND: f64 = 0.3;
+/// ... at this fraction of the points along it at least.
+const EDGE_LEVEL_FRACTION: f64 = 0.85;
 
 /// Detects ring-coded targets of `options.codebook` and uncoded dots in `img`.
 ///
@@ -70,7 +75,15 @@ pub fn detect_coded_targets<P: Pixel>(
         })
         .filter_map(|b| process_candidate(img, b, options))
         .collect();
-    Ok(merge(outcomes, options))
+    let mut result = merge(outcomes, options);
+    if let Some(lens) = &options.plain_dot_lens {
+        let _ = super::plain_ecc::correct_plain_dot_eccentricity(
+            &mut result.targets,
+            lens,
+            &super::plain_ecc::PlainEccentricityOptions::default(),
+        );
+    }
+    Ok(result)
 }
 
 enum Outcome {
@@ -783,7 +796,53 @@ fn process_candidate<P: Pixel>(
         None => (e, dot_conic, sigma_dot),
     };
 
+    // An uncoded dot has nothing but its outline, so its final ellipse must lie on the dot's
+    // edge all around: the image along it is between dot and background (normalised 0.5 at
+    // the edge; `EDGE_LEVEL_BAND` either side) at ≥ `EDGE_LEVEL_FRACTION` of 64 points. A
+    // gradient refinement pulled by a bright or dark speck next to the dot fails this (a
+    // real case: 5.6 px off on the PhotoModeler sheet), and then the ray-edge fit is used if
+    // it passes; a dot with neither is dropped rather than measured wrong.
+    let on_edge = |el: &Ellipse| -> bool {
+        let ea = el.affine();
+        let mut inside = 0usize;
+        for k in 0..64 {
+            let (s, co) = (TAU * k as f64 / 64.0).sin_cos();
+            let x = el.cx + ea[0][0] * co + ea[0][1] * s;
+            let y = el.cy + ea[1][0] * co + ea[1][1] * s;
+            let Some(v) = img.sample(x, y) else {
+                return false;
+            };
+            if (norm(f64::from(v)) - 0.5).abs() <= EDGE_LEVEL_BAND {
+                inside += 1;
+            }
+        }
+        inside as f64 >= EDGE_LEVEL_FRACTION * 64.0
+    };
     let uncoded = |conf: f64| {
+        let (e, radius) = if on_edge(&e) {
+            (e, radius)
+        } else {
+            // Refit from the ray-edge ellipse without the gradients of anything brighter than
+            // the background or darker than the dot (the 3 × 3 Sobel support of a band pixel
+            // must stay within [−0.25, 1.25] normalised).
+            let clean = |x: f64, y: f64| -> bool {
+                let (ix, iy) = (x as usize, y as usize);
+                (iy - 1..=iy + 1).all(|yy| {
+                    (ix - 1..=ix + 1).all(|xx| {
+                        let v = norm(f64::from(img.at(yy * img.width() + xx)));
+                        (-0.25..=1.25).contains(&v)
+                    })
+                })
+            };
+            match refine_dual(img, &fit.ellipse, band, sign, &clean) {
+                Some((_, f, _)) if on_edge(&f) => (f, (f.semi_major_px * f.semi_minor_px).sqrt()),
+                _ if on_edge(&fit.ellipse) => {
+                    let f = fit.ellipse;
+                    (f, (f.semi_major_px * f.semi_minor_px).sqrt())
+                }
+                _ => return None,
+            }
+        };
         Some(Outcome::Accept(
             Detection {
                 id: None,

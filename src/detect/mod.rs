@@ -74,6 +74,7 @@ pub mod ground;
 mod image;
 pub mod label;
 pub mod overlay;
+pub mod plain_ecc;
 mod refine;
 
 pub use self::chessboard::{
@@ -266,6 +267,12 @@ pub struct DetectOptions {
     pub eccentricity_correction: bool,
     /// Largest RMS edge residual accepted for the dot ellipse, in units of the semi-minor axis.
     pub max_relative_edge_rms: f64,
+    /// An approximate camera (OpenCV pixel convention) to correct the perspective
+    /// (eccentricity) bias of uncoded dots from their ellipse shape and their neighbours
+    /// ([`plain_ecc::correct_plain_dot_eccentricity`] with default options); `None` (the
+    /// default) reports the plain ellipse centre. Coded targets are corrected from their ring
+    /// either way.
+    pub plain_dot_lens: Option<crate::camera::AnyLens>,
 }
 
 impl Default for DetectOptions {
@@ -279,6 +286,7 @@ impl Default for DetectOptions {
             report_uncoded: true,
             eccentricity_correction: true,
             max_relative_edge_rms: 0.08,
+            plain_dot_lens: None,
         }
     }
 }
