@@ -31,6 +31,7 @@ mod report;
 mod robustness;
 mod sim;
 mod system;
+mod system4;
 mod system_cli;
 mod targets;
 mod xcheck_calib;

@@ -289,6 +289,13 @@ pub struct CalibrationOutput {
     /// Observations rejected by data snooping ([`CalibrationOptions::data_snooping`]), in
     /// rejection order; empty without snooping.
     pub rejected: Vec<RejectedObservation>,
+    /// Observations that could not be evaluated at the initial parameters (image name, point
+    /// label): a point behind the camera or outside the lens model's domain with the initial
+    /// pose, or an unknown point first intersected on the wrong side of its cameras. They were
+    /// left out of a first adjustment, their unknown points re-intersected from its poses, and
+    /// then admitted to the adjustment proper like every other observation; empty when every
+    /// observation could be evaluated at the start.
+    pub deferred_observations: Vec<(String, u64)>,
     /// The bundle's solver summary.
     pub summary: Summary,
     /// Covariance of the intrinsics and poses (not serialised: its size grows with the
@@ -370,9 +377,14 @@ fn same_family(lens: &AnyLens, family: &ModelFamily) -> bool {
     }
 }
 
-/// The plane frame of coplanar points: `(origin, E)` with columns e1, e2 in the plane and e3
-/// its normal, or `None` when the points are not coplanar (relative thickness > 1e-6).
-fn plane_frame(points: &[Vector3<f64>]) -> Option<(Vector3<f64>, Matrix3<f64>)> {
+/// The least-squares plane of points: `(origin, E, thickness)` with the centroid as origin,
+/// columns e1, e2 of `E` in the plane (e1 along the largest extent) and e3 its normal, and the
+/// relative thickness `sqrt(λ_min / λ_max)` of the scatter matrix (0 for coplanar points);
+/// `None` for fewer than 3 points or collinear ones.
+fn best_fit_plane(points: &[Vector3<f64>]) -> Option<(Vector3<f64>, Matrix3<f64>, f64)> {
+    if points.len() < 3 {
+        return None;
+    }
     let n = points.len() as f64;
     let c = points.iter().fold(Vector3::zeros(), |a, p| a + p / n);
     let mut s = Matrix3::zeros();
@@ -383,14 +395,22 @@ fn plane_frame(points: &[Vector3<f64>]) -> Option<(Vector3<f64>, Matrix3<f64>)> 
     let eig = s.symmetric_eigen();
     let mut order = [0usize, 1, 2];
     order.sort_by(|&a, &b| eig.eigenvalues[b].total_cmp(&eig.eigenvalues[a]));
-    let (l0, l2) = (eig.eigenvalues[order[0]], eig.eigenvalues[order[2]]);
-    if l2.max(0.0).sqrt() > 1e-6 * l0.max(0.0).sqrt() {
+    let l: [f64; 3] = std::array::from_fn(|k| eig.eigenvalues[order[k]].max(0.0).sqrt());
+    if l[0].is_nan() || l[0] <= 0.0 || l[1] <= 1e-9 * l[0] {
         return None;
     }
     let e1: Vector3<f64> = eig.eigenvectors.column(order[0]).into_owned();
     let e2: Vector3<f64> = eig.eigenvectors.column(order[1]).into_owned();
     let e3 = e1.cross(&e2);
-    Some((c, Matrix3::from_columns(&[e1, e2, e3])))
+    Some((c, Matrix3::from_columns(&[e1, e2, e3]), l[2] / l[0]))
+}
+
+/// The plane frame of coplanar points: `(origin, E)` with columns e1, e2 in the plane and e3
+/// its normal, or `None` when the points are not coplanar (relative thickness > 1e-6).
+fn plane_frame(points: &[Vector3<f64>]) -> Option<(Vector3<f64>, Matrix3<f64>)> {
+    best_fit_plane(points)
+        .filter(|(_, _, thick)| *thick <= 1e-6)
+        .map(|(c, e, _)| (c, e))
 }
 
 struct Prepared {
@@ -690,7 +710,14 @@ fn resect_known(
         })?;
         norm.push(n);
     }
-    let (r, t) = if let Some((c, e)) = plane {
+    // Closed-form starts: the homography in the points' plane when they are coplanar;
+    // otherwise the DLT and, when the points are close to a plane (a ground control field, a
+    // flat cage face), the homography in their best-fit plane as well. The DLT of few,
+    // nearly coplanar points is ill-conditioned: its pose can be far off (even behind the
+    // camera) and the LM may need hundreds of iterations from it or stop in a wrong
+    // minimum; the planar approximation is then a good start. Each start is refined by LM
+    // on the pose and the one with the lowest cost is kept.
+    let plane_start = |c: &Vector3<f64>, e: &Matrix3<f64>| -> Result<_, CalibError> {
         let src: Vec<Point2<f64>> = known
             .iter()
             .map(|(x, _)| {
@@ -701,16 +728,74 @@ fn resect_known(
         let hm = homography(&src, &norm)?;
         let (rp, tp) = pose_from_homography(&hm)?;
         let r = rp * e.transpose();
-        (r, tp - r * c)
+        Ok((r, tp - r * c))
+    };
+    let mut starts: Vec<Result<RotTrans, CalibError>> = Vec::new();
+    if let Some((c, e)) = plane {
+        starts.push(plane_start(c, e));
     } else {
         let wp: Vec<Vector3<f64>> = known.iter().map(|(x, _)| *x).collect();
-        let p = dlt(&wp, &norm)?;
-        let (_, r, t) = decompose_projection(&p)?;
-        (r, t)
-    };
-    let rv = angle_axis_from_rotation(&r);
-    let mut pose = [rv.x, rv.y, rv.z, t.x, t.y, t.z];
-    // Resection: LM on the pose alone.
+        starts.push(
+            dlt(&wp, &norm)
+                .and_then(|p| decompose_projection(&p))
+                .map(|(_, r, t)| (r, t)),
+        );
+        if let Some((c, e, thick)) = best_fit_plane(&wp) {
+            if thick < NEAR_PLANAR_THICKNESS {
+                starts.push(plane_start(&c, &e));
+            }
+        }
+    }
+    let mut best: Option<([f64; 6], Option<Summary>, f64)> = None;
+    let mut first_error = None;
+    for start in starts {
+        let (r, t) = match start {
+            Ok(rt) => rt,
+            Err(e) => {
+                first_error.get_or_insert(e);
+                continue;
+            }
+        };
+        let rv = angle_axis_from_rotation(&r);
+        let pose0 = [rv.x, rv.y, rv.z, t.x, t.y, t.z];
+        let (pose, summary) = match refine_pose(lens, known, pose0, opts) {
+            Ok(v) => v,
+            Err(e) => {
+                first_error.get_or_insert(e);
+                continue;
+            }
+        };
+        // A start whose points cannot be projected ranks last (but is still a usable start
+        // when nothing better exists).
+        let cost = summary.as_ref().map_or(f64::INFINITY, |s| s.final_cost);
+        if best.as_ref().is_none_or(|b| cost < b.2) {
+            best = Some((pose, summary, cost));
+        }
+    }
+    match (best, first_error) {
+        (Some((pose, summary, _)), _) => Ok((pose, summary)),
+        (None, Some(e)) => Err(e),
+        (None, None) => Err(CalibError::Initialisation {
+            reason: format!("image {image} ({name}): no closed-form pose"),
+        }),
+    }
+}
+
+/// A rotation `cam_from_world` and its translation.
+type RotTrans = (Matrix3<f64>, Vector3<f64>);
+
+/// Relative thickness (√(λ_min/λ_max) of the points' scatter) below which a non-planar
+/// resection also starts from the homography in the points' best-fit plane.
+const NEAR_PLANAR_THICKNESS: f64 = 0.1;
+
+/// LM on the pose alone (the lens fixed) from `pose`: the refined pose and the summary, or
+/// the start and `None` when a point cannot be projected at the start.
+fn refine_pose(
+    lens: &AnyLens,
+    known: &[(Vector3<f64>, Observation)],
+    mut pose: [f64; 6],
+    opts: &SolverOptions,
+) -> Result<([f64; 6], Option<Summary>), CalibError> {
     let mut pr = Problem::new();
     let ib = pr.add_block(lens.params());
     pr.set_constant(ib, true)?;
@@ -735,6 +820,151 @@ fn resect_known(
         Err(AdjustError::InitialEvaluation { .. }) => Ok((pose, None)),
         Err(e) => Err(e.into()),
     }
+}
+
+/// What [`admit_deferred`] needs of the bundle being built.
+struct DeferContext<'a> {
+    input: &'a CalibrationInput,
+    /// Residual → (image index, or `None` for a control-point prior; point label).
+    observation_of: &'a HashMap<ResidualId, (Option<usize>, u64)>,
+    /// Adjustable (weighted or unknown) object points → their blocks.
+    point_blocks: &'a BTreeMap<u64, BlockId>,
+    pose_blocks: &'a [BlockId],
+    lens_block: BlockId,
+    lens: &'a AnyLens,
+    solver: &'a SolverOptions,
+}
+
+/// Makes every observation of the bundle evaluable before the adjustment proper starts.
+///
+/// Observations whose residual cannot be evaluated at the initial parameters (the point
+/// behind the camera or outside the lens model's domain: a poor closed-form pose, an unknown
+/// point intersected on the wrong side of its cameras from one such pose) are deferred: a
+/// first adjustment runs without them, and without every observation of the adjustable
+/// points they touch (those points, and poses left with fewer than 3 observations, are held).
+/// Then the unknown points among them are intersected anew from the adjusted poses and lens,
+/// the held blocks are released and all observations are active again, so the adjustment
+/// proper (and its statistics) uses every observation. Returns the deferred observations
+/// (image name, label), in image order; empty (and nothing done) when all can be evaluated.
+///
+/// # Errors
+/// [`CalibError::Initialisation`] when an observation still cannot be evaluated after the
+/// first adjustment (named by image and point), or the first adjustment fails.
+fn admit_deferred(
+    pr: &mut Problem,
+    cx: DeferContext<'_>,
+) -> Result<Vec<(String, u64)>, CalibError> {
+    let mut bad: Vec<(ResidualId, usize, u64)> = cx
+        .observation_of
+        .iter()
+        .filter_map(|(&r, &(img, label))| Some((r, img?, label)))
+        .filter(|(r, _, _)| pr.whitened_residual(*r).is_none())
+        .collect();
+    if bad.is_empty() {
+        return Ok(Vec::new());
+    }
+    bad.sort_by_key(|(r, _, _)| r.index());
+    let held_points: BTreeMap<u64, BlockId> = bad
+        .iter()
+        .filter_map(|(_, _, l)| cx.point_blocks.get(l).map(|b| (*l, *b)))
+        .collect();
+    // The residuals left out of the first adjustment.
+    let mut out_first: Vec<ResidualId> = bad.iter().map(|(r, _, _)| *r).collect();
+    for (&r, &(img, label)) in cx.observation_of {
+        if img.is_some() && held_points.contains_key(&label) && !out_first.contains(&r) {
+            out_first.push(r);
+        }
+    }
+    out_first.sort_by_key(|r| r.index());
+    for &r in &out_first {
+        pr.set_residual_active(r, false)?;
+    }
+    let mut active_per_image = vec![0usize; cx.pose_blocks.len()];
+    for (&r, &(img, _)) in cx.observation_of {
+        if let Some(i) = img {
+            if pr.is_residual_active(r) {
+                active_per_image[i] += 1;
+            }
+        }
+    }
+    let mut held: Vec<BlockId> = held_points.values().copied().collect();
+    for (i, &n) in active_per_image.iter().enumerate() {
+        if n < 3 {
+            held.push(cx.pose_blocks[i]);
+        }
+    }
+    let was_constant: Vec<bool> = held
+        .iter()
+        .map(|&b| pr.is_constant(b))
+        .collect::<Result<_, _>>()?;
+    for &b in &held {
+        pr.set_constant(b, true)?;
+    }
+    solve(pr, cx.solver).map_err(|e| CalibError::Initialisation {
+        reason: format!(
+            "the adjustment without the {} observation(s) that cannot be evaluated at the start failed: {e}",
+            bad.len()
+        ),
+    })?;
+    // Intersect the held unknown points anew with the adjusted poses and lens.
+    let mut lens = cx.lens.clone();
+    lens.set_params(pr.values(cx.lens_block)?)?;
+    for (&label, &b) in &held_points {
+        let unknown = cx
+            .input
+            .object_points
+            .iter()
+            .any(|p| p.label == label && p.status == PointStatus::Unknown);
+        if !unknown {
+            continue;
+        }
+        let mut views: Vec<View> = Vec::new();
+        for (i, im) in cx.input.images.iter().enumerate() {
+            let Some(o) = im.observations.iter().find(|o| o.label == label) else {
+                continue;
+            };
+            let Ok(n) = lens.unproject(&Point2::new(o.x_px, o.y_px)) else {
+                continue;
+            };
+            let v = pr.values(cx.pose_blocks[i])?;
+            views.push((
+                rotation_from_angle_axis(&Vector3::new(v[0], v[1], v[2])),
+                Vector3::new(v[3], v[4], v[5]),
+                n,
+            ));
+        }
+        if let Some(x) = triangulate(&views) {
+            pr.set_values(b, &[x.x, x.y, x.z])?;
+        }
+    }
+    for (&b, &c) in held.iter().zip(&was_constant) {
+        pr.set_constant(b, c)?;
+    }
+    for &r in &out_first {
+        pr.set_residual_active(r, true)?;
+    }
+    let mut all: Vec<(ResidualId, usize, u64)> = cx
+        .observation_of
+        .iter()
+        .filter_map(|(&r, &(img, label))| Some((r, img?, label)))
+        .collect();
+    all.sort_by_key(|(r, _, _)| r.index());
+    for (r, i, label) in all {
+        {
+            if pr.whitened_residual(r).is_none() {
+                return Err(CalibError::Initialisation {
+                    reason: format!(
+                        "image {i} ({}): point {label} cannot be projected even after a first adjustment without the observations that could not be evaluated at the start (a point behind the camera or outside the lens model's domain)",
+                        cx.input.images[i].name
+                    ),
+                });
+            }
+        }
+    }
+    Ok(bad
+        .iter()
+        .map(|&(_, i, l)| (cx.input.images[i].name.clone(), l))
+        .collect())
 }
 
 /// The result of [`resect`]: the pose of one image.
@@ -1099,6 +1329,18 @@ pub fn calibrate(input: &CalibrationInput) -> Result<CalibrationOutput, CalibErr
             observation_of.insert(rid, (Some(i), o.label));
         }
     }
+    let deferred_observations = admit_deferred(
+        &mut pr,
+        DeferContext {
+            input,
+            observation_of: &observation_of,
+            point_blocks: &point_blocks,
+            pose_blocks: &pbs,
+            lens_block: ib,
+            lens: &lens,
+            solver: &opts.solver,
+        },
+    )?;
     let (sol, rejections) = match opts.data_snooping {
         None => (solve(&mut pr, &opts.solver)?, Vec::new()),
         Some(critical_value) => {
@@ -1361,7 +1603,124 @@ pub fn calibrate(input: &CalibrationInput) -> Result<CalibrationOutput, CalibErr
         per_image_rms_px,
         residuals,
         rejected,
+        deferred_observations,
         summary: sol.summary,
         covariance,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A start pose turned 50° from the truth puts two columns of the control points behind
+    /// the camera: `admit_deferred` adjusts without them, after which every observation can
+    /// be evaluated and is active again, and the adjustment proper reaches the true pose
+    /// (reference: the noise-free synthetic truth, the identity pose).
+    #[test]
+    fn observations_behind_the_start_pose_are_deferred_then_admitted() {
+        let lens = AnyLens::Pinhole(Pinhole::new(1000.0, 1000.0, 640.0, 480.0).unwrap());
+        let pts: Vec<Vector3<f64>> = (0..30)
+            .map(|k| {
+                let (i, j) = (k % 6, k / 6);
+                Vector3::new(
+                    -10.0 + 4.0 * i as f64,
+                    -4.0 + 2.0 * j as f64,
+                    9.0 + (k % 3) as f64,
+                )
+            })
+            .collect();
+        let object_points: Vec<ObjectPoint> = pts
+            .iter()
+            .enumerate()
+            .map(|(k, p)| ObjectPoint {
+                label: k as u64,
+                xyz: [p.x, p.y, p.z],
+                status: PointStatus::Fixed,
+            })
+            .collect();
+        let observations: Vec<Observation> = pts
+            .iter()
+            .enumerate()
+            .map(|(k, p)| {
+                let q = lens.project(p).unwrap();
+                Observation {
+                    label: k as u64,
+                    x_px: q.x,
+                    y_px: q.y,
+                    sigma_px: 0.1,
+                }
+            })
+            .collect();
+        let input = CalibrationInput {
+            model: ModelFamily::Pinhole,
+            width_px: 1280,
+            height_px: 960,
+            images: vec![ImageObservations {
+                name: "tilted".into(),
+                observations: observations.clone(),
+            }],
+            object_points,
+            options: CalibrationOptions::default(),
+        };
+        let mut pr = Problem::new();
+        let ib = pr.add_block(lens.params());
+        pr.set_constant(ib, true).unwrap();
+        let rv = angle_axis_from_rotation(&crate::geom::rot_y(50f64.to_radians()));
+        let pb = pr.add_block(vec![rv.x, rv.y, rv.z, 0.0, 0.0, 0.0]);
+        let mut observation_of = HashMap::new();
+        for (o, p) in observations.iter().zip(&pts) {
+            let r = pr
+                .add_residual(
+                    Reprojection::new(lens.clone(), [o.x_px, o.y_px], Some(*p)),
+                    &[ib, pb],
+                    Sigma::Uniform(o.sigma_px),
+                    None,
+                )
+                .unwrap();
+            observation_of.insert(r, (Some(0usize), o.label));
+        }
+        let behind = observation_of
+            .keys()
+            .filter(|r| pr.whitened_residual(**r).is_none())
+            .count();
+        assert!(behind >= 5, "{behind} observations behind the start pose");
+        let point_blocks = BTreeMap::new();
+        let deferred = admit_deferred(
+            &mut pr,
+            DeferContext {
+                input: &input,
+                observation_of: &observation_of,
+                point_blocks: &point_blocks,
+                pose_blocks: &[pb],
+                lens_block: ib,
+                lens: &lens,
+                solver: &SolverOptions::default(),
+            },
+        )
+        .unwrap();
+        assert_eq!(deferred.len(), behind);
+        assert!(deferred.iter().all(|(n, _)| n == "tilted"));
+        assert!(observation_of
+            .keys()
+            .all(|r| pr.is_residual_active(*r) && pr.whitened_residual(*r).is_some()));
+        solve(&mut pr, &SolverOptions::default()).unwrap();
+        let v = pr.values(pb).unwrap();
+        assert!(v.iter().all(|x| x.abs() < 1e-7), "pose {v:?}");
+        // Nothing to defer: nothing done.
+        let again = admit_deferred(
+            &mut pr,
+            DeferContext {
+                input: &input,
+                observation_of: &observation_of,
+                point_blocks: &point_blocks,
+                pose_blocks: &[pb],
+                lens_block: ib,
+                lens: &lens,
+                solver: &SolverOptions::default(),
+            },
+        )
+        .unwrap();
+        assert!(again.is_empty());
+    }
 }
