@@ -356,8 +356,9 @@ fn time_correlated_and_cross_covariance_prediction_match_explicit_draws() {
 /// An airborne project, where the vehicle moves at 60 m/s, adjusted with its calibrated mount
 /// and lens held: exposure times 1 s late (the POS read 1 s after each true exposure) fail
 /// the χ² test and leave systematic POS position residuals that follow the velocity; the
-/// warning says they follow the velocity and gives the implied offset (negative: the true
-/// exposures are before the stamps), and estimating the latency recovers −1 s. The correct
+/// warning gives the offset that re-adjusting with a free latency finds (negative: the true
+/// exposures are before the stamps), −1 s within 0.01 s, and estimating the latency
+/// recovers −1 s. The correct
 /// times pass unflagged. (With the boresight free and one flying height, a tilt of
 /// Θy absorbs most of a 60 m along-track shift: the fault is then still flagged by σ0 and the
 /// residuals, but the offset cannot be read from them.)
@@ -434,11 +435,17 @@ fn one_second_exposure_time_offset_is_flagged_by_the_residuals() {
         .and_then(|t| t.split(' ').next())
         .and_then(|t| t.parse().ok())
         .unwrap_or_else(|| panic!("no implied offset in {pos}"));
-    // The residual regression sees only the part of the shift the POS weighting did not
-    // absorb (the epochs move partly towards the POS, more so with a time-correlated
-    // weighting): a lower bound in size, with the right sign.
-    assert!(dt < -0.5 && dt > -1.1, "implied offset {dt} s: {pos}");
-    assert!(pos.contains("follow the velocity"), "{pos}");
+    // The warning's offset is the latency estimated by repeating the adjustment with it
+    // free (a regression of the residuals on the velocity gave −0.7 s: the epochs the
+    // control does not hold follow the shifted POS). Simulator truth: −1 s.
+    assert!((dt + 1.0).abs() < 0.01, "implied offset {dt} s: {pos}");
+    assert!(pos.contains("latency explains it"), "{pos}");
+    let check = bad.time_offset_check.unwrap();
+    assert!(
+        check.explains && (check.latency_s - dt).abs() < 5e-4,
+        "{check:?}"
+    );
+    assert!(good.time_offset_check.is_none());
     // Estimating the latency, as the warning's diagnosis suggests, recovers the offset.
     let lat_opts = boresight::system::SystemOptions {
         latency_free: true,

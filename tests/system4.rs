@@ -110,3 +110,79 @@ fn method_1_starts_on_airborne_seed_28() {
         );
     }
 }
+
+/// Issue #6, weak point 2: the whole airborne calibration (both flying heights, boresight,
+/// lever arm and lens free, as in the Monte-Carlo benchmark) with exposure stamps 1 s late
+/// (the POS read 1 s after each true exposure). At the flight's constant 60 m/s the shift is
+/// 60 m along body x in every image, which the free lever arm takes up exactly: σ0 passes
+/// and the residuals look clean, but lever x comes out 60 m long. That is flagged, and the
+/// adjustment repeated with the lever arm held at its initial value and a free latency finds
+/// the simulator's −1 s within 0.02 s.
+#[test]
+fn one_second_offset_is_estimated_with_the_mount_free() {
+    use boresight::geom::Geodetic;
+    use boresight::sim::{build_scenario, ScenarioConfig};
+    use boresight::system::integrated;
+    let seed = 11;
+    let sc = mc::seed_campaign(&airborne(), seed);
+    let c = &sc.campaign;
+    let mut cfg = ScenarioConfig::airborne(mc::lens(), 3000, 2000);
+    cfg.seed = seed;
+    let s = build_scenario(cfg).unwrap();
+    let (sbet, _) = boresight::sim::dataset::pos_records(&s);
+    let mut late = sc.calib_images.clone();
+    for img in &mut late {
+        let k = sbet.partition_point(|r| r.time_s < img.pos.time_s + 1.0 - 1e-6);
+        let r = &sbet[k];
+        assert!((r.time_s - img.pos.time_s - 1.0).abs() < 1e-6);
+        img.pos.geodetic = Geodetic::new(r.lat_rad, r.lon_rad, r.height_m);
+        img.pos.roll_rad = r.roll_rad;
+        img.pos.pitch_rad = r.pitch_rad;
+        img.pos.heading_rad = r.true_heading_rad();
+        img.pos.velocity_enu_m_s = r.velocity_enu_m_s();
+    }
+    let opts = mc::options(c);
+    let bad = integrated(
+        &c.frame,
+        std::slice::from_ref(&c.camera),
+        &late,
+        &c.points,
+        &opts,
+    )
+    .unwrap();
+    // The free lever arm takes the offset up: x = true − speed × 1 s, and σ0 passes.
+    let speed: f64 = late
+        .iter()
+        .map(|i| i.pos.velocity_enu_m_s.norm())
+        .sum::<f64>()
+        / late.len() as f64;
+    let err = mc::mount_errors(c, &bad.calibrations[0]);
+    assert!(bad.sigma0 < 1.5, "σ0 {}", bad.sigma0);
+    assert!(
+        (err[3] + speed).abs() < 0.02 * speed,
+        "lever x error {}",
+        err[3]
+    );
+    assert!(
+        bad.warnings.iter().any(|w| w.contains("implausibly long")),
+        "{:?}",
+        bad.warnings
+    );
+    let check = bad.time_offset_check.unwrap();
+    assert!(
+        check.explains && (check.latency_s + 1.0).abs() < 0.02,
+        "{check:?}"
+    );
+    let w = bad
+        .warnings
+        .iter()
+        .find(|w| w.starts_with("with the lever arm held"))
+        .unwrap();
+    let dt: f64 = w
+        .split("offset of about ")
+        .nth(1)
+        .and_then(|t| t.split(' ').next())
+        .and_then(|t| t.parse().ok())
+        .unwrap_or_else(|| panic!("no offset in {w}"));
+    assert!((dt + 1.0).abs() < 0.02, "{w}");
+}

@@ -103,6 +103,9 @@ pub struct IntegratedResult {
     pub strip_offsets: Vec<(String, [f64; 3], [f64; 3])>,
     /// Estimated latency and σ, s, when estimated.
     pub latency_s: Option<(f64, f64)>,
+    /// When the POS position residuals were systematic and the latency was not estimated:
+    /// the adjustment repeated with the latency free (see [`integrated`]); `None` otherwise.
+    pub time_offset_check: Option<TimeOffsetCheck>,
     /// Epochs in time order.
     pub epochs: Vec<EpochResult>,
     /// Images, in input order.
@@ -324,7 +327,137 @@ const MOUNT_NAMES: [&str; 6] = [
 /// [`SystemError::Degenerate`] when the geometry cannot determine the free parameters (e.g.
 /// strip offsets without control, a latency with a vehicle at rest);
 /// [`SystemError::Adjust`] for solver failures.
+///
+/// # The exposure-time offset check
+/// When the latency is not estimated and either the POS position residuals are systematic
+/// (see [`IntegratedResult::warnings`]) or a free lever arm comes out implausibly long
+/// (over 5 m, and over 1 m from its initial value: at constant speed an exposure-time offset
+/// `dt` shifts every camera by `v·dt` along the body x axis, which a free lever arm takes up
+/// exactly, leaving clean residuals), the adjustment is repeated once with the latency free
+/// (and such a lever arm held at its initial value), and its estimate, σ and σ0 are reported
+/// in [`IntegratedResult::time_offset_check`] and in a warning. The residuals themselves understate an offset: the epochs of images that the
+/// control does not hold follow the shifted POS (the more so with a time-correlated POS
+/// weighting, where a shift that is constant along a strip is cheap), so a regression of the
+/// residuals on the velocity sees only part of it (−0.7 s for a true −1 s on the airborne
+/// test flight); the latency, one unknown common to all epochs, does not have that bias.
 pub fn integrated(
+    frame: &LocalTangentFrame,
+    cameras: &[SystemCamera],
+    images: &[SystemImage],
+    points: &[SurveyedPoint],
+    options: &SystemOptions,
+) -> Result<IntegratedResult, SystemError> {
+    let mut r = integrated_once(frame, cameras, images, points, options)?;
+    if options.latency_free {
+        return Ok(r);
+    }
+    let position_fault = r
+        .warnings
+        .iter()
+        .position(|w| w.starts_with(POSITION_FAULT_PREFIX));
+    // A free lever arm absorbs an exposure-time offset at constant speed exactly (the shift
+    // v·dt is constant in body axes: along x for a vehicle moving forward): the residuals
+    // then look clean, but the lever arm comes out implausibly long.
+    let long_levers: Vec<usize> = cameras
+        .iter()
+        .zip(&r.calibrations)
+        .enumerate()
+        .filter(|(_, (c, cal))| {
+            c.free_lever_arm.iter().any(|&f| f)
+                && cal.lever_arm_body_m.norm() > LEVER_ARM_IMPLAUSIBLE_M
+                && (cal.lever_arm_body_m - c.lever_arm_body_m).norm() > LEVER_ARM_MOVE_M
+        })
+        .map(|(k, _)| k)
+        .collect();
+    for &k in &long_levers {
+        let (cam, cal) = (&cameras[k], &r.calibrations[k]);
+        let a = cal.lever_arm_body_m;
+        let d = a - cam.lever_arm_body_m;
+        r.warnings.push(format!(
+            "camera {}: the estimated lever arm ({:.3}, {:.3}, {:.3}) m is {:.3} m from its initial value and implausibly long: an exposure-time offset at constant speed shifts the camera by speed × offset along the track, which a free lever arm takes up (along body x for a vehicle moving forward); the adjustment with this lever arm held at its initial value and the latency free is reported below",
+            cam.id, a.x, a.y, a.z, d.norm()
+        ));
+    }
+    if position_fault.is_some() || !long_levers.is_empty() {
+        let mut held = cameras.to_vec();
+        for &k in &long_levers {
+            held[k].free_lever_arm = [false; 3];
+        }
+        let o = SystemOptions {
+            latency_free: true,
+            ..options.clone()
+        };
+        // A latency that cannot be estimated (a vehicle at rest) leaves the warning as it is.
+        if let Ok(with) = integrated_once(frame, &held, images, points, &o) {
+            if let Some((dt, sigma)) = with.latency_s {
+                let check = TimeOffsetCheck {
+                    latency_s: dt,
+                    sigma_s: sigma,
+                    sigma0_without: r.sigma0,
+                    sigma0_with: with.sigma0,
+                    explains: dt.abs() > 3.0 * sigma
+                        && (with.sigma0 < 0.5 * r.sigma0 || !long_levers.is_empty()),
+                };
+                let text = if check.explains {
+                    format!(
+                        "; estimating an exposure-time latency explains it (σ0 {:.3} without, {:.3} with it): an exposure-time offset of about {dt:+.3} s ± {sigma:.3} s (true exposure = stamp {dt:+.3} s); estimate it (`time_latency_free = true` in the project's `[adjustment]`) or correct the event times",
+                        check.sigma0_without, check.sigma0_with
+                    )
+                } else {
+                    format!(
+                        "; an exposure-time latency does not explain it (estimated {dt:+.3} ± {sigma:.3} s, σ0 {:.3} without, {:.3} with it)",
+                        check.sigma0_without, check.sigma0_with
+                    )
+                };
+                match position_fault {
+                    Some(k) => {
+                        let w = &mut r.warnings[k];
+                        if let Some(cut) = w.find(REGRESSION_MARK) {
+                            w.truncate(cut);
+                        }
+                        w.push_str(&text);
+                    }
+                    None => r.warnings.push(format!(
+                        "with the lever arm held at its initial value{}",
+                        text.replacen(';', ":", 1)
+                    )),
+                }
+                r.time_offset_check = Some(check);
+            }
+        }
+    }
+    Ok(r)
+}
+
+/// A lever arm longer than this (m) is implausible for a camera on the IMU's platform.
+const LEVER_ARM_IMPLAUSIBLE_M: f64 = 5.0;
+/// … when it also moved more than this (m) from its initial (measured) value.
+const LEVER_ARM_MOVE_M: f64 = 1.0;
+
+/// The start of the warning on systematic POS position residuals.
+const POSITION_FAULT_PREFIX: &str = "the POS position residuals are systematic";
+/// Where that warning's residual-regression estimate of a time offset starts.
+const REGRESSION_MARK: &str = "; they follow the velocity";
+
+/// The exposure-time offset check of [`integrated`]: the adjustment repeated with the
+/// latency free after systematic POS position residuals.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct TimeOffsetCheck {
+    /// The estimated latency, s (the true exposures are at `time_s + latency_s`).
+    pub latency_s: f64,
+    /// Its a-posteriori σ, s.
+    pub sigma_s: f64,
+    /// σ0 of the adjustment without the latency (the reported one).
+    pub sigma0_without: f64,
+    /// σ0 with the latency estimated.
+    pub sigma0_with: f64,
+    /// Whether the latency explains the fault: it is significant (above 3 σ) and σ0 drops
+    /// below half, or it was estimated with an implausibly long lever arm held.
+    pub explains: bool,
+}
+
+/// One adjustment of [`integrated`] (without the exposure-time offset check).
+fn integrated_once(
     frame: &LocalTangentFrame,
     cameras: &[SystemCamera],
     images: &[SystemImage],
@@ -1129,6 +1262,7 @@ pub fn integrated(
         warnings,
         strip_offsets,
         latency_s,
+        time_offset_check: None,
         epochs,
         images: out_images,
         points: out_points,
@@ -1250,7 +1384,7 @@ fn fault_warnings(
             let explained = dt * dt * den / rr;
             (explained > 0.5).then(|| {
                 format!(
-                    "; they follow the velocity ({:.0} % explained): an exposure-time offset of about {dt:+.3} s",
+                    "; they follow the velocity ({:.0} % explained): an exposure-time offset of at least about {dt:+.3} s",
                     100.0 * explained
                 )
             })

@@ -36,7 +36,9 @@ pub mod run;
 pub mod simulated;
 mod twostep;
 
-pub use integrated::{integrated, EpochResult, ImageResult, IntegratedResult, PointResult};
+pub use integrated::{
+    integrated, EpochResult, ImageResult, IntegratedResult, PointResult, TimeOffsetCheck,
+};
 pub use twostep::{two_step, TwoStepImage, TwoStepResult};
 
 use nalgebra::{Matrix3, Vector3};
