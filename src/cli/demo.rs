@@ -24,7 +24,7 @@ use boresight::sim::dataset::camera_files;
 use boresight::sim::{
     build_scenario, write_dataset, ImageFormat, Scenario, ScenarioConfig, WriteOptions,
 };
-use boresight::system::run::{georeference, MethodResult};
+use boresight::system::run::{georeference, georeference_with, MethodResult};
 use boresight::system::simulated::{simulated_campaign, Campaign, CampaignOptions};
 use boresight::system::{integrated, two_step, SystemImage, SystemOptions};
 
@@ -369,13 +369,24 @@ pub fn run(a: DemoArgs, quiet: bool) -> anyhow::Result<ExitCode> {
             v[0].effective_images
         );
     }
-    for (name, c) in [("Method 2", &c2), ("Method 1", &c1)] {
-        let (_, tables) = georeference(
+    // As `boresight calibrate` does: the POS errors time-correlated with the project's τ, and
+    // Method 2's cross-covariance with the POS errors of these same images.
+    let m2_result = match &m2 {
+        MethodResult::Integrated(r) => Some(r.as_ref()),
+        MethodResult::TwoStep(_) => None,
+    };
+    let correlated = GeorefOptions {
+        pos_correlation_time_s: prepared.options.pos_correlation_time_s,
+        ..GeorefOptions::default()
+    };
+    for (name, c, r) in [("Method 2", &c2, m2_result), ("Method 1", &c1, None)] {
+        let (_, tables) = georeference_with(
             &prepared.frame,
             c,
             &prepared.images,
             &prepared.points,
-            &GeorefOptions::default(),
+            &correlated,
+            r,
         )?;
         println!("\nDirect georeferencing with {name}'s calibration (no control; estimated − surveyed, m):");
         print_tables(&tables, 2, 4);
@@ -503,7 +514,10 @@ fn airborne(a: &DemoArgs, quiet: bool, t0: std::time::Instant) -> anyhow::Result
             std::slice::from_ref(cal),
             &day2,
             &c.points,
-            &GeorefOptions::default(),
+            &GeorefOptions {
+                pos_correlation_time_s: c.pos_correlation_time_s,
+                ..GeorefOptions::default()
+            },
         )?;
         println!("\nDay 2 directly georeferenced with day-1 {name} parameters (estimated − surveyed, m):");
         print_tables(&tables, 0, 3);
@@ -541,7 +555,10 @@ fn terrestrial_to_air(a: &DemoArgs, cal: &SystemCalibration, quiet: bool) -> any
         std::slice::from_ref(&air),
         &c.images,
         &c.points,
-        &GeorefOptions::default(),
+        &GeorefOptions {
+            pos_correlation_time_s: c.pos_correlation_time_s,
+            ..GeorefOptions::default()
+        },
     )?;
     println!("\nTerrestrial calibration applied to the flight (the seed's Tables 5 and 6; estimated − surveyed, m):");
     print_tables(&tables, 2, 3);
