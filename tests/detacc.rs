@@ -73,11 +73,7 @@ fn simulator_subset_recall_ids_and_centres() {
     }
     assert!(r.total >= 120, "population {}", r.total);
     assert!(r.percent() >= 98.0, "recall {:.2} %", r.percent());
-    let hidden = bad.iter().filter(|b| b.occluded).count();
-    assert!(
-        bad.iter().all(|b| b.occluded) && hidden <= 2,
-        "bad ids: {bad:?}"
-    );
+    assert!(bad.is_empty(), "bad ids: {bad:?}");
     assert!(n >= 50 && rms <= 0.03, "centre RMS {rms} over {n}");
 }
 

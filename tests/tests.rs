@@ -33,6 +33,7 @@ mod sim;
 mod system;
 mod system_cli;
 mod targets;
+mod wrongid;
 mod xcheck_calib;
 mod xcheck_data;
 mod xcheck_e2e;

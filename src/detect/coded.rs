@@ -70,7 +70,7 @@ pub fn detect_coded_targets<P: Pixel>(
         })
         .filter_map(|b| process_candidate(img, b, options))
         .collect();
-    Ok(merge(outcomes, options))
+    Ok(reject_overlapping_rings(merge(outcomes, options), options))
 }
 
 enum Outcome {
@@ -127,6 +127,73 @@ fn merge(outcomes: Vec<Outcome>, options: &DetectOptions) -> DetectionResult {
     targets.sort_by(|a, b| a.y.total_cmp(&b.y).then(a.x.total_cmp(&b.x)));
     rejected.sort_by(|a, b| a.y.total_cmp(&b.y).then(a.x.total_cmp(&b.x)));
     DetectionResult { targets, rejected }
+}
+
+/// Rejects both of two coded targets whose code rings overlap: `ρ < ro·(1 + r_B/r_A)` with
+/// ρ the distance of B's centre from A's in A's dot radii (A's ellipse-normalised frame, so
+/// that a foreshortened sheet of targets keeps its print spacing), `ro` the ring's outer
+/// radius, r_A, r_B the mean dot radii, tested both ways. Printed rings cannot overlap, so one
+/// print is in front of the other and hides part of its ring: white on white (a nearer print's
+/// carrier over the farther ring) the hidden sectors look empty and no edge shows, so the
+/// farther target can read as another valid code with every sector clean. Which one is in
+/// front is not known, so both go to [`DetectionResult::rejected`] with
+/// [`RejectReason::PartialOcclusion`].
+fn reject_overlapping_rings(mut res: DetectionResult, options: &DetectOptions) -> DetectionResult {
+    let Some(cb) = &options.codebook else {
+        return res;
+    };
+    let ro = cb.ring_radii().1;
+    let coded: Vec<usize> = (0..res.targets.len())
+        .filter(|&i| res.targets[i].kind == DetectionKind::Coded)
+        .collect();
+    let mut hit = vec![false; res.targets.len()];
+    // Distance of `b`'s centre from `a`'s in `a`'s dot radii.
+    let rho = |a: &Detection, b: &Detection| -> f64 {
+        let (dx, dy) = (b.x - a.x, b.y - a.y);
+        match a.ellipse.map(|e| e.affine()) {
+            Some(m) => {
+                let det = m[0][0] * m[1][1] - m[0][1] * m[1][0];
+                let ux = (m[1][1] * dx - m[0][1] * dy) / det;
+                let uy = (-m[1][0] * dx + m[0][0] * dy) / det;
+                ux.hypot(uy)
+            }
+            None => dx.hypot(dy) / a.radius_px,
+        }
+    };
+    for (k, &i) in coded.iter().enumerate() {
+        for &j in &coded[k + 1..] {
+            let (a, b) = (&res.targets[i], &res.targets[j]);
+            let reach = ro * (a.radius_px + b.radius_px) * 2.0;
+            if (a.x - b.x).abs() > reach || (a.y - b.y).abs() > reach {
+                continue;
+            }
+            let ab = rho(a, b) < ro * (1.0 + b.radius_px / a.radius_px);
+            let ba = rho(b, a) < ro * (1.0 + a.radius_px / b.radius_px);
+            if ab || ba {
+                hit[i] = true;
+                hit[j] = true;
+            }
+        }
+    }
+    if !hit.contains(&true) {
+        return res;
+    }
+    let mut kept = Vec::with_capacity(res.targets.len());
+    for (d, h) in res.targets.into_iter().zip(hit) {
+        if h {
+            res.rejected.push(Rejected {
+                x: d.x,
+                y: d.y,
+                reason: RejectReason::PartialOcclusion,
+            });
+        } else {
+            kept.push(d);
+        }
+    }
+    res.targets = kept;
+    res.rejected
+        .sort_by(|a, b| a.y.total_cmp(&b.y).then(a.x.total_cmp(&b.x)));
+    res
 }
 
 /// Result of the edge-point ellipse fit.
@@ -524,6 +591,116 @@ fn refine_dot_in_gap<P: Pixel>(
     refine_dot_intensity(&pixel, e, bg, fg, win)
 }
 
+/// How far (px) a filled sector's radial midpoint may stray from the others': a fixed part
+/// for sampling, blur and noise, and a part proportional to the dot radius for the
+/// perspective (the image of a circle of radius k·r is centred (k² − 1) times the dot's
+/// eccentricity away from the dot ellipse's centre, so the ring's edges move by up to
+/// ~0.1 r on opposite sides of a target seen at 50–70°). Measured on the simulator scenes of
+/// seeds 1 and 11 (the tuning seeds; BENCHMARKS.md, "Detection accuracy"): correctly read,
+/// fully visible targets stray by ≤ 0.87 of this up to 70° (0.96 at 74°), and the two partly
+/// hidden targets that read as another id (seed 11) by 1.13 and 1.49 times it.
+fn ring_mid_tolerance_px(radius_px: f64) -> f64 {
+    0.7 + 0.115 * radius_px
+}
+
+/// Checks that the dark parts of the ring are the printed sectors of `code`, by the radial
+/// profile of every filled sector: a printed sector is dark exactly from the ring's inner
+/// circle (`ri` dot radii) to its outer circle (`ro`), the same on every sector. An occluding
+/// edge (a nearer print's white carrier hiding most of a filled sector, white on white) or a
+/// foreign dark shape in the ring (a sector of a neighbouring print's ring seen through the
+/// hidden part, a plate's corner) makes a sector that starts or ends elsewhere: a ring that
+/// reads as another valid code through an occlusion shows up here (issue 4: reject partial
+/// occlusion, never guess).
+///
+/// Rays from the dot centre `c` (dot ellipse `a`, print angles counter-clockwise) through the
+/// filled sectors at 0.3, 0.5 and 0.7 of their width (sectors start at sample position
+/// `phase` of `m` samples around the circle) are sampled every 0.5 px from the middle of the
+/// gap to `rho_out` (the quiet-zone circle); `norm` maps an image value to 0 = dot colour,
+/// 1 = background. The first dark span of each ray (dark: below 0.35, bright again: above
+/// 0.65, each edge placed at its 0.5 crossing; a span still dark at `rho_out` ends there)
+/// gives the sector's radial midpoint. Returns the largest distance (px, along the ray) of a
+/// midpoint from the median midpoint, in units of [`ring_mid_tolerance_px`] (infinite when a
+/// ray starts dark or has no dark span, or when the median midpoint is more than 0.2 dot
+/// radii from the ring's); `None` if a ray leaves the image.
+#[allow(clippy::too_many_arguments)]
+fn ring_sector_mismatch<P: Pixel>(
+    img: &GrayImage<P>,
+    c: (f64, f64),
+    a: &[[f64; 2]; 2],
+    radius_px: f64,
+    code: u32,
+    nbits: usize,
+    m: usize,
+    phase: f64,
+    ri: f64,
+    ro: f64,
+    rho_out: f64,
+    norm: &dyn Fn(f64) -> f64,
+) -> Option<f64> {
+    let per = m as f64 / nbits as f64;
+    let rho_in = 0.5 * (1.0 + ri);
+    let mut vals = Vec::with_capacity(64);
+    // (midpoint in dot radii, px per dot radius along the ray)
+    let mut mids: Vec<(f64, f64)> = Vec::new();
+    for s in (0..nbits).filter(|&s| code & (1 << s) != 0) {
+        for f in [0.3, 0.5, 0.7] {
+            let phi = TAU * (phase + (s as f64 + f) * per) / m as f64;
+            let (sn, cs) = phi.sin_cos();
+            let dx = a[0][0] * cs - a[0][1] * sn;
+            let dy = a[1][0] * cs - a[1][1] * sn;
+            let len = dx.hypot(dy);
+            if !(len > 0.0) {
+                return None;
+            }
+            let step = 0.5 / len;
+            let n = ((rho_out - rho_in) / step).ceil() as usize + 1;
+            let rho_at = |k: usize| (rho_in + k as f64 * step).min(rho_out);
+            vals.clear();
+            for k in 0..n {
+                let rho = rho_at(k);
+                let v = img.sample(c.0 + rho * dx, c.1 + rho * dy)?;
+                vals.push(norm(f64::from(v)));
+            }
+            if vals[0] < 0.5 {
+                return Some(f64::INFINITY);
+            }
+            // The edge of a state change at sample k: the last 0.5 crossing before it.
+            let crossing = |k: usize, dark_before: bool| -> f64 {
+                let mut j = k - 1;
+                while j > 0 && (vals[j] < 0.5) != dark_before {
+                    j -= 1;
+                }
+                let (v0, v1) = (vals[j], vals[j + 1]);
+                let t = if v1 == v0 {
+                    0.5
+                } else {
+                    ((0.5 - v0) / (v1 - v0)).clamp(0.0, 1.0)
+                };
+                rho_at(j) + t * (rho_at(j + 1) - rho_at(j))
+            };
+            let Some(k_up) = (1..n).find(|&k| vals[k] < 0.35) else {
+                return Some(f64::INFINITY);
+            };
+            let inner = crossing(k_up, false);
+            let outer = (k_up + 1..n)
+                .find(|&k| vals[k] > 0.65)
+                .map_or(rho_out, |k| crossing(k, true));
+            mids.push((0.5 * (inner + outer), len));
+        }
+    }
+    let mut ms: Vec<f64> = mids.iter().map(|v| v.0).collect();
+    let med = median(&mut ms);
+    if !((med - 0.5 * (ri + ro)).abs() <= 0.2) {
+        return Some(f64::INFINITY);
+    }
+    let tol = ring_mid_tolerance_px(radius_px);
+    Some(
+        mids.iter()
+            .map(|&(mid, len)| (mid - med).abs() * len / tol)
+            .fold(0.0, f64::max),
+    )
+}
+
 /// The longest run of consecutive samples (the circle closed on itself) that pass `pred`.
 fn longest_circular_run(v: &[f64], pred: impl Fn(f64) -> bool) -> usize {
     let n = v.len();
@@ -901,6 +1078,27 @@ fn process_candidate<P: Pixel>(
     }
     if ambiguous {
         return reject(RejectReason::AmbiguousSector, radius * ro);
+    }
+    // Every filled sector must be a printed one (radial extent), else the ring is partly
+    // hidden or overlaid and could read as another valid code.
+    let mismatch = ring_sector_mismatch(
+        img,
+        c,
+        &a,
+        radius,
+        code,
+        nbits,
+        m,
+        off as f64 + frac_off,
+        ri,
+        ro,
+        quiet_rho,
+        &norm,
+    );
+    match mismatch {
+        None => return reject(RejectReason::BorderCut, radius * ro),
+        Some(v) if v > 1.0 => return reject(RejectReason::PartialOcclusion, radius * ro),
+        Some(_) => {}
     }
     let Some(id) = cb.id_of(code) else {
         return reject(RejectReason::UnknownCode, radius * ro);

@@ -366,6 +366,11 @@ pub enum RejectReason {
     AmbiguousSector,
     /// The code read is not in the family (parity or other rule failed).
     UnknownCode,
+    /// The ring is partly hidden or overlaid: the dark parts of the ring are not the printed
+    /// sectors of the code read (a filled sector's inner or outer edge is not on the ring's
+    /// circles, or it is not dark over its whole width at every reading radius), as when an
+    /// object in front cuts a sector or a neighbouring print reaches into the ring.
+    PartialOcclusion,
     /// A ring was seen but no code book was given.
     NoCodeBook,
 }

@@ -6,7 +6,7 @@
 //! chessboard corner (label: corner index), red = rejected candidate, labelled with its
 //! [`RejectReason`]: `edge` (bad edge fit), `border` (border cut), `contrast` (low
 //! contrast), `gap` (gap not clean), `quiet` (quiet zone not clean), `sector` (ambiguous
-//! sector), `unknown` (unknown code), `nocodebook`. Images smaller than 1000 px are
+//! sector), `unknown` (unknown code), `occluded` (partial occlusion of the ring), `nocodebook`. Images smaller than 1000 px are
 //! enlarged by an integer factor (nearest neighbour) so that labels stay legible; overlay
 //! coordinates are `(x + ½)·k − ½` for image coordinates `x` (OpenCV convention).
 
@@ -79,6 +79,7 @@ fn short_reason(r: RejectReason) -> &'static str {
         RejectReason::QuietZoneNotClean => "quiet",
         RejectReason::AmbiguousSector => "sector",
         RejectReason::UnknownCode => "unknown",
+        RejectReason::PartialOcclusion => "occluded",
         RejectReason::NoCodeBook => "nocodebook",
     }
 }
