@@ -26,11 +26,14 @@ fn load_gray(path: &str) -> GrayImageF32 {
 
 /// Four simulator scenes (recall, blurred with 2 DN noise, low contrast, motion blur) of seed
 /// 11, three 1200 × 800 exposures each, with every hazard: recall of the fully visible coded
-/// targets (r ≥ 4 px, ≤ 60°) ≥ 98 %, no ids on distractors, no wrong id on a target that is
-/// not occluded, at most 2 wrong ids on partly hidden targets (a known miss of the goal "zero
-/// wrong ids": a nearer print's white carrier covering filled sectors is white on white, so the
-/// ring shows another valid code; see BENCHMARKS.md), centre RMS of the r ≥ 5 px targets
-/// ≤ 0.03 px. The thresholds leave room for the small sample; the benchmark holds the goals.
+/// targets (r ≥ 4 px, ≤ 60°) ≥ 98 %, **no wrong id and no id on a distractor** (occluded
+/// targets included), centre RMS of the r ≥ 5 px targets ≤ 0.03 px. Seed 11 read the partly
+/// hidden target 52 as 20 in two scenes before the partial-occlusion checks of
+/// `detect::coded` (a nearer print's white carrier over a filled sector, white on white, and
+/// that print's own sector in an empty one); measured at the commit of those checks: 144/144,
+/// 0 bad ids (BENCHMARKS.md, "Detection accuracy"). Seed 11 was used to tune them, so this
+/// test guards the fix; the benchmark's unseen seeds hold the goals. The thresholds leave room
+/// for the small sample.
 #[test]
 fn simulator_subset_recall_ids_and_centres() {
     let mut records: Vec<TargetRecord> = Vec::new();
