@@ -592,15 +592,17 @@ fn refine_dot_in_gap<P: Pixel>(
 }
 
 /// How far (px) a filled sector's radial midpoint may stray from the others': a fixed part
-/// for sampling, blur and noise, and a part proportional to the dot radius for the
-/// perspective (the image of a circle of radius k·r is centred (k² − 1) times the dot's
-/// eccentricity away from the dot ellipse's centre, so the ring's edges move by up to
-/// ~0.1 r on opposite sides of a target seen at 50–70°). Measured on the simulator scenes of
-/// seeds 1 and 11 (the tuning seeds; BENCHMARKS.md, "Detection accuracy"): correctly read,
-/// fully visible targets stray by ≤ 0.87 of this up to 70° (0.96 at 74°), and the two partly
-/// hidden targets that read as another id (seed 11) by 1.13 and 1.49 times it.
-fn ring_mid_tolerance_px(radius_px: f64) -> f64 {
-    0.7 + 0.115 * radius_px
+/// for sampling, blur and noise plus a part proportional to the dot radius (measured on the
+/// simulator scenes of seeds 1 and 11, BENCHMARKS.md "Detection accuracy": correctly read,
+/// fully visible targets stray by ≤ 0.87 of `0.7 + 0.115 r` up to 70°, seed 11's two partly
+/// hidden targets that read as another id by 1.13 and 1.49 times it), or, when larger, the
+/// perspective: the image of a circle of radius k·r is centred (k² − 1) times the dot's
+/// eccentricity away from the dot ellipse's centre, so at close range the ring's edges move
+/// by up to the mean of (k² − 1) over the ring's two circles times the dot's eccentricity
+/// bound `ecc_bound_px` ([`eccentricity_bound_px`]) on opposite sides of the target.
+fn ring_mid_tolerance_px(radius_px: f64, ecc_bound_px: f64, ri: f64, ro: f64) -> f64 {
+    let perspective = 0.5 * ((ri * ri - 1.0) + (ro * ro - 1.0)) * ecc_bound_px;
+    (0.7 + 0.115 * radius_px).max(0.7 + 0.06 * radius_px + perspective)
 }
 
 /// Checks that the dark parts of the ring are the printed sectors of `code`, by the radial
@@ -628,6 +630,7 @@ fn ring_sector_mismatch<P: Pixel>(
     c: (f64, f64),
     a: &[[f64; 2]; 2],
     radius_px: f64,
+    ecc_bound_px: f64,
     code: u32,
     nbits: usize,
     m: usize,
@@ -693,7 +696,7 @@ fn ring_sector_mismatch<P: Pixel>(
     if !((med - 0.5 * (ri + ro)).abs() <= 0.2) {
         return Some(f64::INFINITY);
     }
-    let tol = ring_mid_tolerance_px(radius_px);
+    let tol = ring_mid_tolerance_px(radius_px, ecc_bound_px, ri, ro);
     Some(
         mids.iter()
             .map(|&(mid, len)| (mid - med).abs() * len / tol)
@@ -1086,6 +1089,7 @@ fn process_candidate<P: Pixel>(
         c,
         &a,
         radius,
+        eccentricity_bound_px(&e, img.width().max(img.height()) as f64),
         code,
         nbits,
         m,
