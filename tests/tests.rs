@@ -36,6 +36,7 @@ mod system;
 mod system4;
 mod system_cli;
 mod targets;
+mod wrongid;
 mod xcheck_calib;
 mod xcheck_data;
 mod xcheck_e2e;
