@@ -23,6 +23,11 @@ use std::f64::consts::TAU;
 const SAMPLES_PER_SECTOR: usize = 12;
 /// Samples at each end of a sector that are not used for the vote (blur, phase).
 const SECTOR_MARGIN: usize = 3;
+/// Phases per sector width tried by `grid_decidedness`.
+const SECTOR_COUNT_PHASES: usize = 24;
+/// How much better (in mean |sector mean − ½|, at most ½) another family's sector count must
+/// decide the ring than the family's own for the reading to be rejected as a foreign target.
+const SECTOR_COUNT_MARGIN: f64 = 0.04;
 /// Dots up to this mean radius (px) get the intensity-model refinement (`refine`): their ~20–40
 /// edge pixels are too few for the edge and gradient fits (centre RMS 0.08 px at r ≈ 3 px on
 /// the simulator, 0.02 px with the refinement). Larger dots keep the gradient fit, which is
@@ -772,6 +777,62 @@ fn ring_sector_mismatch<P: Pixel>(
     )
 }
 
+/// How decided the ring profile `qm` (normalised, 0 = dot colour, 1 = background; sample `i`
+/// at angle position `i + ½` of `qm.len()` per turn) is on a grid of `n` equal sectors: the
+/// mean over sectors of |sector mean − ½| over whole sectors (a transition inside a sector
+/// pulls its mean towards ½; the vote's central half would not see it), at the best of
+/// `SECTOR_COUNT_PHASES` phases per sector. A ring
+/// printed with `n` sectors scores about ½ on its own grid; on a grid of another sector count
+/// its sectors straddle the boundaries and the score drops, unless its transitions happen to
+/// fall on boundaries common to both grids (then the scores tie).
+fn grid_decidedness(qm: &[f64], n: usize) -> f64 {
+    let m = qm.len();
+    if n == 0 || m < 2 * n {
+        return 0.0;
+    }
+    let width = m as f64 / n as f64;
+    let mut sums = vec![0f64; n];
+    let mut counts = vec![0usize; n];
+    let mut best = 0f64;
+    for t in 0..SECTOR_COUNT_PHASES {
+        let phase = width * t as f64 / SECTOR_COUNT_PHASES as f64;
+        sums.iter_mut().for_each(|v| *v = 0.0);
+        counts.iter_mut().for_each(|v| *v = 0);
+        for (i, &v) in qm.iter().enumerate() {
+            let pos = ((i as f64 + 0.5 - phase) / width).rem_euclid(n as f64);
+            let frac = pos - pos.floor();
+            let s = (pos.floor() as usize).min(n - 1);
+            sums[s] += v;
+            counts[s] += 1;
+        }
+        if counts.contains(&0) {
+            continue;
+        }
+        let score = sums
+            .iter()
+            .zip(&counts)
+            .map(|(&sm, &c)| (sm / c as f64 - 0.5).abs())
+            .sum::<f64>()
+            / n as f64;
+        best = best.max(score);
+    }
+    best
+}
+
+/// Whether the ring profile `qm`, read on `nbits` sectors, is decided clearly better on the
+/// sector count of another target family (`Family::ALL`): the ring of a target of another
+/// family with the same ring radii (e.g. a 14-sector print among 12-sector targets) can read
+/// as a valid code on the wrong grid, since its sectors straddle the grid's boundaries by less
+/// than the vote's margins.
+fn other_sector_count_fits_better(qm: &[f64], nbits: usize) -> bool {
+    let own = grid_decidedness(qm, nbits);
+    crate::targets::Family::ALL
+        .iter()
+        .map(|f| f.bits() as usize)
+        .filter(|&n| n != nbits)
+        .any(|n| grid_decidedness(qm, n) > own + SECTOR_COUNT_MARGIN)
+}
+
 /// The longest run of consecutive samples (the circle closed on itself) that pass `pred`.
 fn longest_circular_run(v: &[f64], pred: impl Fn(f64) -> bool) -> usize {
     let n = v.len();
@@ -1250,6 +1311,9 @@ fn process_candidate<P: Pixel>(
         Some(v) if v > 1.0 => return reject(RejectReason::PartialOcclusion, radius * ro),
         Some(_) => {}
     }
+    if other_sector_count_fits_better(&qm, nbits) {
+        return reject(RejectReason::SectorCountMismatch, radius * ro);
+    }
     let Some(id) = cb.id_of(code) else {
         return reject(RejectReason::UnknownCode, radius * ro);
     };
@@ -1320,4 +1384,116 @@ fn process_candidate<P: Pixel>(
         },
         radius * ro,
     ))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::{grid_decidedness, other_sector_count_fits_better, SAMPLES_PER_SECTOR};
+    use crate::targets::Family;
+
+    /// The ideal ring profile of `code` (bit s = sector s filled; 0 filled, 1 empty) printed
+    /// with `n` sectors, sampled at `m` points per turn from `phase` (turns), with the angle
+    /// warped by `warp`·sin(2θ + φ) turns (an imperfect affine normalisation, as under strong
+    /// perspective), blurred by a circular 3-tap box (a blur of about a sample).
+    fn profile(code: u32, n: u32, m: usize, phase: f64, warp: f64) -> Vec<f64> {
+        let raw: Vec<f64> = (0..m)
+            .map(|i| {
+                let t = (i as f64 + 0.5) / m as f64;
+                let t = t + warp * (std::f64::consts::TAU * (2.0 * t + phase)).sin();
+                let s = ((t + phase) * f64::from(n)).floor() as i64;
+                let s = s.rem_euclid(i64::from(n)) as u32;
+                if code & (1 << s) != 0 {
+                    0.0
+                } else {
+                    1.0
+                }
+            })
+            .collect();
+        (0..m)
+            .map(|i| (raw[(i + m - 1) % m] + raw[i] + raw[(i + 1) % m]) / 3.0)
+            .collect()
+    }
+
+    /// The vote of `process_candidate` on `nbits` sectors (best whole-sample alignment,
+    /// central samples of each sector): the raw code if every sector is decided (margin ≥ 0.3).
+    fn vote(qm: &[f64], nbits: usize) -> Option<u32> {
+        let k = SAMPLES_PER_SECTOR;
+        let m = qm.len();
+        let mean = |off: usize, s: usize, lo: usize, hi: usize| -> f64 {
+            (lo..hi).map(|i| qm[(off + s * k + i) % m]).sum::<f64>() / (hi - lo) as f64
+        };
+        let off = (0..k)
+            .max_by(|&a, &b| {
+                let sa: f64 = (0..nbits).map(|s| (mean(a, s, 0, k) - 0.5).abs()).sum();
+                let sb: f64 = (0..nbits).map(|s| (mean(b, s, 0, k) - 0.5).abs()).sum();
+                sa.total_cmp(&sb)
+            })
+            .unwrap_or(0);
+        let mut code = 0;
+        for s in 0..nbits {
+            let mu = mean(off, s, super::SECTOR_MARGIN, k - super::SECTOR_MARGIN);
+            if 2.0 * (mu - 0.5).abs() < 0.3 {
+                return None;
+            }
+            if mu < 0.5 {
+                code |= 1 << s;
+            }
+        }
+        Some(code)
+    }
+
+    /// Genuine rings of every family, at several phases and with the angle warped by up to
+    /// 0.012 turn (4.3°), are never taken for another family's sector count.
+    #[test]
+    fn own_sector_count_is_never_beaten_on_a_genuine_ring() {
+        for family in Family::ALL {
+            let n = family.bits();
+            let m = n as usize * SAMPLES_PER_SECTOR;
+            for &code in family.codes().iter().step_by(7) {
+                for phase in [0.0, 0.013, 0.031, 0.047] {
+                    for warp in [0.0, 0.006, 0.012] {
+                        let qm = profile(code, n, m, phase, warp);
+                        assert!(
+                            grid_decidedness(&qm, n as usize) > 0.3,
+                            "{family:?} code {code:b}"
+                        );
+                        assert!(
+                            !other_sector_count_fits_better(&qm, n as usize),
+                            "{family:?} code {code:b} phase {phase} warp {warp}"
+                        );
+                    }
+                }
+            }
+        }
+    }
+
+    /// A 14-sector (metashape14) ring read on the 12-sector grid (angle warped by 0.006 turn):
+    /// of the readings the vote would decode as a valid metashape12 code (the simulator
+    /// benchmark's "other family" distractor produced such ids), at least 85 % are rejected by
+    /// the sector-count check. Not all: a foreign ring whose transitions fall near the 12-grid's
+    /// boundaries is as decided on it as a genuine one (measured: 1438 of 1588 rejected; with no
+    /// warp 1545 of 1663; with 0.012 turn 1095 of 1596).
+    #[test]
+    fn foreign_sector_count_readings_that_decode_are_mostly_rejected() {
+        let m = 12 * SAMPLES_PER_SECTOR;
+        let (mut decoded, mut rejected) = (0, 0);
+        for &code in Family::Metashape14.codes() {
+            for phase in [0.0, 0.011, 0.023, 0.037, 0.052, 0.061] {
+                let qm = profile(code, 14, m, phase, 0.006);
+                let Some(raw) = vote(&qm, 12) else { continue };
+                if Family::Metashape12.decode(raw).is_none() {
+                    continue;
+                }
+                decoded += 1;
+                if other_sector_count_fits_better(&qm, 12) {
+                    rejected += 1;
+                }
+            }
+        }
+        assert!(decoded > 1000, "only {decoded} foreign readings decoded");
+        assert!(
+            rejected * 100 >= 85 * decoded,
+            "{rejected} of {decoded} foreign readings rejected"
+        );
+    }
 }

@@ -389,6 +389,10 @@ pub enum RejectReason {
     /// circles, or it is not dark over its whole width at every reading radius), as when an
     /// object in front cuts a sector or a neighbouring print reaches into the ring.
     PartialOcclusion,
+    /// The ring's sectors are decided clearly better on another family's sector count than on
+    /// this family's: a target of another family (same ring radii, other number of sectors),
+    /// whose ring can read as a valid code on the wrong grid.
+    SectorCountMismatch,
     /// A ring was seen but no code book was given.
     NoCodeBook,
 }

@@ -108,6 +108,7 @@ fn short_reason(r: RejectReason) -> &'static str {
         RejectReason::AmbiguousSector => "sector",
         RejectReason::UnknownCode => "unknown",
         RejectReason::PartialOcclusion => "occluded",
+        RejectReason::SectorCountMismatch => "other family",
         RejectReason::NoCodeBook => "nocodebook",
     }
 }
