@@ -800,7 +800,6 @@ fn grid_decidedness(qm: &[f64], n: usize) -> f64 {
         counts.iter_mut().for_each(|v| *v = 0);
         for (i, &v) in qm.iter().enumerate() {
             let pos = ((i as f64 + 0.5 - phase) / width).rem_euclid(n as f64);
-            let frac = pos - pos.floor();
             let s = (pos.floor() as usize).min(n - 1);
             sums[s] += v;
             counts[s] += 1;
