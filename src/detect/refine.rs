@@ -66,8 +66,10 @@ pub(crate) struct RefineWindow {
 /// Returns `None` when the fit does not converge to a plausible dot (centre moved by more than
 /// 0.15·r + 0.3 px, axes changed by more than 25 %, blur outside (0.05, 0.6 r + 2) px, or the
 /// contrast lost more than half of its start value or changed sign): the caller then keeps `e`.
-/// The fit is run twice, the second time on the window re-centred on the first result, so
-/// that the window's own asymmetry about the start ellipse does not bias the centre.
+/// Unless the first fit's centre is within [`RECENTRE_MIN_PX`] of the start, the fit is run a
+/// second time on the window re-centred on the first result (warm-started from all of its
+/// parameters and its Huber weights), so that the window's own asymmetry about the start
+/// ellipse does not bias the centre.
 #[must_use]
 pub(crate) fn refine_dot_intensity(
     pixel: &dyn Fn(i64, i64) -> Option<f64>,
@@ -76,8 +78,14 @@ pub(crate) fn refine_dot_intensity(
     fg: f64,
     win: RefineWindow,
 ) -> Option<IntensityFit> {
-    let (f1, bg1, fg1) = fit_once(pixel, e, bg, fg, win)?;
-    let (f2, _, _) = fit_once(pixel, &f1.ellipse, bg1, fg1, win)?;
+    let (f1, p1, k1) = fit_once(pixel, e, bg, fg, win, None)?;
+    let moved1 = ((f1.ellipse.cx - e.cx).powi(2) + (f1.ellipse.cy - e.cy).powi(2)).sqrt();
+    let f2 = if moved1 < RECENTRE_MIN_PX {
+        f1
+    } else {
+        fit_once(pixel, &f1.ellipse, bg, fg, win, Some((&p1, k1)))?.0
+    };
+    let (bg1, fg1) = (p1.alpha, p1.alpha + p1.beta);
     let r0 = (e.semi_major_px * e.semi_minor_px).sqrt();
     let moved = ((f2.ellipse.cx - e.cx).powi(2) + (f2.ellipse.cy - e.cy).powi(2)).sqrt();
     let plausible = moved <= 0.15 * r0 + 0.3
@@ -88,15 +96,119 @@ pub(crate) fn refine_dot_intensity(
     plausible.then_some(f2)
 }
 
-/// One Levenberg–Marquardt fit on the window around `e`; also returns the fitted background
-/// and dot intensities (α and α + β).
+/// A first fit's centre closer than this (px) to its start is not re-fitted on a re-centred
+/// window: the window's asymmetry about the truth is then at most this, and its effect on the
+/// centre (through the model error only) a small fraction of it.
+const RECENTRE_MIN_PX: f64 = 0.02;
+
+/// Convergence: the accepted step's squared length in units of the parameters' standard
+/// errors (`δᵀ JᵀWJ δ / s²`) below this, i.e. a step of ≲ 0.03 σ.
+const STEP_CHI2_TOL: f64 = 1e-3;
+
+/// Huber reweightings of a cold fit (each after the fit converged with the previous weights).
+const REWEIGHTS: usize = 2;
+
+/// The parameters of a converged fit, for warm-starting the re-centred fit.
+#[derive(Debug, Clone, Copy)]
+struct FitParams {
+    /// The parameter vector (`[cx, cy, m11, m12, m22, σ, α, β, g1, g2]`).
+    p: [f64; NP],
+    /// Reference point and radius of the illumination gradient's coordinates.
+    cx0: f64,
+    cy0: f64,
+    r0: f64,
+    /// Background α and contrast β.
+    alpha: f64,
+    beta: f64,
+}
+
+/// Fixed quantities of one fit: the gradient's reference point and scale, the fallback
+/// curvature.
+#[derive(Debug, Clone, Copy)]
+struct FitRef {
+    cx0: f64,
+    cy0: f64,
+    inv_r0: f64,
+    kappa: f64,
+}
+
+/// Per-pixel buffers of one evaluation: residuals and Jacobian rows.
+#[derive(Default)]
+struct EvalBuf {
+    res: Vec<f64>,
+    jac: Vec<[f64; NP]>,
+}
+
+/// Huber weights (k = 2.5 robust σ, by the MAD) from residuals; returns k.
+fn huber_weights(res: &[f64], weights: &mut [f64], scratch: &mut Vec<f64>) -> f64 {
+    scratch.clear();
+    scratch.extend(res.iter().map(|r| r.abs()));
+    let mid = scratch.len() / 2;
+    let (_, &mut med, _) = scratch.select_nth_unstable_by(mid, f64::total_cmp);
+    let k = 2.5 * (1.4826 * med).max(1e-3);
+    apply_huber(res, weights, k);
+    k
+}
+
+fn apply_huber(res: &[f64], weights: &mut [f64], k: f64) {
+    for (w, r) in weights.iter_mut().zip(res) {
+        *w = if r.abs() <= k { 1.0 } else { k / r.abs() };
+    }
+}
+
+/// Weighted cost and normal equations from stored residuals and Jacobian rows.
+fn normal_from(buf: &EvalBuf, w: &[f64]) -> (f64, Normal) {
+    let mut cost = 0.0;
+    let mut jtj = SMatrix::<f64, NP, NP>::zeros();
+    let mut jtr = SVector::<f64, NP>::zeros();
+    for ((&r, j), &wi) in buf.res.iter().zip(&buf.jac).zip(w) {
+        cost += wi * r * r;
+        accumulate(&mut jtj, &mut jtr, j, wi, r);
+    }
+    mirror(&mut jtj);
+    (cost, (jtj, jtr))
+}
+
+#[inline]
+fn accumulate(
+    jtj: &mut SMatrix<f64, NP, NP>,
+    jtr: &mut SVector<f64, NP>,
+    j: &[f64; NP],
+    wi: f64,
+    r: f64,
+) {
+    // Upper triangle only (mirrored afterwards): half the work of the full outer product.
+    for a in 0..NP {
+        let wa = wi * j[a];
+        for b in a..NP {
+            jtj[(a, b)] += wa * j[b];
+        }
+        jtr[a] += wa * r;
+    }
+}
+
+#[inline]
+fn mirror(jtj: &mut SMatrix<f64, NP, NP>) {
+    for a in 0..NP {
+        for b in 0..a {
+            jtj[(a, b)] = jtj[(b, a)];
+        }
+    }
+}
+
+/// One Levenberg–Marquardt fit on the window around `e`, cold (from `bg`, `fg`, blur 0.9 px,
+/// no gradient; unit weights, reweighted by Huber after each convergence, [`REWEIGHTS`] times)
+/// or warm (from a previous fit's parameters, Huber weights from its threshold `k` at once).
+/// Stops when the step is below [`STEP_CHI2_TOL`] in units of the parameters' standard errors
+/// after the last reweighting. Also returns the parameters and the Huber threshold.
 fn fit_once(
     pixel: &dyn Fn(i64, i64) -> Option<f64>,
     e: &Ellipse,
     bg: f64,
     fg: f64,
     win: RefineWindow,
-) -> Option<(IntensityFit, f64, f64)> {
+    warm: Option<(&FitParams, f64)>,
+) -> Option<(IntensityFit, FitParams, f64)> {
     let r0 = (e.semi_major_px * e.semi_minor_px).sqrt();
     if !(r0 > 0.5) || !(win.q_max > 1.0) {
         return None;
@@ -104,19 +216,25 @@ fn fit_once(
     let q0 = e.conic();
     let m0 = [q0[0], 0.5 * q0[1], q0[2]];
     let (cx0, cy0) = (e.cx, e.cy);
-    let kappa = 1.0 / r0;
+    let rf = FitRef {
+        cx0,
+        cy0,
+        inv_r0: 1.0 / r0,
+        kappa: 1.0 / r0,
+    };
     // Window: pixel centres with q ≤ q_max and d ≥ −inner_band_px (first-order distance).
     let reach = e.semi_major_px * win.q_max + 1.0;
     let (xa, xb) = ((cx0 - reach).floor() as i64, (cx0 + reach).ceil() as i64);
     let (ya, yb) = ((cy0 - reach).floor() as i64, (cy0 + reach).ceil() as i64);
     let mut pix: Vec<(f64, f64, f64)> = Vec::new();
     let mut outside = 0usize;
+    let qmax2 = win.q_max * win.q_max;
     for row in ya..=yb {
         for col in xa..=xb {
             let (x, y) = (col as f64, row as f64);
             let (ux, uy) = (x - cx0, y - cy0);
-            let qq = (m0[0] * ux * ux + 2.0 * m0[1] * ux * uy + m0[2] * uy * uy).sqrt();
-            if qq > win.q_max {
+            let qq2 = m0[0] * ux * ux + 2.0 * m0[1] * ux * uy + m0[2] * uy * uy;
+            if !(qq2 <= qmax2) {
                 continue;
             }
             let d = signed_distance(&[cx0, cy0, m0[0], m0[1], m0[2]], x, y);
@@ -133,48 +251,45 @@ fn fit_once(
     if n < 3 * NP || outside * 10 > n + outside {
         return None;
     }
-    // p = [cx, cy, m11, m12, m22, σ, α, β, g1, g2]
-    let mut p = [cx0, cy0, m0[0], m0[1], m0[2], 0.9, bg, fg - bg, 0.0, 0.0];
     let beta0 = fg - bg;
-    let mut weights = vec![1.0; n];
-    let mut lambda = 1e-3;
-    let (mut cost, _) = evaluate(&pix, &p, &weights, cx0, cy0, r0, kappa, false);
-    // The normal equations at `p` with the current weights, when already known: an accepted
-    // step's trial evaluation computes them, so the next iteration need not (same numbers).
-    let mut normal: Option<Normal> = None;
-    for it in 0..30 {
-        if it == 3 || it == 8 {
-            // Huber weights from the current residuals (robust σ by the MAD).
-            let res: Vec<f64> = pix
-                .iter()
-                .map(|&(x, y, v)| v - model_grad(&p, x, y, cx0, cy0, r0, kappa, false).0)
-                .collect();
-            let mut ar: Vec<f64> = res.iter().map(|r| r.abs()).collect();
-            let mid = ar.len() / 2;
-            let (_, &mut med, _) = ar.select_nth_unstable_by(mid, f64::total_cmp);
-            let s = (1.4826 * med).max(1e-3);
-            let k = 2.5 * s;
-            for (w, r) in weights.iter_mut().zip(&res) {
-                *w = if r.abs() <= k { 1.0 } else { k / r.abs() };
+    // p = [cx, cy, m11, m12, m22, σ, α, β, g1, g2]
+    let mut p = match warm {
+        None => [cx0, cy0, m0[0], m0[1], m0[2], 0.9, bg, beta0, 0.0, 0.0],
+        Some((w, _)) => {
+            // Same model, gradient re-expressed about the new reference point and radius:
+            // 1 + g·(x − c)/r = s·(1 + g'·(x − c')/r'), s = 1 + g·(c' − c)/r, g' = g·r'/(r s).
+            let s = 1.0 + w.p[8] * (cx0 - w.cx0) / w.r0 + w.p[9] * (cy0 - w.cy0) / w.r0;
+            if !(s > 0.5) {
+                return None;
             }
-            // The cost with the new weights, summed as `evaluate` does.
-            cost = 0.0;
-            for (w, r) in weights.iter().zip(&res) {
-                cost += w * r * r;
-            }
-            normal = None;
+            let gs = r0 / (w.r0 * s);
+            let mut p = w.p;
+            p[6] *= s;
+            p[7] *= s;
+            p[8] *= gs;
+            p[9] *= gs;
+            p
         }
-        let (jtj, jtr) = match normal.take() {
-            Some(n) => n,
-            None => {
-                let (_, Some(n)) = evaluate(&pix, &p, &weights, cx0, cy0, r0, kappa, true) else {
-                    return None;
-                };
-                n
-            }
-        };
+    };
+    let mut weights = vec![1.0; n];
+    let mut scratch = Vec::new();
+    let mut cur = EvalBuf::default();
+    let mut trial = EvalBuf::default();
+    evaluate(&pix, &p, &rf, &mut cur);
+    let mut k_huber = f64::INFINITY;
+    let mut reweights = 0;
+    if let Some((_, k)) = warm {
+        k_huber = k;
+        apply_huber(&cur.res, &mut weights, k);
+        reweights = REWEIGHTS;
+    }
+    let (mut cost, mut normal) = normal_from(&cur, &weights);
+    let mut lambda = 1e-3;
+    for _ in 0..40 {
+        let (jtj, jtr) = normal;
+        let s2 = cost / ((n as f64) - NP as f64).max(1.0);
         let mut improved = false;
-        let mut step_c = 0.0;
+        let mut step_chi2 = f64::INFINITY;
         for _ in 0..8 {
             let mut a = jtj;
             for i in 0..NP {
@@ -193,36 +308,35 @@ fn fit_once(
                 lambda *= 10.0;
                 continue;
             }
-            let (cn, nn) = evaluate(&pix, &pn, &weights, cx0, cy0, r0, kappa, true);
+            evaluate(&pix, &pn, &rf, &mut trial);
+            let (cn, nn) = normal_from(&trial, &weights);
             if cn < cost {
-                step_c = (dp[0] * dp[0] + dp[1] * dp[1]).sqrt();
+                step_chi2 = (dp.transpose() * jtj * dp)[(0, 0)] / s2.max(1e-12);
                 p = pn;
                 cost = cn;
                 normal = nn;
+                std::mem::swap(&mut cur, &mut trial);
                 lambda = (lambda * 0.3).max(1e-9);
                 improved = true;
                 break;
             }
             lambda *= 10.0;
         }
-        if !improved {
+        let converged = !improved || step_chi2 < STEP_CHI2_TOL;
+        if !converged {
+            continue;
+        }
+        if reweights >= REWEIGHTS {
             break;
         }
-        if it > 8 && step_c < 1e-5 {
-            break;
-        }
+        // Huber weights from the current residuals, then continue with them.
+        k_huber = huber_weights(&cur.res, &mut weights, &mut scratch);
+        reweights += 1;
+        (cost, normal) = normal_from(&cur, &weights);
+        lambda = lambda.max(1e-3);
     }
     // Covariance at the solution.
-    let jtj = match normal {
-        Some((jtj, _)) => jtj,
-        None => {
-            let (_, Some((jtj, _))) = evaluate(&pix, &p, &weights, cx0, cy0, r0, kappa, true)
-            else {
-                return None;
-            };
-            jtj
-        }
-    };
+    let jtj = normal.0;
     let sw: f64 = weights.iter().sum();
     let s2 = cost / (sw - NP as f64).max(1.0);
     let cov = jtj.cholesky()?.inverse();
@@ -255,8 +369,15 @@ fn fit_once(
             sigma_centre_px,
             blur_px: sigma,
         },
-        alpha,
-        alpha + beta,
+        FitParams {
+            p,
+            cx0,
+            cy0,
+            r0,
+            alpha,
+            beta,
+        },
+        k_huber,
     ))
 }
 
@@ -311,8 +432,9 @@ fn signed_distance(g: &[f64; 5], x: f64, y: f64) -> f64 {
 /// The derivatives of [`signed_distance`] with respect to `g = [cx, cy, m11, m12, m22]`:
 /// with `u = p − c`, `m = M u`, `q² = uᵀ M u`, `d = (q² − q)/|m|`,
 /// `∂d = ((2q − 1)·∂q − d·∂|m|)/|m|`. `None` at the centre (`M u ≈ 0`), where the caller
-/// differentiates numerically.
-#[inline]
+/// differentiates numerically. (`model_grad` computes the same fused with the model; this
+/// separate form is the tests' reference.)
+#[cfg(test)]
 fn signed_distance_grad(g: &[f64; 5], x: f64, y: f64) -> Option<[f64; 5]> {
     let (ux, uy) = (x - g[0], y - g[1]);
     let mx = g[2] * ux + g[3] * uy;
@@ -354,125 +476,128 @@ fn local_curvature(g: &[f64; 5], x: f64, y: f64) -> Option<f64> {
     Some((n2 * tr - hq) / (n2 * n2.sqrt()) * q)
 }
 
-/// Model value at (x, y) and the partial derivatives of the value with respect to the
-/// parameters (when `grad`).
+/// Signed distance of (x, y) to the ellipse `g`, its local curvature (`kappa0` where it is not
+/// defined) and the distance's derivatives with respect to `g` (`None` at the centre): what
+/// [`signed_distance`], [`local_curvature`] and `signed_distance_grad` compute, fused (one
+/// square root for q, one for |M u|).
 #[inline]
-#[allow(clippy::too_many_arguments)]
-fn model_grad(
-    p: &[f64; NP],
-    x: f64,
-    y: f64,
-    cx0: f64,
-    cy0: f64,
-    r0: f64,
-    kappa: f64,
-    grad: bool,
-) -> (f64, [f64; NP]) {
+fn geometry(g: &[f64; 5], x: f64, y: f64, kappa0: f64) -> (f64, f64, Option<[f64; 5]>) {
+    let (ux, uy) = (x - g[0], y - g[1]);
+    let mx = g[2] * ux + g[3] * uy;
+    let my = g[3] * ux + g[4] * uy;
+    let q2 = ux * mx + uy * my;
+    let gm2 = mx * mx + my * my;
+    let gm = gm2.sqrt();
+    if gm < 1e-12 || !(q2 > 0.0) {
+        (
+            signed_distance(g, x, y),
+            local_curvature(g, x, y).unwrap_or(kappa0),
+            None,
+        )
+    } else {
+        let q = q2.sqrt();
+        let inv_gm = 1.0 / gm;
+        let d = (q - 1.0) * q * inv_gm;
+        let kappa = if q < 0.2 {
+            kappa0
+        } else {
+            let tr = g[2] + g[4];
+            let hq = g[2] * mx * mx + 2.0 * g[3] * mx * my + g[4] * my * my;
+            (gm2 * tr - hq) * inv_gm * inv_gm * inv_gm * q
+        };
+        let a = (2.0 * q - 1.0) / (2.0 * q) * inv_gm;
+        let b = d * inv_gm * inv_gm;
+        // ∂d = a·∂q² − b·(mx ∂mx + my ∂my).
+        let dd = [
+            a * (-2.0 * mx) - b * (mx * -g[2] + my * -g[3]),
+            a * (-2.0 * my) - b * (mx * -g[3] + my * -g[4]),
+            a * (ux * ux) - b * (mx * ux),
+            a * (2.0 * ux * uy) - b * (mx * uy + my * ux),
+            a * (uy * uy) - b * (my * uy),
+        ];
+        (d, kappa, Some(dd))
+    }
+}
+
+/// Model value at (x, y); the partial derivatives of the value with respect to the parameters
+/// are written to `jac` (leaving out the curvature term's dependence on the geometry, as a
+/// Gauss–Newton approximation). One `exp` per pixel (shared by Φ and its density).
+#[inline]
+fn model_grad(p: &[f64; NP], x: f64, y: f64, rf: &FitRef, jac: &mut [f64; NP]) -> f64 {
     let g = [p[0], p[1], p[2], p[3], p[4]];
-    let d = signed_distance(&g, x, y);
-    let kappa = local_curvature(&g, x, y).unwrap_or(kappa);
+    let (d, kappa, dd) = geometry(&g, x, y, rf.kappa);
     let s = p[5];
-    let z = d / s + 0.5 * s * kappa;
-    let f = 0.5 * erfc(z / std::f64::consts::SQRT_2); // Φ(−z)
-    let (ut, vt) = ((x - cx0) / r0, (y - cy0) / r0);
+    let inv_s = 1.0 / s;
+    let z = d * inv_s + 0.5 * s * kappa;
+    let (f, phi) = phi_tail(z); // Φ(−z) and the normal density at z
+    let (ut, vt) = ((x - rf.cx0) * rf.inv_r0, (y - rf.cy0) * rf.inv_r0);
     let gl = 1.0 + p[8] * ut + p[9] * vt;
     let pv = p[6] + p[7] * f;
     let val = gl * pv;
-    let mut jac = [0.0; NP];
-    if grad {
-        let phi = (-0.5 * z * z).exp() / (2.0 * std::f64::consts::PI).sqrt();
-        let di_dz = -gl * p[7] * phi;
-        // Geometry: the analytic derivatives of d; numerical ones at the centre itself.
-        if let Some(dd) = signed_distance_grad(&g, x, y) {
-            for k in 0..5 {
-                jac[k] = di_dz * dd[k] / s;
-            }
-        } else {
-            let scale = [1.0, 1.0, p[2].abs(), p[2].abs(), p[4].abs()];
-            for k in 0..5 {
-                let h = 1e-6 * scale[k].max(1e-12);
-                let mut gp = g;
-                let mut gm = g;
-                gp[k] += h;
-                gm[k] -= h;
-                let dd = (signed_distance(&gp, x, y) - signed_distance(&gm, x, y)) / (2.0 * h);
-                jac[k] = di_dz * dd / s;
-            }
+    let di_dz = -gl * p[7] * phi;
+    if let Some(dd) = dd {
+        for k in 0..5 {
+            jac[k] = di_dz * dd[k] * inv_s;
         }
-        jac[5] = di_dz * (-d / (s * s) + 0.5 * kappa);
-        jac[6] = gl;
-        jac[7] = gl * f;
-        jac[8] = ut * pv;
-        jac[9] = vt * pv;
+    } else {
+        // At the centre itself: numerical derivatives of d.
+        let scale = [1.0, 1.0, p[2].abs(), p[2].abs(), p[4].abs()];
+        for k in 0..5 {
+            let h = 1e-6 * scale[k].max(1e-12);
+            let mut gp = g;
+            let mut gn = g;
+            gp[k] += h;
+            gn[k] -= h;
+            let ddk = (signed_distance(&gp, x, y) - signed_distance(&gn, x, y)) / (2.0 * h);
+            jac[k] = di_dz * ddk * inv_s;
+        }
     }
-    (val, jac)
+    jac[5] = di_dz * (-d * inv_s * inv_s + 0.5 * kappa);
+    jac[6] = gl;
+    jac[7] = gl * f;
+    jac[8] = ut * pv;
+    jac[9] = vt * pv;
+    val
 }
 
 type Normal = (SMatrix<f64, NP, NP>, SVector<f64, NP>);
 
-/// Weighted cost Σ w r² and, when `grad`, the normal equations (JᵀWJ, JᵀWr).
-#[allow(clippy::too_many_arguments)]
-fn evaluate(
-    pix: &[(f64, f64, f64)],
-    p: &[f64; NP],
-    w: &[f64],
-    cx0: f64,
-    cy0: f64,
-    r0: f64,
-    kappa: f64,
-    grad: bool,
-) -> (f64, Option<Normal>) {
-    let mut cost = 0.0;
-    let mut jtj = SMatrix::<f64, NP, NP>::zeros();
-    let mut jtr = SVector::<f64, NP>::zeros();
-    for (&(x, y, v), &wi) in pix.iter().zip(w) {
-        let (m, j) = model_grad(p, x, y, cx0, cy0, r0, kappa, grad);
-        let r = v - m;
-        cost += wi * r * r;
-        if grad {
-            // Upper triangle only (mirrored below): half the work of the full outer product.
-            for a in 0..NP {
-                let wa = wi * j[a];
-                for b in a..NP {
-                    jtj[(a, b)] += wa * j[b];
-                }
-                jtr[a] += wi * r * j[a];
-            }
-        }
-    }
-    if grad {
-        for a in 0..NP {
-            for b in 0..a {
-                jtj[(a, b)] = jtj[(b, a)];
-            }
-        }
-        (cost, Some((jtj, jtr)))
-    } else {
-        (cost, None)
+/// Residuals and Jacobian rows of the model with parameters `p` at every window pixel.
+fn evaluate(pix: &[(f64, f64, f64)], p: &[f64; NP], rf: &FitRef, out: &mut EvalBuf) {
+    out.res.clear();
+    out.jac.clear();
+    out.res.reserve(pix.len());
+    out.jac.reserve(pix.len());
+    for &(x, y, v) in pix {
+        let mut j = [0.0; NP];
+        let m = model_grad(p, x, y, rf, &mut j);
+        out.res.push(v - m);
+        out.jac.push(j);
     }
 }
 
-/// Complementary error function (Numerical Recipes' Chebyshev fit, |relative error| < 1.2e-7).
+/// `(Φ(−z), φ(z))`: the upper tail of the standard normal distribution and its density, with
+/// one `exp` (Abramowitz & Stegun 7.1.26 for erfc, |absolute error| < 1.5e-7, i.e. < 4e-5
+/// grey levels at full 8-bit contrast). Beyond |z| = 8.5 the tail is below 1e-17 and is
+/// returned as 0 or 1 (density 0) without `exp`.
 #[inline]
-fn erfc(x: f64) -> f64 {
-    let z = x.abs();
-    let t = 1.0 / (1.0 + 0.5 * z);
-    let r = t
-        * (-z * z - 1.265_512_23
-            + t * (1.000_023_68
-                + t * (0.374_091_96
-                    + t * (0.096_784_18
-                        + t * (-0.186_288_06
-                            + t * (0.278_868_07
-                                + t * (-1.135_203_98
-                                    + t * (1.488_515_87
-                                        + t * (-0.822_152_23 + t * 0.170_872_77)))))))))
-            .exp();
-    if x >= 0.0 {
-        r
-    } else {
-        2.0 - r
+fn phi_tail(z: f64) -> (f64, f64) {
+    let az = z.abs();
+    if az > 8.5 {
+        return (if z > 0.0 { 0.0 } else { 1.0 }, 0.0);
     }
+    let e = (-0.5 * z * z).exp();
+    let t = 1.0 / (1.0 + 0.327_591_1 * az * std::f64::consts::FRAC_1_SQRT_2);
+    let poly = t
+        * (0.254_829_592
+            + t * (-0.284_496_736
+                + t * (1.421_413_741 + t * (-1.453_152_027 + t * 1.061_405_429))));
+    let upper = 0.5 * poly * e; // Φ(−|z|)
+    let f = if z >= 0.0 { upper } else { 1.0 - upper };
+    (
+        f,
+        e * (0.5 * std::f64::consts::FRAC_2_SQRT_PI * std::f64::consts::FRAC_1_SQRT_2),
+    )
 }
 
 #[cfg(test)]
@@ -616,8 +741,8 @@ mod tests {
     }
 
     #[test]
-    fn erfc_matches_known_values() {
-        // Abramowitz & Stegun table values.
+    fn phi_tail_matches_known_values() {
+        // Φ(−z) = erfc(z/√2)/2 from Abramowitz & Stegun's erfc table; density φ(z) exactly.
         for (x, v) in [
             (0.0, 1.0),
             (0.5, 0.479_500_122),
@@ -625,7 +750,81 @@ mod tests {
             (2.0, 0.004_677_735),
             (-1.0, 1.842_700_793),
         ] {
-            assert!((erfc(x) - v).abs() < 1e-7, "erfc({x})");
+            let z = x * std::f64::consts::SQRT_2;
+            let (f, phi) = phi_tail(z);
+            assert!((2.0 * f - v).abs() < 3e-7, "erfc({x})");
+            let dens = (-0.5 * z * z).exp() / (2.0 * std::f64::consts::PI).sqrt();
+            assert!((phi - dens).abs() < 1e-15, "density at {z}");
         }
+        assert_eq!(phi_tail(9.0), (0.0, 0.0));
+        assert_eq!(phi_tail(-9.0), (1.0, 0.0));
+    }
+
+    #[test]
+    fn model_jacobian_matches_finite_differences() {
+        let p = [
+            10.3, 7.9, 0.09, -0.02, 0.05, 0.85, 190.0, -150.0, 0.03, -0.02,
+        ];
+        let rf = FitRef {
+            cx0: 10.0,
+            cy0: 8.0,
+            inv_r0: 0.25,
+            kappa: 0.25,
+        };
+        let mut jac = [0.0; NP];
+        let mut scratch = [0.0; NP];
+        for (x, y) in [
+            (14.0, 8.0),
+            (10.0, 3.0),
+            (6.5, 12.0),
+            (11.0, 8.5),
+            (13.0, 10.0),
+        ] {
+            model_grad(&p, x, y, &rf, &mut jac);
+            // Photometric parameters and blur (exact derivatives; the geometric ones are
+            // checked through `geometry` below).
+            for k in 5..NP {
+                let h = 1e-6 * p[k].abs().max(1e-3);
+                let (mut pp, mut pm) = (p, p);
+                pp[k] += h;
+                pm[k] -= h;
+                let num = (model_grad(&pp, x, y, &rf, &mut scratch)
+                    - model_grad(&pm, x, y, &rf, &mut scratch))
+                    / (2.0 * h);
+                // The tail approximation's derivative differs from the exact density by ~1e-5.
+                assert!(
+                    (jac[k] - num).abs() <= 1e-4 * (1.0 + num.abs()),
+                    "({x}, {y}) parameter {k}: analytic {} vs numerical {num}",
+                    jac[k]
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn fused_geometry_matches_separate_functions() {
+        let g = [10.3, 7.9, 0.09, -0.02, 0.05];
+        for (x, y) in [
+            (14.0, 8.0),
+            (10.0, 3.0),
+            (6.5, 12.0),
+            (11.0, 8.5),
+            (20.0, 1.0),
+        ] {
+            let (d, kappa, dd) = geometry(&g, x, y, 0.25);
+            assert!((d - signed_distance(&g, x, y)).abs() < 1e-12);
+            let kr = local_curvature(&g, x, y).unwrap_or(0.25);
+            assert!((kappa - kr).abs() < 1e-12, "curvature {kappa} vs {kr}");
+            let (dd, dr) = (
+                dd.expect("not at the centre"),
+                signed_distance_grad(&g, x, y),
+            );
+            let dr = dr.expect("not at the centre");
+            for k in 0..5 {
+                assert!((dd[k] - dr[k]).abs() <= 1e-12 * (1.0 + dr[k].abs()), "{k}");
+            }
+        }
+        let (d, _, dd) = geometry(&g, g[0], g[1], 0.25);
+        assert!(dd.is_none() && (d - signed_distance(&g, g[0], g[1])).abs() < 1e-12);
     }
 }
