@@ -11,20 +11,21 @@
 //! Nothing of image size is allocated here: the threshold lives on the coarse tile grid
 //! (two `f32` per 8 × 8 tile, 1/16 of the 8-bit image), and labelling is union-find over runs
 //! rather than a label per pixel. The image is cut into horizontal bands of [`BAND_ROWS`]
-//! rows, each extended by `max_extent + 1` rows above and below; bands are labelled
+//! rows, each extended by one row above and `max_extent + 1` rows below; bands are labelled
 //! independently in parallel (rayon) with band-local buffers (one row of classes, the runs,
 //! their parents and moment accumulators) that are freed when the band is done. A band keeps
 //! only the components whose top row lies in its own rows and that touch neither extended
 //! edge: a component no taller than `max_extent` that starts in the band lies entirely inside
 //! the extended band, so it is found whole, exactly once, as by a labelling of the whole
-//! image; a component touching an extended edge either starts in another band or is taller
-//! than `max_extent` and would be dropped anyway. Peak memory is therefore a few bands' runs
+//! image; a component touching an extended edge either starts in another band (one reaching
+//! above the band's first row crosses the row above it) or is taller than `max_extent` and
+//! would be dropped anyway. Peak memory is therefore a few bands' runs
 //! (a small fraction of the image), independent of the image height.
 
 use super::image::{GrayImage, Pixel};
 use rayon::prelude::*;
 
-/// Rows of image owned by one labelling band (plus the overlap on either side).
+/// Rows of image owned by one labelling band (plus one row above and the overlap below).
 pub(crate) const BAND_ROWS: usize = 1024;
 
 /// A connected component of dark (`dark = true`) or bright pixels, with its moments.
@@ -277,7 +278,10 @@ fn find_blobs_banded<P: Pixel>(
         .into_par_iter()
         .flat_map_iter(|b| {
             let core = (b * band_rows, ((b + 1) * band_rows).min(h));
-            let ext = (core.0.saturating_sub(overlap), (core.1 + overlap).min(h));
+            // One row above the core suffices: a component reaching above the core passes
+            // through that row, touches the cut edge and is not this band's; only below must
+            // a component starting in the core be found whole.
+            let ext = (core.0.saturating_sub(1), (core.1 + overlap).min(h));
             label_band(
                 img,
                 (&mins, &maxs, tw, tile),
