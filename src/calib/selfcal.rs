@@ -1686,19 +1686,18 @@ mod tests {
             .count();
         assert!(behind >= 5, "{behind} observations behind the start pose");
         let point_blocks = BTreeMap::new();
-        let deferred = admit_deferred(
-            &mut pr,
-            DeferContext {
-                input: &input,
-                observation_of: &observation_of,
-                point_blocks: &point_blocks,
-                pose_blocks: &[pb],
-                lens_block: ib,
-                lens: &lens,
-                solver: &SolverOptions::default(),
-            },
-        )
-        .unwrap();
+        let solver = SolverOptions::default();
+        let pose_blocks = [pb];
+        let context = || DeferContext {
+            input: &input,
+            observation_of: &observation_of,
+            point_blocks: &point_blocks,
+            pose_blocks: &pose_blocks,
+            lens_block: ib,
+            lens: &lens,
+            solver: &solver,
+        };
+        let deferred = admit_deferred(&mut pr, context()).unwrap();
         assert_eq!(deferred.len(), behind);
         assert!(deferred.iter().all(|(n, _)| n == "tilted"));
         assert!(observation_of
@@ -1708,19 +1707,7 @@ mod tests {
         let v = pr.values(pb).unwrap();
         assert!(v.iter().all(|x| x.abs() < 1e-7), "pose {v:?}");
         // Nothing to defer: nothing done.
-        let again = admit_deferred(
-            &mut pr,
-            DeferContext {
-                input: &input,
-                observation_of: &observation_of,
-                point_blocks: &point_blocks,
-                pose_blocks: &[pb],
-                lens_block: ib,
-                lens: &lens,
-                solver: &SolverOptions::default(),
-            },
-        )
-        .unwrap();
+        let again = admit_deferred(&mut pr, context()).unwrap();
         assert!(again.is_empty());
     }
 }

@@ -777,45 +777,38 @@ fn ring_sector_mismatch<P: Pixel>(
     )
 }
 
-/// How decided the ring profile `qm` (normalised, 0 = dot colour, 1 = background; sample `i`
-/// at angle position `i + ½` of `qm.len()` per turn) is on a grid of `n` equal sectors: the
-/// mean over sectors of |sector mean − ½| over whole sectors (a transition inside a sector
-/// pulls its mean towards ½; the vote's central half would not see it), at the best of
-/// `SECTOR_COUNT_PHASES` phases per sector. A ring
-/// printed with `n` sectors scores about ½ on its own grid; on a grid of another sector count
-/// its sectors straddle the boundaries and the score drops, unless its transitions happen to
-/// fall on boundaries common to both grids (then the scores tie).
+/// Σ over the `n` equal sectors of |sector mean − ½| of the ring profile `qm` (normalised,
+/// 0 = dot colour, 1 = background; sample `i` at angle position `i + ½` of `qm.len()` per turn)
+/// with the grid starting at sample position `phase`; whole sectors (a transition inside a
+/// sector pulls its mean towards ½). The sector alignment of the vote (`n` = the family's bits,
+/// whole-sample phases) and the sector-count check ([`grid_decidedness`]) both use it.
+fn grid_score(qm: &[f64], n: usize, phase: f64) -> f64 {
+    let m = qm.len() as i64;
+    let width = qm.len() as f64 / n as f64;
+    (0..n)
+        .map(|s| {
+            // Samples i with (i + ½ − phase) / width in [s, s + 1).
+            let lo = (phase + s as f64 * width - 0.5).ceil() as i64;
+            let hi = (phase + (s + 1) as f64 * width - 0.5).ceil() as i64;
+            let sum: f64 = (lo..hi).map(|j| qm[j.rem_euclid(m) as usize]).sum();
+            (sum / (hi - lo).max(1) as f64 - 0.5).abs()
+        })
+        .sum()
+}
+
+/// How decided the ring profile `qm` is on a grid of `n` equal sectors: the mean over sectors
+/// of |sector mean − ½| ([`grid_score`]) at the best of `SECTOR_COUNT_PHASES` phases per
+/// sector. A ring printed with `n` sectors scores about ½ on its own grid; on a grid of another
+/// sector count its sectors straddle the boundaries and the score drops, unless its transitions
+/// happen to fall on boundaries common to both grids (then the scores tie).
 fn grid_decidedness(qm: &[f64], n: usize) -> f64 {
-    let m = qm.len();
-    if n == 0 || m < 2 * n {
+    if n == 0 || qm.len() < 2 * n {
         return 0.0;
     }
-    let width = m as f64 / n as f64;
-    let mut sums = vec![0f64; n];
-    let mut counts = vec![0usize; n];
-    let mut best = 0f64;
-    for t in 0..SECTOR_COUNT_PHASES {
-        let phase = width * t as f64 / SECTOR_COUNT_PHASES as f64;
-        sums.iter_mut().for_each(|v| *v = 0.0);
-        counts.iter_mut().for_each(|v| *v = 0);
-        for (i, &v) in qm.iter().enumerate() {
-            let pos = ((i as f64 + 0.5 - phase) / width).rem_euclid(n as f64);
-            let s = (pos.floor() as usize).min(n - 1);
-            sums[s] += v;
-            counts[s] += 1;
-        }
-        if counts.contains(&0) {
-            continue;
-        }
-        let score = sums
-            .iter()
-            .zip(&counts)
-            .map(|(&sm, &c)| (sm / c as f64 - 0.5).abs())
-            .sum::<f64>()
-            / n as f64;
-        best = best.max(score);
-    }
-    best
+    let width = qm.len() as f64 / n as f64;
+    (0..SECTOR_COUNT_PHASES)
+        .map(|t| grid_score(qm, n, width * t as f64 / SECTOR_COUNT_PHASES as f64) / n as f64)
+        .fold(0.0, f64::max)
 }
 
 /// Whether the ring profile `qm`, read on `nbits` sectors, is decided clearly better on the
@@ -1227,17 +1220,9 @@ fn process_candidate<P: Pixel>(
         && longest_circular_run(&buf, |v| norm(v) <= 0.5) <= SAMPLES_PER_SECTOR / 3;
     // Sector alignment: the phase whose whole-sector means are most decided (a misaligned
     // grid mixes neighbouring sectors at every transition), refined to a fraction of a sample.
-    let sector_score = |off: usize| -> f64 {
-        (0..nbits)
-            .map(|s| {
-                let sum: f64 = (0..SAMPLES_PER_SECTOR)
-                    .map(|i| qm[(off + s * SAMPLES_PER_SECTOR + i) % m])
-                    .sum();
-                (sum / SAMPLES_PER_SECTOR as f64 - 0.5).abs()
-            })
-            .sum()
-    };
-    let scores: Vec<f64> = (0..SAMPLES_PER_SECTOR).map(sector_score).collect();
+    let scores: Vec<f64> = (0..SAMPLES_PER_SECTOR)
+        .map(|off| grid_score(&qm, nbits, off as f64))
+        .collect();
     let mut best = (0usize, f64::NEG_INFINITY);
     for (off, &sc) in scores.iter().enumerate() {
         if sc > best.1 {
