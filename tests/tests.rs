@@ -29,6 +29,7 @@ mod pmdots;
 mod pos;
 mod proj2;
 mod project;
+mod projlabel;
 mod report;
 mod robustness;
 mod sim;

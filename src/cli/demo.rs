@@ -3,7 +3,7 @@
 //! - default (terrestrial): simulate the van test (33 convergent images of the cage at ~4 m,
 //!   SBET/SMRMSG with time-correlated errors), write it as files with a project file, then run
 //!   exactly what `boresight calibrate` does on it — detect the coded targets in the rendered
-//!   images, calibrate camera, boresight and lever arm by both methods — and georeference
+//!   images, label the uncoded ones from the cage, calibrate camera, boresight and lever arm by both methods — and georeference
 //!   directly; print the results next to the truth, with σ, and the seed's tables.
 //! - `--airborne`: the calibration flight (uncoded ground marks: their measurements are
 //!   simulated from the true projections with 0.1 px noise, not detected); calibrate on day 1,

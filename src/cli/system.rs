@@ -134,6 +134,14 @@ pub fn load_prepared(path: &Path, quiet: bool) -> anyhow::Result<(Project, Prepa
         for w in &prepared.warnings {
             eprintln!("boresight: warning: {w}");
         }
+        for (cam, n) in prepared.cameras.iter().zip(&prepared.uncoded_labelled) {
+            if *n > 0 {
+                eprintln!(
+                    "boresight: camera {}: {n} uncoded dots labelled from the control cage",
+                    cam.id
+                );
+            }
+        }
     }
     Ok((project, prepared))
 }

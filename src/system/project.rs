@@ -5,7 +5,11 @@
 //!
 //! Matching: an image's exposure event is found by its file name (the event file's image
 //! column compared with the image's file name, then with its name without extension). A coded
-//! detection observes the control-file target whose label is its id.
+//! detection observes the control-file target whose label is its id; an uncoded dot observes
+//! one when it carries a label. Images detected here have their uncoded dots labelled from the
+//! control file when it is a local cage with uncoded targets ([`crate::detect::label`]:
+//! resection from the coded targets through the camera's initial model); a detection file
+//! brings its own labels (`boresight detect --cage`).
 //!
 //! Strips (for per-strip GNSS offsets) are found from the exposure sequence of each camera:
 //! a new strip starts after a gap of more than [`STRIP_GAP_S`] or a heading change of more
@@ -72,6 +76,10 @@ pub struct PreparedProject {
     pub skipped: Vec<(String, String)>,
     /// Warnings in words.
     pub warnings: Vec<String>,
+    /// Uncoded dots labelled from the control cage in the detected images, per camera (in
+    /// [`PreparedProject::cameras`] order; 0 where the control is not a local cage with
+    /// uncoded targets or the measurements were read from a file).
+    pub uncoded_labelled: Vec<usize>,
 }
 
 fn err(what: impl Into<String>, reason: impl Into<String>) -> SystemError {
@@ -233,6 +241,54 @@ pub fn control_in_map(
     })
 }
 
+/// Labels the uncoded dots of every detected image from the cage (`detect::label`:
+/// resection from the image's coded targets through the camera's initial model, prediction
+/// of the uncoded targets, a label only where exactly one dot and one target match). An
+/// image that cannot be labelled keeps its coded targets only; a warning says which and why.
+/// Returns the number of dots labelled.
+fn label_detected_uncoded(
+    det: &mut DetectionOutput,
+    cage: &crate::cage::Cage,
+    camera: &crate::camera::Camera,
+    camera_id: &str,
+    warnings: &mut Vec<String>,
+) -> usize {
+    use rayon::prelude::*;
+    let opts = crate::detect::label::LabelOptions::default();
+    let results: Vec<Result<usize, String>> = det
+        .images
+        .par_iter_mut()
+        .filter(|im| im.error.is_none())
+        .map(|im| {
+            let w = im.width.unwrap_or(camera.width_px);
+            let h = im.height.unwrap_or(camera.height_px);
+            match crate::detect::label::label_uncoded(
+                &mut im.targets,
+                cage,
+                &camera.lens,
+                w,
+                h,
+                &opts,
+            ) {
+                Ok(rep) => {
+                    let n = rep.labelled;
+                    im.labelling = Some(rep);
+                    Ok(n)
+                }
+                Err(e) => Err(format!("{}: uncoded dots not labelled: {e}", im.path)),
+            }
+        })
+        .collect();
+    let mut total = 0;
+    for r in results {
+        match r {
+            Ok(n) => total += n,
+            Err(e) => warnings.push(format!("camera {camera_id}: {e}")),
+        }
+    }
+    total
+}
+
 fn loss_of(l: RobustLoss) -> Option<Loss> {
     match l {
         RobustLoss::None => None,
@@ -266,8 +322,19 @@ pub fn prepare_project(
     }
     // Control.
     let mut points = Vec::new();
+    // The cage that labels the uncoded dots of detected images: the control file, when its
+    // coordinates are local (a calibration cage or test field) and it has uncoded targets.
+    let mut label_cage = None;
     if let Some(c) = &p.control {
         let cage = read_cage(&c.file).map_err(|e| err("control", e.to_string()))?;
+        if c.coordinates == ControlCoordinates::Local
+            && cage
+                .targets
+                .iter()
+                .any(|t| t.kind == crate::cage::TargetKind::Uncoded)
+        {
+            label_cage = Some(cage.clone());
+        }
         let conv = c
             .reference
             .converter()
@@ -307,6 +374,7 @@ pub fn prepare_project(
     let mut images = Vec::new();
     let mut detections = Vec::new();
     let mut skipped = Vec::new();
+    let mut uncoded_labelled = Vec::new();
     for (ci, cam) in p.cameras.iter().enumerate() {
         // Each camera's own mount (`[mount]` with its `[camera.mount]` over it).
         let m = &cam.mount;
@@ -332,7 +400,7 @@ pub fn prepare_project(
                 .any(|&f| f)
                 .then_some(m.lever_arm_sigma_m),
         });
-        let (det, paths): (DetectionOutput, Vec<PathBuf>) = match &cam.source {
+        let (mut det, paths): (DetectionOutput, Vec<PathBuf>) = match &cam.source {
             ImageSource::Images(list) => {
                 let coded = DetectOptions {
                     codebook: Some(CodeBook::from_family(cam.family)),
@@ -357,6 +425,12 @@ pub fn prepare_project(
                 (out, paths)
             }
         };
+        uncoded_labelled.push(match (&cam.source, &label_cage) {
+            (ImageSource::Images(_), Some(cage)) => {
+                label_detected_uncoded(&mut det, cage, &cam.initial, &cam.id, &mut warnings)
+            }
+            _ => 0,
+        });
         let evs = events(p, &paths)?;
         let by_name: BTreeMap<String, f64> = evs
             .iter()
@@ -401,15 +475,22 @@ pub fn prepare_project(
                 .targets
                 .iter()
                 .filter_map(|d| {
-                    let id = d.id.filter(|_| d.kind == DetectionKind::Coded)?;
-                    // An id read twice in one image is ambiguous: drop it.
-                    (seen.get(&id) == Some(&1) && d.sigma_px.is_finite() && d.sigma_px > 0.0)
-                        .then_some(ImagePoint {
-                            label: u64::from(id),
-                            x_px: d.x,
-                            y_px: d.y,
-                            sigma_px: d.sigma_px,
-                        })
+                    // A coded target observes the control target whose label is its id; an
+                    // uncoded dot observes one only when it was labelled from the cage
+                    // (`detect::label`, here or by `boresight detect --cage`).
+                    let id = d.id?;
+                    // A coded id read twice in one image is ambiguous: drop it.
+                    let unique = match d.kind {
+                        DetectionKind::Coded => seen.get(&id) == Some(&1),
+                        DetectionKind::Uncoded => !seen.contains_key(&id),
+                        _ => false,
+                    };
+                    (unique && d.sigma_px.is_finite() && d.sigma_px > 0.0).then_some(ImagePoint {
+                        label: u64::from(id),
+                        x_px: d.x,
+                        y_px: d.y,
+                        sigma_px: d.sigma_px,
+                    })
                 })
                 .collect();
             if pts.is_empty() {
@@ -475,5 +556,6 @@ pub fn prepare_project(
         detections,
         skipped,
         warnings,
+        uncoded_labelled,
     })
 }

@@ -1,0 +1,190 @@
+//! Tests: a project whose images are detected on the fly labels the uncoded cage targets from
+//! the control cage (`system::project::prepare_project` → `detect::label`), so the bundle
+//! observes every cage target, not only the coded third. Checked against the simulator's
+//! truth: every labelled dot must sit on the true projection of the target it is labelled as.
+
+use boresight::camera::io::{write_camera, CameraFormat, WriteOptions as CamWrite};
+use boresight::camera::{AnyLens, Camera, OpenCv};
+use boresight::sim::dataset::{dataset_truth, write_dataset, ImageFormat, WriteOptions};
+use boresight::sim::hazards::scenario_prints;
+use boresight::sim::{build_scenario, ScenarioConfig};
+use boresight::system::project::prepare_project;
+use std::collections::BTreeMap;
+use std::path::Path;
+
+fn lens() -> AnyLens {
+    // The demo's camera (3000 x 2000 px: the cage's 6 mm dots are ~3.5 px at ~4 m).
+    AnyLens::OpenCv(
+        OpenCv::new(
+            2333.3,
+            2333.3,
+            1502.7,
+            997.4,
+            vec![-0.08, 0.05, 1e-4, -5e-5, -0.01],
+        )
+        .unwrap(),
+    )
+}
+
+/// Writes a rendered simulated van test (4 images) with its project file into `dir`.
+fn rendered_project(dir: &Path) -> boresight::sim::Scenario<AnyLens> {
+    let mut cfg = ScenarioConfig::terrestrial(lens(), 3000, 2000);
+    cfg.seed = 7;
+    cfg.max_images = Some(4);
+    let s = build_scenario(cfg).unwrap();
+    write_dataset(
+        &s,
+        dir,
+        &WriteOptions {
+            render: true,
+            force: false,
+            format: ImageFormat::Png,
+            extra_files: Vec::new(),
+        },
+        |_, _| {},
+    )
+    .unwrap();
+    let mut cage = s.config.cage.clone();
+    for t in &mut cage.targets {
+        t.xyz_m = s.world_from_cage(&t.xyz_m);
+        t.normal = s.world_from_cage_rotation * t.normal;
+    }
+    std::fs::write(
+        dir.join("control.toml"),
+        boresight::cage::cage_to_toml(&cage),
+    )
+    .unwrap();
+    // An approximate initial camera: focal length 1 % off, no distortion.
+    let init = Camera {
+        lens: AnyLens::OpenCv(OpenCv::new(2357.0, 2357.0, 1499.5, 999.5, vec![0.0; 5]).unwrap()),
+        width_px: 3000,
+        height_px: 2000,
+    };
+    let w = write_camera(&init, CameraFormat::Json, &CamWrite::default()).unwrap();
+    std::fs::write(dir.join("camera_initial.json"), w.text).unwrap();
+    let control: Vec<String> = cage
+        .targets
+        .iter()
+        .map(|t| format!("\"{}\"", t.label))
+        .collect();
+    let project = format!(
+        r#"[project]
+name = "rendered van test"
+origin = {{ lat_deg = {}, lon_deg = {}, h_m = {} }}
+output_dir = "results"
+[[camera]]
+id = "cam0"
+initial = "camera_initial.json"
+images = {{ folder = "images", glob = "*.png" }}
+family = "metashape12"
+[pos]
+gps_week = {}
+[pos.trajectory]
+sbet = "pos/sbet.out"
+smrmsg = "pos/smrmsg.out"
+[pos.exposure]
+source = "events"
+csv = "pos/events.csv"
+[control]
+file = "control.toml"
+coordinates = "local"
+control = [{}]
+[mount]
+preset = "forward-looking"
+free = ["boresight", "lever_arm"]
+"#,
+        s.tangent.lat_rad.to_degrees(),
+        s.tangent.lon_rad.to_degrees(),
+        s.tangent.h_m,
+        s.gps_week,
+        control.join(", ")
+    );
+    std::fs::write(dir.join("project.toml"), project).unwrap();
+    s
+}
+
+#[test]
+fn detected_project_labels_uncoded_cage_targets_from_the_control() {
+    let dir = tempfile::tempdir().unwrap();
+    let s = rendered_project(dir.path());
+    let p = boresight::project::Project::load(&dir.path().join("project.toml")).unwrap();
+    let prep = prepare_project(&p, &|_, _| {}).unwrap();
+    let truth = dataset_truth(&s, &scenario_prints(&s));
+    let uncoded_labels: std::collections::BTreeSet<u64> = s
+        .config
+        .cage
+        .targets
+        .iter()
+        .filter(|t| t.kind == boresight::cage::TargetKind::Uncoded)
+        .map(|t| u64::from(t.label))
+        .collect();
+    assert!(!uncoded_labels.is_empty());
+    let mut coded_obs = 0usize;
+    let mut uncoded_obs = 0usize;
+    let mut worst_px = 0f64;
+    for im in &prep.images {
+        let t = truth
+            .images
+            .iter()
+            .find(|t| t.name == im.name)
+            .expect("image in the truth");
+        let by_label: BTreeMap<u64, (f64, f64)> = t
+            .targets
+            .iter()
+            .filter_map(|x| x.id.map(|id| (u64::from(id), (x.x, x.y))))
+            .collect();
+        for pt in &im.points {
+            let (tx, ty) = by_label[&pt.label];
+            let e = (pt.x_px - tx).hypot(pt.y_px - ty);
+            worst_px = worst_px.max(e);
+            if uncoded_labels.contains(&pt.label) {
+                uncoded_obs += 1;
+            } else {
+                coded_obs += 1;
+            }
+        }
+    }
+    // Labelling recall: the detected uncoded dots that sit on a true uncoded target's
+    // projection (within 0.5 px) must nearly all be labelled.
+    let mut matchable = 0usize;
+    for d in &prep.detections {
+        for im in &d.images {
+            let name = Path::new(&im.path).file_name().unwrap().to_string_lossy();
+            let t = truth.images.iter().find(|t| t.name == name).unwrap();
+            matchable += im
+                .targets
+                .iter()
+                .filter(|d| d.kind == boresight::detect::DetectionKind::Uncoded)
+                .filter(|d| {
+                    t.targets
+                        .iter()
+                        .any(|x| x.kind == "uncoded" && (d.x - x.x).hypot(d.y - x.y) < 0.5)
+                })
+                .count();
+        }
+    }
+    // A wrong label would put the point a target spacing (tens of px) from its truth.
+    assert!(worst_px < 0.5, "a point is {worst_px:.2} px from its truth");
+    assert!(
+        uncoded_obs > 0 && uncoded_obs as f64 >= 0.95 * matchable as f64,
+        "{uncoded_obs} uncoded dots labelled of {matchable} detected on a true uncoded target \
+         ({coded_obs} coded observations)"
+    );
+    assert_eq!(prep.uncoded_labelled, vec![uncoded_obs]);
+
+    // The same project with its control read as ECEF: the control is not a local cage, so
+    // the dots stay unlabelled and only coded targets are observed (those points are then far
+    // from the trajectory; only the labelling decision is checked here).
+    let toml = std::fs::read_to_string(dir.path().join("project.toml")).unwrap();
+    let toml = toml.replace("coordinates = \"local\"", "coordinates = \"ecef\"");
+    std::fs::write(dir.path().join("project.toml"), toml).unwrap();
+    let p = boresight::project::Project::load(&dir.path().join("project.toml")).unwrap();
+    let prep = prepare_project(&p, &|_, _| {}).unwrap();
+    assert_eq!(prep.uncoded_labelled, vec![0]);
+    let n: usize = prep.images.iter().map(|im| im.points.len()).sum();
+    assert_eq!(n, coded_obs);
+    assert!(prep
+        .images
+        .iter()
+        .all(|im| im.points.iter().all(|q| !uncoded_labels.contains(&q.label))));
+}
