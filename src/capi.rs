@@ -273,7 +273,11 @@ unsafe fn batch_options(o: &bs_detect_options) -> Result<BatchOptions, Failure> 
             )))
         }
     };
-    Ok(BatchOptions { coded, chessboard })
+    Ok(BatchOptions {
+        coded,
+        chessboard,
+        ..BatchOptions::default()
+    })
 }
 
 fn kind_code(k: DetectionKind) -> i32 {

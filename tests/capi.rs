@@ -278,6 +278,7 @@ fn c_program_detects_projects_and_unprojects() {
             ..DetectOptions::default()
         }),
         chessboard: None,
+        ..BatchOptions::default()
     };
     let rust = detect_in_image(&gray, &opts, &png).expect("detect").targets;
     let c: Vec<Vec<f64>> = stdout

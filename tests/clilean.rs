@@ -538,6 +538,7 @@ fn narrow_and_f32_callback_paths_agree() {
             ..DetectOptions::default()
         }),
         chessboard: None,
+        ..BatchOptions::default()
     };
     let cage = &sc.config.cage;
     let label = |res: &mut DetectionResult| {

@@ -376,6 +376,7 @@ fn shards_merge_to_the_single_run() {
     let opts = boresight::detect::batch::BatchOptions {
         coded: None,
         chessboard: Some(boresight::detect::ChessboardOptions::new(9, 6)),
+        ..Default::default()
     };
     let done = std::sync::atomic::AtomicUsize::new(0);
     let lib = boresight::detect::batch::detect_files(

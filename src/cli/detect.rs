@@ -14,7 +14,7 @@ use boresight::cage::{read_cage, Cage};
 use boresight::camera::io::{read_camera, ReadOptions};
 use boresight::camera::Camera;
 use boresight::detect::batch::{
-    detect_image_file_any, merge_outputs, sorted_paths, BatchOptions, DetectionOutput,
+    detect_image_file_any, merge_outputs, sorted_paths, BatchOptions, Channel, DetectionOutput,
     ImageDetections, Shard,
 };
 use boresight::detect::ground::{
@@ -108,6 +108,11 @@ pub struct DetectArgs {
     /// Minimum contrast between dot and background, 8-bit intensity units.
     #[arg(long, default_value_t = 12.0)]
     pub min_contrast: f32,
+    /// What to measure in colour images: luma (JPEG: the file's Y; PNG/TIFF: Rec. 709), red,
+    /// green, blue, or mean (R+G+B)/3. Grey files are measured as they are. Green is
+    /// PhotoModeler's default and avoids mixing the channels' chromatic aberration.
+    #[arg(long, default_value = "luma", value_parser = parse_channel)]
+    pub channel: Channel,
     /// Labelling and ground-mark options.
     #[command(flatten)]
     pub extra: Box<LabelMarkArgs>,
@@ -273,6 +278,11 @@ fn parse_pattern(s: &str) -> Result<(usize, usize), String> {
         return Err(bad());
     }
     Ok((w, h))
+}
+
+fn parse_channel(s: &str) -> Result<Channel, String> {
+    s.parse()
+        .map_err(|e: boresight::detect::batch::BatchError| e.to_string())
 }
 
 fn parse_shard(s: &str) -> Result<Shard, String> {
@@ -486,6 +496,7 @@ pub fn run(a: DetectArgs, ui: Verbosity) -> anyhow::Result<ExitCode> {
     let options = BatchOptions {
         coded,
         chessboard: a.chessboard.map(|(w, h)| ChessboardOptions::new(w, h)),
+        channel: a.channel,
     };
     let paths = match a.shard {
         Some(s) => s.select(&a.inputs),

@@ -10,7 +10,16 @@
 //!                "y": 890.123, "sigma_px": 0.01, "radius_px": 7.9, "confidence": 0.98}]}]}
 //! ```
 //!
-//! Pixel coordinates use OpenCV's convention (centre of the top-left pixel at (0, 0)). An image
+//! Pixel coordinates use OpenCV's convention (centre of the top-left pixel at (0, 0)).
+//!
+//! **Channel**: colour images are measured on one grey image formed from their colour samples
+//! ([`BatchOptions::channel`], [`Channel`]): luma by default, or the red, green or blue channel
+//! alone, or the mean of the three. Each image's output records what was measured in a
+//! `"channel"` field (an extension the contract allows: "field names may grow"): the
+//! channel's name, or `"grey"` for a file with a single grey channel, which is measured as it
+//! is whatever channel was asked for.
+//!
+//! An image
 //! that cannot be read (missing, empty, truncated, corrupt) gets an `"error"` string instead
 //! of `width`/`height` and no targets; the other images are processed as usual.
 //!
@@ -87,6 +96,12 @@ pub enum BatchError {
         /// The second output holding it.
         second: String,
     },
+    /// A colour channel name is not one of [`Channel::NAMES`].
+    #[error("channel {text:?}: expected one of luma, red, green, blue, mean")]
+    BadChannel {
+        /// The text given.
+        text: String,
+    },
     /// A shard specification is invalid.
     #[error("shard {text:?}: expected i/n with 0 <= i < n (0-based), e.g. 0/4")]
     BadShard {
@@ -95,13 +110,89 @@ pub enum BatchError {
     },
 }
 
-/// What to detect in each image.
+/// Which grey image is measured in a colour image: the detectors work on one channel of
+/// intensities (8- or 16-bit scale of the file).
+///
+/// Grey files (one channel, with or without alpha) are measured as they are, whatever the
+/// channel: `Green` on a grey file measures its grey.
+///
+/// Why a single channel: lateral chromatic aberration images the red, green and blue parts of
+/// a target at slightly different scales about the principal point, so a centre measured on a
+/// channel mix depends on the mix. Measuring one channel keeps a single, well-defined
+/// geometry; green is the usual choice on Bayer sensors (twice the red or blue samples) and is
+/// PhotoModeler's default for sub-pixel marking ("all sub-pixel marking is done on the green
+/// channel for color images", <https://photomodeler.com/downloads/OnlineHelp/pages/lsm-vs-centroid-methods.html>).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Channel {
+    /// Luma (default). JPEG: the file's own luma channel Y (BT.601 weights
+    /// `0.299 R + 0.587 G + 0.114 B` of the encoder, decoded without the chroma channels);
+    /// PNG, TIFF: Rec. 709 luma `(2126 R + 7152 G + 722 B + 5000) / 10000` in integer
+    /// arithmetic, rounded (the `image` crate's grey conversion).
+    #[default]
+    Luma,
+    /// The red samples alone.
+    Red,
+    /// The green samples alone.
+    Green,
+    /// The blue samples alone.
+    Blue,
+    /// The mean `(R + G + B + 1) / 3` in integer arithmetic (rounded to nearest).
+    Mean,
+}
+
+impl Channel {
+    /// The names accepted by [`std::str::FromStr`] and written into the output, in the order
+    /// of the variants.
+    pub const NAMES: [&'static str; 5] = ["luma", "red", "green", "blue", "mean"];
+
+    /// The channel's name (`"luma"`, `"red"`, `"green"`, `"blue"`, `"mean"`); the inverse of
+    /// [`std::str::FromStr`].
+    #[must_use]
+    pub fn name(self) -> &'static str {
+        Self::NAMES[self as usize]
+    }
+}
+
+impl std::fmt::Display for Channel {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+impl std::str::FromStr for Channel {
+    type Err = BatchError;
+
+    /// Parses a channel name (case-insensitive, surrounding white space ignored).
+    ///
+    /// # Errors
+    /// [`BatchError::BadChannel`] for a name not in [`Channel::NAMES`].
+    fn from_str(text: &str) -> Result<Self, Self::Err> {
+        const ALL: [Channel; 5] = [
+            Channel::Luma,
+            Channel::Red,
+            Channel::Green,
+            Channel::Blue,
+            Channel::Mean,
+        ];
+        let t = text.trim().to_ascii_lowercase();
+        ALL.into_iter()
+            .find(|c| c.name() == t)
+            .ok_or_else(|| BatchError::BadChannel {
+                text: text.to_string(),
+            })
+    }
+}
+
+/// What to detect in each image, and on which channel.
 #[derive(Debug, Clone, Default)]
 pub struct BatchOptions {
     /// Coded targets and dots ([`detect_coded_targets`]); `None` skips them.
     pub coded: Option<DetectOptions>,
     /// A chessboard ([`detect_chessboard`]); `None` skips it.
     pub chessboard: Option<ChessboardOptions>,
+    /// The grey image measured in colour files (default [`Channel::Luma`]).
+    pub channel: Channel,
 }
 
 /// The detections of one image file, as written into the output (`images[k]`).
@@ -115,6 +206,11 @@ pub struct ImageDetections {
     /// Height, px (absent when the image could not be read).
     #[serde(skip_serializing_if = "Option::is_none", default)]
     pub height: Option<u32>,
+    /// What was measured: a [`Channel`] name for a colour file (`"luma"`, `"red"`, `"green"`,
+    /// `"blue"`, `"mean"`), `"grey"` for a file with a single grey channel; absent when the
+    /// image could not be read (and in outputs written before the field existed).
+    #[serde(skip_serializing_if = "Option::is_none", default)]
+    pub channel: Option<String>,
     /// EXIF metadata (fields `null` when absent).
     #[serde(default)]
     pub exif: ImageExif,
@@ -156,11 +252,23 @@ pub struct LoadedImage {
 /// [`load_gray_bytes`]), and its EXIF.
 #[derive(Debug, Clone)]
 pub struct LoadedGray {
-    /// Grey luminance: `u8` for 8-bit files (JPEG: its luma channel), `u16` for 16-bit ones,
-    /// `f32` (0–255) for floating-point ones.
+    /// Grey luminance (or the requested [`Channel`]): `u8` for 8-bit files (JPEG: its luma
+    /// channel), `u16` for 16-bit ones, `f32` (0–255) for floating-point ones.
     pub gray: GrayImageAny,
     /// EXIF metadata.
     pub exif: ImageExif,
+    /// The channel measured: `Some` for a colour file, `None` for a grey file (measured as it
+    /// is, whatever channel was asked for).
+    pub channel: Option<Channel>,
+}
+
+impl LoadedGray {
+    /// The name of what was measured, as written into the output: the channel's name, or
+    /// `"grey"` for a grey file.
+    #[must_use]
+    pub fn channel_name(&self) -> &'static str {
+        self.channel.map_or("grey", Channel::name)
+    }
 }
 
 /// Rec. 709 luma weights (those of the `image` crate's grey conversion).
@@ -234,6 +342,18 @@ fn luma_int<T: Copy + Into<u32>>(p: &[T]) -> u32 {
     (2126 * r + 7152 * g + 722 * b + 5000) / 10000
 }
 
+/// The grey value of `channel` from 8- or 16-bit colour samples `p` (R, G, B first) in integer
+/// arithmetic, rounded: Rec. 709 luma ([`luma_int`]), one sample, or `(R + G + B + 1) / 3`.
+fn channel_int<T: Copy + Into<u32>>(p: &[T], channel: Channel) -> u32 {
+    match channel {
+        Channel::Luma => luma_int(p),
+        Channel::Red => p[0].into(),
+        Channel::Green => p[1].into(),
+        Channel::Blue => p[2].into(),
+        Channel::Mean => (p[0].into() + p[1].into() + p[2].into() + 1) / 3,
+    }
+}
+
 /// Converts a decoded image to grey without widening the sample type, consuming it so that
 /// grey images are moved, not copied: `Luma8` → `u8`, `Luma16` → `u16`, colour → Rec. 709
 /// luma `0.2126 R + 0.7152 G + 0.0722 B` rounded to the sample type (alpha ignored),
@@ -242,6 +362,20 @@ fn luma_int<T: Copy + Into<u32>>(p: &[T]) -> u32 {
 /// # Errors
 /// [`super::DetectError::BadImageBuffer`] for an image with a zero dimension.
 pub fn gray_any_from_dynamic(img: image::DynamicImage) -> Result<GrayImageAny, super::DetectError> {
+    gray_any_from_dynamic_channel(img, Channel::Luma)
+}
+
+/// [`gray_any_from_dynamic`] measuring `channel` of colour images: 8- and 16-bit colour
+/// images become the channel's integer value ([`Channel`]) in their sample type; grey images
+/// are moved as they are, whatever the channel; floating-point colour images become `f32` on
+/// the 0–255 scale (Rec. 709 luma in `f32` for [`Channel::Luma`], as [`gray_from_dynamic`]).
+///
+/// # Errors
+/// [`super::DetectError::BadImageBuffer`] for an image with a zero dimension.
+pub fn gray_any_from_dynamic_channel(
+    img: image::DynamicImage,
+    channel: Channel,
+) -> Result<GrayImageAny, super::DetectError> {
     use image::DynamicImage as D;
     let (w, h) = (img.width() as usize, img.height() as usize);
     let u8_img = |v: Vec<u8>| GrayImage::new(w, h, v).map(GrayImageAny::U8);
@@ -254,36 +388,66 @@ pub fn gray_any_from_dynamic(img: image::DynamicImage) -> Result<GrayImageAny, s
         D::ImageRgb8(c) => u8_img(
             c.as_raw()
                 .chunks_exact(3)
-                .map(|p| luma_int(p) as u8)
+                .map(|p| channel_int(p, channel) as u8)
                 .collect(),
         ),
         D::ImageRgba8(c) => u8_img(
             c.as_raw()
                 .chunks_exact(4)
-                .map(|p| luma_int(p) as u8)
+                .map(|p| channel_int(p, channel) as u8)
                 .collect(),
         ),
         D::ImageRgb16(c) => u16_img(
             c.as_raw()
                 .chunks_exact(3)
-                .map(|p| luma_int(p) as u16)
+                .map(|p| channel_int(p, channel) as u16)
                 .collect(),
         ),
         D::ImageRgba16(c) => u16_img(
             c.as_raw()
                 .chunks_exact(4)
-                .map(|p| luma_int(p) as u16)
+                .map(|p| channel_int(p, channel) as u16)
                 .collect(),
         ),
-        other => gray_from_dynamic(&other).map(GrayImageAny::F32),
+        other => float_channel(&other, channel),
     }
+}
+
+/// A floating-point (or other unusual) decoded image as `f32` grey on the 0–255 scale:
+/// [`gray_from_dynamic`] for luma and grey images, else the channel of its RGB(A) `f32`
+/// samples (the `image` crate's conversion to `Rgb32F`).
+fn float_channel(
+    img: &image::DynamicImage,
+    channel: Channel,
+) -> Result<GrayImageAny, super::DetectError> {
+    let colour = img.color().has_color();
+    if channel == Channel::Luma || !colour {
+        return gray_from_dynamic(img).map(GrayImageAny::F32);
+    }
+    let rgb = img.to_rgb32f();
+    let (w, h) = (rgb.width() as usize, rgb.height() as usize);
+    let data = rgb
+        .as_raw()
+        .chunks_exact(3)
+        .map(|p| {
+            255.0
+                * match channel {
+                    Channel::Red => p[0],
+                    Channel::Green => p[1],
+                    Channel::Blue => p[2],
+                    Channel::Luma | Channel::Mean => (p[0] + p[1] + p[2]) / 3.0,
+                }
+        })
+        .collect();
+    GrayImageF32::new(w, h, data).map(GrayImageAny::F32)
 }
 
 /// Decodes JPEG data straight to its 8-bit luma channel (zune-jpeg; the chroma channels are
 /// neither upsampled nor converted, and no colour buffer is allocated), as OpenCV's
-/// `IMREAD_GRAYSCALE` does. `None` when the decoder cannot produce luma (then the caller
-/// falls back to the general path, which reports the error).
-fn decode_jpeg_luma(bytes: &[u8]) -> Option<GrayImageAny> {
+/// `IMREAD_GRAYSCALE` does; with whether the file is in colour (more than one component).
+/// `None` when the decoder cannot produce luma (then the caller falls back to the general
+/// path, which reports the error).
+fn decode_jpeg_luma(bytes: &[u8]) -> Option<(GrayImageAny, bool)> {
     use zune_core::bytestream::ZCursor;
     use zune_core::colorspace::ColorSpace;
     let options = zune_core::options::DecoderOptions::default()
@@ -298,13 +462,55 @@ fn decode_jpeg_luma(bytes: &[u8]) -> Option<GrayImageAny> {
     if dec.output_colorspace()? != ColorSpace::Luma {
         return None;
     }
+    let colour = dec.input_colorspace()? != ColorSpace::Luma;
     let size = dec.output_buffer_size()?;
     if size != w.checked_mul(h)? || size as u64 > MAX_DECODE_BYTES {
         return None;
     }
     let mut out = vec![0u8; size];
     dec.decode_into(&mut out).ok()?;
-    GrayImage::new(w, h, out).ok().map(GrayImageAny::U8)
+    let gray = GrayImage::new(w, h, out).ok().map(GrayImageAny::U8)?;
+    Some((gray, colour))
+}
+
+/// Decodes colour JPEG data (YCbCr or RGB) to one colour channel or the mean (`channel` not
+/// [`Channel::Luma`]): zune-jpeg decodes to interleaved 8-bit RGB (chroma upsampled, the
+/// decoder's YCbCr → RGB conversion), then the channel is extracted in place in the same
+/// buffer, which is shrunk to one byte per pixel. zune-jpeg has no row-by-row output, so the
+/// peak memory is the RGB buffer, 3 bytes per pixel (72 MB for a 24-megapixel frame; the luma
+/// path needs 1). `None` when the file is not a colour JPEG the decoder can convert to RGB
+/// (grey, CMYK: the caller then takes the luma path or the `image` crate's).
+fn decode_jpeg_channel(bytes: &[u8], channel: Channel) -> Option<GrayImageAny> {
+    use zune_core::bytestream::ZCursor;
+    use zune_core::colorspace::ColorSpace;
+    let options = zune_core::options::DecoderOptions::default()
+        .set_strict_mode(false)
+        .set_max_width(usize::MAX)
+        .set_max_height(usize::MAX)
+        .jpeg_set_out_colorspace(ColorSpace::RGB);
+    let mut dec = zune_jpeg::JpegDecoder::new_with_options(ZCursor::new(bytes), options);
+    dec.decode_headers().ok()?;
+    if !matches!(dec.input_colorspace()?, ColorSpace::YCbCr | ColorSpace::RGB)
+        || dec.output_colorspace()? != ColorSpace::RGB
+    {
+        return None;
+    }
+    let info = dec.info()?;
+    let (w, h) = (usize::from(info.width), usize::from(info.height));
+    let size = dec.output_buffer_size()?;
+    if size != w.checked_mul(h)?.checked_mul(3)? || size as u64 > MAX_DECODE_BYTES {
+        return None;
+    }
+    let mut buf = vec![0u8; size];
+    dec.decode_into(&mut buf).ok()?;
+    // In place: pixel i is read at 3i..3i+3 before byte i (≤ 3i) is written.
+    for i in 0..w * h {
+        let p = &buf[3 * i..3 * i + 3];
+        buf[i] = channel_int(p, channel) as u8;
+    }
+    buf.truncate(w * h);
+    buf.shrink_to_fit();
+    GrayImage::new(w, h, buf).ok().map(GrayImageAny::U8)
 }
 
 /// For JPEG data: true when the entropy-coded data of the last scan ends with an
@@ -386,6 +592,22 @@ pub fn load_image(path: &Path) -> Result<LoadedImage, BatchError> {
 /// # Errors
 /// As [`load_image_bytes`].
 pub fn load_gray_bytes(bytes: &[u8], path: &Path) -> Result<LoadedGray, BatchError> {
+    load_gray_bytes_channel(bytes, path, Channel::Luma)
+}
+
+/// [`load_gray_bytes`] measuring `channel` of colour files ([`Channel`]; grey files are
+/// returned as they are). PNG and TIFF pick the channel while streaming (no colour buffer);
+/// colour JPEGs decode to RGB and keep the channel (peak 3 bytes per pixel, see
+/// [`Channel`]'s memory note in `BENCHMARKS.md`); [`Channel::Luma`] is exactly
+/// [`load_gray_bytes`]. [`LoadedGray::channel`] says what was measured.
+///
+/// # Errors
+/// As [`load_image_bytes`].
+pub fn load_gray_bytes_channel(
+    bytes: &[u8],
+    path: &Path,
+    channel: Channel,
+) -> Result<LoadedGray, BatchError> {
     if bytes.is_empty() {
         return Err(BatchError::Empty {
             path: path.to_path_buf(),
@@ -396,12 +618,16 @@ pub fn load_gray_bytes(bytes: &[u8], path: &Path) -> Result<LoadedGray, BatchErr
         message,
     };
     let streamed = match decode::sniff(bytes) {
-        decode::Container::Png => decode::decode_png(std::io::Cursor::new(bytes)),
-        decode::Container::Tiff => decode::decode_tiff(std::io::Cursor::new(bytes)),
+        decode::Container::Png => decode::decode_png(std::io::Cursor::new(bytes), channel),
+        decode::Container::Tiff => decode::decode_tiff(std::io::Cursor::new(bytes), channel),
         decode::Container::Other => Ok(None),
     };
-    if let Some((gray, exif)) = streamed.map_err(decode)? {
-        return Ok(LoadedGray { gray, exif });
+    if let Some((gray, exif, colour)) = streamed.map_err(decode)? {
+        return Ok(LoadedGray {
+            gray,
+            exif,
+            channel: colour.then_some(channel),
+        });
     }
     let reader = image::ImageReader::new(std::io::Cursor::new(bytes))
         .with_guessed_format()
@@ -416,11 +642,24 @@ pub fn load_gray_bytes(bytes: &[u8], path: &Path) -> Result<LoadedGray, BatchErr
                 "truncated JPEG: no end-of-image marker after the last scan".into(),
             ));
         }
-        if let Some(gray) = decode_jpeg_luma(bytes) {
-            return Ok(LoadedGray {
-                gray,
-                exif: read_exif_from_bytes(bytes),
-            });
+        if channel != Channel::Luma {
+            if let Some(gray) = decode_jpeg_channel(bytes, channel) {
+                return Ok(LoadedGray {
+                    gray,
+                    exif: read_exif_from_bytes(bytes),
+                    channel: Some(channel),
+                });
+            }
+        }
+        // A grey JPEG asked for a colour channel comes here too: its luma is its grey.
+        if let Some((gray, colour)) = decode_jpeg_luma(bytes) {
+            if channel == Channel::Luma || !colour {
+                return Ok(LoadedGray {
+                    gray,
+                    exif: read_exif_from_bytes(bytes),
+                    channel: colour.then_some(Channel::Luma),
+                });
+            }
         }
     }
     let mut reader = reader;
@@ -428,10 +667,12 @@ pub fn load_gray_bytes(bytes: &[u8], path: &Path) -> Result<LoadedGray, BatchErr
     limits.max_alloc = Some(MAX_DECODE_BYTES);
     reader.limits(limits);
     let img = reader.decode().map_err(|e| decode(e.to_string()))?;
-    let gray = gray_any_from_dynamic(img).map_err(|e| decode(e.to_string()))?;
+    let colour = img.color().has_color();
+    let gray = gray_any_from_dynamic_channel(img, channel).map_err(|e| decode(e.to_string()))?;
     Ok(LoadedGray {
         gray,
         exif: read_exif_from_bytes(bytes),
+        channel: colour.then_some(channel),
     })
 }
 
@@ -442,6 +683,15 @@ pub fn load_gray_bytes(bytes: &[u8], path: &Path) -> Result<LoadedGray, BatchErr
 /// # Errors
 /// [`BatchError::Io`] when the file cannot be read; as [`load_gray_bytes`].
 pub fn load_gray(path: &Path) -> Result<LoadedGray, BatchError> {
+    load_gray_channel(path, Channel::Luma)
+}
+
+/// [`load_gray`] measuring `channel` of colour files ([`load_gray_bytes_channel`]; grey files
+/// are returned as they are).
+///
+/// # Errors
+/// As [`load_gray`].
+pub fn load_gray_channel(path: &Path, channel: Channel) -> Result<LoadedGray, BatchError> {
     use std::io::{Read, Seek};
     let io = |source| BatchError::Io {
         path: path.to_path_buf(),
@@ -452,12 +702,18 @@ pub fn load_gray(path: &Path) -> Result<LoadedGray, BatchError> {
     (&mut file).take(8).read_to_end(&mut head).map_err(io)?;
     file.rewind().map_err(io)?;
     let streamed = match decode::sniff(&head) {
-        decode::Container::Png => decode::decode_png(file),
-        decode::Container::Tiff => decode::decode_tiff(file),
+        decode::Container::Png => decode::decode_png(file, channel),
+        decode::Container::Tiff => decode::decode_tiff(file, channel),
         decode::Container::Other => Ok(None),
     };
     match streamed {
-        Ok(Some((gray, exif))) => return Ok(LoadedGray { gray, exif }),
+        Ok(Some((gray, exif, colour))) => {
+            return Ok(LoadedGray {
+                gray,
+                exif,
+                channel: colour.then_some(channel),
+            })
+        }
         Ok(None) => {}
         Err(message) => {
             return Err(BatchError::Decode {
@@ -467,7 +723,7 @@ pub fn load_gray(path: &Path) -> Result<LoadedGray, BatchError> {
         }
     }
     let bytes = std::fs::read(path).map_err(io)?;
-    load_gray_bytes(&bytes, path)
+    load_gray_bytes_channel(&bytes, path, channel)
 }
 
 /// [`detect_in_image`] on a grey image of any sample type.
@@ -577,7 +833,7 @@ fn detect_image_file_then(
     options: &BatchOptions,
     f: impl FnOnce(GrayImageAny, &mut ImageDetections, &mut DetectionResult) -> Result<(), String>,
 ) -> ImageDetections {
-    let (mut out, gray) = load_for_detection(path);
+    let (mut out, gray) = load_for_detection(path, options.channel);
     let Some(gray) = gray else {
         return out;
     };
@@ -595,13 +851,14 @@ fn detect_image_file_then(
 
 /// Loads `path` for detection: its output record (path, EXIF, size) and the narrow grey image;
 /// without an image when loading failed (the record then carries the error).
-fn load_for_detection(path: &Path) -> (ImageDetections, Option<GrayImageAny>) {
+fn load_for_detection(path: &Path, channel: Channel) -> (ImageDetections, Option<GrayImageAny>) {
     let mut out = ImageDetections {
         path: path.to_string_lossy().into_owned(),
         ..ImageDetections::default()
     };
-    match load_gray(path) {
+    match load_gray_channel(path, channel) {
         Ok(loaded) => {
+            out.channel = Some(loaded.channel_name().to_string());
             out.exif = loaded.exif;
             out.width = Some(loaded.gray.width() as u32);
             out.height = Some(loaded.gray.height() as u32);
@@ -617,7 +874,7 @@ fn load_for_detection(path: &Path) -> (ImageDetections, Option<GrayImageAny>) {
 /// Loads one image file and detects in it without callbacks, on the narrow grey image (no
 /// `f32` copy at any point: peak memory about the 8-bit image plus the file's bytes).
 fn detect_image_file_lean(path: &Path, options: &BatchOptions) -> ImageDetections {
-    let (mut out, gray) = load_for_detection(path);
+    let (mut out, gray) = load_for_detection(path, options.channel);
     let Some(gray) = gray else {
         return out;
     };

@@ -341,6 +341,7 @@ pub fn prepare_project(
                 let opts = BatchOptions {
                     coded: Some(coded),
                     chessboard: None,
+                    ..BatchOptions::default()
                 };
                 let done = std::sync::atomic::AtomicUsize::new(0);
                 let n = list.len();

@@ -4,9 +4,11 @@
 //!
 //! Each decoded row is converted at once: grey (and grey + alpha) files keep their first
 //! channel, colour files (RGB, RGBA; PNG palettes expanded to RGB(A) by the `png` crate) become
-//! Rec. 709 luma `(2126 R + 7152 G + 722 B + 5000) / 10000` in integer arithmetic, rounded, in
-//! the sample type of the file (`u8` for 8-bit and lower bit depths, `u16` for 16-bit data,
-//! alpha ignored): exactly [`super::gray_any_from_dynamic`] of the `image` crate's full decode.
+//! the requested [`Channel`] in the sample type of the file (`u8` for 8-bit and lower bit
+//! depths, `u16` for 16-bit data, alpha ignored): Rec. 709 luma
+//! `(2126 R + 7152 G + 722 B + 5000) / 10000` in integer arithmetic, rounded, by default, or one
+//! colour sample, or the rounded mean `(R + G + B + 1) / 3`: exactly
+//! [`super::gray_any_from_dynamic_channel`] of the `image` crate's full decode.
 //! 16-bit PNG samples are big-endian in the file; TIFF byte order (`II`/`MM`) is handled by the
 //! `tiff` crate. Peak memory: the grey output plus one row (PNG) or one strip/tile (TIFF) of
 //! decoded samples and the decoders' own buffers; a TIFF written as a single strip therefore
@@ -17,7 +19,7 @@
 
 use super::super::exif::{read_exif_from_bytes, ImageExif};
 use super::super::{GrayImage, GrayImageAny};
-use super::{luma_int, MAX_DECODE_BYTES};
+use super::{channel_int, Channel, MAX_DECODE_BYTES};
 use std::io::{BufRead, Read, Seek};
 
 /// The container of an image file from its first bytes.
@@ -64,9 +66,14 @@ impl Sample for u16 {
     }
 }
 
-/// Converts one row of `channels`-interleaved samples to grey into `out` (see the module
-/// documentation).
-fn gray_row<T: Sample>(samples: impl Iterator<Item = T>, channels: usize, out: &mut [T]) {
+/// Converts one row of `channels`-interleaved samples to grey (colour files: `channel`) into
+/// `out` (see the module documentation).
+fn gray_row<T: Sample>(
+    samples: impl Iterator<Item = T>,
+    channels: usize,
+    channel: Channel,
+    out: &mut [T],
+) {
     let mut px = [T::default(); 4];
     let mut k = 0;
     let mut o = 0;
@@ -78,7 +85,7 @@ fn gray_row<T: Sample>(samples: impl Iterator<Item = T>, channels: usize, out: &
                 return;
             }
             out[o] = if channels >= 3 {
-                T::from_u32(luma_int(&px[..3]))
+                T::from_u32(channel_int(&px[..3], channel))
             } else {
                 px[0]
             };
@@ -126,14 +133,15 @@ fn check_size(w: usize, h: usize, bytes_per_sample: usize) -> Result<(), String>
 }
 
 /// Decodes a PNG stream to grey row by row (see the module documentation); `Ok(None)` for
-/// an interlaced PNG.
+/// an interlaced PNG. The flag is true for a colour file (`channel` applied).
 ///
 /// # Errors
 /// The decoder's message for corrupt or truncated data, or a size above
 /// [`MAX_DECODE_BYTES`].
 pub(super) fn decode_png<R: BufRead + Seek>(
     r: R,
-) -> Result<Option<(GrayImageAny, ImageExif)>, String> {
+    channel: Channel,
+) -> Result<Option<(GrayImageAny, ImageExif, bool)>, String> {
     let mut dec = png::Decoder::new_with_limits(
         r,
         png::Limits {
@@ -168,7 +176,7 @@ pub(super) fn decode_png<R: BufRead + Seek>(
                     .data()
                     .chunks_exact(2)
                     .map(|b| u16::from_be_bytes([b[0], b[1]]));
-                gray_row(samples, channels, row_out);
+                gray_row(samples, channels, channel, row_out);
             }
             GrayImage::new(w, h, out).map(GrayImageAny::U16)
         }
@@ -182,13 +190,13 @@ pub(super) fn decode_png<R: BufRead + Seek>(
                     Ok(None) => return Err(format!("PNG image data ends after row {y} of {h}")),
                     Err(e) => return Err(png_msg(&format!("row {y} of {h}"), e)),
                 };
-                gray_row(row.data().iter().copied(), channels, row_out);
+                gray_row(row.data().iter().copied(), channels, channel, row_out);
             }
             GrayImage::new(w, h, out).map(GrayImageAny::U8)
         }
     }
     .map_err(|e| e.to_string())?;
-    Ok(Some((gray, exif)))
+    Ok(Some((gray, exif, channels >= 3)))
 }
 
 /// The EXIF fields of the current TIFF directory and its EXIF sub-directory, re-encoded as a
@@ -264,14 +272,16 @@ fn tiff_exif<R: Read + Seek>(dec: &mut tiff::decoder::Decoder<R>) -> ImageExif {
 }
 
 /// Decodes a TIFF stream (its first image) to grey strip by strip or tile by tile (see the
-/// module documentation); `Ok(None)` for layouts left to the `image` crate.
+/// module documentation); `Ok(None)` for layouts left to the `image` crate. The flag is true
+/// for a colour file (`channel` applied).
 ///
 /// # Errors
 /// The decoder's message for corrupt or truncated data, or a size above
 /// [`MAX_DECODE_BYTES`].
 pub(super) fn decode_tiff<R: Read + Seek>(
     r: R,
-) -> Result<Option<(GrayImageAny, ImageExif)>, String> {
+    channel: Channel,
+) -> Result<Option<(GrayImageAny, ImageExif, bool)>, String> {
     use tiff::decoder::{ChunkType, DecodingResult};
     use tiff::tags::Tag as TT;
     use tiff::ColorType as C;
@@ -342,13 +352,18 @@ pub(super) fn decode_tiff<R: Read + Seek>(
             DecodingResult::U8(v) if bits == 8 => {
                 for (r, src) in v.chunks_exact(row_len).take(dh).enumerate() {
                     let o = (y0 + r) * w + x0;
-                    gray_row(src.iter().copied(), channels, &mut out8[o..o + dw]);
+                    gray_row(src.iter().copied(), channels, channel, &mut out8[o..o + dw]);
                 }
             }
             DecodingResult::U16(v) if bits == 16 => {
                 for (r, src) in v.chunks_exact(row_len).take(dh).enumerate() {
                     let o = (y0 + r) * w + x0;
-                    gray_row(src.iter().copied(), channels, &mut out16[o..o + dw]);
+                    gray_row(
+                        src.iter().copied(),
+                        channels,
+                        channel,
+                        &mut out16[o..o + dw],
+                    );
                 }
             }
             _ => {
@@ -364,5 +379,5 @@ pub(super) fn decode_tiff<R: Read + Seek>(
         GrayImage::new(w, h, out16).map(GrayImageAny::U16)
     }
     .map_err(|e| e.to_string())?;
-    Ok(Some((gray, exif)))
+    Ok(Some((gray, exif, channels >= 3)))
 }
