@@ -162,30 +162,42 @@ fn own_chessboard_corners_calibrate_no_worse_than_opencv() {
     );
 }
 
-/// DBAT's camcal images of the PhotoModeler calibration sheet (21 images, 2272 × 1704, Olympus
-/// C4040Z) and PhotoModeler's 2074 sub-pixel marks of its dots (`markpts.txt`, 96 plain dots
-/// and the 4 control marks, whose centre dot is measured): our uncoded-dot centres agree with
-/// the marks to a median ≤ 0.11 px; at most one mark lacks a detection (image 7, point 96: a
-/// speck beside the dot pulls both of our ellipse fits 5.6 px off, so the dot is rejected
-/// rather than measured wrong).
-///
-/// The issue's goal is a median ≤ 0.1 px; we reach 0.107 px, a miss recorded with the
-/// evidence in BENCHMARKS.md ("Detection accuracy", "Real data"): what separates our centres
-/// from the marks is mostly PhotoModeler's, not ours. A constant (+0.035, −0.045) px fixed to
-/// the sensor (the same in views turned by 90°, so not illumination), a channel-dependent
-/// scale (lateral chromatic aberration: our grey mixes R, G, B differently from
-/// PhotoModeler's) and +0.38 × the perspective bias (PhotoModeler's marks are *not*
-/// eccentricity-corrected: `tests/pmdots.rs`). DBAT's self-calibrating bundle, which absorbs
-/// offset and scale, fits our centres better (σ0 0.1548 px) than PhotoModeler's marks
-/// (0.1615 px). The threshold guards the current level against regressions.
-///
-/// Pixel convention: PhotoModeler (and DBAT, which takes the marks as they are) put the origin
-/// at the top-left *corner* of the image, so the centre of the top-left pixel is (0.5, 0.5);
-/// ours is OpenCV's (0, 0). The marks are converted at the boundary, `x_ours = x_pm − 0.5`.
-/// The test also checks that this is the convention of the data: the median offset of our
-/// centres from the raw marks is (−0.5, −0.5) within 0.1 px per axis, and not (0, 0) or (−1, −1).
-#[test]
-fn photomodeler_sheet_dots_match_photomodeler_marks() {
+/// The comparison of our uncoded-dot centres with PhotoModeler's marks on one grey version
+/// of DBAT's images: matched distances (sorted, after the pixel-convention conversion), the
+/// unmatched marks and the raw median offset ours − PM (before the conversion).
+struct PmComparison {
+    dist: Vec<f64>,
+    unmatched: Vec<(usize, u32)>,
+    raw_median: (f64, f64),
+}
+
+impl PmComparison {
+    fn median(&self) -> f64 {
+        self.dist[self.dist.len() / 2]
+    }
+    fn summary(&self, what: &str) -> String {
+        let n = self.dist.len();
+        format!(
+            "{what}: {n} of 2074 marks matched, unmatched {:?}; raw median offset ours − PM ({:.3}, {:.3}) px; after conversion: median {:.4} px, 90 % {:.4} px, max {:.4} px",
+            self.unmatched,
+            self.raw_median.0,
+            self.raw_median.1,
+            self.median(),
+            self.dist[(n * 9) / 10],
+            self.dist[n - 1]
+        )
+    }
+}
+
+/// With `centroid`, the dots' centres are replaced by the PhotoModeler-compatible centroid
+/// (`detect::centroid`, default options) before the comparison. Development aid: with
+/// `DETACC_PM_DUMP=PREFIX` the matched centres are written to `PREFIX<n>.csv` (`image,point,
+/// x,y` in PhotoModeler's convention, n counting the calls) for
+/// `pmdots::bundle_sigma0_of_marks_file`.
+fn compare_with_pm_marks(load: impl Fn(&str) -> GrayImageF32, centroid: bool) -> PmComparison {
+    static CALLS: std::sync::atomic::AtomicUsize = std::sync::atomic::AtomicUsize::new(0);
+    let call = CALLS.fetch_add(1, std::sync::atomic::Ordering::SeqCst);
+    let mut rows = String::from("image,point,x,y\n");
     let marks: Vec<(usize, u32, f64, f64)> =
         std::fs::read_to_string(data("dbat_camcal/camcal_script/measurements/markpts.txt"))
             .expect("marks")
@@ -225,8 +237,16 @@ fn photomodeler_sheet_dots_match_photomodeler_marks() {
     let mut dist = Vec::new();
     let mut unmatched = Vec::new();
     for (id, file) in &paths {
-        let img = load_gray(&data(&format!("dbat_camcal/images/{file}")));
-        let dets = detect_coded_targets(&img, &opts).expect("detect").targets;
+        let img = load(&data(&format!("dbat_camcal/images/{file}")));
+        let mut dets = detect_coded_targets(&img, &opts).expect("detect").targets;
+        if centroid {
+            boresight::detect::centroid::centroid_dot_centres(
+                &img,
+                &mut dets,
+                &boresight::detect::centroid::CentroidOptions::default(),
+            )
+            .expect("centroid");
+        }
         let dots: Vec<_> = dets
             .iter()
             .filter(|d| d.kind == DetectionKind::Uncoded)
@@ -240,6 +260,7 @@ fn photomodeler_sheet_dots_match_photomodeler_marks() {
                 .min_by(|a, b| a.1.total_cmp(&b.1));
             match best {
                 Some((d, r)) if r < 0.5 * d.radius_px => {
+                    rows += &format!("{id},{point},{:.5},{:.5}\n", d.x + 0.5, d.y + 0.5);
                     raw_dx.push(d.x - xm);
                     raw_dy.push(d.y - ym);
                     // PhotoModeler (0.5, 0.5) convention -> ours.
@@ -254,18 +275,82 @@ fn photomodeler_sheet_dots_match_photomodeler_marks() {
         v.sort_by(f64::total_cmp);
         v[v.len() / 2]
     };
-    let (mdx, mdy) = (med(&mut raw_dx), med(&mut raw_dy));
-    let n = dist.len();
-    let median = med(&mut dist);
-    let p90 = dist[(n * 9) / 10];
+    if let Ok(prefix) = std::env::var("DETACC_PM_DUMP") {
+        std::fs::write(format!("{prefix}{call}.csv"), rows).expect("dump");
+    }
+    let raw_median = (med(&mut raw_dx), med(&mut raw_dy));
+    dist.sort_by(f64::total_cmp);
+    PmComparison {
+        dist,
+        unmatched,
+        raw_median,
+    }
+}
+
+/// DBAT's camcal images of the PhotoModeler calibration sheet (21 images, 2272 × 1704, Olympus
+/// C4040Z) and PhotoModeler's 2074 sub-pixel marks of its dots (`markpts.txt`, 96 plain dots
+/// and the 4 control marks, whose centre dot is measured), measured as PhotoModeler measures
+/// them: on the **green channel** (`Channel::Green`). PhotoModeler's documentation: "all
+/// sub-pixel marking is done on the green channel for color images" by default (ini
+/// `SubPixelMarkingColourChannel=1`,
+/// <https://photomodeler.com/downloads/OnlineHelp/pages/lsm-vs-centroid-methods.html>). Our
+/// centres agree with the marks to a median ≤ 0.105 px; at most one mark lacks a detection
+/// (image 7, point 96: a speck beside the dot pulls both of our ellipse fits 5.6 px off, so
+/// the dot is rejected rather than measured wrong). The luma figure (Rec. 709 of the decoded
+/// RGB, our default for PNG-like input; previously the tested one, 0.1074 px) is printed too.
+///
+/// The issue's goal is a median ≤ 0.1 px; see BENCHMARKS.md ("Detection accuracy", "Real
+/// data") for the figures and the evidence on what separates our centres from the marks: a
+/// constant (+0.035, −0.045) px fixed to the sensor, a remaining scale, and +0.38 × the
+/// perspective bias (PhotoModeler's marks are *not* eccentricity-corrected:
+/// `tests/pmdots.rs`); DBAT's self-calibrating bundle, which absorbs offset and scale, fits
+/// our centres better (σ0 0.1548 px) than PhotoModeler's marks (0.1615 px). The threshold
+/// guards the current level against regressions.
+///
+/// Pixel convention: PhotoModeler (and DBAT, which takes the marks as they are) put the origin
+/// at the top-left *corner* of the image, so the centre of the top-left pixel is (0.5, 0.5);
+/// ours is OpenCV's (0, 0). The marks are converted at the boundary, `x_ours = x_pm − 0.5`.
+/// The test also checks that this is the convention of the data: the median offset of our
+/// centres from the raw marks is (−0.5, −0.5) within 0.1 px per axis, and not (0, 0) or (−1, −1).
+#[test]
+fn photomodeler_sheet_dots_match_photomodeler_marks() {
+    let load_green = |p: &str| {
+        boresight::detect::batch::load_gray_channel(
+            std::path::Path::new(p),
+            boresight::detect::batch::Channel::Green,
+        )
+        .unwrap_or_else(|e| panic!("{p}: {e}"))
+        .gray
+        .into_f32()
+    };
+    let green = compare_with_pm_marks(load_green, false);
+    let luma = compare_with_pm_marks(load_gray, false);
+    let green_centroid = compare_with_pm_marks(load_green, true);
+    eprintln!("{}", green.summary("green channel"));
+    eprintln!("{}", luma.summary("Rec. 709 luma"));
     eprintln!(
-        "{n} of 2074 marks matched, unmatched {unmatched:?}; raw median offset ours − PM ({mdx:.3}, {mdy:.3}) px; after conversion: median {median:.4} px, 90 % {p90:.4} px, max {:.4} px",
-        dist[n - 1]
+        "{}",
+        green_centroid.summary("green channel, PhotoModeler-compatible centroid (research)")
     );
-    assert!(unmatched.len() <= 1, "unmatched marks {unmatched:?}");
+    let (mdx, mdy) = green.raw_median;
+    assert!(
+        green.unmatched.len() <= 1,
+        "unmatched marks {:?}",
+        green.unmatched
+    );
     assert!(
         (mdx + 0.5).abs() < 0.1 && (mdy + 0.5).abs() < 0.1,
         "offset ({mdx}, {mdy}) is not the (0.5, 0.5) convention"
     );
-    assert!(median <= 0.11, "median {median} px");
+    let median = green.median();
+    assert!(median <= 0.105, "median {median} px");
+    assert!(luma.median() <= 0.11, "luma median {} px", luma.median());
+    // The PhotoModeler-compatible centroid on green (`detect::centroid`, research option, off
+    // by default; measured 0.0892 px): closer to the marks, but DBAT's bundle fits it worse
+    // (σ0 0.1804 px against 0.1549 px for our default centres), so it is not the default.
+    assert!(
+        green_centroid.median() <= 0.095,
+        "centroid median {} px",
+        green_centroid.median()
+    );
 }

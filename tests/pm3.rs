@@ -270,3 +270,152 @@ fn cli_channel_flag_end_to_end() {
     );
     assert!(!dir.path().join("bad.json").exists());
 }
+
+/// The PhotoModeler-compatible centroid (`detect::centroid`, off by default) against
+/// simulator truth (the true projections of the dot centres; OpenCV lens with distortion,
+/// PSF σ 0.7 px, photon and read noise, 8 bit), beside the default edge-ellipse centre, on a
+/// sheet of dots of radius 19 px tilted 10° and 45°: at 10° both are within 0.05 px RMS of the truth
+/// (measured: edge 0.036, centroid 0.038 px; what remains is the small perspective bias and
+/// noise), the centroid no more than 0.02 px worse; at 45° both carry the perspective bias
+/// (neither is eccentricity-corrected) and agree with each other dot by dot. Invalid options
+/// are a typed error naming the field.
+#[test]
+fn centroid_option_against_simulator_truth() {
+    use boresight::camera::{AnyLens, LensModel, OpenCv};
+    use boresight::detect::centroid::{centroid_dot_centres, CentroidOptions};
+    use boresight::detect::{
+        detect_coded_targets, DetectOptions, Detection, DetectionKind, GrayImageU16, Polarity,
+    };
+    use boresight::sim::frames::rot_x;
+    use boresight::sim::render::{
+        render_image, Carrier, Print, PrintPattern, RenderOptions, RenderPose,
+    };
+    use boresight::targets::TargetPattern;
+    use nalgebra::{Matrix3, Vector3};
+    let (w, h) = (1600u32, 1200u32);
+    let lens = AnyLens::OpenCv(
+        OpenCv::new(
+            1800.0,
+            1800.0,
+            803.2,
+            597.1,
+            vec![-0.08, 0.05, 1e-4, -5e-5, -0.01],
+        )
+        .expect("lens"),
+    );
+    let r = 0.008;
+    for (k, tilt_deg) in [10.0f64, 45.0].into_iter().enumerate() {
+        let tilt = rot_x(tilt_deg.to_radians());
+        let x_axis: Vector3<f64> = tilt * Vector3::x();
+        let y_axis: Vector3<f64> = tilt * -Vector3::y();
+        let normal: Vector3<f64> = tilt * Vector3::new(0.0, 0.0, -1.0);
+        let origin = Vector3::new(0.0, 0.0, 0.75);
+        let mut prints = Vec::new();
+        let mut truth = Vec::new();
+        for i in -4..=4 {
+            for j in -3..=3 {
+                let c = origin + x_axis * (0.045 * f64::from(i)) + y_axis * (0.045 * f64::from(j));
+                prints.push(Print {
+                    centre: c,
+                    normal,
+                    x_axis,
+                    y_axis,
+                    pattern: PrintPattern::Target(TargetPattern::uncoded(
+                        Polarity::BlackOnWhite,
+                        r,
+                    )),
+                    carrier: Carrier::Disc(2.5 * r),
+                });
+                truth.push(lens.project(&c).expect("project"));
+            }
+        }
+        let o = RenderOptions {
+            psf_sigma_px: 0.7,
+            background: 0.9,
+            ..RenderOptions::default()
+        };
+        let pose = RenderPose {
+            cam_from_world: Matrix3::identity(),
+            centre_world_m: Vector3::zeros(),
+        };
+        let img = render_image(&lens, w, h, &pose, &prints, &o, [0.0, 0.0], 7, k as u64);
+        let grey = GrayImageU16::new(
+            w as usize,
+            h as usize,
+            img.data.iter().map(|&v| v * 257).collect(),
+        )
+        .expect("grey");
+        let opts = DetectOptions {
+            codebook: None,
+            polarity: Some(Polarity::BlackOnWhite),
+            min_dot_radius_px: 5.0,
+            ..DetectOptions::default()
+        };
+        let edge: Vec<Detection> = detect_coded_targets(&grey, &opts)
+            .expect("detect")
+            .targets
+            .into_iter()
+            .filter(|d| d.kind == DetectionKind::Uncoded)
+            .collect();
+        let mut cent = edge.clone();
+        let moved =
+            centroid_dot_centres(&grey, &mut cent, &CentroidOptions::default()).expect("centroid");
+        assert_eq!(
+            moved,
+            cent.len(),
+            "tilt {tilt_deg}: every dot lies well inside"
+        );
+        let (mut se, mut sc, mut n) = (0.0, 0.0, 0usize);
+        let mut between = Vec::new();
+        for t in &truth {
+            let Some((i, e)) = edge
+                .iter()
+                .enumerate()
+                .map(|(i, d)| (i, (d.x - t.x).hypot(d.y - t.y)))
+                .min_by(|a, b| a.1.total_cmp(&b.1))
+                .filter(|p| p.1 < 2.0)
+            else {
+                continue;
+            };
+            let c = (cent[i].x - t.x).hypot(cent[i].y - t.y);
+            se += e * e;
+            sc += c * c;
+            between.push((cent[i].x - edge[i].x).hypot(cent[i].y - edge[i].y));
+            n += 1;
+        }
+        assert!(n >= 55, "tilt {tilt_deg}: {n} dots matched");
+        let (rms_e, rms_c) = ((se / n as f64).sqrt(), (sc / n as f64).sqrt());
+        between.sort_by(f64::total_cmp);
+        let med_between = between[n / 2];
+        let line = format!(
+            "tilt {tilt_deg}°: {n} dots, centre error RMS vs truth: edge ellipse {rms_e:.4} px, centroid {rms_c:.4} px; median centroid − edge {med_between:.4} px"
+        );
+        eprintln!("{line}");
+        if tilt_deg < 20.0 {
+            // Measured 2026-12-13: edge 0.0356 px, centroid 0.0382 px (the small perspective
+            // bias of the 10° tilt and noise).
+            assert!(rms_e < 0.05 && rms_c < 0.05, "{line}");
+            assert!(rms_c < rms_e + 0.02, "{line}");
+        } else {
+            // Neither is eccentricity-corrected: both show the perspective bias.
+            assert!(rms_e > 0.04 && rms_c > 0.04, "{line}");
+        }
+        assert!(med_between < 0.05, "{line}");
+    }
+    let bad = CentroidOptions {
+        margin_px: -1.0,
+        ..CentroidOptions::default()
+    };
+    let mut none: Vec<Detection> = Vec::new();
+    let grey = GrayImageU16::new(4, 4, vec![0; 16]).expect("grey");
+    let e = centroid_dot_centres(&grey, &mut none, &bad).expect_err("bad margin");
+    assert_eq!(e.field, "margin_px");
+    let bad = CentroidOptions {
+        background_outer_px: 5.0,
+        ..CentroidOptions::default()
+    };
+    assert_eq!(
+        bad.validate().expect_err("ring").field,
+        "background_outer_px"
+    );
+}

@@ -597,8 +597,8 @@ pub fn load_gray_bytes(bytes: &[u8], path: &Path) -> Result<LoadedGray, BatchErr
 
 /// [`load_gray_bytes`] measuring `channel` of colour files ([`Channel`]; grey files are
 /// returned as they are). PNG and TIFF pick the channel while streaming (no colour buffer);
-/// colour JPEGs decode to RGB and keep the channel (peak 3 bytes per pixel, see
-/// [`Channel`]'s memory note in `BENCHMARKS.md`); [`Channel::Luma`] is exactly
+/// colour JPEGs decode to RGB and keep the channel (peak 3 bytes per pixel instead of 1;
+/// measured in `BENCHMARKS.md`, "Colour channel for measurement"); [`Channel::Luma`] is exactly
 /// [`load_gray_bytes`]. [`LoadedGray::channel`] says what was measured.
 ///
 /// # Errors

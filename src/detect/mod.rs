@@ -76,6 +76,7 @@
 
 pub mod batch;
 mod candidates;
+pub mod centroid;
 pub mod chessboard;
 mod coded;
 pub mod ellipse;
