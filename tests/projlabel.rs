@@ -188,3 +188,58 @@ fn detected_project_labels_uncoded_cage_targets_from_the_control() {
         .iter()
         .all(|im| im.points.iter().all(|q| !uncoded_labels.contains(&q.label))));
 }
+
+/// The simulator prints an uncoded cage target as a black dot on a white carrier of 3 dot
+/// radii over the grey cage: the carrier's edge falls inside the Metashape ring radii, so the
+/// ring zone reads as one uniform dark annulus. That is no code ring: the dot must be
+/// reported as an uncoded target (it was rejected as `QuietZoneNotClean`), at its true centre.
+#[test]
+fn dots_on_small_carriers_are_uncoded_targets() {
+    let mut cfg = ScenarioConfig::terrestrial(lens(), 3000, 2000);
+    cfg.seed = 31;
+    cfg.max_images = Some(2);
+    let s = build_scenario(cfg).unwrap();
+    let truth = dataset_truth(&s, &scenario_prints(&s));
+    let opts = boresight::detect::DetectOptions {
+        codebook: Some(boresight::detect::CodeBook::from_family(
+            "metashape12".parse().unwrap(),
+        )),
+        ..boresight::detect::DetectOptions::default()
+    };
+    let (mut expected, mut found, mut sq) = (0usize, 0usize, 0f64);
+    let prints = scenario_prints(&s);
+    for (k, t) in truth.images.iter().enumerate() {
+        let r = boresight::sim::dataset::render_exposure(&s, &prints, k).unwrap();
+        assert_eq!(r.bit_depth, 8);
+        let data: Vec<f32> = r.data.iter().map(|&v| f32::from(v)).collect();
+        let img = boresight::detect::GrayImageF32::new(r.width as usize, r.height as usize, data)
+            .unwrap();
+        let res = boresight::detect::detect_coded_targets(&img, &opts).unwrap();
+        for u in t.targets.iter().filter(|x| {
+            x.kind == "uncoded"
+                && !x.cut_by_border
+                && !x.occluded
+                && x.radius_px >= 4.0
+                && x.viewing_angle_deg <= 60.0
+        }) {
+            expected += 1;
+            if let Some(d) = res.targets.iter().find(|d| {
+                d.kind == boresight::detect::DetectionKind::Uncoded
+                    && (d.x - u.x).hypot(d.y - u.y) < 1.0
+            }) {
+                found += 1;
+                sq += (d.x - u.x).powi(2) + (d.y - u.y).powi(2);
+            }
+        }
+    }
+    assert!(
+        expected >= 20,
+        "only {expected} uncoded dots of r >= 4 px in view"
+    );
+    let rms = (sq / found.max(1) as f64).sqrt();
+    assert!(
+        found as f64 >= 0.95 * expected as f64,
+        "{found} of {expected} uncoded dots found"
+    );
+    assert!(rms < 0.05, "uncoded centre RMS {rms:.4} px");
+}
