@@ -7,26 +7,35 @@
 //! below `min_contrast` (flat regions, such as the interior of a large dot, stay unknown;
 //! components are then annuli, whose centroid and extent are still good starting values).
 //!
+//! ## 8-bit images
+//! For `u8` samples the whole classification is integer: the tile minimum `lo` and maximum
+//! `hi` are bytes, and `v < (lo + hi) / 2` is exactly `v < ⌈(lo + hi) / 2⌉`, so a pixel is
+//! classified by one byte comparison against a per-tile threshold byte (expanded once per tile
+//! row into a row of thresholds and a row of "contrast reached" masks, then compared a whole
+//! row at a time, which the compiler vectorises). `u16` and `f32` samples are compared as
+//! `f32` on the 8-bit scale as before; the result is the same definition for every type.
+//!
 //! ## Memory
-//! Nothing of image size is allocated here: the threshold lives on the coarse tile grid
-//! (two `f32` per 8 × 8 tile, 1/16 of the 8-bit image), and labelling is union-find over runs
-//! rather than a label per pixel. The image is cut into horizontal bands of [`BAND_ROWS`]
-//! rows, each extended by one row above and `max_extent + 1` rows below; bands are labelled
+//! Nothing of image size is allocated here: the threshold lives on the coarse tile grid (one
+//! or two values per 8 × 8 tile), and labelling is union-find over runs rather than a label
+//! per pixel. The image is cut into horizontal bands of [`BAND_ROWS`] rows, labelled
 //! independently in parallel (rayon) with band-local buffers (one row of classes, the runs,
-//! their parents and moment accumulators) that are freed when the band is done. A band keeps
-//! only the components whose top row lies in its own rows and that touch neither extended
-//! edge: a component no taller than `max_extent` that starts in the band lies entirely inside
-//! the extended band, so it is found whole, exactly once, as by a labelling of the whole
-//! image; a component touching an extended edge either starts in another band (one reaching
-//! above the band's first row crosses the row above it) or is taller than `max_extent` and
-//! would be dropped anyway. Peak memory is therefore a few bands' runs
-//! (a small fraction of the image), independent of the image height.
+//! their parents and moment accumulators) that are freed when the band is done. A component
+//! that touches neither the first nor the last row of its band (or whose band edge is the
+//! image edge) is complete there and is filtered at once; one that touches a band edge is
+//! *open*: the band returns its partial moments and the runs of its first and last rows, and
+//! after all bands the open parts are stitched across each seam (union-find over the parts
+//! whose boundary runs overlap with the same class) and their moments summed. The moments are
+//! integer sums, so the result is exactly that of a labelling of the whole image, whatever the
+//! band layout. Peak memory is therefore a few bands' runs (a small fraction of the image),
+//! independent of the image height.
 
 use super::image::{GrayImage, Pixel};
 use rayon::prelude::*;
+use std::any::Any;
 
-/// Rows of image owned by one labelling band (plus one row above and the overlap below).
-pub(crate) const BAND_ROWS: usize = 1024;
+/// Rows of image labelled by one band.
+pub(crate) const BAND_ROWS: usize = 512;
 
 /// A connected component of dark (`dark = true`) or bright pixels, with its moments.
 #[derive(Debug, Clone)]
@@ -56,7 +65,7 @@ pub(crate) struct Blob {
 }
 
 /// One run of equal class in a row: columns `start..end`, the class in the top bit of `end`.
-#[derive(Clone, Copy)]
+#[derive(Clone, Copy, Debug, PartialEq)]
 struct Run {
     start: u32,
     end_dark: u32,
@@ -75,18 +84,140 @@ impl Run {
     }
 }
 
-#[derive(Clone, Copy, Default)]
+/// Moment sums of (part of) a component, in integers so that partial sums of the bands add
+/// up exactly, in any order: `n` pixels, `sx2` = 2 Σx, `sy` = Σy, `sxx` = Σx², `sxy2` =
+/// 2 Σxy, `syy` = Σy² (wrapping: only components far too large to be kept could overflow),
+/// the bounding box, and `top_x`, the column of the component's first pixel in raster order
+/// (on row `y0`), which identifies it.
+#[derive(Clone, Copy, Debug)]
 struct Acc {
-    n: f64,
-    sx: f64,
-    sy: f64,
-    sxx: f64,
-    sxy: f64,
-    syy: f64,
+    n: u64,
+    sx2: u64,
+    sy: u64,
+    sxx: u64,
+    sxy2: u64,
+    syy: u64,
     x0: u32,
     y0: u32,
     x1: u32,
     y1: u32,
+    top_x: u32,
+    dark: bool,
+}
+
+impl Acc {
+    const EMPTY: Acc = Acc {
+        n: 0,
+        sx2: 0,
+        sy: 0,
+        sxx: 0,
+        sxy2: 0,
+        syy: 0,
+        x0: u32::MAX,
+        y0: u32::MAX,
+        x1: 0,
+        y1: 0,
+        top_x: u32::MAX,
+        dark: false,
+    };
+
+    /// Adds run `run` of row `y`; runs of one component must come in raster order for `top_x`.
+    #[inline]
+    fn add_run(&mut self, run: Run, y: u32) {
+        let (s, e) = (u64::from(run.start), u64::from(run.end()));
+        let n = e - s;
+        let sx2 = n.wrapping_mul(s + e - 1);
+        // Σ x² over s..e = T(e) − T(s) with T(m) = (m − 1) m (2m − 1) / 6 = Σ x² over 0..m.
+        let t = |m: u64| {
+            if m == 0 {
+                0
+            } else {
+                (m - 1).wrapping_mul(m).wrapping_mul(2 * m - 1) / 6
+            }
+        };
+        let yy = u64::from(y);
+        if self.n == 0 {
+            self.y0 = y;
+            self.top_x = run.start;
+            self.dark = run.dark();
+        }
+        self.x0 = self.x0.min(run.start);
+        self.x1 = self.x1.max(run.end() - 1);
+        self.y1 = self.y1.max(y);
+        self.n = self.n.wrapping_add(n);
+        self.sx2 = self.sx2.wrapping_add(sx2);
+        self.sy = self.sy.wrapping_add(n.wrapping_mul(yy));
+        self.sxx = self.sxx.wrapping_add(t(e).wrapping_sub(t(s)));
+        self.sxy2 = self.sxy2.wrapping_add(sx2.wrapping_mul(yy));
+        self.syy = self.syy.wrapping_add(n.wrapping_mul(yy * yy));
+    }
+
+    /// Adds the sums of another part of the same component.
+    fn merge(&mut self, o: &Acc) {
+        if (o.y0, o.top_x) < (self.y0, self.top_x) {
+            self.y0 = o.y0;
+            self.top_x = o.top_x;
+        }
+        self.x0 = self.x0.min(o.x0);
+        self.x1 = self.x1.max(o.x1);
+        self.y1 = self.y1.max(o.y1);
+        self.n = self.n.wrapping_add(o.n);
+        self.sx2 = self.sx2.wrapping_add(o.sx2);
+        self.sy = self.sy.wrapping_add(o.sy);
+        self.sxx = self.sxx.wrapping_add(o.sxx);
+        self.sxy2 = self.sxy2.wrapping_add(o.sxy2);
+        self.syy = self.syy.wrapping_add(o.syy);
+    }
+}
+
+/// The size filters and the image size a kept component is checked against.
+#[derive(Clone, Copy)]
+struct Filters {
+    min_area: u32,
+    min_extent: u32,
+    max_extent: u32,
+    w: usize,
+    h: usize,
+}
+
+impl Filters {
+    /// The blob of a complete component, `None` if it fails a size filter or touches the
+    /// image border. Sums below 2⁵³ (any component small enough to be kept, in images up to
+    /// tens of thousands of pixels wide) convert to `f64` exactly, so the moments are those
+    /// of a floating-point summation over the pixels in any order.
+    fn blob(&self, e: &Acc) -> Option<Blob> {
+        if e.n == 0 {
+            return None;
+        }
+        let wx = e.x1 - e.x0 + 1;
+        let wy = e.y1 - e.y0 + 1;
+        if e.n < u64::from(self.min_area)
+            || wx.max(wy) > self.max_extent
+            || wx.min(wy) < self.min_extent
+            || e.x0 == 0
+            || e.y0 == 0
+            || e.x1 as usize + 1 >= self.w
+            || e.y1 as usize + 1 >= self.h
+        {
+            return None;
+        }
+        let n = e.n as f64;
+        let cx = 0.5 * e.sx2 as f64 / n;
+        let cy = e.sy as f64 / n;
+        Some(Blob {
+            dark: e.dark,
+            area: e.n as u32,
+            cx,
+            cy,
+            sxx: e.sxx as f64 / n - cx * cx,
+            sxy: 0.5 * e.sxy2 as f64 / n - cx * cy,
+            syy: e.syy as f64 / n - cy * cy,
+            x0: e.x0,
+            y0: e.y0,
+            x1: e.x1,
+            y1: e.y1,
+        })
+    }
 }
 
 fn find(parent: &mut [u32], mut i: u32) -> u32 {
@@ -107,7 +238,60 @@ fn union(parent: &mut [u32], a: u32, b: u32) {
     }
 }
 
-/// Per-tile (min, max) dilated over `k` tiles in each direction.
+/// Calls `link(i, j)` for every pair of runs `a[i]`, `b[j]` of two consecutive rows (each
+/// sorted by column) that overlap in a column and have the same class (4-connectivity).
+#[inline]
+fn overlapping_runs(a: &[Run], b: &[Run], mut link: impl FnMut(usize, usize)) {
+    let (mut i, mut j) = (0, 0);
+    while i < a.len() && j < b.len() {
+        let ra = a[i];
+        let rb = b[j];
+        if ra.start < rb.end() && rb.start < ra.end() && ra.dark() == rb.dark() {
+            link(i, j);
+        }
+        if ra.end() < rb.end() {
+            i += 1;
+        } else {
+            j += 1;
+        }
+    }
+}
+
+/// Separable dilation of a `tw × th` tile grid over `2k + 1` tiles in each direction (clipped
+/// at the grid's edges) with the commutative, associative, idempotent `op` (min or max): each
+/// pass combines whole rows with shifted copies, which the compiler vectorises.
+fn dilate<T: Copy>(src: &[T], tw: usize, th: usize, k: usize, op: impl Fn(T, T) -> T) -> Vec<T> {
+    let mut tmp = src.to_vec();
+    for (s, t) in src.chunks_exact(tw).zip(tmp.chunks_exact_mut(tw)) {
+        for d in 1..=k.min(tw - 1) {
+            for (o, &v) in t[..tw - d].iter_mut().zip(&s[d..]) {
+                *o = op(*o, v);
+            }
+            for (o, &v) in t[d..].iter_mut().zip(&s[..tw - d]) {
+                *o = op(*o, v);
+            }
+        }
+    }
+    let mut out = tmp.clone();
+    for d in 1..=k.min(th - 1) {
+        for ty in 0..th - d {
+            let (a, b) = (
+                &tmp[ty * tw..(ty + 1) * tw],
+                &tmp[(ty + d) * tw..(ty + d + 1) * tw],
+            );
+            for (o, &v) in out[ty * tw..(ty + 1) * tw].iter_mut().zip(b) {
+                *o = op(*o, v);
+            }
+            for (o, &v) in out[(ty + d) * tw..(ty + d + 1) * tw].iter_mut().zip(a) {
+                *o = op(*o, v);
+            }
+        }
+    }
+    out
+}
+
+/// Per-tile (min, max) on the 8-bit scale, dilated over `k` tiles in each direction, for any
+/// sample type (compared as `f32`).
 fn tile_thresholds<P: Pixel>(
     img: &GrayImage<P>,
     tile: usize,
@@ -133,41 +317,137 @@ fn tile_thresholds<P: Pixel>(
                 }
             }
         });
-    // Separable dilation (min of mins, max of maxs) over (2k+1) tiles.
-    let dilate = |src: &[f32], is_min: bool| -> Vec<f32> {
-        let mut tmp = vec![0f32; tw * th];
-        for ty in 0..th {
-            for tx in 0..tw {
-                let lo = tx.saturating_sub(k);
-                let hi = (tx + k).min(tw - 1);
-                let s = &src[ty * tw + lo..=ty * tw + hi];
-                tmp[ty * tw + tx] = if is_min {
-                    s.iter().copied().fold(f32::INFINITY, f32::min)
-                } else {
-                    s.iter().copied().fold(f32::NEG_INFINITY, f32::max)
-                };
-            }
-        }
-        let mut out = vec![0f32; tw * th];
-        for ty in 0..th {
-            let lo = ty.saturating_sub(k);
-            let hi = (ty + k).min(th - 1);
-            for tx in 0..tw {
-                let mut v = if is_min {
-                    f32::INFINITY
-                } else {
-                    f32::NEG_INFINITY
-                };
-                for yy in lo..=hi {
-                    let t = tmp[yy * tw + tx];
-                    v = if is_min { v.min(t) } else { v.max(t) };
+    (
+        dilate(&mins, tw, th, k, f32::min),
+        dilate(&maxs, tw, th, k, f32::max),
+        tw,
+    )
+}
+
+/// Per-tile threshold bytes of an 8-bit image: `thr[t] = ⌈(lo + hi) / 2⌉` of the dilated tile
+/// minimum `lo` and maximum `hi` where `hi − lo ≥ min_contrast`, else 0 (the tile's pixels are
+/// unknown; a reached contrast implies `hi ≥ 1`, so a threshold is never 0). A pixel `v` of
+/// such a tile is dark iff `v < thr`, exactly the `f32` rule `v < (lo + hi) / 2`.
+fn tile_thresholds_u8(
+    img: &GrayImage<u8>,
+    tile: usize,
+    k: usize,
+    min_contrast: f32,
+) -> (Vec<u8>, usize) {
+    let w = img.width();
+    let h = img.height();
+    let tw = w.div_ceil(tile);
+    let th = h.div_ceil(tile);
+    let mut mins = vec![0u8; tw * th];
+    let mut maxs = vec![0u8; tw * th];
+    mins.par_chunks_mut(tw)
+        .zip(maxs.par_chunks_mut(tw))
+        .enumerate()
+        .for_each_init(
+            || (Vec::new(), Vec::new()),
+            |(vmin, vmax): &mut (Vec<u8>, Vec<u8>), (ty, (mn, mx))| {
+                // Column-wise min / max over the tile's rows (whole rows: vectorised), then
+                // per tile across its columns.
+                let y0 = ty * tile;
+                vmin.clear();
+                vmin.extend_from_slice(img.row(y0));
+                vmax.clear();
+                vmax.extend_from_slice(img.row(y0));
+                for y in y0 + 1..(y0 + tile).min(h) {
+                    let row = img.row(y);
+                    for ((a, b), &v) in vmin.iter_mut().zip(vmax.iter_mut()).zip(row) {
+                        *a = (*a).min(v);
+                        *b = (*b).max(v);
+                    }
                 }
-                out[ty * tw + tx] = v;
+                for (((m, x), a), b) in mn
+                    .iter_mut()
+                    .zip(mx.iter_mut())
+                    .zip(vmin.chunks(tile))
+                    .zip(vmax.chunks(tile))
+                {
+                    *m = a.iter().copied().fold(u8::MAX, u8::min);
+                    *x = b.iter().copied().fold(u8::MIN, u8::max);
+                }
+            },
+        );
+    let lo = dilate(&mins, tw, th, k, u8::min);
+    let hi = dilate(&maxs, tw, th, k, u8::max);
+    let thr = lo
+        .iter()
+        .zip(&hi)
+        .map(|(&lo, &hi)| {
+            if hi < lo || f32::from(hi - lo) < min_contrast {
+                0
+            } else {
+                ((u16::from(lo) + u16::from(hi) + 1) >> 1) as u8
+            }
+        })
+        .collect();
+    (thr, tw)
+}
+
+/// Band-local scratch of a row classifier: the class row and, for 8-bit images, the current
+/// tile row's thresholds expanded to one per pixel.
+#[derive(Default)]
+struct Scratch {
+    class: Vec<u8>,
+    tile_row: Option<usize>,
+    thr: Vec<u8>,
+    mask: Vec<u8>,
+}
+
+/// Classifies row `y` of an 8-bit image into `s.class` (0 = unknown, 1 = bright, 2 = dark).
+fn classify_u8(img: &GrayImage<u8>, thr: &[u8], tw: usize, tile: usize, y: usize, s: &mut Scratch) {
+    let row = img.row(y);
+    let w = row.len();
+    let ty = y / tile;
+    if s.tile_row != Some(ty) {
+        s.thr.clear();
+        s.mask.clear();
+        for &t in &thr[ty * tw..(ty + 1) * tw] {
+            s.thr.extend(std::iter::repeat_n(t, tile));
+            s.mask
+                .extend(std::iter::repeat_n(if t == 0 { 0 } else { 3 }, tile));
+        }
+        s.thr.truncate(w);
+        s.mask.truncate(w);
+        s.tile_row = Some(ty);
+    }
+    s.class.resize(w, 0);
+    // Dark: 2, bright: 1, unknown: masked to 0.
+    for (((c, &v), &t), &m) in s.class.iter_mut().zip(row).zip(&s.thr).zip(&s.mask) {
+        *c = (1 + u8::from(v < t)) & m;
+    }
+}
+
+/// Classifies row `y` of an image of any sample type into `s.class` from the dilated tile
+/// minima `lo` and maxima `hi` (`f32` on the 8-bit scale).
+#[allow(clippy::too_many_arguments)]
+fn classify_float<P: Pixel>(
+    img: &GrayImage<P>,
+    lo: &[f32],
+    hi: &[f32],
+    tw: usize,
+    tile: usize,
+    min_contrast: f32,
+    y: usize,
+    s: &mut Scratch,
+) {
+    let row = img.row(y);
+    let t = (y / tile) * tw;
+    s.class.resize(row.len(), 0);
+    for ((tx, chunk), cls) in row.chunks(tile).enumerate().zip(s.class.chunks_mut(tile)) {
+        let (lo, hi) = (lo[t + tx], hi[t + tx]);
+        if hi - lo < min_contrast {
+            cls.fill(0);
+        } else {
+            let mid = 0.5 * (lo + hi);
+            for (c, &v) in cls.iter_mut().zip(chunk) {
+                *c = 1 + u8::from(v.to_f32() < mid);
             }
         }
-        out
-    };
-    (dilate(&mins, true), dilate(&maxs, false), tw)
+    }
 }
 
 /// The end (exclusive) of the run of value `c` that starts at `s` in `class`: compares eight
@@ -192,30 +472,8 @@ fn run_end(class: &[u8], s: usize, c: u8) -> usize {
     x
 }
 
-/// Classifies one row and appends its runs: per tile, the mid-value and whether the local
-/// contrast reaches `min_contrast`; classes 0 = unknown, 1 = bright, 2 = dark.
-#[allow(clippy::too_many_arguments)]
-fn row_runs<P: Pixel>(
-    row: &[P],
-    tile_row_lo: &[f32],
-    tile_row_hi: &[f32],
-    tile: usize,
-    min_contrast: f32,
-    class: &mut Vec<u8>,
-    runs: &mut Vec<Run>,
-) {
-    class.resize(row.len(), 0);
-    for ((tx, chunk), cls) in row.chunks(tile).enumerate().zip(class.chunks_mut(tile)) {
-        let (lo, hi) = (tile_row_lo[tx], tile_row_hi[tx]);
-        if hi - lo < min_contrast {
-            cls.fill(0);
-        } else {
-            let mid = 0.5 * (lo + hi);
-            for (c, &v) in cls.iter_mut().zip(chunk) {
-                *c = 1 + u8::from(v.to_f32() < mid);
-            }
-        }
-    }
+/// Appends the runs of the known (dark or bright) pixels of a class row.
+fn push_runs(class: &[u8], runs: &mut Vec<Run>) {
     let w = class.len();
     let mut x = 0usize;
     while x < w {
@@ -234,7 +492,8 @@ fn row_runs<P: Pixel>(
 /// Finds dark and bright connected components (4-connected) whose bounding box is between
 /// `min_extent` and `max_extent` pixels and whose area is at least `min_area`, and that do not
 /// touch the image border. Bands of rows in parallel (see the module documentation); the
-/// result is sorted by (top row, left column) so that it does not depend on the band layout.
+/// result is sorted by (top row, left column, class, first pixel) so that it does not depend
+/// on the band layout.
 pub(crate) fn find_blobs<P: Pixel>(
     img: &GrayImage<P>,
     tile: usize,
@@ -268,81 +527,148 @@ fn find_blobs_banded<P: Pixel>(
     max_extent: u32,
     band_rows: usize,
 ) -> Vec<Blob> {
-    let h = img.height();
     let tile = tile.max(2);
-    let band_rows = band_rows.max(1);
-    let (mins, maxs, tw) = tile_thresholds(img, tile, k);
-    let overlap = max_extent as usize + 1;
-    let bands = h.div_ceil(band_rows);
-    let mut out: Vec<Blob> = (0..bands)
-        .into_par_iter()
-        .flat_map_iter(|b| {
-            let core = (b * band_rows, ((b + 1) * band_rows).min(h));
-            // One row above the core suffices: a component reaching above the core passes
-            // through that row, touches the cut edge and is not this band's; only below must
-            // a component starting in the core be found whole.
-            let ext = (core.0.saturating_sub(1), (core.1 + overlap).min(h));
-            label_band(
-                img,
-                (&mins, &maxs, tw, tile),
-                min_contrast,
-                core,
-                ext,
-                (min_area, min_extent, max_extent),
-            )
-        })
-        .collect();
-    out.sort_by_key(|b| (b.y0, b.x0, b.dark));
-    out
+    let filters = Filters {
+        min_area,
+        min_extent,
+        max_extent,
+        w: img.width(),
+        h: img.height(),
+    };
+    if let Some(img8) = (img as &dyn Any).downcast_ref::<GrayImage<u8>>() {
+        let (thr, tw) = tile_thresholds_u8(img8, tile, k, min_contrast);
+        label_image(
+            img8.height(),
+            band_rows,
+            filters,
+            |y: usize, s: &mut Scratch| classify_u8(img8, &thr, tw, tile, y, s),
+        )
+    } else {
+        let (lo, hi, tw) = tile_thresholds(img, tile, k);
+        label_image(
+            img.height(),
+            band_rows,
+            filters,
+            |y: usize, s: &mut Scratch| classify_float(img, &lo, &hi, tw, tile, min_contrast, y, s),
+        )
+    }
 }
 
-/// Labels rows `ext.0..ext.1` and returns the components owned by the band (top row in
-/// `core.0..core.1`, not touching a cut extended edge) that pass the size filters.
-fn label_band<P: Pixel>(
-    img: &GrayImage<P>,
-    (mins, maxs, tw, tile): (&[f32], &[f32], usize, usize),
-    min_contrast: f32,
-    core: (usize, usize),
-    ext: (usize, usize),
-    (min_area, min_extent, max_extent): (u32, u32, u32),
-) -> Vec<Blob> {
-    let w = img.width();
-    let h = img.height();
-    let mut class = Vec::with_capacity(w);
-    let mut runs: Vec<Run> = Vec::new();
-    // offsets[r] = first run of row ext.0 + r.
-    let mut offsets: Vec<u32> = Vec::with_capacity(ext.1 - ext.0 + 1);
-    for y in ext.0..ext.1 {
-        offsets.push(runs.len() as u32);
-        let t = (y / tile) * tw;
-        row_runs(
-            img.row(y),
-            &mins[t..t + tw],
-            &maxs[t..t + tw],
-            tile,
-            min_contrast,
-            &mut class,
-            &mut runs,
-        );
+/// What one band returns: the components complete in it that pass the filters (with their
+/// first pixel's column, for the final order), and its open parts with the runs of its first
+/// and last rows (the index of each run's part in `top_part` / `bottom_part`).
+struct BandOut {
+    blobs: Vec<(u32, Blob)>,
+    parts: Vec<Acc>,
+    top: Vec<Run>,
+    top_part: Vec<u32>,
+    bottom: Vec<Run>,
+    bottom_part: Vec<u32>,
+}
+
+/// Labels the `h` rows in bands of `band_rows` (in parallel), stitches the open parts across
+/// the seams and returns the kept blobs in (top row, left column, class, first pixel) order.
+fn label_image<F>(h: usize, band_rows: usize, filters: Filters, classify: F) -> Vec<Blob>
+where
+    F: Fn(usize, &mut Scratch) + Sync,
+{
+    let band_rows = band_rows.max(1);
+    let bands = h.div_ceil(band_rows);
+    let outs: Vec<BandOut> = (0..bands)
+        .into_par_iter()
+        .map(|b| {
+            let rows = (b * band_rows, ((b + 1) * band_rows).min(h));
+            label_band(rows, filters, &classify)
+        })
+        .collect();
+    // Stitch: union-find over all open parts, linked across each seam.
+    let mut base = Vec::with_capacity(outs.len());
+    let mut parts: Vec<Acc> = Vec::new();
+    for o in &outs {
+        base.push(parts.len() as u32);
+        parts.extend_from_slice(&o.parts);
     }
-    offsets.push(runs.len() as u32);
-    let mut parent: Vec<u32> = (0..runs.len() as u32).collect();
-    for r in 1..ext.1 - ext.0 {
-        let (a0, a1) = (offsets[r - 1] as usize, offsets[r] as usize);
-        let (b0, b1) = (offsets[r] as usize, offsets[r + 1] as usize);
-        let (mut i, mut j) = (a0, b0);
-        while i < a1 && j < b1 {
-            let ra = runs[i];
-            let rb = runs[j];
-            if ra.start < rb.end() && rb.start < ra.end() && ra.dark() == rb.dark() {
-                union(&mut parent, i as u32, j as u32);
-            }
-            if ra.end() < rb.end() {
-                i += 1;
-            } else {
-                j += 1;
+    let mut parent: Vec<u32> = (0..parts.len() as u32).collect();
+    for b in 1..outs.len() {
+        let (up, down) = (&outs[b - 1], &outs[b]);
+        overlapping_runs(&up.bottom, &down.top, |i, j| {
+            union(
+                &mut parent,
+                base[b - 1] + up.bottom_part[i],
+                base[b] + down.top_part[j],
+            );
+        });
+    }
+    let mut blobs: Vec<(u32, Blob)> = Vec::new();
+    for o in outs {
+        blobs.extend(o.blobs);
+    }
+    // Roots are the lowest indices of their sets, so a part's root comes before it.
+    for i in 0..parts.len() {
+        let r = find(&mut parent, i as u32) as usize;
+        if r != i {
+            let p = parts[i];
+            parts[r].merge(&p);
+        }
+    }
+    for (i, p) in parts.iter().enumerate() {
+        if parent[i] as usize == i {
+            if let Some(b) = filters.blob(p) {
+                blobs.push((p.top_x, b));
             }
         }
+    }
+    // Sort (top row, left column, class, first pixel) packed into one integer, then permute.
+    let mut order: Vec<(u128, u32)> = blobs
+        .iter()
+        .enumerate()
+        .map(|(i, (top_x, b))| {
+            let key = (u128::from(b.y0) << 65)
+                | (u128::from(b.x0) << 33)
+                | (u128::from(b.dark) << 32)
+                | u128::from(*top_x);
+            (key, i as u32)
+        })
+        .collect();
+    order.sort_unstable_by_key(|&(key, _)| key);
+    let mut slots: Vec<Option<Blob>> = blobs.into_iter().map(|(_, b)| Some(b)).collect();
+    order
+        .iter()
+        .filter_map(|&(_, i)| slots[i as usize].take())
+        .collect()
+}
+
+/// Labels rows `rows.0..rows.1`: complete components are filtered into blobs, those touching
+/// a band edge inside the image are returned as open parts (see [`BandOut`]).
+fn label_band<F>(rows: (usize, usize), filters: Filters, classify: &F) -> BandOut
+where
+    F: Fn(usize, &mut Scratch),
+{
+    let mut scratch = Scratch::default();
+    let mut runs: Vec<Run> = Vec::new();
+    // offsets[r] = first run of row rows.0 + r.
+    let nrows = rows.1 - rows.0;
+    let mut offsets: Vec<u32> = Vec::with_capacity(nrows + 1);
+    for y in rows.0..rows.1 {
+        offsets.push(runs.len() as u32);
+        classify(y, &mut scratch);
+        push_runs(&scratch.class, &mut runs);
+    }
+    offsets.push(runs.len() as u32);
+    drop(scratch);
+    let mut parent: Vec<u32> = (0..runs.len() as u32).collect();
+    for r in 1..nrows {
+        let (a0, a1) = (offsets[r - 1] as usize, offsets[r] as usize);
+        let b1 = offsets[r + 1] as usize;
+        overlapping_runs(&runs[a0..a1], &runs[a1..b1], |i, j| {
+            let (i, j) = ((a0 + i) as u32, (a1 + j) as u32);
+            // A run of the lower row not linked yet is alone in its set: attach it directly.
+            if parent[j as usize] == j {
+                parent[j as usize] = find(&mut parent, i);
+            } else {
+                union(&mut parent, i, j);
+            }
+        });
     }
     // Component numbers: parents always point to lower indices (the root is the lowest run
     // of its component), so one increasing pass turns `parent` into compact component ids.
@@ -357,105 +683,82 @@ fn label_band<P: Pixel>(
         };
     }
     let comp = parent;
-    // Areas first, so that moment accumulators (64 bytes) exist only for components large
-    // enough to be kept; `slot` then maps a component to its accumulator (u32::MAX: none).
+    // Areas first, so that moment accumulators exist only for components large enough to be
+    // kept or open; `slot` then maps a component to its accumulator (u32::MAX: none).
+    const OPEN: u32 = u32::MAX;
     let mut slot = vec![0u32; ncomp as usize];
     for (i, r) in runs.iter().enumerate() {
         let a = &mut slot[comp[i] as usize];
-        *a = a.saturating_add(r.end() - r.start);
+        *a = a.saturating_add(r.end() - r.start).min(OPEN - 1);
+    }
+    let top_open = rows.0 > 0;
+    let bottom_open = rows.1 < filters.h;
+    let first_row = 0..offsets[1] as usize;
+    let last_row = offsets[nrows - 1] as usize..runs.len();
+    if top_open {
+        for i in first_row.clone() {
+            slot[comp[i] as usize] = OPEN;
+        }
+    }
+    if bottom_open {
+        for i in last_row.clone() {
+            slot[comp[i] as usize] = OPEN;
+        }
     }
     let mut nacc = 0u32;
+    let mut open: Vec<bool> = Vec::new();
     for a in &mut slot {
-        *a = if *a >= min_area {
+        let is_open = *a == OPEN;
+        *a = if is_open || *a >= filters.min_area {
+            open.push(is_open);
             nacc += 1;
             nacc - 1
         } else {
             u32::MAX
         };
     }
-    let mut acc: Vec<Acc> = vec![Acc::default(); nacc as usize];
-    let mut first_run = vec![0u32; nacc as usize];
-    for r in 0..ext.1 - ext.0 {
-        let y = (ext.0 + r) as u32;
-        let yf = f64::from(y);
+    let mut acc: Vec<Acc> = vec![Acc::EMPTY; nacc as usize];
+    for r in 0..nrows {
+        let y = (rows.0 + r) as u32;
         for i in offsets[r] as usize..offsets[r + 1] as usize {
             let k = slot[comp[i] as usize];
-            if k == u32::MAX {
-                continue;
+            if k != u32::MAX {
+                acc[k as usize].add_run(runs[i], y);
             }
-            let run = runs[i];
-            let end = run.end();
-            let n = f64::from(end - run.start);
-            let a = f64::from(run.start);
-            let b = f64::from(end - 1);
-            let sx = n * (a + b) * 0.5;
-            // Σ x² over a..=b
-            let sq = |m: f64| m * (m + 1.0) * (2.0 * m + 1.0) / 6.0;
-            let sxx = sq(b) - if a > 0.0 { sq(a - 1.0) } else { 0.0 };
-            let e = &mut acc[k as usize];
-            if e.n == 0.0 {
-                first_run[k as usize] = i as u32;
-                e.x0 = run.start;
-                e.x1 = end - 1;
-                e.y0 = y;
-                e.y1 = y;
-            } else {
-                e.x0 = e.x0.min(run.start);
-                e.x1 = e.x1.max(end - 1);
-                e.y1 = e.y1.max(y);
-            }
-            e.n += n;
-            e.sx += sx;
-            e.sy += n * yf;
-            e.sxx += sxx;
-            e.sxy += sx * yf;
-            e.syy += n * yf * yf;
         }
     }
-    let mut out = Vec::new();
+    // Open accumulators become parts, numbered in order.
+    let mut part_of = vec![u32::MAX; nacc as usize];
+    let mut parts = Vec::new();
+    let mut blobs = Vec::new();
     for (k, e) in acc.iter().enumerate() {
-        if e.n == 0.0 {
-            continue;
+        if open[k] {
+            part_of[k] = parts.len() as u32;
+            parts.push(*e);
+        } else if let Some(b) = filters.blob(e) {
+            blobs.push((e.top_x, b));
         }
-        let (y0, y1) = (e.y0 as usize, e.y1 as usize);
-        // Ownership: starts in the core rows; a component touching a cut extended edge is
-        // incomplete here (and either owned by another band or too tall).
-        if y0 < core.0
-            || y0 >= core.1
-            || (ext.0 > 0 && y0 == ext.0)
-            || (ext.1 < h && y1 + 1 == ext.1)
-        {
-            continue;
-        }
-        let wx = e.x1 - e.x0 + 1;
-        let wy = e.y1 - e.y0 + 1;
-        if e.n < f64::from(min_area)
-            || wx.max(wy) > max_extent
-            || wx.min(wy) < min_extent
-            || e.x0 == 0
-            || e.y0 == 0
-            || e.x1 as usize + 1 >= w
-            || e.y1 as usize + 1 >= h
-        {
-            continue;
-        }
-        let cx = e.sx / e.n;
-        let cy = e.sy / e.n;
-        out.push(Blob {
-            dark: runs[first_run[k] as usize].dark(),
-            area: e.n as u32,
-            cx,
-            cy,
-            sxx: e.sxx / e.n - cx * cx,
-            sxy: e.sxy / e.n - cx * cy,
-            syy: e.syy / e.n - cy * cy,
-            x0: e.x0,
-            y0: e.y0,
-            x1: e.x1,
-            y1: e.y1,
-        });
     }
-    out
+    let boundary = |range: std::ops::Range<usize>, on: bool| -> (Vec<Run>, Vec<u32>) {
+        if !on {
+            return (Vec::new(), Vec::new());
+        }
+        let r = runs[range.clone()].to_vec();
+        let p = range
+            .map(|i| part_of[slot[comp[i] as usize] as usize])
+            .collect();
+        (r, p)
+    };
+    let (top, top_part) = boundary(first_row, top_open);
+    let (bottom, bottom_part) = boundary(last_row, bottom_open);
+    BandOut {
+        blobs,
+        parts,
+        top,
+        top_part,
+        bottom,
+        bottom_part,
+    }
 }
 
 #[cfg(test)]
