@@ -324,16 +324,14 @@ fn tile_thresholds<P: Pixel>(
     )
 }
 
-/// Per-tile threshold bytes of an 8-bit image: `thr[t] = ⌈(lo + hi) / 2⌉` of the dilated tile
-/// minimum `lo` and maximum `hi` where `hi − lo ≥ min_contrast`, else 0 (the tile's pixels are
-/// unknown; a reached contrast implies `hi ≥ 1`, so a threshold is never 0). A pixel `v` of
-/// such a tile is dark iff `v < thr`, exactly the `f32` rule `v < (lo + hi) / 2`.
+/// Per-tile thresholds of an 8-bit image ([`threshold_u8`] of the dilated tile minimum and
+/// maximum), row-major on the tile grid, and the grid's width in tiles.
 fn tile_thresholds_u8(
     img: &GrayImage<u8>,
     tile: usize,
     k: usize,
     min_contrast: f32,
-) -> (Vec<u8>, usize) {
+) -> (Vec<Option<u8>>, usize) {
     let w = img.width();
     let h = img.height();
     let tw = w.div_ceil(tile);
@@ -376,15 +374,21 @@ fn tile_thresholds_u8(
     let thr = lo
         .iter()
         .zip(&hi)
-        .map(|(&lo, &hi)| {
-            if hi < lo || f32::from(hi - lo) < min_contrast {
-                0
-            } else {
-                ((u16::from(lo) + u16::from(hi) + 1) >> 1) as u8
-            }
-        })
+        .map(|(&lo, &hi)| threshold_u8(lo, hi, min_contrast))
         .collect();
     (thr, tw)
+}
+
+/// The threshold byte of a tile with (dilated) minimum `lo` and maximum `hi`: `None`
+/// (unknown) where `hi − lo < min_contrast` (as `f32`, the rule of the other sample types),
+/// else `⌈(lo + hi) / 2⌉`, so that `v < thr` ⇔ `v < (lo + hi) / 2` exactly.
+#[inline]
+fn threshold_u8(lo: u8, hi: u8, min_contrast: f32) -> Option<u8> {
+    if f32::from(hi) - f32::from(lo) < min_contrast {
+        None
+    } else {
+        Some(((u16::from(lo) + u16::from(hi) + 1) >> 1) as u8)
+    }
 }
 
 /// Band-local scratch of a row classifier: the class row and, for 8-bit images, the current
@@ -398,7 +402,14 @@ struct Scratch {
 }
 
 /// Classifies row `y` of an 8-bit image into `s.class` (0 = unknown, 1 = bright, 2 = dark).
-fn classify_u8(img: &GrayImage<u8>, thr: &[u8], tw: usize, tile: usize, y: usize, s: &mut Scratch) {
+fn classify_u8(
+    img: &GrayImage<u8>,
+    thr: &[Option<u8>],
+    tw: usize,
+    tile: usize,
+    y: usize,
+    s: &mut Scratch,
+) {
     let row = img.row(y);
     let w = row.len();
     let ty = y / tile;
@@ -406,9 +417,9 @@ fn classify_u8(img: &GrayImage<u8>, thr: &[u8], tw: usize, tile: usize, y: usize
         s.thr.clear();
         s.mask.clear();
         for &t in &thr[ty * tw..(ty + 1) * tw] {
-            s.thr.extend(std::iter::repeat_n(t, tile));
+            s.thr.extend(std::iter::repeat_n(t.unwrap_or(0), tile));
             s.mask
-                .extend(std::iter::repeat_n(if t == 0 { 0 } else { 3 }, tile));
+                .extend(std::iter::repeat_n(if t.is_some() { 3 } else { 0 }, tile));
         }
         s.thr.truncate(w);
         s.mask.truncate(w);
@@ -576,9 +587,9 @@ where
     let bands = h.div_ceil(band_rows);
     let outs: Vec<BandOut> = (0..bands)
         .into_par_iter()
-        .map(|b| {
+        .map_init(BandBuffers::default, |buf, b| {
             let rows = (b * band_rows, ((b + 1) * band_rows).min(h));
-            label_band(rows, filters, &classify)
+            label_band(rows, filters, &classify, buf)
         })
         .collect();
     // Stitch: union-find over all open parts, linked across each seam.
@@ -599,10 +610,6 @@ where
             );
         });
     }
-    let mut blobs: Vec<(u32, Blob)> = Vec::new();
-    for o in outs {
-        blobs.extend(o.blobs);
-    }
     // Roots are the lowest indices of their sets, so a part's root comes before it.
     for i in 0..parts.len() {
         let r = find(&mut parent, i as u32) as usize;
@@ -611,52 +618,84 @@ where
             parts[r].merge(&p);
         }
     }
-    for (i, p) in parts.iter().enumerate() {
-        if parent[i] as usize == i {
-            if let Some(b) = filters.blob(p) {
-                blobs.push((p.top_x, b));
-            }
-        }
-    }
-    // Sort (top row, left column, class, first pixel) packed into one integer, then permute.
-    let mut order: Vec<(u128, u32)> = blobs
+    let stitched: Vec<(u32, Blob)> = parts
         .iter()
         .enumerate()
-        .map(|(i, (top_x, b))| {
+        .filter(|&(i, _)| parent[i] as usize == i)
+        .filter_map(|(_, p)| filters.blob(p).map(|b| (p.top_x, b)))
+        .collect();
+    // Sort (top row, left column, class, first pixel), packed into one integer, with the
+    // blob's list (a band's, or the stitched one) and index, then gather.
+    let lists: Vec<&[(u32, Blob)]> = outs
+        .iter()
+        .map(|o| o.blobs.as_slice())
+        .chain([stitched.as_slice()])
+        .collect();
+    let mut order: Vec<(u128, u32, u32)> = Vec::with_capacity(lists.iter().map(|l| l.len()).sum());
+    for (li, list) in lists.iter().enumerate() {
+        order.extend(list.iter().enumerate().map(|(i, (top_x, b))| {
             let key = (u128::from(b.y0) << 65)
                 | (u128::from(b.x0) << 33)
                 | (u128::from(b.dark) << 32)
                 | u128::from(*top_x);
-            (key, i as u32)
-        })
-        .collect();
-    order.sort_unstable_by_key(|&(key, _)| key);
-    let mut slots: Vec<Option<Blob>> = blobs.into_iter().map(|(_, b)| Some(b)).collect();
+            (key, li as u32, i as u32)
+        }));
+    }
+    order.sort_unstable_by_key(|&(key, _, _)| key);
     order
         .iter()
-        .filter_map(|&(_, i)| slots[i as usize].take())
+        .map(|&(_, li, i)| lists[li as usize][i as usize].1.clone())
         .collect()
+}
+
+/// The buffers of [`label_band`], reused from band to band (one set per rayon job), so that
+/// their memory is not requested from the system (and faulted in) again for every band.
+#[derive(Default)]
+struct BandBuffers {
+    scratch: Scratch,
+    runs: Vec<Run>,
+    offsets: Vec<u32>,
+    parent: Vec<u32>,
+    slot: Vec<u32>,
+    open: Vec<bool>,
+    acc: Vec<Acc>,
+    part_of: Vec<u32>,
 }
 
 /// Labels rows `rows.0..rows.1`: complete components are filtered into blobs, those touching
 /// a band edge inside the image are returned as open parts (see [`BandOut`]).
-fn label_band<F>(rows: (usize, usize), filters: Filters, classify: &F) -> BandOut
+fn label_band<F>(
+    rows: (usize, usize),
+    filters: Filters,
+    classify: &F,
+    buf: &mut BandBuffers,
+) -> BandOut
 where
     F: Fn(usize, &mut Scratch),
 {
-    let mut scratch = Scratch::default();
-    let mut runs: Vec<Run> = Vec::new();
+    let BandBuffers {
+        scratch,
+        runs,
+        offsets,
+        parent,
+        slot,
+        open,
+        acc,
+        part_of,
+    } = buf;
+    // Sized for the previous band's runs (the buffers are reused across bands).
+    runs.clear();
     // offsets[r] = first run of row rows.0 + r.
     let nrows = rows.1 - rows.0;
-    let mut offsets: Vec<u32> = Vec::with_capacity(nrows + 1);
+    offsets.clear();
     for y in rows.0..rows.1 {
         offsets.push(runs.len() as u32);
-        classify(y, &mut scratch);
-        push_runs(&scratch.class, &mut runs);
+        classify(y, scratch);
+        push_runs(&scratch.class, runs);
     }
     offsets.push(runs.len() as u32);
-    drop(scratch);
-    let mut parent: Vec<u32> = (0..runs.len() as u32).collect();
+    parent.clear();
+    parent.extend(0..runs.len() as u32);
     for r in 1..nrows {
         let (a0, a1) = (offsets[r - 1] as usize, offsets[r] as usize);
         let b1 = offsets[r + 1] as usize;
@@ -664,9 +703,9 @@ where
             let (i, j) = ((a0 + i) as u32, (a1 + j) as u32);
             // A run of the lower row not linked yet is alone in its set: attach it directly.
             if parent[j as usize] == j {
-                parent[j as usize] = find(&mut parent, i);
+                parent[j as usize] = find(parent, i);
             } else {
-                union(&mut parent, i, j);
+                union(parent, i, j);
             }
         });
     }
@@ -682,11 +721,12 @@ where
             parent[p]
         };
     }
-    let comp = parent;
+    let comp = &*parent;
     // Areas first, so that moment accumulators exist only for components large enough to be
     // kept or open; `slot` then maps a component to its accumulator (u32::MAX: none).
     const OPEN: u32 = u32::MAX;
-    let mut slot = vec![0u32; ncomp as usize];
+    slot.clear();
+    slot.resize(ncomp as usize, 0);
     for (i, r) in runs.iter().enumerate() {
         let a = &mut slot[comp[i] as usize];
         *a = a.saturating_add(r.end() - r.start).min(OPEN - 1);
@@ -706,8 +746,8 @@ where
         }
     }
     let mut nacc = 0u32;
-    let mut open: Vec<bool> = Vec::new();
-    for a in &mut slot {
+    open.clear();
+    for a in slot.iter_mut() {
         let is_open = *a == OPEN;
         *a = if is_open || *a >= filters.min_area {
             open.push(is_open);
@@ -717,7 +757,8 @@ where
             u32::MAX
         };
     }
-    let mut acc: Vec<Acc> = vec![Acc::EMPTY; nacc as usize];
+    acc.clear();
+    acc.resize(nacc as usize, Acc::EMPTY);
     for r in 0..nrows {
         let y = (rows.0 + r) as u32;
         for i in offsets[r] as usize..offsets[r + 1] as usize {
@@ -728,7 +769,8 @@ where
         }
     }
     // Open accumulators become parts, numbered in order.
-    let mut part_of = vec![u32::MAX; nacc as usize];
+    part_of.clear();
+    part_of.resize(nacc as usize, u32::MAX);
     let mut parts = Vec::new();
     let mut blobs = Vec::new();
     for (k, e) in acc.iter().enumerate() {
@@ -842,6 +884,407 @@ mod tests {
                 }
             }
         }
+    }
+
+    /// The reference: per-pixel classes straight from the definition (the min / max of the
+    /// pixels of the `(2k + 1)²` tiles around the pixel's tile, as `f32`), a flood fill per
+    /// component (4-connected) with a label per pixel, moments summed per pixel in `f64`,
+    /// the same filters, ordered by (top row, left column, class, first pixel in raster order).
+    fn naive_blobs<P: Pixel>(
+        img: &GrayImage<P>,
+        tile: usize,
+        k: usize,
+        min_contrast: f32,
+        (min_area, min_extent, max_extent): (u32, u32, u32),
+    ) -> Vec<Blob> {
+        let (w, h) = (img.width(), img.height());
+        let (tw, th) = (w.div_ceil(tile), h.div_ceil(tile));
+        let mut tmin = vec![f32::INFINITY; tw * th];
+        let mut tmax = vec![f32::NEG_INFINITY; tw * th];
+        for y in 0..h {
+            for x in 0..w {
+                let v = img.row(y)[x].to_f32();
+                let t = (y / tile) * tw + x / tile;
+                tmin[t] = tmin[t].min(v);
+                tmax[t] = tmax[t].max(v);
+            }
+        }
+        let mut class = vec![0u8; w * h];
+        for y in 0..h {
+            for x in 0..w {
+                let (tx, ty) = (x / tile, y / tile);
+                let (mut lo, mut hi) = (f32::INFINITY, f32::NEG_INFINITY);
+                for yy in ty.saturating_sub(k)..=(ty + k).min(th - 1) {
+                    for xx in tx.saturating_sub(k)..=(tx + k).min(tw - 1) {
+                        lo = lo.min(tmin[yy * tw + xx]);
+                        hi = hi.max(tmax[yy * tw + xx]);
+                    }
+                }
+                class[y * w + x] = if hi - lo < min_contrast {
+                    0
+                } else if img.row(y)[x].to_f32() < 0.5 * (lo + hi) {
+                    2
+                } else {
+                    1
+                };
+            }
+        }
+        let mut seen = vec![false; w * h];
+        let mut out = Vec::new();
+        for start in 0..w * h {
+            let c = class[start];
+            if c == 0 || seen[start] {
+                continue;
+            }
+            let mut stack = vec![start];
+            seen[start] = true;
+            let (mut n, mut sx, mut sy, mut sxx, mut sxy, mut syy) =
+                (0f64, 0f64, 0f64, 0f64, 0f64, 0f64);
+            let (mut x0, mut y0, mut x1, mut y1) = (u32::MAX, u32::MAX, 0, 0);
+            while let Some(i) = stack.pop() {
+                let (x, y) = (i % w, i / w);
+                let (xf, yf) = (x as f64, y as f64);
+                n += 1.0;
+                sx += xf;
+                sy += yf;
+                sxx += xf * xf;
+                sxy += xf * yf;
+                syy += yf * yf;
+                x0 = x0.min(x as u32);
+                x1 = x1.max(x as u32);
+                y0 = y0.min(y as u32);
+                y1 = y1.max(y as u32);
+                let mut push = |j: usize| {
+                    if class[j] == c && !seen[j] {
+                        seen[j] = true;
+                        stack.push(j);
+                    }
+                };
+                if x > 0 {
+                    push(i - 1);
+                }
+                if x + 1 < w {
+                    push(i + 1);
+                }
+                if y > 0 {
+                    push(i - w);
+                }
+                if y + 1 < h {
+                    push(i + w);
+                }
+            }
+            let (wx, wy) = (x1 - x0 + 1, y1 - y0 + 1);
+            if n < f64::from(min_area)
+                || wx.max(wy) > max_extent
+                || wx.min(wy) < min_extent
+                || x0 == 0
+                || y0 == 0
+                || x1 as usize + 1 >= w
+                || y1 as usize + 1 >= h
+            {
+                continue;
+            }
+            let (cx, cy) = (sx / n, sy / n);
+            // `start` is the component's first pixel in raster order.
+            out.push((
+                (y0, x0, c == 2, (start % w) as u32),
+                Blob {
+                    dark: c == 2,
+                    area: n as u32,
+                    cx,
+                    cy,
+                    sxx: sxx / n - cx * cx,
+                    sxy: sxy / n - cx * cy,
+                    syy: syy / n - cy * cy,
+                    x0,
+                    y0,
+                    x1,
+                    y1,
+                },
+            ));
+        }
+        out.sort_by_key(|(key, _)| *key);
+        out.into_iter().map(|(_, b)| b).collect()
+    }
+
+    /// Every field, the moments bit for bit.
+    fn full_key(b: &Blob) -> (u32, u32, u32, u32, bool, u32, [u64; 5]) {
+        (
+            b.y0,
+            b.x0,
+            b.y1,
+            b.x1,
+            b.dark,
+            b.area,
+            [b.cx, b.cy, b.sxx, b.sxy, b.syy].map(f64::to_bits),
+        )
+    }
+
+    /// `find_blobs_banded` with every band height in `bands` equals the naive reference.
+    fn check_against_naive<P: Pixel>(
+        img: &GrayImage<P>,
+        min_contrast: f32,
+        filters: (u32, u32, u32),
+        bands: &[usize],
+        what: &str,
+    ) -> usize {
+        let reference: Vec<_> = naive_blobs(img, 8, 2, min_contrast, filters)
+            .iter()
+            .map(full_key)
+            .collect();
+        for &band in bands {
+            let got: Vec<_> = find_blobs_banded(
+                img,
+                8,
+                2,
+                min_contrast,
+                filters.0,
+                filters.1,
+                filters.2,
+                band,
+            )
+            .iter()
+            .map(full_key)
+            .collect();
+            assert_eq!(
+                got.len(),
+                reference.len(),
+                "{what}: count, band {band} rows"
+            );
+            for (g, r) in got.iter().zip(&reference) {
+                assert_eq!(g, r, "{what}: band {band} rows");
+            }
+        }
+        reference.len()
+    }
+
+    /// Adversarial binary shapes (dark 20 / bright 230 on a textured 180–196 background): a
+    /// one-pixel-wide square spiral crossing many seams, one-pixel bridges between dots
+    /// (4-connected: a diagonal contact alone does not join), combs whose teeth join only
+    /// far below (components that split and merge across several seams), a ring (a bright
+    /// hole inside a dark component), and shapes touching the image border.
+    fn adversarial(w: usize, h: usize) -> Vec<u8> {
+        let mut d = vec![128u8; w * h];
+        let mut state = 777u64;
+        for v in d.iter_mut() {
+            state = state
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            *v = 180 + ((state >> 33) % 17) as u8;
+        }
+        let mut set = |x: usize, y: usize, v: u8| {
+            if x < w && y < h {
+                d[y * w + x] = v;
+            }
+        };
+        // Square spiral, one pixel wide, gap of 2 between turns.
+        let (mut x, mut y) = (60usize, 60usize);
+        let mut len = 2usize;
+        let dirs = [(1i64, 0i64), (0, 1), (-1, 0), (0, -1)];
+        'spiral: for turn in 0..40 {
+            let (dx, dy) = dirs[turn % 4];
+            for _ in 0..len {
+                set(x, y, 20);
+                let (nx, ny) = (x as i64 + dx, y as i64 + dy);
+                if nx < 2 || ny < 2 || nx as usize >= 118 || ny as usize >= 118 {
+                    break 'spiral;
+                }
+                (x, y) = (nx as usize, ny as usize);
+            }
+            if turn % 2 == 1 {
+                len += 3;
+            }
+        }
+        // Dots joined by a one-pixel vertical bridge, and a pair touching only diagonally.
+        for (cx, cy) in [(150usize, 20usize), (150, 60), (190, 30)] {
+            for yy in cy - 4..=cy + 4 {
+                for xx in cx - 4..=cx + 4 {
+                    set(xx, yy, 20);
+                }
+            }
+        }
+        for yy in 24..56 {
+            set(150, yy, 20);
+        }
+        for i in 0..6 {
+            set(200 + i, 40 + i, 230);
+            set(201 + i, 40 + i, 230);
+        }
+        for i in 0..6 {
+            set(206 - i, 60 + i, 20);
+        }
+        // Combs: teeth of 1 and 2 px going down from a bar, joined by a bar far below.
+        for x in 130..220 {
+            set(x, 80, 20);
+            set(x, 160, 20);
+        }
+        for x in (130..220).step_by(4) {
+            for yy in 80..160 {
+                set(x, yy, 20);
+                if x % 8 == 2 {
+                    set(x + 1, yy, 20);
+                }
+            }
+        }
+        // A ring: bright hole in a dark disc.
+        for yy in 170..200usize {
+            for xx in 20..50usize {
+                let r2 = (xx as i64 - 35).pow(2) + (yy as i64 - 185).pow(2);
+                if r2 <= 196 {
+                    set(xx, yy, if r2 <= 36 { 230 } else { 20 });
+                }
+            }
+        }
+        // Touching the top and the left border (dropped), and one pixel from the bottom and
+        // right borders (kept).
+        for yy in 0..10 {
+            for xx in 225..231 {
+                set(xx, yy, 20);
+            }
+        }
+        for yy in 130..140 {
+            for xx in 0..5 {
+                set(xx, yy, 20);
+            }
+        }
+        for yy in 190..h - 1 {
+            for xx in 228..w - 1 {
+                set(xx, yy, 20);
+            }
+        }
+        d
+    }
+
+    #[test]
+    fn integer_threshold_equals_the_f32_rule() {
+        for mc in [0.5f32, 1.0, 8.0, 12.0, 12.5, 200.0] {
+            for lo in 0..=255u8 {
+                for hi in lo..=255u8 {
+                    let (lf, hf) = (f32::from(lo), f32::from(hi));
+                    let t = threshold_u8(lo, hi, mc);
+                    assert_eq!(t.is_none(), hf - lf < mc, "lo {lo} hi {hi} mc {mc}");
+                    if let Some(t) = t {
+                        for v in 0..=255u8 {
+                            assert_eq!(
+                                v < t,
+                                f32::from(v) < 0.5 * (lf + hf),
+                                "v {v} lo {lo} hi {hi}"
+                            );
+                        }
+                    }
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn labelling_equals_a_naive_flood_fill_on_u8_u16_f32_images() {
+        let bands = [1, 2, 3, 7, 13, 64, 10_000];
+        // Uniform noise: every grey value occurs, so pixels equal to a tile's mid-value (the
+        // off-by-one cases of the integer threshold) occur too.
+        let mut state = 4242u64;
+        let noise: Vec<u8> = (0..150 * 120)
+            .map(|_| {
+                state = state
+                    .wrapping_mul(6364136223846793005)
+                    .wrapping_add(1442695040888963407);
+                (state >> 56) as u8
+            })
+            .collect();
+        let noise = GrayImage::new(150, 120, noise).expect("sizes");
+        let n = check_against_naive(&noise, 8.0, (1, 1, 1000), &bands, "u8 noise");
+        assert!(n > 500, "noise too poor: {n} blobs");
+        let img = scene(300, 260);
+        let u8_data = img.data().to_vec();
+        for (filters, at_least) in [((1, 1, 1000), 30), ((4, 2, 40), 10), ((10, 3, 20), 5)] {
+            let n = check_against_naive(&img, 12.0, filters, &bands, "u8 scene");
+            assert!(n >= at_least, "scene too poor: {n} blobs");
+        }
+        // 16-bit: the 8-bit values scaled, plus low bits that change the f32 thresholds.
+        let d16: Vec<u16> = u8_data
+            .iter()
+            .enumerate()
+            .map(|(i, &v)| u16::from(v) * 257 + (i % 200) as u16)
+            .collect();
+        let img16 = GrayImage::new(300, 260, d16).expect("sizes");
+        check_against_naive(&img16, 12.0, (4, 2, 40), &bands, "u16 scene");
+        // f32 with fractional values and a few NaN pixels (never dark, and ignored by the
+        // tile minimum and maximum).
+        let df: Vec<f32> = u8_data
+            .iter()
+            .enumerate()
+            .map(|(i, &v)| {
+                if i % 997 == 5 {
+                    f32::NAN
+                } else {
+                    f32::from(v) + (i % 7) as f32 * 0.37
+                }
+            })
+            .collect();
+        let imgf = GrayImage::new(300, 260, df).expect("sizes");
+        check_against_naive(&imgf, 12.0, (4, 2, 40), &bands, "f32 scene");
+    }
+
+    #[test]
+    fn labelling_equals_a_naive_flood_fill_on_adversarial_shapes() {
+        let (w, h) = (240, 210);
+        let d = adversarial(w, h);
+        let bands = [1, 2, 3, 5, 8, 17, 64, 10_000];
+        let img = GrayImage::new(w, h, d.clone()).expect("sizes");
+        let n = check_against_naive(&img, 40.0, (1, 1, 1000), &bands, "u8 shapes");
+        assert!(n >= 8, "shapes too few: {n}");
+        // The spiral is one component, found whole whatever the band height.
+        let blobs = find_blobs_banded(&img, 8, 2, 40.0, 1, 1, 1000, 3);
+        assert!(
+            blobs
+                .iter()
+                .any(|b| b.dark && b.x1 - b.x0 >= 50 && b.y1 - b.y0 >= 50 && b.area > 1000),
+            "no spiral: {:?}",
+            blobs
+                .iter()
+                .filter(|b| b.dark && b.area > 100)
+                .map(|b| (b.x0, b.y0, b.x1, b.y1, b.area))
+                .collect::<Vec<_>>()
+        );
+        // The two dots and their one-pixel bridge are one component; the one-pixel diagonal
+        // is six (4-connectivity).
+        assert!(blobs
+            .iter()
+            .any(|b| b.dark && (b.x0, b.y0, b.x1, b.y1) == (146, 16, 154, 64) && b.area == 193));
+        let diagonal = blobs
+            .iter()
+            .filter(|b| {
+                b.dark && b.area == 1 && (201..=206).contains(&b.x0) && (60..66).contains(&b.y0)
+            })
+            .count();
+        assert_eq!(
+            diagonal,
+            6,
+            "{:?}",
+            blobs
+                .iter()
+                .filter(|b| b.x0 > 190 && b.x0 < 215 && b.y0 > 50 && b.y0 < 70)
+                .collect::<Vec<_>>()
+        );
+        let imgf = GrayImage::new(w, h, d.iter().map(|&v| f32::from(v)).collect()).expect("sizes");
+        check_against_naive(&imgf, 40.0, (1, 1, 1000), &bands, "f32 shapes");
+        let img16 =
+            GrayImage::new(w, h, d.iter().map(|&v| u16::from(v) * 257).collect()).expect("sizes");
+        check_against_naive(&img16, 40.0, (1, 1, 1000), &bands, "u16 shapes");
+    }
+
+    #[test]
+    fn tiny_and_flat_images() {
+        // One row, one column, a flat image (every pixel unknown), sizes not multiple of 8.
+        for (w, h) in [(1usize, 1usize), (5, 1), (1, 9), (3, 3), (17, 11)] {
+            let d: Vec<u8> = (0..w * h)
+                .map(|i| if i % 3 == 0 { 10 } else { 200 })
+                .collect();
+            let img = GrayImage::new(w, h, d).expect("sizes");
+            check_against_naive(&img, 8.0, (1, 1, 100), &[1, 2, 4, 100], "tiny");
+        }
+        let flat = GrayImage::new(40, 30, vec![77u8; 1200]).expect("sizes");
+        assert!(find_blobs_banded(&flat, 8, 2, 1.0, 1, 1, 100, 7).is_empty());
     }
 
     #[test]
