@@ -13,14 +13,17 @@
 //! classified by one byte comparison against a per-tile threshold byte (expanded once per tile
 //! row into a row of thresholds and a row of "contrast reached" masks, then compared a whole
 //! row at a time, which the compiler vectorises). `u16` and `f32` samples are compared as
-//! `f32` on the 8-bit scale as before; the result is the same definition for every type.
+//! `f32` on the 8-bit scale; the result is the same definition for every type. (The 8-bit
+//! path is chosen at run time by downcasting the generic image, so callers need no extra
+//! bound.)
 //!
 //! ## Memory
 //! Nothing of image size is allocated here: the threshold lives on the coarse tile grid (one
 //! or two values per 8 × 8 tile), and labelling is union-find over runs rather than a label
 //! per pixel. The image is cut into horizontal bands of [`BAND_ROWS`] rows, labelled
-//! independently in parallel (rayon) with band-local buffers (one row of classes, the runs,
-//! their parents and moment accumulators) that are freed when the band is done. A component
+//! independently in parallel (rayon) with band buffers (one row of classes, the runs, their
+//! parents and moment accumulators) that are reused from band to band within a rayon job and
+//! freed at the end. A component
 //! that touches neither the first nor the last row of its band (or whose band edge is the
 //! image edge) is complete there and is filtered at once; one that touches a band edge is
 //! *open*: the band returns its partial moments and the runs of its first and last rows, and
@@ -808,7 +811,7 @@ mod tests {
     use super::*;
 
     /// A synthetic image with dots of many sizes (some across band boundaries), long bars
-    /// taller than any band overlap, and pseudo-random texture.
+    /// taller than several bands, and pseudo-random texture.
     fn scene(w: usize, h: usize) -> GrayImage<u8> {
         let mut data = vec![200u8; w * h];
         let mut state = 12345u64;
