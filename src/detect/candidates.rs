@@ -7,26 +7,38 @@
 //! below `min_contrast` (flat regions, such as the interior of a large dot, stay unknown;
 //! components are then annuli, whose centroid and extent are still good starting values).
 //!
+//! ## 8-bit images
+//! For `u8` samples the whole classification is integer: the tile minimum `lo` and maximum
+//! `hi` are bytes, and `v < (lo + hi) / 2` is exactly `v < ⌈(lo + hi) / 2⌉`, so a pixel is
+//! classified by one byte comparison against a per-tile threshold byte (expanded once per tile
+//! row into a row of thresholds and a row of "contrast reached" masks, then compared a whole
+//! row at a time, which the compiler vectorises). `u16` and `f32` samples are compared as
+//! `f32` on the 8-bit scale; the result is the same definition for every type. (The 8-bit
+//! path is chosen at run time by downcasting the generic image, so callers need no extra
+//! bound.)
+//!
 //! ## Memory
-//! Nothing of image size is allocated here: the threshold lives on the coarse tile grid
-//! (two `f32` per 8 × 8 tile, 1/16 of the 8-bit image), and labelling is union-find over runs
-//! rather than a label per pixel. The image is cut into horizontal bands of [`BAND_ROWS`]
-//! rows, each extended by one row above and `max_extent + 1` rows below; bands are labelled
-//! independently in parallel (rayon) with band-local buffers (one row of classes, the runs,
-//! their parents and moment accumulators) that are freed when the band is done. A band keeps
-//! only the components whose top row lies in its own rows and that touch neither extended
-//! edge: a component no taller than `max_extent` that starts in the band lies entirely inside
-//! the extended band, so it is found whole, exactly once, as by a labelling of the whole
-//! image; a component touching an extended edge either starts in another band (one reaching
-//! above the band's first row crosses the row above it) or is taller than `max_extent` and
-//! would be dropped anyway. Peak memory is therefore a few bands' runs
-//! (a small fraction of the image), independent of the image height.
+//! Nothing of image size is allocated here: the threshold lives on the coarse tile grid (one
+//! or two values per 8 × 8 tile), and labelling is union-find over runs rather than a label
+//! per pixel. The image is cut into horizontal bands of [`BAND_ROWS`] rows, labelled
+//! independently in parallel (rayon) with band buffers (one row of classes, the runs, their
+//! parents and moment accumulators) that are reused from band to band within a rayon job and
+//! freed at the end. A component
+//! that touches neither the first nor the last row of its band (or whose band edge is the
+//! image edge) is complete there and is filtered at once; one that touches a band edge is
+//! *open*: the band returns its partial moments and the runs of its first and last rows, and
+//! after all bands the open parts are stitched across each seam (union-find over the parts
+//! whose boundary runs overlap with the same class) and their moments summed. The moments are
+//! integer sums, so the result is exactly that of a labelling of the whole image, whatever the
+//! band layout. Peak memory is therefore a few bands' runs (a small fraction of the image),
+//! independent of the image height.
 
 use super::image::{GrayImage, Pixel};
 use rayon::prelude::*;
+use std::any::Any;
 
-/// Rows of image owned by one labelling band (plus one row above and the overlap below).
-pub(crate) const BAND_ROWS: usize = 1024;
+/// Rows of image labelled by one band.
+pub(crate) const BAND_ROWS: usize = 512;
 
 /// A connected component of dark (`dark = true`) or bright pixels, with its moments.
 #[derive(Debug, Clone)]
@@ -56,7 +68,7 @@ pub(crate) struct Blob {
 }
 
 /// One run of equal class in a row: columns `start..end`, the class in the top bit of `end`.
-#[derive(Clone, Copy)]
+#[derive(Clone, Copy, Debug, PartialEq)]
 struct Run {
     start: u32,
     end_dark: u32,
@@ -75,18 +87,140 @@ impl Run {
     }
 }
 
-#[derive(Clone, Copy, Default)]
+/// Moment sums of (part of) a component, in integers so that partial sums of the bands add
+/// up exactly, in any order: `n` pixels, `sx2` = 2 Σx, `sy` = Σy, `sxx` = Σx², `sxy2` =
+/// 2 Σxy, `syy` = Σy² (wrapping: only components far too large to be kept could overflow),
+/// the bounding box, and `top_x`, the column of the component's first pixel in raster order
+/// (on row `y0`), which identifies it.
+#[derive(Clone, Copy, Debug)]
 struct Acc {
-    n: f64,
-    sx: f64,
-    sy: f64,
-    sxx: f64,
-    sxy: f64,
-    syy: f64,
+    n: u64,
+    sx2: u64,
+    sy: u64,
+    sxx: u64,
+    sxy2: u64,
+    syy: u64,
     x0: u32,
     y0: u32,
     x1: u32,
     y1: u32,
+    top_x: u32,
+    dark: bool,
+}
+
+impl Acc {
+    const EMPTY: Acc = Acc {
+        n: 0,
+        sx2: 0,
+        sy: 0,
+        sxx: 0,
+        sxy2: 0,
+        syy: 0,
+        x0: u32::MAX,
+        y0: u32::MAX,
+        x1: 0,
+        y1: 0,
+        top_x: u32::MAX,
+        dark: false,
+    };
+
+    /// Adds run `run` of row `y`; runs of one component must come in raster order for `top_x`.
+    #[inline]
+    fn add_run(&mut self, run: Run, y: u32) {
+        let (s, e) = (u64::from(run.start), u64::from(run.end()));
+        let n = e - s;
+        let sx2 = n.wrapping_mul(s + e - 1);
+        // Σ x² over s..e = T(e) − T(s) with T(m) = (m − 1) m (2m − 1) / 6 = Σ x² over 0..m.
+        let t = |m: u64| {
+            if m == 0 {
+                0
+            } else {
+                (m - 1).wrapping_mul(m).wrapping_mul(2 * m - 1) / 6
+            }
+        };
+        let yy = u64::from(y);
+        if self.n == 0 {
+            self.y0 = y;
+            self.top_x = run.start;
+            self.dark = run.dark();
+        }
+        self.x0 = self.x0.min(run.start);
+        self.x1 = self.x1.max(run.end() - 1);
+        self.y1 = self.y1.max(y);
+        self.n = self.n.wrapping_add(n);
+        self.sx2 = self.sx2.wrapping_add(sx2);
+        self.sy = self.sy.wrapping_add(n.wrapping_mul(yy));
+        self.sxx = self.sxx.wrapping_add(t(e).wrapping_sub(t(s)));
+        self.sxy2 = self.sxy2.wrapping_add(sx2.wrapping_mul(yy));
+        self.syy = self.syy.wrapping_add(n.wrapping_mul(yy * yy));
+    }
+
+    /// Adds the sums of another part of the same component.
+    fn merge(&mut self, o: &Acc) {
+        if (o.y0, o.top_x) < (self.y0, self.top_x) {
+            self.y0 = o.y0;
+            self.top_x = o.top_x;
+        }
+        self.x0 = self.x0.min(o.x0);
+        self.x1 = self.x1.max(o.x1);
+        self.y1 = self.y1.max(o.y1);
+        self.n = self.n.wrapping_add(o.n);
+        self.sx2 = self.sx2.wrapping_add(o.sx2);
+        self.sy = self.sy.wrapping_add(o.sy);
+        self.sxx = self.sxx.wrapping_add(o.sxx);
+        self.sxy2 = self.sxy2.wrapping_add(o.sxy2);
+        self.syy = self.syy.wrapping_add(o.syy);
+    }
+}
+
+/// The size filters and the image size a kept component is checked against.
+#[derive(Clone, Copy)]
+struct Filters {
+    min_area: u32,
+    min_extent: u32,
+    max_extent: u32,
+    w: usize,
+    h: usize,
+}
+
+impl Filters {
+    /// The blob of a complete component, `None` if it fails a size filter or touches the
+    /// image border. Sums below 2⁵³ (any component small enough to be kept, in images up to
+    /// tens of thousands of pixels wide) convert to `f64` exactly, so the moments are those
+    /// of a floating-point summation over the pixels in any order.
+    fn blob(&self, e: &Acc) -> Option<Blob> {
+        if e.n == 0 {
+            return None;
+        }
+        let wx = e.x1 - e.x0 + 1;
+        let wy = e.y1 - e.y0 + 1;
+        if e.n < u64::from(self.min_area)
+            || wx.max(wy) > self.max_extent
+            || wx.min(wy) < self.min_extent
+            || e.x0 == 0
+            || e.y0 == 0
+            || e.x1 as usize + 1 >= self.w
+            || e.y1 as usize + 1 >= self.h
+        {
+            return None;
+        }
+        let n = e.n as f64;
+        let cx = 0.5 * e.sx2 as f64 / n;
+        let cy = e.sy as f64 / n;
+        Some(Blob {
+            dark: e.dark,
+            area: e.n as u32,
+            cx,
+            cy,
+            sxx: e.sxx as f64 / n - cx * cx,
+            sxy: 0.5 * e.sxy2 as f64 / n - cx * cy,
+            syy: e.syy as f64 / n - cy * cy,
+            x0: e.x0,
+            y0: e.y0,
+            x1: e.x1,
+            y1: e.y1,
+        })
+    }
 }
 
 fn find(parent: &mut [u32], mut i: u32) -> u32 {
@@ -107,7 +241,60 @@ fn union(parent: &mut [u32], a: u32, b: u32) {
     }
 }
 
-/// Per-tile (min, max) dilated over `k` tiles in each direction.
+/// Calls `link(i, j)` for every pair of runs `a[i]`, `b[j]` of two consecutive rows (each
+/// sorted by column) that overlap in a column and have the same class (4-connectivity).
+#[inline]
+fn overlapping_runs(a: &[Run], b: &[Run], mut link: impl FnMut(usize, usize)) {
+    let (mut i, mut j) = (0, 0);
+    while i < a.len() && j < b.len() {
+        let ra = a[i];
+        let rb = b[j];
+        if ra.start < rb.end() && rb.start < ra.end() && ra.dark() == rb.dark() {
+            link(i, j);
+        }
+        if ra.end() < rb.end() {
+            i += 1;
+        } else {
+            j += 1;
+        }
+    }
+}
+
+/// Separable dilation of a `tw × th` tile grid over `2k + 1` tiles in each direction (clipped
+/// at the grid's edges) with the commutative, associative, idempotent `op` (min or max): each
+/// pass combines whole rows with shifted copies, which the compiler vectorises.
+fn dilate<T: Copy>(src: &[T], tw: usize, th: usize, k: usize, op: impl Fn(T, T) -> T) -> Vec<T> {
+    let mut tmp = src.to_vec();
+    for (s, t) in src.chunks_exact(tw).zip(tmp.chunks_exact_mut(tw)) {
+        for d in 1..=k.min(tw - 1) {
+            for (o, &v) in t[..tw - d].iter_mut().zip(&s[d..]) {
+                *o = op(*o, v);
+            }
+            for (o, &v) in t[d..].iter_mut().zip(&s[..tw - d]) {
+                *o = op(*o, v);
+            }
+        }
+    }
+    let mut out = tmp.clone();
+    for d in 1..=k.min(th - 1) {
+        for ty in 0..th - d {
+            let (a, b) = (
+                &tmp[ty * tw..(ty + 1) * tw],
+                &tmp[(ty + d) * tw..(ty + d + 1) * tw],
+            );
+            for (o, &v) in out[ty * tw..(ty + 1) * tw].iter_mut().zip(b) {
+                *o = op(*o, v);
+            }
+            for (o, &v) in out[(ty + d) * tw..(ty + d + 1) * tw].iter_mut().zip(a) {
+                *o = op(*o, v);
+            }
+        }
+    }
+    out
+}
+
+/// Per-tile (min, max) on the 8-bit scale, dilated over `k` tiles in each direction, for any
+/// sample type (compared as `f32`).
 fn tile_thresholds<P: Pixel>(
     img: &GrayImage<P>,
     tile: usize,
@@ -133,41 +320,148 @@ fn tile_thresholds<P: Pixel>(
                 }
             }
         });
-    // Separable dilation (min of mins, max of maxs) over (2k+1) tiles.
-    let dilate = |src: &[f32], is_min: bool| -> Vec<f32> {
-        let mut tmp = vec![0f32; tw * th];
-        for ty in 0..th {
-            for tx in 0..tw {
-                let lo = tx.saturating_sub(k);
-                let hi = (tx + k).min(tw - 1);
-                let s = &src[ty * tw + lo..=ty * tw + hi];
-                tmp[ty * tw + tx] = if is_min {
-                    s.iter().copied().fold(f32::INFINITY, f32::min)
-                } else {
-                    s.iter().copied().fold(f32::NEG_INFINITY, f32::max)
-                };
-            }
-        }
-        let mut out = vec![0f32; tw * th];
-        for ty in 0..th {
-            let lo = ty.saturating_sub(k);
-            let hi = (ty + k).min(th - 1);
-            for tx in 0..tw {
-                let mut v = if is_min {
-                    f32::INFINITY
-                } else {
-                    f32::NEG_INFINITY
-                };
-                for yy in lo..=hi {
-                    let t = tmp[yy * tw + tx];
-                    v = if is_min { v.min(t) } else { v.max(t) };
+    (
+        dilate(&mins, tw, th, k, f32::min),
+        dilate(&maxs, tw, th, k, f32::max),
+        tw,
+    )
+}
+
+/// Per-tile thresholds of an 8-bit image ([`threshold_u8`] of the dilated tile minimum and
+/// maximum), row-major on the tile grid, and the grid's width in tiles.
+fn tile_thresholds_u8(
+    img: &GrayImage<u8>,
+    tile: usize,
+    k: usize,
+    min_contrast: f32,
+) -> (Vec<Option<u8>>, usize) {
+    let w = img.width();
+    let h = img.height();
+    let tw = w.div_ceil(tile);
+    let th = h.div_ceil(tile);
+    let mut mins = vec![0u8; tw * th];
+    let mut maxs = vec![0u8; tw * th];
+    mins.par_chunks_mut(tw)
+        .zip(maxs.par_chunks_mut(tw))
+        .enumerate()
+        .for_each_init(
+            || (Vec::new(), Vec::new()),
+            |(vmin, vmax): &mut (Vec<u8>, Vec<u8>), (ty, (mn, mx))| {
+                // Column-wise min / max over the tile's rows (whole rows: vectorised), then
+                // per tile across its columns.
+                let y0 = ty * tile;
+                vmin.clear();
+                vmin.extend_from_slice(img.row(y0));
+                vmax.clear();
+                vmax.extend_from_slice(img.row(y0));
+                for y in y0 + 1..(y0 + tile).min(h) {
+                    let row = img.row(y);
+                    for ((a, b), &v) in vmin.iter_mut().zip(vmax.iter_mut()).zip(row) {
+                        *a = (*a).min(v);
+                        *b = (*b).max(v);
+                    }
                 }
-                out[ty * tw + tx] = v;
+                for (((m, x), a), b) in mn
+                    .iter_mut()
+                    .zip(mx.iter_mut())
+                    .zip(vmin.chunks(tile))
+                    .zip(vmax.chunks(tile))
+                {
+                    *m = a.iter().copied().fold(u8::MAX, u8::min);
+                    *x = b.iter().copied().fold(u8::MIN, u8::max);
+                }
+            },
+        );
+    let lo = dilate(&mins, tw, th, k, u8::min);
+    let hi = dilate(&maxs, tw, th, k, u8::max);
+    let thr = lo
+        .iter()
+        .zip(&hi)
+        .map(|(&lo, &hi)| threshold_u8(lo, hi, min_contrast))
+        .collect();
+    (thr, tw)
+}
+
+/// The threshold byte of a tile with (dilated) minimum `lo` and maximum `hi`: `None`
+/// (unknown) where `hi − lo < min_contrast` (as `f32`, the rule of the other sample types),
+/// else `⌈(lo + hi) / 2⌉`, so that `v < thr` ⇔ `v < (lo + hi) / 2` exactly.
+#[inline]
+fn threshold_u8(lo: u8, hi: u8, min_contrast: f32) -> Option<u8> {
+    if f32::from(hi) - f32::from(lo) < min_contrast {
+        None
+    } else {
+        Some(((u16::from(lo) + u16::from(hi) + 1) >> 1) as u8)
+    }
+}
+
+/// Band-local scratch of a row classifier: the class row and, for 8-bit images, the current
+/// tile row's thresholds expanded to one per pixel.
+#[derive(Default)]
+struct Scratch {
+    class: Vec<u8>,
+    tile_row: Option<usize>,
+    thr: Vec<u8>,
+    mask: Vec<u8>,
+}
+
+/// Classifies row `y` of an 8-bit image into `s.class` (0 = unknown, 1 = bright, 2 = dark).
+fn classify_u8(
+    img: &GrayImage<u8>,
+    thr: &[Option<u8>],
+    tw: usize,
+    tile: usize,
+    y: usize,
+    s: &mut Scratch,
+) {
+    let row = img.row(y);
+    let w = row.len();
+    let ty = y / tile;
+    if s.tile_row != Some(ty) {
+        s.thr.clear();
+        s.mask.clear();
+        for &t in &thr[ty * tw..(ty + 1) * tw] {
+            s.thr.extend(std::iter::repeat_n(t.unwrap_or(0), tile));
+            s.mask
+                .extend(std::iter::repeat_n(if t.is_some() { 3 } else { 0 }, tile));
+        }
+        s.thr.truncate(w);
+        s.mask.truncate(w);
+        s.tile_row = Some(ty);
+    }
+    s.class.resize(w, 0);
+    // Dark: 2, bright: 1, unknown: masked to 0.
+    for (((c, &v), &t), &m) in s.class.iter_mut().zip(row).zip(&s.thr).zip(&s.mask) {
+        *c = (1 + u8::from(v < t)) & m;
+    }
+}
+
+/// Classifies row `y` of an image of any sample type into `s.class` from the dilated tile
+/// minima `lo` and maxima `hi` (`f32` on the 8-bit scale).
+#[allow(clippy::too_many_arguments)]
+fn classify_float<P: Pixel>(
+    img: &GrayImage<P>,
+    lo: &[f32],
+    hi: &[f32],
+    tw: usize,
+    tile: usize,
+    min_contrast: f32,
+    y: usize,
+    s: &mut Scratch,
+) {
+    let row = img.row(y);
+    let t = (y / tile) * tw;
+    s.class.resize(row.len(), 0);
+    for ((tx, chunk), cls) in row.chunks(tile).enumerate().zip(s.class.chunks_mut(tile)) {
+        let (lo, hi) = (lo[t + tx], hi[t + tx]);
+        if hi - lo < min_contrast {
+            cls.fill(0);
+        } else {
+            let mid = 0.5 * (lo + hi);
+            for (c, &v) in cls.iter_mut().zip(chunk) {
+                *c = 1 + u8::from(v.to_f32() < mid);
             }
         }
-        out
-    };
-    (dilate(&mins, true), dilate(&maxs, false), tw)
+    }
 }
 
 /// The end (exclusive) of the run of value `c` that starts at `s` in `class`: compares eight
@@ -192,30 +486,8 @@ fn run_end(class: &[u8], s: usize, c: u8) -> usize {
     x
 }
 
-/// Classifies one row and appends its runs: per tile, the mid-value and whether the local
-/// contrast reaches `min_contrast`; classes 0 = unknown, 1 = bright, 2 = dark.
-#[allow(clippy::too_many_arguments)]
-fn row_runs<P: Pixel>(
-    row: &[P],
-    tile_row_lo: &[f32],
-    tile_row_hi: &[f32],
-    tile: usize,
-    min_contrast: f32,
-    class: &mut Vec<u8>,
-    runs: &mut Vec<Run>,
-) {
-    class.resize(row.len(), 0);
-    for ((tx, chunk), cls) in row.chunks(tile).enumerate().zip(class.chunks_mut(tile)) {
-        let (lo, hi) = (tile_row_lo[tx], tile_row_hi[tx]);
-        if hi - lo < min_contrast {
-            cls.fill(0);
-        } else {
-            let mid = 0.5 * (lo + hi);
-            for (c, &v) in cls.iter_mut().zip(chunk) {
-                *c = 1 + u8::from(v.to_f32() < mid);
-            }
-        }
-    }
+/// Appends the runs of the known (dark or bright) pixels of a class row.
+fn push_runs(class: &[u8], runs: &mut Vec<Run>) {
     let w = class.len();
     let mut x = 0usize;
     while x < w {
@@ -234,7 +506,8 @@ fn row_runs<P: Pixel>(
 /// Finds dark and bright connected components (4-connected) whose bounding box is between
 /// `min_extent` and `max_extent` pixels and whose area is at least `min_area`, and that do not
 /// touch the image border. Bands of rows in parallel (see the module documentation); the
-/// result is sorted by (top row, left column) so that it does not depend on the band layout.
+/// result is sorted by (top row, left column, class, first pixel) so that it does not depend
+/// on the band layout.
 pub(crate) fn find_blobs<P: Pixel>(
     img: &GrayImage<P>,
     tile: usize,
@@ -268,81 +541,176 @@ fn find_blobs_banded<P: Pixel>(
     max_extent: u32,
     band_rows: usize,
 ) -> Vec<Blob> {
-    let h = img.height();
     let tile = tile.max(2);
-    let band_rows = band_rows.max(1);
-    let (mins, maxs, tw) = tile_thresholds(img, tile, k);
-    let overlap = max_extent as usize + 1;
-    let bands = h.div_ceil(band_rows);
-    let mut out: Vec<Blob> = (0..bands)
-        .into_par_iter()
-        .flat_map_iter(|b| {
-            let core = (b * band_rows, ((b + 1) * band_rows).min(h));
-            // One row above the core suffices: a component reaching above the core passes
-            // through that row, touches the cut edge and is not this band's; only below must
-            // a component starting in the core be found whole.
-            let ext = (core.0.saturating_sub(1), (core.1 + overlap).min(h));
-            label_band(
-                img,
-                (&mins, &maxs, tw, tile),
-                min_contrast,
-                core,
-                ext,
-                (min_area, min_extent, max_extent),
-            )
-        })
-        .collect();
-    out.sort_by_key(|b| (b.y0, b.x0, b.dark));
-    out
+    let filters = Filters {
+        min_area,
+        min_extent,
+        max_extent,
+        w: img.width(),
+        h: img.height(),
+    };
+    if let Some(img8) = (img as &dyn Any).downcast_ref::<GrayImage<u8>>() {
+        let (thr, tw) = tile_thresholds_u8(img8, tile, k, min_contrast);
+        label_image(
+            img8.height(),
+            band_rows,
+            filters,
+            |y: usize, s: &mut Scratch| classify_u8(img8, &thr, tw, tile, y, s),
+        )
+    } else {
+        let (lo, hi, tw) = tile_thresholds(img, tile, k);
+        label_image(
+            img.height(),
+            band_rows,
+            filters,
+            |y: usize, s: &mut Scratch| classify_float(img, &lo, &hi, tw, tile, min_contrast, y, s),
+        )
+    }
 }
 
-/// Labels rows `ext.0..ext.1` and returns the components owned by the band (top row in
-/// `core.0..core.1`, not touching a cut extended edge) that pass the size filters.
-fn label_band<P: Pixel>(
-    img: &GrayImage<P>,
-    (mins, maxs, tw, tile): (&[f32], &[f32], usize, usize),
-    min_contrast: f32,
-    core: (usize, usize),
-    ext: (usize, usize),
-    (min_area, min_extent, max_extent): (u32, u32, u32),
-) -> Vec<Blob> {
-    let w = img.width();
-    let h = img.height();
-    let mut class = Vec::with_capacity(w);
-    let mut runs: Vec<Run> = Vec::new();
-    // offsets[r] = first run of row ext.0 + r.
-    let mut offsets: Vec<u32> = Vec::with_capacity(ext.1 - ext.0 + 1);
-    for y in ext.0..ext.1 {
+/// What one band returns: the components complete in it that pass the filters (with their
+/// first pixel's column, for the final order), and its open parts with the runs of its first
+/// and last rows (the index of each run's part in `top_part` / `bottom_part`).
+struct BandOut {
+    blobs: Vec<(u32, Blob)>,
+    parts: Vec<Acc>,
+    top: Vec<Run>,
+    top_part: Vec<u32>,
+    bottom: Vec<Run>,
+    bottom_part: Vec<u32>,
+}
+
+/// Labels the `h` rows in bands of `band_rows` (in parallel), stitches the open parts across
+/// the seams and returns the kept blobs in (top row, left column, class, first pixel) order.
+fn label_image<F>(h: usize, band_rows: usize, filters: Filters, classify: F) -> Vec<Blob>
+where
+    F: Fn(usize, &mut Scratch) + Sync,
+{
+    let band_rows = band_rows.max(1);
+    let bands = h.div_ceil(band_rows);
+    let outs: Vec<BandOut> = (0..bands)
+        .into_par_iter()
+        .map_init(BandBuffers::default, |buf, b| {
+            let rows = (b * band_rows, ((b + 1) * band_rows).min(h));
+            label_band(rows, filters, &classify, buf)
+        })
+        .collect();
+    // Stitch: union-find over all open parts, linked across each seam.
+    let mut base = Vec::with_capacity(outs.len());
+    let mut parts: Vec<Acc> = Vec::new();
+    for o in &outs {
+        base.push(parts.len() as u32);
+        parts.extend_from_slice(&o.parts);
+    }
+    let mut parent: Vec<u32> = (0..parts.len() as u32).collect();
+    for b in 1..outs.len() {
+        let (up, down) = (&outs[b - 1], &outs[b]);
+        overlapping_runs(&up.bottom, &down.top, |i, j| {
+            union(
+                &mut parent,
+                base[b - 1] + up.bottom_part[i],
+                base[b] + down.top_part[j],
+            );
+        });
+    }
+    // Roots are the lowest indices of their sets, so a part's root comes before it.
+    for i in 0..parts.len() {
+        let r = find(&mut parent, i as u32) as usize;
+        if r != i {
+            let p = parts[i];
+            parts[r].merge(&p);
+        }
+    }
+    let stitched: Vec<(u32, Blob)> = parts
+        .iter()
+        .enumerate()
+        .filter(|&(i, _)| parent[i] as usize == i)
+        .filter_map(|(_, p)| filters.blob(p).map(|b| (p.top_x, b)))
+        .collect();
+    // Sort (top row, left column, class, first pixel), packed into one integer, with the
+    // blob's list (a band's, or the stitched one) and index, then gather.
+    let lists: Vec<&[(u32, Blob)]> = outs
+        .iter()
+        .map(|o| o.blobs.as_slice())
+        .chain([stitched.as_slice()])
+        .collect();
+    let mut order: Vec<(u128, u32, u32)> = Vec::with_capacity(lists.iter().map(|l| l.len()).sum());
+    for (li, list) in lists.iter().enumerate() {
+        order.extend(list.iter().enumerate().map(|(i, (top_x, b))| {
+            let key = (u128::from(b.y0) << 65)
+                | (u128::from(b.x0) << 33)
+                | (u128::from(b.dark) << 32)
+                | u128::from(*top_x);
+            (key, li as u32, i as u32)
+        }));
+    }
+    order.sort_unstable_by_key(|&(key, _, _)| key);
+    order
+        .iter()
+        .map(|&(_, li, i)| lists[li as usize][i as usize].1.clone())
+        .collect()
+}
+
+/// The buffers of [`label_band`], reused from band to band (one set per rayon job), so that
+/// their memory is not requested from the system (and faulted in) again for every band.
+#[derive(Default)]
+struct BandBuffers {
+    scratch: Scratch,
+    runs: Vec<Run>,
+    offsets: Vec<u32>,
+    parent: Vec<u32>,
+    slot: Vec<u32>,
+    open: Vec<bool>,
+    acc: Vec<Acc>,
+    part_of: Vec<u32>,
+}
+
+/// Labels rows `rows.0..rows.1`: complete components are filtered into blobs, those touching
+/// a band edge inside the image are returned as open parts (see [`BandOut`]).
+fn label_band<F>(
+    rows: (usize, usize),
+    filters: Filters,
+    classify: &F,
+    buf: &mut BandBuffers,
+) -> BandOut
+where
+    F: Fn(usize, &mut Scratch),
+{
+    let BandBuffers {
+        scratch,
+        runs,
+        offsets,
+        parent,
+        slot,
+        open,
+        acc,
+        part_of,
+    } = buf;
+    // Sized for the previous band's runs (the buffers are reused across bands).
+    runs.clear();
+    // offsets[r] = first run of row rows.0 + r.
+    let nrows = rows.1 - rows.0;
+    offsets.clear();
+    for y in rows.0..rows.1 {
         offsets.push(runs.len() as u32);
-        let t = (y / tile) * tw;
-        row_runs(
-            img.row(y),
-            &mins[t..t + tw],
-            &maxs[t..t + tw],
-            tile,
-            min_contrast,
-            &mut class,
-            &mut runs,
-        );
+        classify(y, scratch);
+        push_runs(&scratch.class, runs);
     }
     offsets.push(runs.len() as u32);
-    let mut parent: Vec<u32> = (0..runs.len() as u32).collect();
-    for r in 1..ext.1 - ext.0 {
+    parent.clear();
+    parent.extend(0..runs.len() as u32);
+    for r in 1..nrows {
         let (a0, a1) = (offsets[r - 1] as usize, offsets[r] as usize);
-        let (b0, b1) = (offsets[r] as usize, offsets[r + 1] as usize);
-        let (mut i, mut j) = (a0, b0);
-        while i < a1 && j < b1 {
-            let ra = runs[i];
-            let rb = runs[j];
-            if ra.start < rb.end() && rb.start < ra.end() && ra.dark() == rb.dark() {
-                union(&mut parent, i as u32, j as u32);
-            }
-            if ra.end() < rb.end() {
-                i += 1;
+        let b1 = offsets[r + 1] as usize;
+        overlapping_runs(&runs[a0..a1], &runs[a1..b1], |i, j| {
+            let (i, j) = ((a0 + i) as u32, (a1 + j) as u32);
+            // A run of the lower row not linked yet is alone in its set: attach it directly.
+            if parent[j as usize] == j {
+                parent[j as usize] = find(parent, i);
             } else {
-                j += 1;
+                union(parent, i, j);
             }
-        }
+        });
     }
     // Component numbers: parents always point to lower indices (the root is the lowest run
     // of its component), so one increasing pass turns `parent` into compact component ids.
@@ -356,106 +724,86 @@ fn label_band<P: Pixel>(
             parent[p]
         };
     }
-    let comp = parent;
-    // Areas first, so that moment accumulators (64 bytes) exist only for components large
-    // enough to be kept; `slot` then maps a component to its accumulator (u32::MAX: none).
-    let mut slot = vec![0u32; ncomp as usize];
+    let comp = &*parent;
+    // Areas first, so that moment accumulators exist only for components large enough to be
+    // kept or open; `slot` then maps a component to its accumulator (u32::MAX: none).
+    const OPEN: u32 = u32::MAX;
+    slot.clear();
+    slot.resize(ncomp as usize, 0);
     for (i, r) in runs.iter().enumerate() {
         let a = &mut slot[comp[i] as usize];
-        *a = a.saturating_add(r.end() - r.start);
+        *a = a.saturating_add(r.end() - r.start).min(OPEN - 1);
+    }
+    let top_open = rows.0 > 0;
+    let bottom_open = rows.1 < filters.h;
+    let first_row = 0..offsets[1] as usize;
+    let last_row = offsets[nrows - 1] as usize..runs.len();
+    if top_open {
+        for i in first_row.clone() {
+            slot[comp[i] as usize] = OPEN;
+        }
+    }
+    if bottom_open {
+        for i in last_row.clone() {
+            slot[comp[i] as usize] = OPEN;
+        }
     }
     let mut nacc = 0u32;
-    for a in &mut slot {
-        *a = if *a >= min_area {
+    open.clear();
+    for a in slot.iter_mut() {
+        let is_open = *a == OPEN;
+        *a = if is_open || *a >= filters.min_area {
+            open.push(is_open);
             nacc += 1;
             nacc - 1
         } else {
             u32::MAX
         };
     }
-    let mut acc: Vec<Acc> = vec![Acc::default(); nacc as usize];
-    let mut first_run = vec![0u32; nacc as usize];
-    for r in 0..ext.1 - ext.0 {
-        let y = (ext.0 + r) as u32;
-        let yf = f64::from(y);
+    acc.clear();
+    acc.resize(nacc as usize, Acc::EMPTY);
+    for r in 0..nrows {
+        let y = (rows.0 + r) as u32;
         for i in offsets[r] as usize..offsets[r + 1] as usize {
             let k = slot[comp[i] as usize];
-            if k == u32::MAX {
-                continue;
+            if k != u32::MAX {
+                acc[k as usize].add_run(runs[i], y);
             }
-            let run = runs[i];
-            let end = run.end();
-            let n = f64::from(end - run.start);
-            let a = f64::from(run.start);
-            let b = f64::from(end - 1);
-            let sx = n * (a + b) * 0.5;
-            // Σ x² over a..=b
-            let sq = |m: f64| m * (m + 1.0) * (2.0 * m + 1.0) / 6.0;
-            let sxx = sq(b) - if a > 0.0 { sq(a - 1.0) } else { 0.0 };
-            let e = &mut acc[k as usize];
-            if e.n == 0.0 {
-                first_run[k as usize] = i as u32;
-                e.x0 = run.start;
-                e.x1 = end - 1;
-                e.y0 = y;
-                e.y1 = y;
-            } else {
-                e.x0 = e.x0.min(run.start);
-                e.x1 = e.x1.max(end - 1);
-                e.y1 = e.y1.max(y);
-            }
-            e.n += n;
-            e.sx += sx;
-            e.sy += n * yf;
-            e.sxx += sxx;
-            e.sxy += sx * yf;
-            e.syy += n * yf * yf;
         }
     }
-    let mut out = Vec::new();
+    // Open accumulators become parts, numbered in order.
+    part_of.clear();
+    part_of.resize(nacc as usize, u32::MAX);
+    let mut parts = Vec::new();
+    let mut blobs = Vec::new();
     for (k, e) in acc.iter().enumerate() {
-        if e.n == 0.0 {
-            continue;
+        if open[k] {
+            part_of[k] = parts.len() as u32;
+            parts.push(*e);
+        } else if let Some(b) = filters.blob(e) {
+            blobs.push((e.top_x, b));
         }
-        let (y0, y1) = (e.y0 as usize, e.y1 as usize);
-        // Ownership: starts in the core rows; a component touching a cut extended edge is
-        // incomplete here (and either owned by another band or too tall).
-        if y0 < core.0
-            || y0 >= core.1
-            || (ext.0 > 0 && y0 == ext.0)
-            || (ext.1 < h && y1 + 1 == ext.1)
-        {
-            continue;
-        }
-        let wx = e.x1 - e.x0 + 1;
-        let wy = e.y1 - e.y0 + 1;
-        if e.n < f64::from(min_area)
-            || wx.max(wy) > max_extent
-            || wx.min(wy) < min_extent
-            || e.x0 == 0
-            || e.y0 == 0
-            || e.x1 as usize + 1 >= w
-            || e.y1 as usize + 1 >= h
-        {
-            continue;
-        }
-        let cx = e.sx / e.n;
-        let cy = e.sy / e.n;
-        out.push(Blob {
-            dark: runs[first_run[k] as usize].dark(),
-            area: e.n as u32,
-            cx,
-            cy,
-            sxx: e.sxx / e.n - cx * cx,
-            sxy: e.sxy / e.n - cx * cy,
-            syy: e.syy / e.n - cy * cy,
-            x0: e.x0,
-            y0: e.y0,
-            x1: e.x1,
-            y1: e.y1,
-        });
     }
-    out
+    let boundary = |range: std::ops::Range<usize>, on: bool| -> (Vec<Run>, Vec<u32>) {
+        if !on {
+            return (Vec::new(), Vec::new());
+        }
+        let r = runs[range.clone()].to_vec();
+        let p = range
+            .map(|i| part_of[slot[comp[i] as usize] as usize])
+            .collect();
+        (r, p)
+    };
+    let (top, top_part) = boundary(first_row, top_open);
+    let (bottom, bottom_part) = boundary(last_row, bottom_open);
+    BandOut {
+        blobs,
+        parts,
+        top,
+        top_part,
+        bottom,
+        bottom_part,
+    }
 }
 
 #[cfg(test)]
@@ -463,7 +811,7 @@ mod tests {
     use super::*;
 
     /// A synthetic image with dots of many sizes (some across band boundaries), long bars
-    /// taller than any band overlap, and pseudo-random texture.
+    /// taller than several bands, and pseudo-random texture.
     fn scene(w: usize, h: usize) -> GrayImage<u8> {
         let mut data = vec![200u8; w * h];
         let mut state = 12345u64;
@@ -539,6 +887,407 @@ mod tests {
                 }
             }
         }
+    }
+
+    /// The reference: per-pixel classes straight from the definition (the min / max of the
+    /// pixels of the `(2k + 1)²` tiles around the pixel's tile, as `f32`), a flood fill per
+    /// component (4-connected) with a label per pixel, moments summed per pixel in `f64`,
+    /// the same filters, ordered by (top row, left column, class, first pixel in raster order).
+    fn naive_blobs<P: Pixel>(
+        img: &GrayImage<P>,
+        tile: usize,
+        k: usize,
+        min_contrast: f32,
+        (min_area, min_extent, max_extent): (u32, u32, u32),
+    ) -> Vec<Blob> {
+        let (w, h) = (img.width(), img.height());
+        let (tw, th) = (w.div_ceil(tile), h.div_ceil(tile));
+        let mut tmin = vec![f32::INFINITY; tw * th];
+        let mut tmax = vec![f32::NEG_INFINITY; tw * th];
+        for y in 0..h {
+            for x in 0..w {
+                let v = img.row(y)[x].to_f32();
+                let t = (y / tile) * tw + x / tile;
+                tmin[t] = tmin[t].min(v);
+                tmax[t] = tmax[t].max(v);
+            }
+        }
+        let mut class = vec![0u8; w * h];
+        for y in 0..h {
+            for x in 0..w {
+                let (tx, ty) = (x / tile, y / tile);
+                let (mut lo, mut hi) = (f32::INFINITY, f32::NEG_INFINITY);
+                for yy in ty.saturating_sub(k)..=(ty + k).min(th - 1) {
+                    for xx in tx.saturating_sub(k)..=(tx + k).min(tw - 1) {
+                        lo = lo.min(tmin[yy * tw + xx]);
+                        hi = hi.max(tmax[yy * tw + xx]);
+                    }
+                }
+                class[y * w + x] = if hi - lo < min_contrast {
+                    0
+                } else if img.row(y)[x].to_f32() < 0.5 * (lo + hi) {
+                    2
+                } else {
+                    1
+                };
+            }
+        }
+        let mut seen = vec![false; w * h];
+        let mut out = Vec::new();
+        for start in 0..w * h {
+            let c = class[start];
+            if c == 0 || seen[start] {
+                continue;
+            }
+            let mut stack = vec![start];
+            seen[start] = true;
+            let (mut n, mut sx, mut sy, mut sxx, mut sxy, mut syy) =
+                (0f64, 0f64, 0f64, 0f64, 0f64, 0f64);
+            let (mut x0, mut y0, mut x1, mut y1) = (u32::MAX, u32::MAX, 0, 0);
+            while let Some(i) = stack.pop() {
+                let (x, y) = (i % w, i / w);
+                let (xf, yf) = (x as f64, y as f64);
+                n += 1.0;
+                sx += xf;
+                sy += yf;
+                sxx += xf * xf;
+                sxy += xf * yf;
+                syy += yf * yf;
+                x0 = x0.min(x as u32);
+                x1 = x1.max(x as u32);
+                y0 = y0.min(y as u32);
+                y1 = y1.max(y as u32);
+                let mut push = |j: usize| {
+                    if class[j] == c && !seen[j] {
+                        seen[j] = true;
+                        stack.push(j);
+                    }
+                };
+                if x > 0 {
+                    push(i - 1);
+                }
+                if x + 1 < w {
+                    push(i + 1);
+                }
+                if y > 0 {
+                    push(i - w);
+                }
+                if y + 1 < h {
+                    push(i + w);
+                }
+            }
+            let (wx, wy) = (x1 - x0 + 1, y1 - y0 + 1);
+            if n < f64::from(min_area)
+                || wx.max(wy) > max_extent
+                || wx.min(wy) < min_extent
+                || x0 == 0
+                || y0 == 0
+                || x1 as usize + 1 >= w
+                || y1 as usize + 1 >= h
+            {
+                continue;
+            }
+            let (cx, cy) = (sx / n, sy / n);
+            // `start` is the component's first pixel in raster order.
+            out.push((
+                (y0, x0, c == 2, (start % w) as u32),
+                Blob {
+                    dark: c == 2,
+                    area: n as u32,
+                    cx,
+                    cy,
+                    sxx: sxx / n - cx * cx,
+                    sxy: sxy / n - cx * cy,
+                    syy: syy / n - cy * cy,
+                    x0,
+                    y0,
+                    x1,
+                    y1,
+                },
+            ));
+        }
+        out.sort_by_key(|(key, _)| *key);
+        out.into_iter().map(|(_, b)| b).collect()
+    }
+
+    /// Every field, the moments bit for bit.
+    fn full_key(b: &Blob) -> (u32, u32, u32, u32, bool, u32, [u64; 5]) {
+        (
+            b.y0,
+            b.x0,
+            b.y1,
+            b.x1,
+            b.dark,
+            b.area,
+            [b.cx, b.cy, b.sxx, b.sxy, b.syy].map(f64::to_bits),
+        )
+    }
+
+    /// `find_blobs_banded` with every band height in `bands` equals the naive reference.
+    fn check_against_naive<P: Pixel>(
+        img: &GrayImage<P>,
+        min_contrast: f32,
+        filters: (u32, u32, u32),
+        bands: &[usize],
+        what: &str,
+    ) -> usize {
+        let reference: Vec<_> = naive_blobs(img, 8, 2, min_contrast, filters)
+            .iter()
+            .map(full_key)
+            .collect();
+        for &band in bands {
+            let got: Vec<_> = find_blobs_banded(
+                img,
+                8,
+                2,
+                min_contrast,
+                filters.0,
+                filters.1,
+                filters.2,
+                band,
+            )
+            .iter()
+            .map(full_key)
+            .collect();
+            assert_eq!(
+                got.len(),
+                reference.len(),
+                "{what}: count, band {band} rows"
+            );
+            for (g, r) in got.iter().zip(&reference) {
+                assert_eq!(g, r, "{what}: band {band} rows");
+            }
+        }
+        reference.len()
+    }
+
+    /// Adversarial binary shapes (dark 20 / bright 230 on a textured 180–196 background): a
+    /// one-pixel-wide square spiral crossing many seams, one-pixel bridges between dots
+    /// (4-connected: a diagonal contact alone does not join), combs whose teeth join only
+    /// far below (components that split and merge across several seams), a ring (a bright
+    /// hole inside a dark component), and shapes touching the image border.
+    fn adversarial(w: usize, h: usize) -> Vec<u8> {
+        let mut d = vec![128u8; w * h];
+        let mut state = 777u64;
+        for v in d.iter_mut() {
+            state = state
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            *v = 180 + ((state >> 33) % 17) as u8;
+        }
+        let mut set = |x: usize, y: usize, v: u8| {
+            if x < w && y < h {
+                d[y * w + x] = v;
+            }
+        };
+        // Square spiral, one pixel wide, gap of 2 between turns.
+        let (mut x, mut y) = (60usize, 60usize);
+        let mut len = 2usize;
+        let dirs = [(1i64, 0i64), (0, 1), (-1, 0), (0, -1)];
+        'spiral: for turn in 0..40 {
+            let (dx, dy) = dirs[turn % 4];
+            for _ in 0..len {
+                set(x, y, 20);
+                let (nx, ny) = (x as i64 + dx, y as i64 + dy);
+                if nx < 2 || ny < 2 || nx as usize >= 118 || ny as usize >= 118 {
+                    break 'spiral;
+                }
+                (x, y) = (nx as usize, ny as usize);
+            }
+            if turn % 2 == 1 {
+                len += 3;
+            }
+        }
+        // Dots joined by a one-pixel vertical bridge, and a pair touching only diagonally.
+        for (cx, cy) in [(150usize, 20usize), (150, 60), (190, 30)] {
+            for yy in cy - 4..=cy + 4 {
+                for xx in cx - 4..=cx + 4 {
+                    set(xx, yy, 20);
+                }
+            }
+        }
+        for yy in 24..56 {
+            set(150, yy, 20);
+        }
+        for i in 0..6 {
+            set(200 + i, 40 + i, 230);
+            set(201 + i, 40 + i, 230);
+        }
+        for i in 0..6 {
+            set(206 - i, 60 + i, 20);
+        }
+        // Combs: teeth of 1 and 2 px going down from a bar, joined by a bar far below.
+        for x in 130..220 {
+            set(x, 80, 20);
+            set(x, 160, 20);
+        }
+        for x in (130..220).step_by(4) {
+            for yy in 80..160 {
+                set(x, yy, 20);
+                if x % 8 == 2 {
+                    set(x + 1, yy, 20);
+                }
+            }
+        }
+        // A ring: bright hole in a dark disc.
+        for yy in 170..200usize {
+            for xx in 20..50usize {
+                let r2 = (xx as i64 - 35).pow(2) + (yy as i64 - 185).pow(2);
+                if r2 <= 196 {
+                    set(xx, yy, if r2 <= 36 { 230 } else { 20 });
+                }
+            }
+        }
+        // Touching the top and the left border (dropped), and one pixel from the bottom and
+        // right borders (kept).
+        for yy in 0..10 {
+            for xx in 225..231 {
+                set(xx, yy, 20);
+            }
+        }
+        for yy in 130..140 {
+            for xx in 0..5 {
+                set(xx, yy, 20);
+            }
+        }
+        for yy in 190..h - 1 {
+            for xx in 228..w - 1 {
+                set(xx, yy, 20);
+            }
+        }
+        d
+    }
+
+    #[test]
+    fn integer_threshold_equals_the_f32_rule() {
+        for mc in [0.5f32, 1.0, 8.0, 12.0, 12.5, 200.0] {
+            for lo in 0..=255u8 {
+                for hi in lo..=255u8 {
+                    let (lf, hf) = (f32::from(lo), f32::from(hi));
+                    let t = threshold_u8(lo, hi, mc);
+                    assert_eq!(t.is_none(), hf - lf < mc, "lo {lo} hi {hi} mc {mc}");
+                    if let Some(t) = t {
+                        for v in 0..=255u8 {
+                            assert_eq!(
+                                v < t,
+                                f32::from(v) < 0.5 * (lf + hf),
+                                "v {v} lo {lo} hi {hi}"
+                            );
+                        }
+                    }
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn labelling_equals_a_naive_flood_fill_on_u8_u16_f32_images() {
+        let bands = [1, 2, 3, 7, 13, 64, 10_000];
+        // Uniform noise: every grey value occurs, so pixels equal to a tile's mid-value (the
+        // off-by-one cases of the integer threshold) occur too.
+        let mut state = 4242u64;
+        let noise: Vec<u8> = (0..150 * 120)
+            .map(|_| {
+                state = state
+                    .wrapping_mul(6364136223846793005)
+                    .wrapping_add(1442695040888963407);
+                (state >> 56) as u8
+            })
+            .collect();
+        let noise = GrayImage::new(150, 120, noise).expect("sizes");
+        let n = check_against_naive(&noise, 8.0, (1, 1, 1000), &bands, "u8 noise");
+        assert!(n > 500, "noise too poor: {n} blobs");
+        let img = scene(300, 260);
+        let u8_data = img.data().to_vec();
+        for (filters, at_least) in [((1, 1, 1000), 30), ((4, 2, 40), 10), ((10, 3, 20), 5)] {
+            let n = check_against_naive(&img, 12.0, filters, &bands, "u8 scene");
+            assert!(n >= at_least, "scene too poor: {n} blobs");
+        }
+        // 16-bit: the 8-bit values scaled, plus low bits that change the f32 thresholds.
+        let d16: Vec<u16> = u8_data
+            .iter()
+            .enumerate()
+            .map(|(i, &v)| u16::from(v) * 257 + (i % 200) as u16)
+            .collect();
+        let img16 = GrayImage::new(300, 260, d16).expect("sizes");
+        check_against_naive(&img16, 12.0, (4, 2, 40), &bands, "u16 scene");
+        // f32 with fractional values and a few NaN pixels (never dark, and ignored by the
+        // tile minimum and maximum).
+        let df: Vec<f32> = u8_data
+            .iter()
+            .enumerate()
+            .map(|(i, &v)| {
+                if i % 997 == 5 {
+                    f32::NAN
+                } else {
+                    f32::from(v) + (i % 7) as f32 * 0.37
+                }
+            })
+            .collect();
+        let imgf = GrayImage::new(300, 260, df).expect("sizes");
+        check_against_naive(&imgf, 12.0, (4, 2, 40), &bands, "f32 scene");
+    }
+
+    #[test]
+    fn labelling_equals_a_naive_flood_fill_on_adversarial_shapes() {
+        let (w, h) = (240, 210);
+        let d = adversarial(w, h);
+        let bands = [1, 2, 3, 5, 8, 17, 64, 10_000];
+        let img = GrayImage::new(w, h, d.clone()).expect("sizes");
+        let n = check_against_naive(&img, 40.0, (1, 1, 1000), &bands, "u8 shapes");
+        assert!(n >= 8, "shapes too few: {n}");
+        // The spiral is one component, found whole whatever the band height.
+        let blobs = find_blobs_banded(&img, 8, 2, 40.0, 1, 1, 1000, 3);
+        assert!(
+            blobs
+                .iter()
+                .any(|b| b.dark && b.x1 - b.x0 >= 50 && b.y1 - b.y0 >= 50 && b.area > 1000),
+            "no spiral: {:?}",
+            blobs
+                .iter()
+                .filter(|b| b.dark && b.area > 100)
+                .map(|b| (b.x0, b.y0, b.x1, b.y1, b.area))
+                .collect::<Vec<_>>()
+        );
+        // The two dots and their one-pixel bridge are one component; the one-pixel diagonal
+        // is six (4-connectivity).
+        assert!(blobs
+            .iter()
+            .any(|b| b.dark && (b.x0, b.y0, b.x1, b.y1) == (146, 16, 154, 64) && b.area == 193));
+        let diagonal = blobs
+            .iter()
+            .filter(|b| {
+                b.dark && b.area == 1 && (201..=206).contains(&b.x0) && (60..66).contains(&b.y0)
+            })
+            .count();
+        assert_eq!(
+            diagonal,
+            6,
+            "{:?}",
+            blobs
+                .iter()
+                .filter(|b| b.x0 > 190 && b.x0 < 215 && b.y0 > 50 && b.y0 < 70)
+                .collect::<Vec<_>>()
+        );
+        let imgf = GrayImage::new(w, h, d.iter().map(|&v| f32::from(v)).collect()).expect("sizes");
+        check_against_naive(&imgf, 40.0, (1, 1, 1000), &bands, "f32 shapes");
+        let img16 =
+            GrayImage::new(w, h, d.iter().map(|&v| u16::from(v) * 257).collect()).expect("sizes");
+        check_against_naive(&img16, 40.0, (1, 1, 1000), &bands, "u16 shapes");
+    }
+
+    #[test]
+    fn tiny_and_flat_images() {
+        // One row, one column, a flat image (every pixel unknown), sizes not multiple of 8.
+        for (w, h) in [(1usize, 1usize), (5, 1), (1, 9), (3, 3), (17, 11)] {
+            let d: Vec<u8> = (0..w * h)
+                .map(|i| if i % 3 == 0 { 10 } else { 200 })
+                .collect();
+            let img = GrayImage::new(w, h, d).expect("sizes");
+            check_against_naive(&img, 8.0, (1, 1, 100), &[1, 2, 4, 100], "tiny");
+        }
+        let flat = GrayImage::new(40, 30, vec![77u8; 1200]).expect("sizes");
+        assert!(find_blobs_banded(&flat, 8, 2, 1.0, 1, 1, 100, 7).is_empty());
     }
 
     #[test]
