@@ -25,6 +25,7 @@ mod left_set;
 mod montecarlo;
 #[cfg(feature = "opencv")]
 mod opencv_live;
+mod peeracc;
 mod pmdots;
 mod pos;
 mod proj2;

@@ -23,6 +23,7 @@ use boresight::detect::ground::{
 };
 use boresight::detect::label::{label_uncoded, pinhole_from_exif, LabelOptions, LabelReport};
 use boresight::detect::overlay::write_overlay;
+use boresight::detect::plain_ecc::{correct_plain_dot_eccentricity, PlainEccentricityOptions};
 use boresight::detect::{ChessboardOptions, CodeBook, DetectOptions, DetectionKind};
 use boresight::detect::{DetectionResult, GrayImage, GrayImageAny, Pixel};
 use boresight::io_util::write_text_atomic;
@@ -121,11 +122,12 @@ pub struct LabelMarkArgs {
     /// --camera or --sensor-size-mm.
     #[arg(long, value_name = "FILE")]
     pub cage: Option<PathBuf>,
-    /// Approximate camera (any format `boresight camera show` reads), for --cage and --marks.
+    /// Approximate camera (any format `boresight camera show` reads), for --cage, --marks and
+    /// --plain-dot-correction.
     #[arg(long, value_name = "FILE")]
     pub camera: Option<PathBuf>,
-    /// Sensor size WxH in mm: with --cage and no --camera, a pinhole camera from each image's
-    /// EXIF focal length.
+    /// Sensor size WxH in mm: with --cage or --plain-dot-correction and no --camera, a pinhole
+    /// camera from each image's EXIF focal length.
     #[arg(long, value_name = "WxH", value_parser = parse_sensor)]
     pub sensor_size_mm: Option<(f64, f64)>,
     /// Matching tolerance for labelling, px (default: the predicted dot radius, at least 5x
@@ -155,6 +157,51 @@ pub struct LabelMarkArgs {
     /// Search radius around each predicted mark, px (default: 5 sigma of the pose).
     #[arg(long)]
     pub search_radius_px: Option<f64>,
+    /// Correct the perspective (eccentricity) bias of the uncoded dots' centres from their
+    /// ellipses and their neighbours (coded targets are always corrected from their ring).
+    /// Needs an approximate camera: --camera FILE, or --sensor-size-mm WxH with each image's
+    /// EXIF focal length.
+    #[arg(long)]
+    pub plain_dot_correction: bool,
+}
+
+/// Plain-dot eccentricity correction of a run (`--plain-dot-correction`): the approximate
+/// camera of each image, from `--camera` or from the EXIF focal length and `--sensor-size-mm`.
+struct PlainDotCorrection {
+    camera: Option<Camera>,
+    sensor_mm: Option<(f64, f64)>,
+}
+
+impl PlainDotCorrection {
+    /// Corrects the uncoded dots of one image (OpenCV pixel convention, as the detections);
+    /// `Err` says why the image was left uncorrected (no or mismatched camera).
+    fn apply(
+        &self,
+        out: &ImageDetections,
+        res: &mut DetectionResult,
+    ) -> Result<boresight::detect::plain_ecc::PlainEccentricityReport, String> {
+        let (Some(w), Some(h)) = (out.width, out.height) else {
+            return Err("image size unknown".into());
+        };
+        let lens = match (&self.camera, self.sensor_mm) {
+            (Some(c), _) if (c.width_px, c.height_px) != (w, h) => {
+                return Err(format!(
+                    "camera is {}x{} px but the image is {w}x{h} px",
+                    c.width_px, c.height_px
+                ))
+            }
+            (Some(c), _) => c.lens.clone(),
+            (None, Some(s)) => {
+                pinhole_from_exif(out.exif.focal_length_mm, s, w, h).map_err(|e| e.to_string())?
+            }
+            (None, None) => return Err("no camera".into()),
+        };
+        Ok(correct_plain_dot_eccentricity(
+            &mut res.targets,
+            &lens,
+            &PlainEccentricityOptions::default(),
+        ))
+    }
 }
 
 fn parse_sensor(s: &str) -> Result<(f64, f64), String> {
@@ -470,6 +517,23 @@ pub fn run(a: DetectArgs, ui: Verbosity) -> anyhow::Result<ExitCode> {
             })
         }
     };
+    let plain_dots = if x.plain_dot_correction {
+        if family.is_none() {
+            anyhow::bail!("--plain-dot-correction needs dot detection: give --family");
+        }
+        if camera.is_none() && x.sensor_size_mm.is_none() {
+            anyhow::bail!(
+                "--plain-dot-correction needs an approximate camera: --camera FILE or \
+                 --sensor-size-mm WxH (with the images' EXIF focal length)"
+            );
+        }
+        Some(PlainDotCorrection {
+            camera: camera.clone(),
+            sensor_mm: x.sensor_size_mm,
+        })
+    } else {
+        None
+    };
     if x.poses.is_some() && x.marks.is_none() {
         anyhow::bail!("--poses is only used with --marks");
     }
@@ -516,6 +580,23 @@ pub fn run(a: DetectArgs, ui: Verbosity) -> anyhow::Result<ExitCode> {
                 // The callbacks see the image in its decoded sample type (no `f32` copy).
                 let post =
                     |gray: &GrayImageAny, out: &mut ImageDetections, res: &mut DetectionResult| {
+                        if let Some(c) = &plain_dots {
+                            match c.apply(out, res) {
+                                Ok(r) if ui.verbose > 0 => bar.suspend(|| {
+                                    eprintln!(
+                                        "  {}: plain-dot correction: {} corrected, {} unchanged",
+                                        out.path, r.corrected, r.unchanged
+                                    )
+                                }),
+                                Ok(_) => {}
+                                Err(e) => bar.suspend(|| {
+                                    eprintln!(
+                                        "boresight: warning: {}: plain dots not corrected: {e}",
+                                        out.path
+                                    )
+                                }),
+                            }
+                        }
                         if let Some(l) = &labelling {
                             l.apply(out, res);
                         }

@@ -1,0 +1,166 @@
+//! Scenes for the OpenCV peer's centre accuracy (`benches/opencv_detect/accuracy.py`, task
+//! peeracc, issue 4 deliverable 7), and our detector's time on one of them.
+//!
+//! `harness = false`; build once with `cargo bench --bench peeracc_scenes --no-run`, then run
+//! the binary (`target/release/deps/peeracc_scenes-<hash>`):
+//! - `--write DIR [SEEDS]`: renders the centre-accuracy scenes ("centre-r5" of
+//!   `detect_accuracy/scenes.rs`: the terrestrial cage with every hazard, dot radius
+//!   ≈ 5–10 px, Gaussian PSF σ 0.8 px, noise 2 DN, 8 bit) of each seed (comma-separated,
+//!   default `21,22`): two 2400 × 1600 exposures per seed, and one 6000 × 4000 (24 MP) exposure
+//!   of the first seed. Writes `DIR/<name>.png` and `DIR/<name>.truth.json` =
+//!   `{"width", "height", "seed", "psf_sigma_px", "noise_dn", "targets": [...],
+//!   "distractors": [...]}` with the simulator's `TargetTruth` records (projected centres in
+//!   the OpenCV pixel convention, centre of the top-left pixel at (0, 0)).
+//! - `--time IMAGE [REPS]`: decodes IMAGE as `boresight detect` does
+//!   (`detect::batch::load_gray`), then runs `detect_coded_targets` with the CLI's default
+//!   options (metashape12, dots 3–80 px, contrast 12) REPS times (default 5); prints the
+//!   decode time and the median wall and CPU (user + system of all threads) after decoding.
+//!
+//! Any other arguments (`cargo bench` passes `--bench`) print this usage.
+
+#[path = "detect_accuracy/scenes.rs"]
+mod scenes;
+
+use boresight::detect::batch::load_gray;
+use boresight::detect::{
+    detect_coded_targets, CodeBook, DetectOptions, DetectionResult, GrayImageAny,
+};
+use boresight::targets::Family;
+use scenes::{render_scene, scenes_for_seed, SceneKind, SceneSpec};
+use std::path::Path;
+use std::time::Instant;
+
+/// CPU time (user + system, all threads) of this process so far, s (`/proc/self/stat`, 10 ms
+/// ticks); NaN where unavailable.
+fn cpu_s() -> f64 {
+    let Ok(stat) = std::fs::read_to_string("/proc/self/stat") else {
+        return f64::NAN;
+    };
+    let Some(rest) = stat.rsplit_once(')').map(|(_, r)| r) else {
+        return f64::NAN;
+    };
+    let f: Vec<&str> = rest.split_whitespace().collect();
+    let tick = |i: usize| {
+        f.get(i)
+            .and_then(|v| v.parse::<f64>().ok())
+            .unwrap_or(f64::NAN)
+    };
+    (tick(11) + tick(12)) / 100.0
+}
+
+fn write_scene(dir: &Path, name: &str, spec: &SceneSpec) -> anyhow::Result<usize> {
+    let frames = render_scene(spec);
+    for (k, f) in frames.iter().enumerate() {
+        let stem = format!("{name}_i{k}");
+        let (w, h) = (f.image.width() as u32, f.image.height() as u32);
+        let px: Vec<u8> = f
+            .image
+            .data()
+            .iter()
+            .map(|&v| v.round().clamp(0.0, 255.0) as u8)
+            .collect();
+        image::GrayImage::from_raw(w, h, px)
+            .ok_or_else(|| anyhow::anyhow!("image buffer"))?
+            .save(dir.join(format!("{stem}.png")))?;
+        let truth = serde_json::json!({
+            "width": w,
+            "height": h,
+            "seed": spec.seed,
+            "psf_sigma_px": spec.psf_sigma_px,
+            "noise_dn": spec.noise_dn,
+            "dot_scale": spec.dot_scale,
+            "targets": f.targets,
+            "distractors": f.distractors,
+        });
+        std::fs::write(
+            dir.join(format!("{stem}.truth.json")),
+            serde_json::to_string(&truth)?,
+        )?;
+        println!("wrote {stem}.png ({w}x{h}, {} targets)", f.targets.len());
+    }
+    Ok(frames.len())
+}
+
+fn write(dir: &Path, seeds: &[u64]) -> anyhow::Result<()> {
+    std::fs::create_dir_all(dir)?;
+    for &seed in seeds {
+        for spec in scenes_for_seed(seed, 2400, 1600, 2, true) {
+            if spec.kind == SceneKind::CentreLarge {
+                write_scene(dir, &format!("centre_s{seed}"), &spec)?;
+            }
+        }
+    }
+    if let Some(&seed) = seeds.first() {
+        for spec in scenes_for_seed(seed, 6000, 4000, 1, true) {
+            if spec.kind == SceneKind::CentreLarge {
+                write_scene(dir, &format!("big24mp_s{seed}"), &spec)?;
+            }
+        }
+    }
+    Ok(())
+}
+
+fn detect_any(g: &GrayImageAny, opts: &DetectOptions) -> anyhow::Result<DetectionResult> {
+    Ok(match g {
+        GrayImageAny::U8(g) => detect_coded_targets(g, opts)?,
+        GrayImageAny::U16(g) => detect_coded_targets(g, opts)?,
+        GrayImageAny::F32(g) => detect_coded_targets(g, opts)?,
+    })
+}
+
+fn median(mut v: Vec<f64>) -> f64 {
+    v.sort_by(f64::total_cmp);
+    v.get(v.len() / 2).copied().unwrap_or(f64::NAN)
+}
+
+fn time(path: &Path, reps: usize) -> anyhow::Result<()> {
+    // The options `boresight detect` uses by default.
+    let opts = DetectOptions {
+        codebook: Some(CodeBook::from_family(Family::Metashape12)),
+        ..DetectOptions::default()
+    };
+    let t0 = Instant::now();
+    let g = load_gray(path)?.gray;
+    let decode_s = t0.elapsed().as_secs_f64();
+    let (mut wall, mut cpu) = (Vec::new(), Vec::new());
+    let mut n = 0;
+    for _ in 0..reps.max(1) {
+        let c0 = cpu_s();
+        let t = Instant::now();
+        n = detect_any(&g, &opts)?.targets.len();
+        wall.push(t.elapsed().as_secs_f64());
+        cpu.push(cpu_s() - c0);
+    }
+    println!(
+        "boresight decode_s={decode_s:.4} after_decode_s={:.4} after_decode_cpu_s={:.2} targets={n} threads={}",
+        median(wall),
+        median(cpu),
+        rayon::current_num_threads()
+    );
+    Ok(())
+}
+
+fn main() -> anyhow::Result<()> {
+    let args: Vec<String> = std::env::args().skip(1).collect();
+    match args.first().map(String::as_str) {
+        Some("--write") if args.len() >= 2 => {
+            let seeds: Vec<u64> = args
+                .get(2)
+                .map_or("21,22", String::as_str)
+                .split(',')
+                .filter_map(|s| s.trim().parse().ok())
+                .collect();
+            write(Path::new(&args[1]), &seeds)
+        }
+        Some("--time") if args.len() >= 2 => {
+            let reps = args.get(2).and_then(|s| s.parse().ok()).unwrap_or(5);
+            time(Path::new(&args[1]), reps)
+        }
+        _ => {
+            println!(
+                "usage: peeracc_scenes --write DIR [SEEDS] | --time IMAGE [REPS] (see the file's doc)"
+            );
+            Ok(())
+        }
+    }
+}
