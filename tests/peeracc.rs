@@ -220,7 +220,10 @@ fn cli_plain_dot_correction_needs_a_camera() {
     assert!(!out.exists());
 }
 
+// The scenes and their truth, shared with `tests/detacc.rs` (a private module there, so it is
+// loaded again here).
 #[cfg(feature = "opencv")]
+#[allow(clippy::duplicate_mod)]
 #[path = "../benches/detect_accuracy/scenes.rs"]
 mod scenes;
 
@@ -330,7 +333,7 @@ mod live {
     }
 
     /// A centre-accuracy scene of the simulator (cage with every hazard, dot radius ≈ 5–10
-    /// px, PSF σ 0.8 px, noise 2 DN; two 1200 × 800 exposures of seed 13) written as 8-bit
+    /// px, PSF σ 0.8 px, noise 2 DN; five 1200 × 800 exposures of seed 13) written as 8-bit
     /// PNG: our centres (the CLI's default options, decoded by the CLI's loader) and the
     /// OpenCV peer's accurate pipeline (adaptive threshold + contours + fitEllipse +
     /// grey-value centroid) are both compared with the true projected centres of the coded
@@ -338,7 +341,7 @@ mod live {
     /// RMS; the peer must match ≥ 80 % (so the comparison is on the same dots).
     #[test]
     fn centre_rms_not_worse_than_opencv_accurate_peer() {
-        let spec = scenes_for_seed(13, 1200, 800, 2, true)
+        let spec = scenes_for_seed(13, 1200, 800, 5, true)
             .into_iter()
             .find(|s| s.kind == SceneKind::CentreLarge)
             .expect("centre scene");
