@@ -26,6 +26,7 @@ mod montecarlo;
 #[cfg(feature = "opencv")]
 mod opencv_live;
 mod pm3;
+mod peeracc;
 mod pmdots;
 mod pos;
 mod proj2;
