@@ -1207,6 +1207,19 @@ fn process_candidate<P: Pixel>(
     if filled_any == 0 {
         return uncoded(fit_quality);
     }
+    // A ring zone without angular structure is no code ring. A plain dot on a small carrier
+    // (a white label of ~3 dot radii on a darker surface) has the carrier's edge inside the
+    // ring radii, so the zone reads as one uniformly "filled" annulus at the outer radii.
+    // When every sampled radius is uniform (≤ 5 % or ≥ 95 % of its samples filled) there is
+    // no sector pattern to read: the candidate is an uncoded dot (its own edge checks apply),
+    // never a code.
+    let ring_uniform = (0..fracs.len()).all(|j| {
+        let filled = q.iter().filter(|r| r[j] < 0.5).count();
+        filled * 20 <= m || filled * 20 >= 19 * m
+    });
+    if ring_uniform {
+        return uncoded(fit_quality);
+    }
     // Quiet zone outside the ring.
     let quiet_rho = ro + 0.35 * (ro - ri);
     if sample_circle(img, c, &a, quiet_rho, &phis, &mut buf).is_none() {
@@ -1218,6 +1231,16 @@ fn process_candidate<P: Pixel>(
     // of that length is the sign of an intrusion that could fill an empty sector.
     let quiet_ok = buf.iter().filter(|&&v| norm(v) > 0.5).count() as f64 >= 0.9 * buf.len() as f64
         && longest_circular_run(&buf, |v| norm(v) <= 0.5) <= SAMPLES_PER_SECTOR / 3;
+    // The same dot on a carrier whose edge lies between the ring radii (seen tilted, the edge
+    // crosses the outer sampling circles): nothing reaches the innermost ring radius (a
+    // printed sector spans the ring radially and covers ≥ 1/20 of the circle; ≤ 1/40 of the
+    // samples may be dark there) while the circle beyond the ring is dark all round (≥ 90 %).
+    // No code can be read from that: an uncoded dot.
+    let inner_filled = q.iter().filter(|r| r[0] < 0.5).count();
+    let quiet_dark = buf.iter().filter(|&&v| norm(v) <= 0.5).count();
+    if inner_filled * 40 <= m && quiet_dark * 10 >= 9 * buf.len() {
+        return uncoded(fit_quality);
+    }
     // Sector alignment: the phase whose whole-sector means are most decided (a misaligned
     // grid mixes neighbouring sectors at every transition), refined to a fraction of a sample.
     let scores: Vec<f64> = (0..SAMPLES_PER_SECTOR)
