@@ -25,8 +25,8 @@ mod left_set;
 mod montecarlo;
 #[cfg(feature = "opencv")]
 mod opencv_live;
-mod pm3;
 mod peeracc;
+mod pm3;
 mod pmdots;
 mod pos;
 mod proj2;
