@@ -1104,16 +1104,21 @@ fn process_candidate<P: Pixel>(
     let norm = |v: f64| (v - fg) / (bg - fg); // 0 = dot colour, 1 = background
     let gap_ok = buf.iter().filter(|&&v| norm(v) > 0.5).count() as f64 >= 0.97 * buf.len() as f64;
     // Small dots: intensity-model (template) least-squares refinement (`refine`), the gradient
-    // fit stays when it fails. The ring is read with the ellipse above (`c`, `a`).
-    let small = radius <= SMALL_DOT_RADIUS_PX;
-    let refined = small.then(|| refine_dot_in_gap(img, &e, bg, fg, gap_units));
-    let (e, dot_conic, sigma_dot) = match refined.flatten() {
-        Some(f) => (
-            f.ellipse,
-            orient(f.ellipse.conic(), (f.ellipse.cx, f.ellipse.cy)),
-            f.sigma_centre_px,
-        ),
-        None => (e, dot_conic, sigma_dot),
+    // fit stays when it fails. The ring is read with the ellipse above (`c`, `a`), so the
+    // refinement runs only once the candidate is an uncoded dot, or a coded one whose ring has
+    // been read cleanly (the costliest step of a small dot is not spent on rejected rings).
+    let refine_small = || -> (Ellipse, [f64; 6], f64) {
+        let refined = (radius <= SMALL_DOT_RADIUS_PX)
+            .then(|| refine_dot_in_gap(img, &e, bg, fg, gap_units))
+            .flatten();
+        match refined {
+            Some(f) => (
+                f.ellipse,
+                orient(f.ellipse.conic(), (f.ellipse.cx, f.ellipse.cy)),
+                f.sigma_centre_px,
+            ),
+            None => (e, dot_conic, sigma_dot),
+        }
     };
 
     // An uncoded dot has nothing but its outline, so its final ellipse must lie on the dot's
@@ -1139,6 +1144,7 @@ fn process_candidate<P: Pixel>(
         inside as f64 >= EDGE_LEVEL_FRACTION * 64.0
     };
     let uncoded = |conf: f64| {
+        let (e, _, sigma_dot) = refine_small();
         let (e, radius) = if on_edge(&e) {
             (e, radius)
         } else {
@@ -1273,6 +1279,7 @@ fn process_candidate<P: Pixel>(
     if ambiguous {
         return reject(RejectReason::AmbiguousSector, radius * ro);
     }
+    let (e, dot_conic, sigma_dot) = refine_small();
     // Every filled sector must be a printed one (radial extent), else the ring is partly
     // hidden or overlaid and could read as another valid code.
     let mismatch = ring_sector_mismatch(

@@ -156,6 +156,15 @@ fn apply_huber(res: &[f64], weights: &mut [f64], k: f64) {
     }
 }
 
+/// Weighted cost `Σ wᵢ rᵢ²` (summed in the order of [`normal_from`], so the two agree exactly).
+fn weighted_cost(res: &[f64], w: &[f64]) -> f64 {
+    let mut cost = 0.0;
+    for (&r, &wi) in res.iter().zip(w) {
+        cost += wi * r * r;
+    }
+    cost
+}
+
 /// Weighted cost and normal equations from stored residuals and Jacobian rows.
 fn normal_from(buf: &EvalBuf, w: &[f64]) -> (f64, Normal) {
     let mut cost = 0.0;
@@ -200,7 +209,10 @@ fn mirror(jtj: &mut SMatrix<f64, NP, NP>) {
 /// no gradient; unit weights, reweighted by Huber after each convergence, [`REWEIGHTS`] times)
 /// or warm (from a previous fit's parameters, Huber weights from its threshold `k` at once).
 /// Stops when the step is below [`STEP_CHI2_TOL`] in units of the parameters' standard errors
-/// after the last reweighting. Also returns the parameters and the Huber threshold.
+/// after the last reweighting: an accepted step, or the first, nearly undamped (λ ≤ 1e-2) step
+/// proposed in an iteration, which is then not evaluated (the fit has converged; leaving out a
+/// step of ≲ 0.03 σ). Rejected trial steps cost one model evaluation and the weighted sum of
+/// squares, no normal equations. Also returns the parameters and the Huber threshold.
 fn fit_once(
     pixel: &dyn Fn(i64, i64) -> Option<f64>,
     e: &Ellipse,
@@ -290,6 +302,8 @@ fn fit_once(
         let s2 = cost / ((n as f64) - NP as f64).max(1.0);
         let mut improved = false;
         let mut step_chi2 = f64::INFINITY;
+        let mut first_trial = true;
+        let mut converged_here = false;
         for _ in 0..8 {
             let mut a = jtj;
             for i in 0..NP {
@@ -308,12 +322,23 @@ fn fit_once(
                 lambda *= 10.0;
                 continue;
             }
+            let chi2 = (dp.transpose() * jtj * dp)[(0, 0)] / s2.max(1e-12);
+            if first_trial && lambda <= 1e-2 && chi2 < STEP_CHI2_TOL {
+                // The nearly undamped step is already below the convergence tolerance: the fit
+                // has converged, without evaluating the model once more for a step ≲ 0.03 σ.
+                converged_here = true;
+                break;
+            }
+            first_trial = false;
             evaluate(&pix, &pn, &rf, &mut trial);
-            let (cn, nn) = normal_from(&trial, &weights);
+            // The cost first (same summation order as `normal_from`), the normal equations
+            // only for an accepted step.
+            let cn = weighted_cost(&trial.res, &weights);
             if cn < cost {
-                step_chi2 = (dp.transpose() * jtj * dp)[(0, 0)] / s2.max(1e-12);
+                step_chi2 = chi2;
                 p = pn;
-                cost = cn;
+                let (cn2, nn) = normal_from(&trial, &weights);
+                cost = cn2;
                 normal = nn;
                 std::mem::swap(&mut cur, &mut trial);
                 lambda = (lambda * 0.3).max(1e-9);
@@ -322,7 +347,7 @@ fn fit_once(
             }
             lambda *= 10.0;
         }
-        let converged = !improved || step_chi2 < STEP_CHI2_TOL;
+        let converged = converged_here || !improved || step_chi2 < STEP_CHI2_TOL;
         if !converged {
             continue;
         }
