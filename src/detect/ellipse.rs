@@ -153,18 +153,36 @@ pub fn fit_ellipse_weighted(pts: &[(f64, f64)], w: &[f64]) -> Option<[f64; 6]> {
     if s <= 0.0 || !s.is_finite() {
         return None;
     }
-    let mut s1 = Matrix3::<f64>::zeros();
-    let mut s2 = Matrix3::<f64>::zeros();
-    let mut s3 = Matrix3::<f64>::zeros();
+    // The scatter matrices S1 = Σ w d1 d1ᵀ, S2 = Σ w d1 d2ᵀ, S3 = Σ w d2 d2ᵀ (d1 = (x², xy, y²),
+    // d2 = (x, y, 1)) from the 15 distinct weighted moments Σ w xⁱ yʲ, i + j ≤ 4.
+    let inv_s = 1.0 / s;
+    let mut m = [0.0f64; 15];
     for (p, &wi) in pts.iter().zip(w) {
-        let x = (p.0 - mx) / s;
-        let y = (p.1 - my) / s;
-        let d1 = Vector3::new(x * x, x * y, y * y);
-        let d2 = Vector3::new(x, y, 1.0);
-        s1 += wi * d1 * d1.transpose();
-        s2 += wi * d1 * d2.transpose();
-        s3 += wi * d2 * d2.transpose();
+        let x = (p.0 - mx) * inv_s;
+        let y = (p.1 - my) * inv_s;
+        let (wx, wy) = (wi * x, wi * y);
+        let (wxx, wxy, wyy) = (wx * x, wx * y, wy * y);
+        let (wxxx, wxxy, wxyy, wyyy) = (wxx * x, wxx * y, wxy * y, wyy * y);
+        m[0] += wi;
+        m[1] += wx;
+        m[2] += wy;
+        m[3] += wxx;
+        m[4] += wxy;
+        m[5] += wyy;
+        m[6] += wxxx;
+        m[7] += wxxy;
+        m[8] += wxyy;
+        m[9] += wyyy;
+        m[10] += wxxx * x;
+        m[11] += wxxx * y;
+        m[12] += wxxy * y;
+        m[13] += wxyy * y;
+        m[14] += wyyy * y;
     }
+    let [w0, wx, wy, wxx, wxy, wyy, wxxx, wxxy, wxyy, wyyy, x4, x3y, x2y2, xy3, y4] = m;
+    let s1 = Matrix3::new(x4, x3y, x2y2, x3y, x2y2, xy3, x2y2, xy3, y4);
+    let s2 = Matrix3::new(wxxx, wxxy, wxx, wxxy, wxyy, wxy, wxyy, wyyy, wyy);
+    let s3 = Matrix3::new(wxx, wxy, wx, wxy, wyy, wy, wx, wy, w0);
     let s3i = s3.try_inverse()?;
     let t = -s3i * s2.transpose();
     let m = s1 + s2 * t;
