@@ -133,6 +133,18 @@ fn scene_value(pattern: &TargetPattern, cover: Cover, u: f64, v: f64) -> f64 {
 /// `blur_px`; placed in the grey image at (`OX`, `OY`), with a fixed ±2 DN pseudo-random noise.
 fn render(id: u32, view: View, cover: Cover, blur_px: f64) -> GrayImageF32 {
     let pattern = TargetPattern::coded(FAMILY, id, Polarity::BlackOnWhite, 1.0).expect("pattern");
+    render_pattern(&pattern, u64::from(id), view, cover, blur_px)
+}
+
+/// Renders `pattern` (dot radius 1, any family) under `cover` as [`render`] does; `seed`
+/// drives the noise.
+fn render_pattern(
+    pattern: &TargetPattern,
+    seed: u64,
+    view: View,
+    cover: Cover,
+    blur_px: f64,
+) -> GrayImageF32 {
     let n = 4;
     let mut img = vec![0.0f64; W * H];
     for row in 0..H {
@@ -143,14 +155,14 @@ fn render(id: u32, view: View, cover: Cover, blur_px: f64) -> GrayImageF32 {
                     let x = col as f64 - 0.5 + (i as f64 + 0.5) / n as f64;
                     let y = row as f64 - 0.5 + (j as f64 + 0.5) / n as f64;
                     let (u, v) = view.to_print(x, y);
-                    acc += scene_value(&pattern, cover, u, v);
+                    acc += scene_value(pattern, cover, u, v);
                 }
             }
             img[row * W + col] = acc / (n * n) as f64;
         }
     }
     let blurred = gaussian_blur(&img, blur_px);
-    let mut state = 0x2545_F491_4F6C_DD1Du64 ^ u64::from(id);
+    let mut state = 0x2545_F491_4F6C_DD1Du64 ^ seed;
     let mut data = Vec::with_capacity(IMAGE_W * IMAGE_H);
     for row in 0..IMAGE_H {
         for col in 0..IMAGE_W {
@@ -447,4 +459,98 @@ fn hidden_sector_plus_foreign_patch_is_rejected_not_read_as_the_other_code() {
         failures.is_empty(),
         "not rejected as PartialOcclusion: {failures:?}"
     );
+}
+
+/// The families whose rings have the same radii as `f`'s (a print of one fits the other's ring
+/// exactly; only the sector count differs), `f` excluded.
+fn same_ring_families(f: Family) -> Vec<Family> {
+    Family::ALL
+        .into_iter()
+        .filter(|&g| g != f && g.ring_radii() == f.ring_radii())
+        .collect()
+}
+
+/// `count` ids spread evenly over `family`'s numbers.
+fn spread_ids(family: Family, count: u32) -> Vec<u32> {
+    let n = family.count();
+    (0..count).map(|k| 1 + k * (n - 1) / (count - 1)).collect()
+}
+
+fn options_for(family: Family) -> DetectOptions {
+    DetectOptions {
+        codebook: Some(CodeBook::from_family(family)),
+        min_dot_radius_px: 2.5,
+        ..DetectOptions::default()
+    }
+}
+
+/// Recall guard for the transition checks (`RejectReason::OffGridTransition`,
+/// `RejectReason::SectorCountMismatch`): targets of every family, frontal and at 45°, dot radius
+/// 6 px, blur σ 0.9 px, are read with their own ids by their own family's code book.
+#[test]
+fn targets_of_every_family_are_read_on_their_own_grid() {
+    let mut failures = Vec::new();
+    let mut cases = 0;
+    for family in Family::ALL {
+        for id in spread_ids(family, 6) {
+            let pattern =
+                TargetPattern::coded(family, id, Polarity::BlackOnWhite, 1.0).expect("pattern");
+            for view in views() {
+                cases += 1;
+                let img = render_pattern(&pattern, u64::from(id), view, Cover::None, 0.9);
+                let res = detect_coded_targets(&img, &options_for(family)).expect("detect");
+                let (ids, reasons) = at_target(&res, view);
+                if ids != vec![id] {
+                    failures.push((family, id, view.tilt_rad, ids, reasons));
+                }
+            }
+        }
+    }
+    assert_eq!(cases, 72);
+    assert!(failures.is_empty(), "not read: {failures:?}");
+}
+
+/// Rings of another family with the same ring radii (Metashape 12/14/16/20 among themselves,
+/// AICON 12/14), read with a family's code book, for every such pair (14 pairs, 16 ids each,
+/// frontal and at 45°): never an id. The simulator benchmark's "other family" distractor (a
+/// 14-sector ring among 12-sector targets) gave such ids. Some of these rings pass every
+/// sector-mean check and decode as a valid code on the wrong grid; they are rejected by the
+/// transition checks of the ring (their code transitions lie on the other family's grid, not on
+/// this one's), and these checks come last in the reading, so every rejection they make here
+/// was an id before them: at least one such rejection is required, so that the test shows the
+/// checks at work.
+#[test]
+fn other_family_rings_are_never_read() {
+    let mut wrong = Vec::new();
+    let mut by_reason = std::collections::BTreeMap::new();
+    let mut pairs = 0;
+    for print in Family::ALL {
+        for read in same_ring_families(print) {
+            pairs += 1;
+            for id in spread_ids(print, 16) {
+                let pattern =
+                    TargetPattern::coded(print, id, Polarity::BlackOnWhite, 1.0).expect("pattern");
+                for view in views() {
+                    let img = render_pattern(&pattern, u64::from(id), view, Cover::None, 0.9);
+                    let res = detect_coded_targets(&img, &options_for(read)).expect("detect");
+                    let (ids, reasons) = at_target(&res, view);
+                    if !ids.is_empty() {
+                        wrong.push((print, id, read, view.tilt_rad, ids));
+                    }
+                    for r in reasons {
+                        *by_reason.entry(format!("{r:?}")).or_insert(0usize) += 1;
+                    }
+                }
+            }
+        }
+    }
+    eprintln!("{pairs} family pairs; rejections {by_reason:?}; read: {wrong:?}");
+    assert_eq!(pairs, 14);
+    assert!(
+        wrong.is_empty(),
+        "other-family rings read as ids: {wrong:?}"
+    );
+    let by_transitions = by_reason.get("SectorCountMismatch").copied().unwrap_or(0)
+        + by_reason.get("OffGridTransition").copied().unwrap_or(0);
+    assert!(by_transitions >= 1, "rejections: {by_reason:?}");
 }

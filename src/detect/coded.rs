@@ -28,6 +28,15 @@ const SECTOR_COUNT_PHASES: usize = 24;
 /// How much better (in mean |sector mean − ½|, at most ½) another family's sector count must
 /// decide the ring than the family's own for the reading to be rejected as a foreign target.
 const SECTOR_COUNT_MARGIN: f64 = 0.04;
+/// The fixed part (px, RMS along the ring) of [`transition_tolerance_px`].
+const TRANSITION_TOL_PX: f64 = 0.45;
+/// The part of [`transition_tolerance_px`] per unit of (axis ratio − 1), px.
+const TRANSITION_TOL_TILT_PX: f64 = 0.6;
+/// A ring whose transitions lie this many times closer (RMS) to another family's sector grid
+/// than to its own is another family's ring ([`RejectReason::SectorCountMismatch`]) ...
+const OTHER_GRID_FACTOR: f64 = 3.0;
+/// ... provided its own grid's RMS is at least this (px along the ring): below, both are noise.
+const OTHER_GRID_FLOOR_PX: f64 = 0.2;
 /// Dots up to this mean radius (px) get the intensity-model refinement (`refine`): their ~20–40
 /// edge pixels are too few for the edge and gradient fits (centre RMS 0.08 px at r ≈ 3 px on
 /// the simulator, 0.02 px with the refinement). Larger dots keep the gradient fit, which is
@@ -825,6 +834,82 @@ fn other_sector_count_fits_better(qm: &[f64], nbits: usize) -> bool {
         .any(|n| grid_decidedness(qm, n) > own + SECTOR_COUNT_MARGIN)
 }
 
+/// The code transitions of the ring profile `qm` (normalised, 0 = dot colour, 1 = background;
+/// sample `i` at angle position `i + ½` of `qm.len()` per turn, counter-clockwise on the
+/// print): for every crossing of ½ (the circle closed on itself), its angle position in turns
+/// (in [0, 1), linearly interpolated between the two samples around it) and its direction,
+/// +1 where a filled run starts and −1 where it ends.
+fn ring_transitions(qm: &[f64]) -> Vec<(f64, f64)> {
+    let m = qm.len();
+    let mut ts = Vec::new();
+    for i in 0..m {
+        let (v0, v1) = (qm[i], qm[(i + 1) % m]);
+        if (v0 < 0.5) != (v1 < 0.5) {
+            let t = (0.5 - v0) / (v1 - v0);
+            let dir = if v1 < 0.5 { 1.0 } else { -1.0 };
+            ts.push((((i as f64 + 0.5 + t) / m as f64).rem_euclid(1.0), dir));
+        }
+    }
+    ts
+}
+
+/// How far (turns, RMS) the transitions `ts` ([`ring_transitions`]) lie from a grid of `n`
+/// equal sectors: least squares over a free phase and a free erosion δ (every filled run
+/// narrower by 2δ, starts moved by +δ and ends by −δ: blur across the ring's edges and the
+/// threshold make printed runs look narrower or wider by the same amount on every run), each
+/// transition assigned to its nearest boundary (started at the circular mean of the
+/// transitions in sector units, four rounds); the sum of squares over `ts.len() − 2` degrees
+/// of freedom. The transitions of a ring printed with `n` sectors lie on that grid up to
+/// noise and the ellipse's error; those of a ring printed with another sector count, or of a
+/// filled run cut by an occluding edge, do not. 0 for fewer than three transitions (one filled
+/// run: phase and erosion fit any two).
+fn grid_residual_rms(ts: &[(f64, f64)], n: usize) -> f64 {
+    if ts.len() < 3 || n == 0 {
+        return 0.0;
+    }
+    let nf = n as f64;
+    let k = ts.len() as f64;
+    let wrapped = |x: f64| (x + 0.5).rem_euclid(1.0) - 0.5;
+    let (sx, sy) = ts.iter().fold((0.0, 0.0), |(sx, sy), &(t, _)| {
+        let (s, c) = (TAU * nf * t).sin_cos();
+        (sx + c, sy + s)
+    });
+    let mut phase = sy.atan2(sx) / TAU;
+    let mut erosion = 0.0;
+    let residual =
+        |phase: f64, erosion: f64, (t, dir): (f64, f64)| wrapped(nf * t - phase - erosion * dir);
+    for _ in 0..4 {
+        let (mut sum, mut sum_dir) = (0.0, 0.0);
+        for &p in ts {
+            let r = residual(phase, erosion, p);
+            sum += r;
+            sum_dir += r * p.1;
+        }
+        phase += sum / k;
+        erosion += sum_dir / k;
+    }
+    let ss: f64 = ts
+        .iter()
+        .map(|&p| residual(phase, erosion, p).powi(2))
+        .sum();
+    (ss / (k - 2.0)).sqrt() / nf
+}
+
+/// How far (px, RMS along the ring) the code transitions of a genuine ring may lie from its
+/// sector grid ([`grid_residual_rms`] times the ring's mid circle): a fixed part for noise,
+/// sampling and blur, a part growing with the axis ratio `major / minor` of the dot ellipse
+/// (the ring is read in the frame the dot ellipse normalises, and a small error of a narrow
+/// ellipse's shape or orientation warps the angles), and 0.7 of the perspective shift of the
+/// ring's centre against the dot's (as in [`ring_mid_tolerance_px`]; a shift s moves the
+/// transitions along the ring by s·|sin| of their angle, RMS s/√2). Measured on the simulator
+/// scenes of seeds 5, 6 and 7 (BENCHMARKS.md, "Wrong ids (wrongid2)"): correctly read targets
+/// up to 0.97 of it (most below 0.65), the partly hidden seed-5 target that read as another id
+/// 1.2 times it, other-family rings 1.3–2.7 times it.
+fn transition_tolerance_px(axis_ratio: f64, ecc_bound_px: f64, ri: f64, ro: f64) -> f64 {
+    let perspective = 0.5 * ((ri * ri - 1.0) + (ro * ro - 1.0)) * ecc_bound_px;
+    TRANSITION_TOL_PX + TRANSITION_TOL_TILT_PX * (axis_ratio - 1.0).max(0.0) + 0.7 * perspective
+}
+
 /// The longest run of consecutive samples (the circle closed on itself) that pass `pred`.
 fn longest_circular_run(v: &[f64], pred: impl Fn(f64) -> bool) -> usize {
     let n = v.len();
@@ -1301,6 +1386,28 @@ fn process_candidate<P: Pixel>(
     let Some(id) = cb.id_of(code) else {
         return reject(RejectReason::UnknownCode, radius * ro);
     };
+    // The code transitions must lie on one grid of the family's sectors (phase and erosion
+    // free), and not clearly better on another family's: a filled sector cut by an occluding
+    // edge or a white carrier, or another family's ring read on this grid, can pass the
+    // sector means above but not this.
+    let transitions = ring_transitions(&qm);
+    let own_rms = grid_residual_rms(&transitions, nbits);
+    let px_per_turn = TAU * 0.5 * (ri + ro) * radius;
+    let tilt = e.semi_major_px / e.semi_minor_px;
+    let ecc_bound = eccentricity_bound_px(&e, img.width().max(img.height()) as f64);
+    if own_rms * px_per_turn > OTHER_GRID_FLOOR_PX {
+        let other_fits = crate::targets::Family::ALL
+            .iter()
+            .map(|f| f.bits() as usize)
+            .filter(|&n| n != nbits)
+            .any(|n| OTHER_GRID_FACTOR * grid_residual_rms(&transitions, n) < own_rms);
+        if other_fits {
+            return reject(RejectReason::SectorCountMismatch, radius * ro);
+        }
+    }
+    if own_rms * px_per_turn > transition_tolerance_px(tilt, ecc_bound, ri, ro) {
+        return reject(RejectReason::OffGridTransition, radius * ro);
+    }
     // Eccentricity correction from the ring boundaries on the filled sectors.
     let mut x = e.cx;
     let mut y = e.cy;
@@ -1372,7 +1479,10 @@ fn process_candidate<P: Pixel>(
 
 #[cfg(test)]
 mod tests {
-    use super::{grid_decidedness, other_sector_count_fits_better, SAMPLES_PER_SECTOR};
+    use super::{
+        grid_decidedness, grid_residual_rms, other_sector_count_fits_better, ring_transitions,
+        OTHER_GRID_FACTOR, SAMPLES_PER_SECTOR,
+    };
     use crate::targets::Family;
 
     /// The ideal ring profile of `code` (bit s = sector s filled; 0 filled, 1 empty) printed
@@ -1479,5 +1589,67 @@ mod tests {
             rejected * 100 >= 85 * decoded,
             "{rejected} of {decoded} foreign readings rejected"
         );
+    }
+
+    /// The transitions of genuine rings of every family (several phases, an angle warp of up
+    /// to 0.006 turn) lie on their own sector grid to a small fraction of a sector, and never
+    /// three times closer to another family's grid.
+    #[test]
+    fn transitions_of_a_genuine_ring_lie_on_its_own_grid() {
+        for family in Family::ALL {
+            let n = family.bits() as usize;
+            let m = n * SAMPLES_PER_SECTOR;
+            for &code in family.codes().iter().step_by(11) {
+                for phase in [0.0, 0.013, 0.031, 0.047] {
+                    for warp in [0.0, 0.003, 0.006] {
+                        let qm = profile(code, n as u32, m, phase, warp);
+                        let ts = ring_transitions(&qm);
+                        assert_eq!(ts.len() % 2, 0);
+                        let own = grid_residual_rms(&ts, n);
+                        // 0.006 turn of warp moves a transition by up to 0.12 of a 20-sector.
+                        assert!(own * n as f64 <= 0.1, "{family:?} {code:b}: {own}");
+                        for g in Family::ALL {
+                            let k = g.bits() as usize;
+                            if k != n {
+                                assert!(
+                                    OTHER_GRID_FACTOR * grid_residual_rms(&ts, k) >= own,
+                                    "{family:?} {code:b} phase {phase} warp {warp} on {k}"
+                                );
+                            }
+                        }
+                    }
+                }
+            }
+        }
+    }
+
+    /// 14-sector rings read on the 12-sector grid whose sector means the vote decodes as a
+    /// valid metashape12 code and the sector-mean check (`other_sector_count_fits_better`) lets
+    /// through: their transitions lie at least three times closer to the 14-sector grid than
+    /// to the 12-sector one, for all of them (an erosion of the runs and a warp of 0.006 turn
+    /// included).
+    #[test]
+    fn foreign_readings_that_pass_the_sector_means_are_caught_by_their_transitions() {
+        let m = 12 * SAMPLES_PER_SECTOR;
+        let (mut passed, mut caught) = (0, 0);
+        for &code in Family::Metashape14.codes() {
+            for phase in [0.0, 0.011, 0.023, 0.037, 0.052, 0.061] {
+                let qm = profile(code, 14, m, phase, 0.006);
+                let Some(raw) = vote(&qm, 12) else { continue };
+                if Family::Metashape12.decode(raw).is_none()
+                    || other_sector_count_fits_better(&qm, 12)
+                {
+                    continue;
+                }
+                passed += 1;
+                let ts = ring_transitions(&qm);
+                let own = grid_residual_rms(&ts, 12);
+                if OTHER_GRID_FACTOR * grid_residual_rms(&ts, 14) < own {
+                    caught += 1;
+                }
+            }
+        }
+        assert!(passed >= 50, "only {passed} foreign readings passed");
+        assert_eq!(caught, passed, "{caught} of {passed} caught");
     }
 }

@@ -393,6 +393,12 @@ pub enum RejectReason {
     /// this family's: a target of another family (same ring radii, other number of sectors),
     /// whose ring can read as a valid code on the wrong grid.
     SectorCountMismatch,
+    /// The code transitions (the angles where the ring changes between filled and empty) are
+    /// not on one grid of the family's equal sectors: their RMS distance from the best-phased
+    /// grid exceeds what noise, blur and the ellipse's error allow. A filled sector partly
+    /// hidden under an occluding edge or a white carrier, or a foreign shape in the ring,
+    /// moves a transition off the grid while the sector means can still read as a valid code.
+    OffGridTransition,
     /// A ring was seen but no code book was given.
     NoCodeBook,
 }

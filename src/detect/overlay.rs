@@ -109,6 +109,7 @@ fn short_reason(r: RejectReason) -> &'static str {
         RejectReason::UnknownCode => "unknown",
         RejectReason::PartialOcclusion => "occluded",
         RejectReason::SectorCountMismatch => "other family",
+        RejectReason::OffGridTransition => "off grid",
         RejectReason::NoCodeBook => "nocodebook",
     }
 }
