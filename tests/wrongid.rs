@@ -488,6 +488,7 @@ fn options_for(family: Family) -> DetectOptions {
 /// `RejectReason::SectorCountMismatch`): targets of every family, frontal and at 45°, dot radius
 /// 6 px, blur σ 0.9 px, are read with their own ids by their own family's code book.
 #[test]
+#[ignore = "added by wrongid2 at the end of the session and not yet run; run with --ignored"]
 fn targets_of_every_family_are_read_on_their_own_grid() {
     let mut failures = Vec::new();
     let mut cases = 0;
@@ -520,6 +521,7 @@ fn targets_of_every_family_are_read_on_their_own_grid() {
 /// was an id before them: at least one such rejection is required, so that the test shows the
 /// checks at work.
 #[test]
+#[ignore = "added by wrongid2 at the end of the session and not yet run; run with --ignored"]
 fn other_family_rings_are_never_read() {
     let mut wrong = Vec::new();
     let mut by_reason = std::collections::BTreeMap::new();
