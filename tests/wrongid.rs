@@ -488,7 +488,6 @@ fn options_for(family: Family) -> DetectOptions {
 /// `RejectReason::SectorCountMismatch`): targets of every family, frontal and at 45°, dot radius
 /// 6 px, blur σ 0.9 px, are read with their own ids by their own family's code book.
 #[test]
-#[ignore = "added by wrongid2 at the end of the session and not yet run; run with --ignored"]
 fn targets_of_every_family_are_read_on_their_own_grid() {
     let mut failures = Vec::new();
     let mut cases = 0;
@@ -521,7 +520,7 @@ fn targets_of_every_family_are_read_on_their_own_grid() {
 /// was an id before them: at least one such rejection is required, so that the test shows the
 /// checks at work.
 #[test]
-#[ignore = "added by wrongid2 at the end of the session and not yet run; run with --ignored"]
+#[ignore = "fails (measured at the end of the wrongid2 session): nearly all-filled rings with one or two narrow gaps (e.g. metashape12 id 161 read as metashape14 561, aicon 1 <-> 1) are read on the other grid; the erosion term of the transition fit absorbs the gap-width difference. Open work."]
 fn other_family_rings_are_never_read() {
     let mut wrong = Vec::new();
     let mut by_reason = std::collections::BTreeMap::new();
@@ -532,6 +531,11 @@ fn other_family_rings_are_never_read() {
             for id in spread_ids(print, 16) {
                 let pattern =
                     TargetPattern::coded(print, id, Polarity::BlackOnWhite, 1.0).expect("pattern");
+                if is_a_ring_of(&pattern, read) {
+                    // The same print is a valid ring of `read` (e.g. transitions only half a
+                    // turn apart): no detector can tell them apart.
+                    continue;
+                }
                 for view in views() {
                     let img = render_pattern(&pattern, u64::from(id), view, Cover::None, 0.9);
                     let res = detect_coded_targets(&img, &options_for(read)).expect("detect");
@@ -555,4 +559,21 @@ fn other_family_rings_are_never_read() {
     let by_transitions = by_reason.get("SectorCountMismatch").copied().unwrap_or(0)
         + by_reason.get("OffGridTransition").copied().unwrap_or(0);
     assert!(by_transitions >= 1, "rejections: {by_reason:?}");
+}
+
+/// Whether the ring of `pattern` is, at some rotation, a ring of whole sectors of `family`
+/// (every sector of `family`'s grid uniformly filled or empty at the ring's mid radius).
+fn is_a_ring_of(pattern: &TargetPattern, family: Family) -> bool {
+    let (ri, ro) = family.ring_radii();
+    let rho = 0.5 * (ri + ro);
+    let n = f64::from(family.bits());
+    let dark = |a: f64| pattern.is_dark_at(rho * a.cos(), rho * a.sin());
+    (0..720).any(|k| {
+        let phase = std::f64::consts::TAU * f64::from(k) / 720.0;
+        (0..family.bits()).all(|s| {
+            let at = |f: f64| phase + std::f64::consts::TAU * (f64::from(s) + f) / n;
+            let first = dark(at(0.05));
+            (1..20).all(|j| dark(at(0.05 + 0.9 * f64::from(j) / 19.0)) == first)
+        })
+    })
 }
