@@ -12,19 +12,8 @@ use boresight::system::project::prepare_project;
 use std::collections::BTreeMap;
 use std::path::Path;
 
-fn lens() -> AnyLens {
-    // The demo's camera (3000 x 2000 px: the cage's 6 mm dots are ~3.5 px at ~4 m).
-    AnyLens::OpenCv(
-        OpenCv::new(
-            2333.3,
-            2333.3,
-            1502.7,
-            997.4,
-            vec![-0.08, 0.05, 1e-4, -5e-5, -0.01],
-        )
-        .unwrap(),
-    )
-}
+// The demo's camera (3000 x 2000 px: the cage's 6 mm dots are ~3.5 px at ~4 m).
+use super::system_cli::lens;
 
 /// Writes a rendered simulated van test (4 images) with its project file into `dir`.
 fn rendered_project(dir: &Path) -> boresight::sim::Scenario<AnyLens> {

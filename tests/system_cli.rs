@@ -19,7 +19,8 @@ fn run(args: &[&str]) -> std::process::Output {
         .expect("run boresight")
 }
 
-fn lens() -> AnyLens {
+/// The demo's true camera (3000 x 2000 px); also used by `projlabel`.
+pub(crate) fn lens() -> AnyLens {
     AnyLens::OpenCv(
         OpenCv::new(
             2333.3,
