@@ -6,73 +6,28 @@
 //! simulator's projections, the detector's output and cv2's contour coordinates.
 
 use crate::cli_util::{path_str, read_json, run_detect};
+use crate::pmdots::{render_dot_sheet, sheet_lens, SHEET_SIZE_PX};
 use boresight::camera::io::{write_camera, CameraFormat, WriteOptions};
-use boresight::camera::{AnyLens, Camera, LensModel, OpenCv};
-use boresight::detect::Polarity;
+use boresight::camera::Camera;
 use boresight::sim::frames::{rot_x, rot_y};
-use boresight::sim::render::{
-    render_image, Carrier, Print, PrintPattern, RenderOptions, RenderPose,
-};
-use boresight::targets::TargetPattern;
-use nalgebra::{Matrix3, Point2, Vector3};
+use nalgebra::{Matrix3, Point2};
 use std::path::Path;
 
-/// The lens of the sheet scenes (OpenCV model with distortion), 1600 × 1200 px.
+/// The camera of the dot-sheet scenes (`pmdots`: OpenCV model with distortion, 1600 × 1200 px).
 fn sheet_camera() -> Camera {
     Camera {
-        lens: AnyLens::OpenCv(
-            OpenCv::new(
-                1800.0,
-                1800.0,
-                803.2,
-                597.1,
-                vec![-0.08, 0.05, 1e-4, -5e-5, -0.01],
-            )
-            .expect("lens"),
-        ),
-        width_px: 1600,
-        height_px: 1200,
+        lens: sheet_lens(),
+        width_px: SHEET_SIZE_PX.0,
+        height_px: SHEET_SIZE_PX.1,
     }
 }
 
-/// Renders a 9 × 7 sheet of black dots (radius 8 mm, 45 mm apart, 0.75 m in front of the
-/// camera) turned by `tilt` (camera frame), PSF σ 0.7 px, shot and read noise, 8 bit, into
-/// `path` (PNG); returns the true projections of the dot centres (px).
+/// Renders the `pmdots` sheet of 9 × 7 black dots turned by `tilt` (camera frame) with noise
+/// `seed`, 8 bit, into `path` (PNG); returns the true projections of the dot centres (px).
 fn render_sheet(camera: &Camera, tilt: Matrix3<f64>, seed: u64, path: &Path) -> Vec<Point2<f64>> {
-    let r = 0.008;
-    let x_axis: Vector3<f64> = tilt * Vector3::x();
-    let y_axis: Vector3<f64> = tilt * -Vector3::y();
-    let normal: Vector3<f64> = tilt * Vector3::new(0.0, 0.0, -1.0);
-    let origin = Vector3::new(0.0, 0.0, 0.75);
-    let mut prints = Vec::new();
-    let mut truth = Vec::new();
-    for i in -4..=4 {
-        for j in -3..=3 {
-            let c = origin + x_axis * (0.045 * f64::from(i)) + y_axis * (0.045 * f64::from(j));
-            prints.push(Print {
-                centre: c,
-                normal,
-                x_axis,
-                y_axis,
-                pattern: PrintPattern::Target(TargetPattern::uncoded(Polarity::BlackOnWhite, r)),
-                carrier: Carrier::Disc(2.5 * r),
-            });
-            truth.push(camera.lens.project(&c).expect("project"));
-        }
-    }
-    let o = RenderOptions {
-        psf_sigma_px: 0.7,
-        background: 0.9,
-        ..RenderOptions::default()
-    };
-    let pose = RenderPose {
-        cam_from_world: Matrix3::identity(),
-        centre_world_m: Vector3::zeros(),
-    };
-    let (w, h) = (camera.width_px, camera.height_px);
-    let img = render_image(&camera.lens, w, h, &pose, &prints, &o, [0.0, 0.0], seed, 0);
+    let (img, truth) = render_dot_sheet(&camera.lens, tilt, seed, 0);
     let px: Vec<u8> = img.data.iter().map(|&v| v.min(255) as u8).collect();
-    image::GrayImage::from_raw(w, h, px)
+    image::GrayImage::from_raw(img.width, img.height, px)
         .expect("image buffer")
         .save(path)
         .expect("write png");

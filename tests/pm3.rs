@@ -281,64 +281,16 @@ fn cli_channel_flag_end_to_end() {
 /// are a typed error naming the field.
 #[test]
 fn centroid_option_against_simulator_truth() {
-    use boresight::camera::{AnyLens, LensModel, OpenCv};
+    use super::pmdots::{render_dot_sheet, sheet_lens, SHEET_SIZE_PX};
     use boresight::detect::centroid::{centroid_dot_centres, CentroidOptions};
     use boresight::detect::{
         detect_coded_targets, DetectOptions, Detection, DetectionKind, GrayImageU16, Polarity,
     };
     use boresight::sim::frames::rot_x;
-    use boresight::sim::render::{
-        render_image, Carrier, Print, PrintPattern, RenderOptions, RenderPose,
-    };
-    use boresight::targets::TargetPattern;
-    use nalgebra::{Matrix3, Vector3};
-    let (w, h) = (1600u32, 1200u32);
-    let lens = AnyLens::OpenCv(
-        OpenCv::new(
-            1800.0,
-            1800.0,
-            803.2,
-            597.1,
-            vec![-0.08, 0.05, 1e-4, -5e-5, -0.01],
-        )
-        .expect("lens"),
-    );
-    let r = 0.008;
+    let (w, h) = SHEET_SIZE_PX;
+    let lens = sheet_lens();
     for (k, tilt_deg) in [10.0f64, 45.0].into_iter().enumerate() {
-        let tilt = rot_x(tilt_deg.to_radians());
-        let x_axis: Vector3<f64> = tilt * Vector3::x();
-        let y_axis: Vector3<f64> = tilt * -Vector3::y();
-        let normal: Vector3<f64> = tilt * Vector3::new(0.0, 0.0, -1.0);
-        let origin = Vector3::new(0.0, 0.0, 0.75);
-        let mut prints = Vec::new();
-        let mut truth = Vec::new();
-        for i in -4..=4 {
-            for j in -3..=3 {
-                let c = origin + x_axis * (0.045 * f64::from(i)) + y_axis * (0.045 * f64::from(j));
-                prints.push(Print {
-                    centre: c,
-                    normal,
-                    x_axis,
-                    y_axis,
-                    pattern: PrintPattern::Target(TargetPattern::uncoded(
-                        Polarity::BlackOnWhite,
-                        r,
-                    )),
-                    carrier: Carrier::Disc(2.5 * r),
-                });
-                truth.push(lens.project(&c).expect("project"));
-            }
-        }
-        let o = RenderOptions {
-            psf_sigma_px: 0.7,
-            background: 0.9,
-            ..RenderOptions::default()
-        };
-        let pose = RenderPose {
-            cam_from_world: Matrix3::identity(),
-            centre_world_m: Vector3::zeros(),
-        };
-        let img = render_image(&lens, w, h, &pose, &prints, &o, [0.0, 0.0], 7, k as u64);
+        let (img, truth) = render_dot_sheet(&lens, rot_x(tilt_deg.to_radians()), 7, k as u64);
         let grey = GrayImageU16::new(
             w as usize,
             h as usize,

@@ -13,23 +13,19 @@ use boresight::detect::{
 };
 use boresight::sim::frames::{rot_x, rot_y};
 use boresight::sim::render::{
-    render_image, Carrier, Print, PrintPattern, RenderOptions, RenderPose,
+    render_image, Carrier, Print, PrintPattern, RenderOptions, RenderPose, RenderedImage,
 };
 use boresight::targets::TargetPattern;
-use nalgebra::{Matrix3, Vector3};
+use nalgebra::{Matrix3, Point2, Vector3};
 
 fn data(rel: &str) -> String {
     format!("{}/tests/data/{rel}", env!("CARGO_MANIFEST_DIR"))
 }
 
-/// A tilted sheet of plain dots rendered by the simulator (OpenCV lens with distortion, PSF
-/// σ 0.7 px, noise, 8 bit): with the true camera as `plain_dot_lens`, the detected centres
-/// are closer to the true projections of the dot centres than the plain ellipse centres,
-/// whose bias is the perspective one (towards the near side, a few hundredths to 0.1 px).
-#[test]
-fn plain_dot_eccentricity_correction_approaches_simulator_truth() {
-    let (w, h) = (1600u32, 1200u32);
-    let lens = AnyLens::OpenCv(
+/// The lens of the simulated dot-sheet scenes (OpenCV model with distortion), for a
+/// [`SHEET_SIZE_PX`] image.
+pub(crate) fn sheet_lens() -> AnyLens {
+    AnyLens::OpenCv(
         OpenCv::new(
             1800.0,
             1800.0,
@@ -38,8 +34,80 @@ fn plain_dot_eccentricity_correction_approaches_simulator_truth() {
             vec![-0.08, 0.05, 1e-4, -5e-5, -0.01],
         )
         .expect("lens"),
+    )
+}
+
+/// Image size of the dot-sheet scenes, px.
+pub(crate) const SHEET_SIZE_PX: (u32, u32) = (1600, 1200);
+
+/// Dot radius of the dot-sheet scenes, m.
+pub(crate) const SHEET_DOT_RADIUS_M: f64 = 0.008;
+
+/// Renders a 9 × 7 sheet of black dots (radius [`SHEET_DOT_RADIUS_M`], 45 mm apart, on
+/// carriers of 2.5 radii, 0.75 m in front of the camera) turned by `tilt` (camera frame),
+/// PSF σ 0.7 px, background 0.9, shot and read noise (`seed`, `image_index`); returns the
+/// rendered 8-bit image and the true projections of the dot centres (px).
+pub(crate) fn render_dot_sheet(
+    lens: &AnyLens,
+    tilt: Matrix3<f64>,
+    seed: u64,
+    image_index: u64,
+) -> (RenderedImage, Vec<Point2<f64>>) {
+    let r = SHEET_DOT_RADIUS_M;
+    // Sheet frame: x right, y up on the print; the sheet faces the camera (normal −z in the
+    // camera frame before tilting), centred 0.75 m in front of it.
+    let x_axis: Vector3<f64> = tilt * Vector3::x();
+    let y_axis: Vector3<f64> = tilt * -Vector3::y();
+    let normal: Vector3<f64> = tilt * Vector3::new(0.0, 0.0, -1.0);
+    let origin = Vector3::new(0.0, 0.0, 0.75);
+    let mut prints = Vec::new();
+    let mut truth = Vec::new();
+    for i in -4..=4 {
+        for j in -3..=3 {
+            let c = origin + x_axis * (0.045 * f64::from(i)) + y_axis * (0.045 * f64::from(j));
+            prints.push(Print {
+                centre: c,
+                normal,
+                x_axis,
+                y_axis,
+                pattern: PrintPattern::Target(TargetPattern::uncoded(Polarity::BlackOnWhite, r)),
+                carrier: Carrier::Disc(2.5 * r),
+            });
+            truth.push(lens.project(&c).expect("project"));
+        }
+    }
+    let o = RenderOptions {
+        psf_sigma_px: 0.7,
+        background: 0.9,
+        ..RenderOptions::default()
+    };
+    let pose = RenderPose {
+        cam_from_world: Matrix3::identity(),
+        centre_world_m: Vector3::zeros(),
+    };
+    let (w, h) = SHEET_SIZE_PX;
+    let img = render_image(
+        lens,
+        w,
+        h,
+        &pose,
+        &prints,
+        &o,
+        [0.0, 0.0],
+        seed,
+        image_index,
     );
-    let r = 0.008;
+    (img, truth)
+}
+
+/// A tilted sheet of plain dots rendered by the simulator (OpenCV lens with distortion, PSF
+/// σ 0.7 px, noise, 8 bit): with the true camera as `plain_dot_lens`, the detected centres
+/// are closer to the true projections of the dot centres than the plain ellipse centres,
+/// whose bias is the perspective one (towards the near side, a few hundredths to 0.1 px).
+#[test]
+fn plain_dot_eccentricity_correction_approaches_simulator_truth() {
+    let (w, h) = SHEET_SIZE_PX;
+    let lens = sheet_lens();
     let mut worse = Vec::new();
     let mut sums = [0.0f64; 2];
     let mut n_all = 0usize;
@@ -51,41 +119,7 @@ fn plain_dot_eccentricity_correction_approaches_simulator_truth() {
     .into_iter()
     .enumerate()
     {
-        // Sheet frame: x right, y up on the print; the sheet faces the camera (normal −z in
-        // the camera frame before tilting), centred 0.75 m in front of it.
-        let x_axis: Vector3<f64> = tilt * Vector3::x();
-        let y_axis: Vector3<f64> = tilt * -Vector3::y();
-        let normal: Vector3<f64> = tilt * Vector3::new(0.0, 0.0, -1.0);
-        let origin = Vector3::new(0.0, 0.0, 0.75);
-        let mut prints = Vec::new();
-        let mut truth = Vec::new();
-        for i in -4..=4 {
-            for j in -3..=3 {
-                let c = origin + x_axis * (0.045 * f64::from(i)) + y_axis * (0.045 * f64::from(j));
-                prints.push(Print {
-                    centre: c,
-                    normal,
-                    x_axis,
-                    y_axis,
-                    pattern: PrintPattern::Target(TargetPattern::uncoded(
-                        Polarity::BlackOnWhite,
-                        r,
-                    )),
-                    carrier: Carrier::Disc(2.5 * r),
-                });
-                truth.push(lens.project(&c).expect("project"));
-            }
-        }
-        let o = RenderOptions {
-            psf_sigma_px: 0.7,
-            background: 0.9,
-            ..RenderOptions::default()
-        };
-        let pose = RenderPose {
-            cam_from_world: Matrix3::identity(),
-            centre_world_m: Vector3::zeros(),
-        };
-        let img = render_image(&lens, w, h, &pose, &prints, &o, [0.0, 0.0], 5, k as u64);
+        let (img, truth) = render_dot_sheet(&lens, tilt, 5, k as u64);
         let grey = GrayImageU16::new(
             w as usize,
             h as usize,
