@@ -17,12 +17,13 @@
 //! - `<bench binary> --make <image>`: only writes the tiled frame.
 
 use boresight::detect::batch::load_gray;
-use boresight::detect::{
-    detect_coded_targets, CodeBook, DetectOptions, DetectionKind, DetectionResult, GrayImageAny,
-};
+use boresight::detect::{CodeBook, DetectOptions, DetectionKind};
 use boresight::targets::Family;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
+
+mod common;
+use common::{cpu_s, detect_any, peak_rss_mb};
 
 fn options() -> DetectOptions {
     // The options tests/detect.rs uses on this photo.
@@ -65,46 +66,6 @@ struct Run {
     decode_peak_mb: f64,
     coded: usize,
     uncoded: usize,
-}
-
-/// CPU time (user + system, all threads) of this process so far, s, from `/proc/self/stat`
-/// (clock ticks of 10 ms); NaN where unavailable.
-fn cpu_s() -> f64 {
-    let Ok(stat) = std::fs::read_to_string("/proc/self/stat") else {
-        return f64::NAN;
-    };
-    // Fields after the parenthesised command name: state is field 3, utime 14, stime 15.
-    let Some(rest) = stat.rsplit_once(')').map(|(_, r)| r) else {
-        return f64::NAN;
-    };
-    let f: Vec<&str> = rest.split_whitespace().collect();
-    let tick = |i: usize| {
-        f.get(i)
-            .and_then(|v| v.parse::<f64>().ok())
-            .unwrap_or(f64::NAN)
-    };
-    (tick(11) + tick(12)) / 100.0
-}
-
-/// Peak resident set size of this process so far, MB (`VmHWM`); NaN where unavailable.
-fn peak_rss_mb() -> f64 {
-    std::fs::read_to_string("/proc/self/status")
-        .ok()
-        .and_then(|s| {
-            s.lines()
-                .find(|l| l.starts_with("VmHWM:"))
-                .and_then(|l| l.split_whitespace().nth(1))
-                .and_then(|v| v.parse::<f64>().ok())
-        })
-        .map_or(f64::NAN, |kb| kb / 1024.0)
-}
-
-fn detect_any(g: &GrayImageAny, opts: &DetectOptions) -> anyhow::Result<DetectionResult> {
-    Ok(match g {
-        GrayImageAny::U8(g) => detect_coded_targets(g, opts)?,
-        GrayImageAny::U16(g) => detect_coded_targets(g, opts)?,
-        GrayImageAny::F32(g) => detect_coded_targets(g, opts)?,
-    })
 }
 
 fn run_once(path: &Path, opts: &DetectOptions) -> anyhow::Result<Run> {

@@ -33,6 +33,9 @@ use boresight::camera::compare::{compare, CompareOptions};
 use boresight::camera::io::{read_camera, ReadOptions};
 use boresight::camera::{AnyLens, Camera, OpenCv};
 
+mod common;
+use common::cpu_s;
+
 const W: u32 = 6016;
 const H: u32 = 4016;
 
@@ -101,20 +104,6 @@ fn diff_to_mrcal(reference: &Camera, b: &Camera, poly: &[[f64; 2]]) -> f64 {
 
 fn best(times: &[f64]) -> f64 {
     times.iter().copied().fold(f64::INFINITY, f64::min)
-}
-
-/// CPU time (user + system) of this process, s, from `/proc/self/stat` (clock ticks of 10 ms).
-fn cpu_s() -> f64 {
-    let s = std::fs::read_to_string("/proc/self/stat").unwrap_or_default();
-    // Fields after the parenthesised command name; utime and stime are fields 14 and 15.
-    let rest = s.rsplit(')').next().unwrap_or("");
-    let f: Vec<f64> = rest
-        .split_whitespace()
-        .skip(11)
-        .take(2)
-        .filter_map(|t| t.parse().ok())
-        .collect();
-    f.iter().sum::<f64>() / 100.0
 }
 
 /// Our calibration `repeats` times: (best wall s, mean CPU s per run, camera, summary line).

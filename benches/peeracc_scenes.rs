@@ -22,31 +22,14 @@
 mod scenes;
 
 use boresight::detect::batch::load_gray;
-use boresight::detect::{
-    detect_coded_targets, CodeBook, DetectOptions, DetectionResult, GrayImageAny,
-};
+use boresight::detect::{CodeBook, DetectOptions};
 use boresight::targets::Family;
 use scenes::{render_scene, scenes_for_seed, SceneKind, SceneSpec};
 use std::path::Path;
 use std::time::Instant;
 
-/// CPU time (user + system, all threads) of this process so far, s (`/proc/self/stat`, 10 ms
-/// ticks); NaN where unavailable.
-fn cpu_s() -> f64 {
-    let Ok(stat) = std::fs::read_to_string("/proc/self/stat") else {
-        return f64::NAN;
-    };
-    let Some(rest) = stat.rsplit_once(')').map(|(_, r)| r) else {
-        return f64::NAN;
-    };
-    let f: Vec<&str> = rest.split_whitespace().collect();
-    let tick = |i: usize| {
-        f.get(i)
-            .and_then(|v| v.parse::<f64>().ok())
-            .unwrap_or(f64::NAN)
-    };
-    (tick(11) + tick(12)) / 100.0
-}
+mod common;
+use common::{cpu_s, detect_any};
 
 fn write_scene(dir: &Path, name: &str, spec: &SceneSpec) -> anyhow::Result<usize> {
     let frames = render_scene(spec);
@@ -98,14 +81,6 @@ fn write(dir: &Path, seeds: &[u64]) -> anyhow::Result<()> {
         }
     }
     Ok(())
-}
-
-fn detect_any(g: &GrayImageAny, opts: &DetectOptions) -> anyhow::Result<DetectionResult> {
-    Ok(match g {
-        GrayImageAny::U8(g) => detect_coded_targets(g, opts)?,
-        GrayImageAny::U16(g) => detect_coded_targets(g, opts)?,
-        GrayImageAny::F32(g) => detect_coded_targets(g, opts)?,
-    })
 }
 
 fn median(mut v: Vec<f64>) -> f64 {
