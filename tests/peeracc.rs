@@ -186,7 +186,7 @@ mod scenes;
 /// Debian's `/usr/bin/python3` with cv2, as the other live cross-checks do).
 #[cfg(feature = "opencv")]
 mod live {
-    use super::scenes::{render_scene, scenes_for_seed, SceneKind};
+    use super::scenes::{pattern_reach, render_scene, scenes_for_seed, semi_major, SceneKind};
     use boresight::detect::batch::load_gray;
     use boresight::detect::{
         detect_coded_targets, CodeBook, DetectOptions, DetectionKind, GrayImageAny,
@@ -197,29 +197,11 @@ mod live {
     use std::process::Command;
 
     /// The semi-major axis of a print's image (as `scenes.rs` scores it).
-    fn semi_major(t: &TargetTruth) -> f64 {
-        let c = t.viewing_angle_deg.to_radians().cos().clamp(0.05, 1.0);
-        t.radius_px * 2.0 / (1.0 + c)
-    }
-
-    /// How far a print's pattern reaches from its centre, px.
-    fn reach(t: &TargetTruth) -> f64 {
-        let a = semi_major(t);
-        match t.kind.as_str() {
-            "coded" | "invalid_code" | "other_family" | "no_centre_dot" | "misprinted_sector" => {
-                3.5 * a
-            }
-            "uncoded" | "plain_circle" => a,
-            "occluder" => 2.6 * t.radius_px,
-            _ => 1.5 * t.radius_px,
-        }
-    }
-
     /// The coded part of the population of `benches/opencv_detect/accuracy.py`: coded cage
     /// targets of dot radius 5–10 px at ≤ 60°, fully visible, away from the border and other
-    /// prints. (Uncoded cage dots are left out: on the simulator's cage, a dot on a white
-    /// carrier of 3 radii over a grey background, our detector with the Metashape code book
-    /// reports none of them; see BENCHMARKS.md, "OpenCV peer accuracy (peeracc)".)
+    /// prints. (Uncoded cage dots are left out: when this test was written our detector
+    /// rejected the simulator's dots on small carriers; they are detected since commit
+    /// `3b036ca`, checked by `projlabel::dots_on_small_carriers_are_uncoded_targets`.)
     fn population<'a>(
         targets: &'a [TargetTruth],
         distractors: &[TargetTruth],
@@ -244,7 +226,7 @@ mod live {
                     .filter(|&(j, _)| j != i)
                     .map(|(_, q)| q)
                     .chain(distractors)
-                    .any(|q| (q.x - t.x).hypot(q.y - t.y) < 4.0 * a + reach(q) + 1.0)
+                    .any(|q| (q.x - t.x).hypot(q.y - t.y) < 4.0 * a + pattern_reach(q) + 1.0)
             })
             .map(|(_, t)| t)
             .collect()

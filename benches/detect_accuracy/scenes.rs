@@ -418,13 +418,13 @@ const QZ_UNITS: f64 = 4.5;
 const SAMPLED_UNITS: f64 = 4.0;
 
 /// The semi-major axis of a target's image from its mean radius and viewing angle.
-fn semi_major(t: &TargetTruth) -> f64 {
+pub fn semi_major(t: &TargetTruth) -> f64 {
     let c = t.viewing_angle_deg.to_radians().cos().clamp(0.05, 1.0);
     t.radius_px * 2.0 / (1.0 + c)
 }
 
 /// How far a print's pattern reaches from its centre, px.
-fn pattern_reach(t: &TargetTruth) -> f64 {
+pub fn pattern_reach(t: &TargetTruth) -> f64 {
     let a = semi_major(t);
     match t.kind.as_str() {
         "coded" | "invalid_code" | "other_family" | "no_centre_dot" | "misprinted_sector" => {
