@@ -22,6 +22,7 @@ mod georef;
 mod honest;
 mod label;
 mod left_set;
+mod misc6;
 mod montecarlo;
 #[cfg(feature = "opencv")]
 mod opencv_live;

@@ -15,7 +15,7 @@ use boresight::camera::io::{read_camera, ReadOptions};
 use boresight::camera::Camera;
 use boresight::detect::batch::{
     detect_image_file_any, merge_outputs, sorted_paths, BatchOptions, Channel, DetectionOutput,
-    ImageDetections, Shard,
+    ImageDetections, Shard, UncodedCentre,
 };
 use boresight::detect::ground::{
     locate_ground_marks, marks_from_cage, read_poses, GroundMark, GroundMarkOptions,
@@ -114,6 +114,16 @@ pub struct DetectArgs {
     /// PhotoModeler's default and avoids mixing the channels' chromatic aberration.
     #[arg(long, default_value = "luma", value_parser = parse_channel)]
     pub channel: Channel,
+    /// Centre of the uncoded dots: edge (default), the centre of the ellipse fitted to the
+    /// dot's edge; or centroid, the background-subtracted grey-value centroid inside that
+    /// ellipse grown by 2 px (background: the median of a ring 6-10 px beyond it), as
+    /// PhotoModeler marks circular targets. Centroid is for reproducing PhotoModeler-like
+    /// marks; it is the less accurate one (noisier, pulled by an uneven background; sigma_px
+    /// stays the edge fit's) and excludes --plain-dot-correction. Dots near the image border
+    /// keep the edge centre. Coded targets are not affected. Recorded per image as
+    /// "uncoded_centre" (and "uncoded_centroids": how many dots got the centroid).
+    #[arg(long, default_value = "edge", value_parser = parse_uncoded_centre)]
+    pub uncoded_centre: UncodedCentre,
     /// Labelling and ground-mark options.
     #[command(flatten)]
     pub extra: Box<LabelMarkArgs>,
@@ -332,6 +342,11 @@ fn parse_channel(s: &str) -> Result<Channel, String> {
         .map_err(|e: boresight::detect::batch::BatchError| e.to_string())
 }
 
+fn parse_uncoded_centre(s: &str) -> Result<UncodedCentre, String> {
+    s.parse()
+        .map_err(|e: boresight::detect::batch::BatchError| e.to_string())
+}
+
 fn parse_shard(s: &str) -> Result<Shard, String> {
     Shard::parse(s).map_err(|e| e.to_string())
 }
@@ -544,6 +559,17 @@ pub fn run(a: DetectArgs, ui: Verbosity) -> anyhow::Result<ExitCode> {
     } else {
         None
     };
+    if a.uncoded_centre == UncodedCentre::Centroid {
+        if family.is_none() {
+            anyhow::bail!("--uncoded-centre centroid needs dot detection: give --family");
+        }
+        if x.plain_dot_correction {
+            anyhow::bail!(
+                "--uncoded-centre centroid and --plain-dot-correction exclude each other: the \
+                 centroid replaces the corrected centre"
+            );
+        }
+    }
     if x.poses.is_some() && x.marks.is_none() {
         anyhow::bail!("--poses is only used with --marks");
     }
@@ -561,6 +587,7 @@ pub fn run(a: DetectArgs, ui: Verbosity) -> anyhow::Result<ExitCode> {
         coded,
         chessboard: a.chessboard.map(|(w, h)| ChessboardOptions::new(w, h)),
         channel: a.channel,
+        uncoded_centre: a.uncoded_centre,
     };
     let paths = match a.shard {
         Some(s) => s.select(&a.inputs),

@@ -19,6 +19,12 @@
 //! channel's name, or `"grey"` for a file with a single grey channel, which is measured as it
 //! is whatever channel was asked for.
 //!
+//! **Centre of uncoded dots**: the centre of the ellipse fitted to the dot's edge by default,
+//! or the PhotoModeler-compatible grey-value centroid ([`BatchOptions::uncoded_centre`],
+//! [`UncodedCentre`]); each image whose dots were detected records which in an
+//! `"uncoded_centre"` field (`"edge"` or `"centroid"`), with `"uncoded_centroids"` (how many
+//! dots got the centroid) for the centroid.
+//!
 //! An image
 //! that cannot be read (missing, empty, truncated, corrupt) gets an `"error"` string instead
 //! of `width`/`height` and no targets; the other images are processed as usual.
@@ -28,6 +34,7 @@
 //! (0-based) of that sorted list, so `n` shards given the same list cover it exactly once;
 //! [`merge_outputs`] recombines their outputs into the output of one run.
 
+use super::centroid::{centroid_dot_centres, CentroidOptions};
 use super::exif::{read_exif_from_bytes, ImageExif};
 use super::{
     chessboard_detections, detect_chessboard, detect_coded_targets, ChessboardOptions,
@@ -99,6 +106,12 @@ pub enum BatchError {
     /// A colour channel name is not one of [`Channel::NAMES`].
     #[error("channel {text:?}: expected one of luma, red, green, blue, mean")]
     BadChannel {
+        /// The text given.
+        text: String,
+    },
+    /// An uncoded-centre method name is not one of [`UncodedCentre::NAMES`].
+    #[error("uncoded centre {text:?}: expected edge or centroid")]
+    BadUncodedCentre {
         /// The text given.
         text: String,
     },
@@ -184,7 +197,63 @@ impl std::str::FromStr for Channel {
     }
 }
 
-/// What to detect in each image, and on which channel.
+/// How the centre (`x`, `y`) of an uncoded dot is measured ([`BatchOptions::uncoded_centre`]);
+/// coded targets, chessboard corners and ground marks are not affected.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum UncodedCentre {
+    /// The centre of the ellipse fitted to the dot's edge (default): the more accurate and the
+    /// more consistent measurement (see `BENCHMARKS.md`, "Real data").
+    #[default]
+    Edge,
+    /// The PhotoModeler-compatible background-subtracted grey-value centroid
+    /// ([`super::centroid::centroid_dot_centres`] with [`CentroidOptions::default`]), applied
+    /// after detection. For reproducing PhotoModeler-like marks, not for accuracy: its noise
+    /// is larger and an uneven background pulls it; the dots' `sigma_px` stays that of the
+    /// edge fit, so it understates the centroid's error. Dots whose background ring leaves the
+    /// image keep their edge centre ([`ImageDetections::uncoded_centroids`] counts the
+    /// others). It replaces whatever centre the dot had, so it cannot be combined with the
+    /// plain-dot eccentricity correction (`DetectOptions::plain_dot_lens`).
+    Centroid,
+}
+
+impl UncodedCentre {
+    /// The names accepted by [`std::str::FromStr`] and written into the output, in the order
+    /// of the variants.
+    pub const NAMES: [&'static str; 2] = ["edge", "centroid"];
+
+    /// The method's name (`"edge"`, `"centroid"`); the inverse of [`std::str::FromStr`].
+    #[must_use]
+    pub fn name(self) -> &'static str {
+        Self::NAMES[self as usize]
+    }
+}
+
+impl std::fmt::Display for UncodedCentre {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+impl std::str::FromStr for UncodedCentre {
+    type Err = BatchError;
+
+    /// Parses a method name (case-insensitive, surrounding white space ignored).
+    ///
+    /// # Errors
+    /// [`BatchError::BadUncodedCentre`] for a name not in [`UncodedCentre::NAMES`].
+    fn from_str(text: &str) -> Result<Self, Self::Err> {
+        let t = text.trim().to_ascii_lowercase();
+        [Self::Edge, Self::Centroid]
+            .into_iter()
+            .find(|c| c.name() == t)
+            .ok_or_else(|| BatchError::BadUncodedCentre {
+                text: text.to_string(),
+            })
+    }
+}
+
+/// What to detect in each image, on which channel, and how uncoded dots are centred.
 #[derive(Debug, Clone, Default)]
 pub struct BatchOptions {
     /// Coded targets and dots ([`detect_coded_targets`]); `None` skips them.
@@ -193,6 +262,8 @@ pub struct BatchOptions {
     pub chessboard: Option<ChessboardOptions>,
     /// The grey image measured in colour files (default [`Channel::Luma`]).
     pub channel: Channel,
+    /// The centre of uncoded dots (default [`UncodedCentre::Edge`]); only used with `coded`.
+    pub uncoded_centre: UncodedCentre,
 }
 
 /// The detections of one image file, as written into the output (`images[k]`).
@@ -211,6 +282,16 @@ pub struct ImageDetections {
     /// image could not be read (and in outputs written before the field existed).
     #[serde(skip_serializing_if = "Option::is_none", default)]
     pub channel: Option<String>,
+    /// How the uncoded dots were centred: an [`UncodedCentre`] name (`"edge"`, `"centroid"`);
+    /// absent when no dots were detected (no `coded` options, the image could not be read or
+    /// detection failed) and in outputs written before the field existed.
+    #[serde(skip_serializing_if = "Option::is_none", default)]
+    pub uncoded_centre: Option<String>,
+    /// With `"uncoded_centre": "centroid"`: how many uncoded dots got the centroid; the
+    /// others (background ring outside the image, no weight) kept their edge centre. Absent
+    /// otherwise.
+    #[serde(skip_serializing_if = "Option::is_none", default)]
+    pub uncoded_centroids: Option<usize>,
     /// EXIF metadata (fields `null` when absent).
     #[serde(default)]
     pub exif: ImageExif,
@@ -735,37 +816,89 @@ pub fn detect_in_gray(
     options: &BatchOptions,
     path: &Path,
 ) -> Result<DetectionResult, BatchError> {
+    detect_in_gray_counted(gray, options, path).map(|(r, _)| r)
+}
+
+/// [`detect_in_gray`] with the number of dots centred by the centroid (`None` unless
+/// [`UncodedCentre::Centroid`] with `coded` options).
+fn detect_in_gray_counted(
+    gray: &GrayImageAny,
+    options: &BatchOptions,
+    path: &Path,
+) -> Result<(DetectionResult, Option<usize>), BatchError> {
     match gray {
-        GrayImageAny::U8(g) => detect_in_image(g, options, path),
-        GrayImageAny::U16(g) => detect_in_image(g, options, path),
-        GrayImageAny::F32(g) => detect_in_image(g, options, path),
+        GrayImageAny::U8(g) => detect_counted(g, options, path),
+        GrayImageAny::U16(g) => detect_counted(g, options, path),
+        GrayImageAny::F32(g) => detect_counted(g, options, path),
     }
 }
 
 /// Runs the detectors of `options` on a grey image: coded targets and dots (with their
-/// rejected candidates), then the chessboard corners (none when no complete board is found).
+/// rejected candidates), the dots re-centred by the centroid with
+/// [`UncodedCentre::Centroid`], then the chessboard corners (none when no complete board is
+/// found).
 ///
 /// # Errors
-/// [`BatchError::Detect`] (naming `path`) for invalid options.
+/// [`BatchError::Detect`] (naming `path`) for invalid options, including
+/// [`UncodedCentre::Centroid`] together with `DetectOptions::plain_dot_lens` (the centroid
+/// would discard the correction).
 pub fn detect_in_image<P: Pixel>(
     gray: &GrayImage<P>,
     options: &BatchOptions,
     path: &Path,
 ) -> Result<DetectionResult, BatchError> {
+    detect_counted(gray, options, path).map(|(r, _)| r)
+}
+
+/// [`detect_in_image`] with the number of dots centred by the centroid.
+fn detect_counted<P: Pixel>(
+    gray: &GrayImage<P>,
+    options: &BatchOptions,
+    path: &Path,
+) -> Result<(DetectionResult, Option<usize>), BatchError> {
     let fail = |message: String| BatchError::Detect {
         path: path.to_path_buf(),
         message,
     };
+    let centroid = options.uncoded_centre == UncodedCentre::Centroid;
+    if centroid
+        && options
+            .coded
+            .as_ref()
+            .is_some_and(|o| o.plain_dot_lens.is_some())
+    {
+        return Err(fail(
+            "the centroid centre of uncoded dots would discard the plain-dot eccentricity \
+             correction (plain_dot_lens): choose one"
+                .into(),
+        ));
+    }
     let mut result = match &options.coded {
         Some(o) => detect_coded_targets(gray, o).map_err(|e| fail(e.to_string()))?,
         None => DetectionResult::default(),
+    };
+    let centroids = if centroid && options.coded.is_some() {
+        Some(
+            centroid_dot_centres(gray, &mut result.targets, &CentroidOptions::default())
+                .map_err(|e| fail(e.to_string()))?,
+        )
+    } else {
+        None
     };
     if let Some(c) = &options.chessboard {
         if let Some(corners) = detect_chessboard(gray, c).map_err(|e| fail(e.to_string()))? {
             result.targets.extend(chessboard_detections(&corners));
         }
     }
-    Ok(result)
+    Ok((result, centroids))
+}
+
+/// Records in `out` how the uncoded dots were centred (nothing without `coded` options).
+fn record_uncoded_centre(out: &mut ImageDetections, options: &BatchOptions, n: Option<usize>) {
+    if options.coded.is_some() {
+        out.uncoded_centre = Some(options.uncoded_centre.name().to_string());
+        out.uncoded_centroids = n;
+    }
 }
 
 /// Loads one image file and detects in it; `then` is called with the grey image and the full
@@ -837,8 +970,9 @@ fn detect_image_file_then(
     let Some(gray) = gray else {
         return out;
     };
-    match detect_in_gray(&gray, options, path) {
-        Ok(mut res) => {
+    match detect_in_gray_counted(&gray, options, path) {
+        Ok((mut res, n)) => {
+            record_uncoded_centre(&mut out, options, n);
             if let Err(m) = f(gray, &mut out, &mut res) {
                 out.error = Some(format!("{}: {m}", path.display()));
             }
@@ -878,8 +1012,11 @@ fn detect_image_file_lean(path: &Path, options: &BatchOptions) -> ImageDetection
     let Some(gray) = gray else {
         return out;
     };
-    match detect_in_gray(&gray, options, path) {
-        Ok(res) => out.targets = res.targets,
+    match detect_in_gray_counted(&gray, options, path) {
+        Ok((res, n)) => {
+            record_uncoded_centre(&mut out, options, n);
+            out.targets = res.targets;
+        }
         Err(e) => out.error = Some(e.to_string()),
     }
     out
