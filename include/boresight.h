@@ -127,6 +127,23 @@ int32_t bs_detect_options_init(struct bs_detect_options *options);
 // Detects targets in an 8-bit grey image held in memory: ring-coded targets and dots
 // (`options.detect_dots`), then the inner corners of one chessboard (`options.chessboard_*`).
 //
+// Colour frames: the caller picks the channel and passes it as the grey image (there is no
+// channel option; the C API reads no files). For an interleaved 8-bit RGB frame with
+// `rgb_stride` bytes per row, the green channel, as `boresight detect --channel green`
+// measures it (PhotoModeler's default; one channel keeps lateral chromatic aberration out
+// of the centres), is
+// ```c
+// for (size_t r = 0; r < height; r++)
+//     for (size_t c = 0; c < width; c++)
+//         grey[r * width + c] = rgb[r * rgb_stride + 3 * c + 1]; /* red: + 0, blue: + 2 */
+// rc = bs_detect_u8(grey, width, height, width, &options, &detections, &count);
+// ```
+// (in BGR frames, OpenCV's, green is byte 1 too, red byte 2). `--channel mean` is
+// `(R + G + B + 1) / 3` in integer arithmetic; `--channel luma` (the default) is
+// `(2126 R + 7152 G + 722 B + 5000) / 10000` for PNG and TIFF files (Rec. 709, integer
+// arithmetic) and the file's own Y channel for JPEG. The detections then equal those of
+// `boresight detect --channel C` on a PNG of the same pixels.
+//
 // The image is `height` rows of `width` pixels, row `r` starting at `data + r * stride`
 // (`stride >= width` bytes; `data` holds at least `stride * (height - 1) + width` bytes).
 // On success `*out_detections` is an array of `*out_count` detections (NULL when there are

@@ -23,6 +23,12 @@
 //! - Camera frame: x right, y down, z forward (the point in front of the camera has z > 0).
 //! - Unprojection returns normalised coordinates (x/z, y/z) of the ray: what OpenCV's
 //!   `undistortPoints` returns without a new camera matrix.
+//!
+//! ## Colour images: the caller picks the channel
+//! The C API detects in one 8-bit grey buffer held by the caller and reads no image files,
+//! so it has no counterpart of `boresight detect --channel` and needs none: the caller passes
+//! the channel to be measured as the grey buffer ([`bs_detect_u8`] shows how, and what each
+//! `--channel` computes).
 
 // The C names (`bs_detection`, …) are the API; Rust naming rules do not apply to them.
 #![allow(non_camel_case_types)]
@@ -291,6 +297,23 @@ fn kind_code(k: DetectionKind) -> i32 {
 
 /// Detects targets in an 8-bit grey image held in memory: ring-coded targets and dots
 /// (`options.detect_dots`), then the inner corners of one chessboard (`options.chessboard_*`).
+///
+/// Colour frames: the caller picks the channel and passes it as the grey image (there is no
+/// channel option; the C API reads no files). For an interleaved 8-bit RGB frame with
+/// `rgb_stride` bytes per row, the green channel, as `boresight detect --channel green`
+/// measures it (PhotoModeler's default; one channel keeps lateral chromatic aberration out
+/// of the centres), is
+/// ```c
+/// for (size_t r = 0; r < height; r++)
+///     for (size_t c = 0; c < width; c++)
+///         grey[r * width + c] = rgb[r * rgb_stride + 3 * c + 1]; /* red: + 0, blue: + 2 */
+/// rc = bs_detect_u8(grey, width, height, width, &options, &detections, &count);
+/// ```
+/// (in BGR frames, OpenCV's, green is byte 1 too, red byte 2). `--channel mean` is
+/// `(R + G + B + 1) / 3` in integer arithmetic; `--channel luma` (the default) is
+/// `(2126 R + 7152 G + 722 B + 5000) / 10000` for PNG and TIFF files (Rec. 709, integer
+/// arithmetic) and the file's own Y channel for JPEG. The detections then equal those of
+/// `boresight detect --channel C` on a PNG of the same pixels.
 ///
 /// The image is `height` rows of `width` pixels, row `r` starting at `data + r * stride`
 /// (`stride >= width` bytes; `data` holds at least `stride * (height - 1) + width` bytes).

@@ -68,8 +68,8 @@ fn header_is_up_to_date() {
     }
 }
 
-/// The cdylib cargo built for this test run.
-fn cdylib() -> Option<PathBuf> {
+/// The cdylib cargo built for this test run (also used by `misc6`).
+pub(crate) fn cdylib() -> Option<PathBuf> {
     let exe = std::env::current_exe().ok()?;
     let deps = exe.parent()?;
     let name = format!(
@@ -82,7 +82,7 @@ fn cdylib() -> Option<PathBuf> {
         .find(|p| p.is_file())
 }
 
-fn have_cc() -> bool {
+pub(crate) fn have_cc() -> bool {
     Command::new("cc")
         .arg("--version")
         .output()

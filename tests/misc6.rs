@@ -6,7 +6,9 @@
 //! References: the library functions called directly on the same pixels (the CLI must add
 //! nothing and lose nothing), the simulator's dot sheet (`pmdots::render_dot_sheet`).
 
-use super::cli_util::{path_str as s, read_json, run_boresight, run_detect};
+use super::capi::{cdylib, have_cc};
+use super::cli_util::{path_str as s, run_boresight, run_detect};
+use super::detect_cli::detect_json;
 use super::pmdots::{render_dot_sheet, sheet_lens};
 use boresight::detect::batch::{
     detect_image_file, load_gray, BatchOptions, ImageDetections, UncodedCentre,
@@ -68,19 +70,8 @@ fn cli_uncoded_centre_centroid_equals_library_centroid() {
     let png = write_dot_sheet(dir.path());
     let edge_out = dir.path().join("edge.json");
     let cent_out = dir.path().join("centroid.json");
-    let o = run_detect(&[s(&png), "--out", s(&edge_out), "-q"]);
-    assert_eq!(o.status.code(), Some(0));
-    let o = run_detect(&[
-        s(&png),
-        "--uncoded-centre",
-        "centroid",
-        "--out",
-        s(&cent_out),
-        "-q",
-    ]);
-    assert_eq!(o.status.code(), Some(0));
-    let edge_json = read_json(&edge_out);
-    let cent_json = read_json(&cent_out);
+    let (edge_json, _) = detect_json(&[&png], &[], &edge_out, 0);
+    let (cent_json, _) = detect_json(&[&png], &["--uncoded-centre", "centroid"], &cent_out, 0);
     let (ei, ci) = (&edge_json["images"][0], &cent_json["images"][0]);
     assert_eq!(ei["uncoded_centre"], "edge");
     assert!(ei.get("uncoded_centroids").is_none(), "{ei}");
@@ -204,4 +195,170 @@ fn cli_uncoded_centre_usage_errors_and_help() {
     ] {
         assert!(help.contains(needle), "--help lacks {needle}");
     }
+}
+
+/// The C program of [`c_api_green_channel_recipe_equals_cli_channel_green`]: reads an
+/// interleaved 8-bit RGB frame with a padded row stride, takes its green channel exactly as
+/// the `bs_detect_u8` documentation (include/boresight.h) shows, detects, prints one line per
+/// detection.
+const GREEN_RECIPE_C: &str = r#"#include <stdio.h>
+#include <stdlib.h>
+#include "boresight.h"
+
+int main(int argc, char **argv) {
+    if (argc != 6) return 2;
+    size_t width = strtoul(argv[2], NULL, 10), height = strtoul(argv[3], NULL, 10);
+    size_t rgb_stride = strtoul(argv[4], NULL, 10);
+    unsigned char *rgb = malloc(rgb_stride * height), *grey = malloc(width * height);
+    FILE *f = fopen(argv[1], "rb");
+    if (!rgb || !grey || !f || fread(rgb, 1, rgb_stride * height, f) != rgb_stride * height)
+        return 3;
+    fclose(f);
+    bs_detect_options options;
+    bs_detect_options_init(&options);
+    options.family = argv[5];
+    bs_detection *detections = NULL;
+    size_t count = 0;
+    /* The documented recipe. */
+    for (size_t r = 0; r < height; r++)
+        for (size_t c = 0; c < width; c++)
+            grey[r * width + c] = rgb[r * rgb_stride + 3 * c + 1]; /* red: + 0, blue: + 2 */
+    int rc = bs_detect_u8(grey, width, height, width, &options, &detections, &count);
+    if (rc != BS_OK) {
+        fprintf(stderr, "bs_detect_u8: %d %s\n", rc, bs_last_error_message());
+        return 1;
+    }
+    for (size_t i = 0; i < count; i++)
+        printf("DET %lld %d %.17g %.17g\n", (long long)detections[i].id, detections[i].kind,
+               detections[i].x, detections[i].y);
+    bs_detections_free(detections, count);
+    free(rgb);
+    free(grey);
+    printf("OK\n");
+    return 0;
+}
+"#;
+
+/// (id or −1, kind code of the C API, x, y) of every target of an output image, in order.
+fn json_dets(img: &serde_json::Value) -> Vec<(i64, i64, f64, f64)> {
+    img["targets"]
+        .as_array()
+        .expect("targets")
+        .iter()
+        .map(|t| {
+            let kind = match t["kind"].as_str().expect("kind") {
+                "coded" => 0,
+                "uncoded" => 1,
+                "chessboard" => 2,
+                _ => 3,
+            };
+            (
+                t["id"].as_i64().unwrap_or(-1),
+                kind,
+                t["x"].as_f64().expect("x"),
+                t["y"].as_f64().expect("y"),
+            )
+        })
+        .collect()
+}
+
+/// The C API has no channel option because it takes the caller's 8-bit grey buffer; the
+/// documented recipe (the caller copies the green bytes of its RGB frame) gives exactly the
+/// detections of `boresight detect --channel green` on a PNG of the same pixels, and differs
+/// from `--channel luma` (the frame's red channel is shifted by 2 px, so a channel mix would
+/// move the centres): the recipe really selects the channel.
+#[test]
+fn c_api_green_channel_recipe_equals_cli_channel_green() {
+    use std::process::Command;
+    if !have_cc() {
+        eprintln!("SKIPPED: no C compiler `cc` on PATH; the C ABI test needs one");
+        return;
+    }
+    let lib = cdylib().expect("libboresight beside the test executable");
+    let dir = tempfile::tempdir().expect("tmp");
+    let d = dir.path();
+    let repo = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let src = image::open(repo.join("tests/data/coded_targets_real/in.jpg"))
+        .expect("in.jpg")
+        .to_rgb8();
+    let (w, h) = src.dimensions();
+    let rgb = image::RgbImage::from_fn(w, h, |x, y| {
+        let p = src.get_pixel(x, y).0;
+        let shifted = src.get_pixel(x.saturating_sub(2), y).0;
+        image::Rgb([shifted[1], p[1], p[2]])
+    });
+    let png = d.join("colour.png");
+    rgb.save(&png).expect("png");
+    let (wu, hu) = (w as usize, h as usize);
+    let rgb_stride = 3 * wu + 5;
+    let mut raw = vec![0u8; rgb_stride * hu];
+    for (r, row) in rgb.as_raw().chunks_exact(3 * wu).enumerate() {
+        raw[r * rgb_stride..r * rgb_stride + 3 * wu].copy_from_slice(row);
+    }
+    std::fs::write(d.join("frame.rgb"), &raw).expect("raw");
+    std::fs::write(d.join("green.c"), GREEN_RECIPE_C).expect("c");
+    let prog = d.join("green");
+    let libdir = lib.parent().expect("lib dir");
+    let cc = Command::new("cc")
+        .args(["-std=c99", "-Wall", "-Wextra", "-Werror", "-O1", "-I"])
+        .arg(repo.join("include"))
+        .arg(d.join("green.c"))
+        .arg("-o")
+        .arg(&prog)
+        .arg(format!("-L{}", s(libdir)))
+        .arg("-lboresight")
+        .arg(format!("-Wl,-rpath,{}", s(libdir)))
+        .output()
+        .expect("run cc");
+    assert!(
+        cc.status.success(),
+        "cc failed:\n{}",
+        String::from_utf8_lossy(&cc.stderr)
+    );
+    let run = Command::new(&prog)
+        .arg(d.join("frame.rgb"))
+        .args([w.to_string(), h.to_string(), rgb_stride.to_string()])
+        .arg("aicon14")
+        .output()
+        .expect("run the C program");
+    let stdout = String::from_utf8_lossy(&run.stdout);
+    assert!(
+        run.status.success() && stdout.lines().last() == Some("OK"),
+        "the C program failed ({:?}):\n{stdout}\n{}",
+        run.status,
+        String::from_utf8_lossy(&run.stderr)
+    );
+    let c: Vec<(i64, i64, f64, f64)> = stdout
+        .lines()
+        .filter_map(|l| l.strip_prefix("DET "))
+        .map(|l| {
+            let v: Vec<&str> = l.split_whitespace().collect();
+            (
+                v[0].parse().expect("id"),
+                v[1].parse().expect("kind"),
+                v[2].parse().expect("x"),
+                v[3].parse().expect("y"),
+            )
+        })
+        .collect();
+    let cli = |channel: &str| {
+        let out = d.join(format!("{channel}.json"));
+        let (v, _) = detect_json(
+            &[&png],
+            &["--family", "aicon14", "--channel", channel],
+            &out,
+            0,
+        );
+        assert_eq!(v["images"][0]["channel"], channel);
+        json_dets(&v["images"][0])
+    };
+    let green = cli("green");
+    let coded = green.iter().filter(|t| t.1 == 0).count();
+    assert!(coded >= 10, "{coded} coded targets on green");
+    assert_eq!(c, green, "the C recipe vs --channel green");
+    let luma = cli("luma");
+    assert_ne!(
+        c, luma,
+        "luma mixes the shifted red channel in: it must differ"
+    );
 }
