@@ -9,7 +9,8 @@
 //! (`gray_any_from_dynamic`, `gray_from_dynamic`), the `f32` library functions, and big-endian
 //! and tiled TIFF files written here by an independent minimal TIFF writer.
 
-use super::cli_util::{path_str as s, read_json, run_detect};
+use super::cli_util::path_str as s;
+use super::detect_cli::{check_per_file_errors, detect_json, repo};
 use boresight::detect::batch::{
     detect_image_file_any, detect_image_file_post, gray_any_from_dynamic, gray_from_dynamic,
     load_gray, load_gray_bytes, BatchOptions,
@@ -21,11 +22,7 @@ use boresight::detect::{
     DetectionResult, GrayImage, GrayImageAny, GrayImageF32,
 };
 use boresight::targets::Family;
-use std::path::{Path, PathBuf};
-
-fn repo(rel: &str) -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join(rel)
-}
+use std::path::Path;
 
 /// A colour test pattern with every 8-bit level, distinct channels and sharp edges.
 fn rgb16_pattern(w: u32, h: u32) -> image::ImageBuffer<image::Rgb<u16>, Vec<u16>> {
@@ -441,19 +438,7 @@ fn cli_png_and_tiff_copies_give_identical_detections() {
     )
     .expect("tif16");
     let out = dir.path().join("d.json");
-    let o = run_detect(&[
-        s(&p8),
-        s(&t8),
-        s(&p16),
-        s(&t16),
-        "--family",
-        "aicon14",
-        "--out",
-        s(&out),
-        "-q",
-    ]);
-    assert_eq!(o.status.code(), Some(0));
-    let v = read_json(&out);
+    let (v, _) = detect_json(&[&p8, &t8, &p16, &t16], &["--family", "aicon14"], &out, 0);
     let images = v["images"].as_array().expect("images");
     assert_eq!(images.len(), 4);
     let base = targets(&images[0]);
@@ -671,35 +656,17 @@ fn truncated_png_and_tiff_give_per_file_errors() {
         assert!(e.contains("truncated"), "{e}");
     }
     let out = dir.path().join("d.json");
-    let o = run_detect(&[
-        s(&good),
-        s(&trunc_png),
-        s(&trunc_strips),
-        s(&trunc_dir),
-        "--family",
-        "aicon14",
-        "--out",
-        s(&out),
-        "-q",
-    ]);
-    assert_eq!(o.status.code(), Some(1));
-    let stderr = String::from_utf8_lossy(&o.stderr);
-    let v = read_json(&out);
-    let images = v["images"].as_array().expect("images");
-    assert_eq!(images.len(), 4);
-    for img in images {
-        let path = img["path"].as_str().expect("path");
-        if path == s(&good) {
-            assert!(img.get("error").is_none(), "{img}");
-            assert!(targets(img).len() >= 10);
-        } else {
-            let e = img["error"]
-                .as_str()
-                .unwrap_or_else(|| panic!("{path}: no error"));
-            assert!(e.contains(path) && e.contains("decode"), "{e}");
-            assert!(stderr.contains(e), "stderr lacks {e}");
-            assert!(targets(img).is_empty());
-        }
+    let (v, stderr) = detect_json(
+        &[&good, &trunc_png, &trunc_strips, &trunc_dir],
+        &["--family", "aicon14"],
+        &out,
+        1,
+    );
+    let (good_entry, errors) = check_per_file_errors(&v, &stderr, &good, 4);
+    assert!(targets(good_entry).len() >= 10);
+    assert_eq!(errors.len(), 3);
+    for e in errors.values() {
+        assert!(e.contains("decode"), "{e}");
     }
 }
 

@@ -2,16 +2,66 @@
 //! targets on real images, bit depths and colour, per-file errors, shards and merging, EXIF,
 //! overwrite protection.
 
-use super::cli_util::{path_str as s, run_detect as run};
+use super::cli_util::{path_str as s, read_json, run_detect as run};
 use serde_json::Value;
+use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
-fn repo(rel: &str) -> PathBuf {
+/// A path inside the checkout (shared with `clilean`).
+pub(crate) fn repo(rel: &str) -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join(rel)
 }
 
-fn read_json(p: &Path) -> Value {
-    serde_json::from_str(&std::fs::read_to_string(p).expect("output")).expect("json")
+/// Runs `boresight detect INPUTS… ARGS… --out OUT -q`, checks its exit code is `code`, and
+/// returns the output JSON and stderr (shared with `clilean`).
+pub(crate) fn detect_json(
+    inputs: &[impl AsRef<Path>],
+    args: &[&str],
+    out: &Path,
+    code: i32,
+) -> (Value, String) {
+    let mut all: Vec<&str> = inputs.iter().map(|p| s(p.as_ref())).collect();
+    all.extend_from_slice(args);
+    all.extend(["--out", s(out), "-q"]);
+    let o = run(&all);
+    assert_eq!(o.status.code(), Some(code), "{all:?}");
+    (
+        read_json(out),
+        String::from_utf8_lossy(&o.stderr).into_owned(),
+    )
+}
+
+/// The per-file error contract of a run over `n` images of which only `good` is readable:
+/// every other image has an `"error"` naming its path and echoed on `stderr`, no `width` and
+/// no targets; `good` has no error. Returns `good`'s entry and the errors by path (shared
+/// with `clilean`).
+pub(crate) fn check_per_file_errors<'a>(
+    v: &'a Value,
+    stderr: &str,
+    good: &Path,
+    n: usize,
+) -> (&'a Value, BTreeMap<String, String>) {
+    let images = v["images"].as_array().expect("images");
+    assert_eq!(images.len(), n);
+    let mut good_entry = None;
+    let mut errors = BTreeMap::new();
+    for img in images {
+        let path = img["path"].as_str().expect("path");
+        if path == s(good) {
+            assert!(img.get("error").is_none(), "{img}");
+            good_entry = Some(img);
+        } else {
+            let e = img["error"]
+                .as_str()
+                .unwrap_or_else(|| panic!("{path}: no error"));
+            assert!(e.contains(path), "{e}");
+            assert!(stderr.contains(e), "stderr lacks {e}");
+            assert!(img.get("width").is_none(), "{img}");
+            assert_eq!(img["targets"].as_array().map(Vec::len), Some(0), "{img}");
+            errors.insert(path.to_string(), e.to_string());
+        }
+    }
+    (good_entry.expect("the good image is listed"), errors)
 }
 
 fn left_images() -> Vec<PathBuf> {
@@ -118,18 +168,12 @@ fn real_aicon14_targets_have_the_expected_ids_and_overlay() {
     let out = dir.path().join("a.json");
     let ov = dir.path().join("ov");
     let img = repo("tests/data/coded_targets_real/in.jpg");
-    let o = run(&[
-        s(&img),
-        "--family",
-        "aicon14",
-        "--out",
-        s(&out),
-        "--overlay",
-        s(&ov),
-        "-q",
-    ]);
-    assert_eq!(o.status.code(), Some(0));
-    let v = read_json(&out);
+    let (v, _) = detect_json(
+        &[&img],
+        &["--family", "aicon14", "--overlay", s(&ov)],
+        &out,
+        0,
+    );
     let found = coded(&v["images"][0]);
     let expected = expected_real_targets();
     for d in &found {
@@ -204,19 +248,12 @@ fn bit_depths_and_colour_give_the_same_detections() {
     ));
 
     let out = dir.path().join("d.json");
-    let o = run(&[
-        s(&p8),
-        s(&p16),
-        s(&ptif),
-        s(&pjpg),
-        "--family",
-        "aicon14",
-        "--out",
-        s(&out),
-        "-q",
-    ]);
-    assert_eq!(o.status.code(), Some(0));
-    let v = read_json(&out);
+    let (v, _) = detect_json(
+        &[&p8, &p16, &ptif, &pjpg],
+        &["--family", "aicon14"],
+        &out,
+        0,
+    );
     let by_name = |n: &str| -> Vec<(u64, f64, f64)> {
         let img = v["images"]
             .as_array()
@@ -266,46 +303,15 @@ fn broken_files_give_per_file_errors_and_the_rest_is_processed() {
     std::fs::write(&junk, b"II*\0garbage that is not a TIFF").expect("write");
     let missing = dir.path().join("missing.jpg");
     let out = dir.path().join("d.json");
-    let o = run(&[
-        s(&good),
-        s(&trunc),
-        s(&empty),
-        s(&junk),
-        s(&missing),
-        "--chessboard",
-        "9x6",
-        "--out",
-        s(&out),
-        "-q",
-    ]);
-    assert_eq!(o.status.code(), Some(1));
-    let stderr = String::from_utf8_lossy(&o.stderr);
-    let v = read_json(&out);
-    let images = v["images"].as_array().expect("images");
-    assert_eq!(images.len(), 5);
-    for img in images {
-        let path = img["path"].as_str().expect("path");
-        if path == s(&good) {
-            assert!(img.get("error").is_none());
-            assert_eq!(img["targets"].as_array().map(Vec::len), Some(54));
-        } else {
-            let e = img["error"]
-                .as_str()
-                .unwrap_or_else(|| panic!("{path}: no error"));
-            assert!(e.contains(path), "{e}");
-            assert!(stderr.contains(e), "stderr lacks {e}");
-            assert!(img.get("width").is_none());
-            assert_eq!(img["targets"].as_array().map(Vec::len), Some(0));
-        }
-    }
-    let err_of = |p: &Path| {
-        images
-            .iter()
-            .find(|i| i["path"].as_str() == Some(s(p)))
-            .and_then(|i| i["error"].as_str())
-            .unwrap_or_default()
-            .to_string()
-    };
+    let (v, stderr) = detect_json(
+        &[&good, &trunc, &empty, &junk, &missing],
+        &["--chessboard", "9x6"],
+        &out,
+        1,
+    );
+    let (good_entry, errors) = check_per_file_errors(&v, &stderr, &good, 5);
+    assert_eq!(good_entry["targets"].as_array().map(Vec::len), Some(54));
+    let err_of = |p: &Path| errors.get(s(p)).cloned().unwrap_or_default();
     assert!(err_of(&trunc).contains("truncated"), "{}", err_of(&trunc));
     assert!(err_of(&empty).contains("empty file"), "{}", err_of(&empty));
 }
@@ -564,17 +570,7 @@ fn exif_fields_are_written() {
     );
     let bare = repo("tests/data/opencv_calib/stereo_chessboard_9x6/left02.jpg");
     let out = dir.path().join("d.json");
-    let o = run(&[
-        s(&p),
-        s(&bare),
-        "--chessboard",
-        "9x6",
-        "--out",
-        s(&out),
-        "-q",
-    ]);
-    assert_eq!(o.status.code(), Some(0));
-    let v = read_json(&out);
+    let (v, _) = detect_json(&[&p, &bare], &["--chessboard", "9x6"], &out, 0);
     // Images are listed sorted by path, so where the one with EXIF lands depends on
     // where the checkout and the temporary directory are: look both up by path.
     let by_path = |q: &std::path::Path| {

@@ -3,9 +3,8 @@
 //! observes every cage target, not only the coded third. Checked against the simulator's
 //! truth: every labelled dot must sit on the true projection of the target it is labelled as.
 
-use boresight::camera::io::{write_camera, CameraFormat, WriteOptions as CamWrite};
-use boresight::camera::{AnyLens, Camera, OpenCv};
-use boresight::sim::dataset::{dataset_truth, write_dataset, ImageFormat, WriteOptions};
+use boresight::camera::AnyLens;
+use boresight::sim::dataset::dataset_truth;
 use boresight::sim::hazards::scenario_prints;
 use boresight::sim::{build_scenario, ScenarioConfig};
 use boresight::system::project::prepare_project;
@@ -13,7 +12,7 @@ use std::collections::BTreeMap;
 use std::path::Path;
 
 // The demo's camera (3000 x 2000 px: the cage's 6 mm dots are ~3.5 px at ~4 m).
-use super::system_cli::lens;
+use super::system_cli::{lens, van_test_project_toml, write_van_test_files};
 
 /// Writes a rendered simulated van test (4 images) with its project file into `dir`.
 fn rendered_project(dir: &Path) -> boresight::sim::Scenario<AnyLens> {
@@ -21,72 +20,18 @@ fn rendered_project(dir: &Path) -> boresight::sim::Scenario<AnyLens> {
     cfg.seed = 7;
     cfg.max_images = Some(4);
     let s = build_scenario(cfg).unwrap();
-    write_dataset(
+    let cage = write_van_test_files(&s, dir, true);
+    let control: Vec<String> = cage.targets.iter().map(|t| t.label.to_string()).collect();
+    let project = van_test_project_toml(
         &s,
-        dir,
-        &WriteOptions {
-            render: true,
-            force: false,
-            format: ImageFormat::Png,
-            extra_files: Vec::new(),
-        },
-        |_, _| {},
-    )
-    .unwrap();
-    let mut cage = s.config.cage.clone();
-    for t in &mut cage.targets {
-        t.xyz_m = s.world_from_cage(&t.xyz_m);
-        t.normal = s.world_from_cage_rotation * t.normal;
-    }
-    std::fs::write(
-        dir.join("control.toml"),
-        boresight::cage::cage_to_toml(&cage),
-    )
-    .unwrap();
-    // An approximate initial camera: focal length 1 % off, no distortion.
-    let init = Camera {
-        lens: AnyLens::OpenCv(OpenCv::new(2357.0, 2357.0, 1499.5, 999.5, vec![0.0; 5]).unwrap()),
-        width_px: 3000,
-        height_px: 2000,
-    };
-    let w = write_camera(&init, CameraFormat::Json, &CamWrite::default()).unwrap();
-    std::fs::write(dir.join("camera_initial.json"), w.text).unwrap();
-    let control: Vec<String> = cage
-        .targets
-        .iter()
-        .map(|t| format!("\"{}\"", t.label))
-        .collect();
-    let project = format!(
-        r#"[project]
-name = "rendered van test"
-origin = {{ lat_deg = {}, lon_deg = {}, h_m = {} }}
-output_dir = "results"
-[[camera]]
-id = "cam0"
-initial = "camera_initial.json"
-images = {{ folder = "images", glob = "*.png" }}
-family = "metashape12"
-[pos]
-gps_week = {}
-[pos.trajectory]
-sbet = "pos/sbet.out"
-smrmsg = "pos/smrmsg.out"
-[pos.exposure]
-source = "events"
-csv = "pos/events.csv"
-[control]
-file = "control.toml"
-coordinates = "local"
-control = [{}]
-[mount]
+        "rendered van test",
+        r#"images = { folder = "images", glob = "*.png" }"#,
+        &control,
+        "coordinates = \"local\"\n",
+        r#"[mount]
 preset = "forward-looking"
 free = ["boresight", "lever_arm"]
 "#,
-        s.tangent.lat_rad.to_degrees(),
-        s.tangent.lon_rad.to_degrees(),
-        s.tangent.h_m,
-        s.gps_week,
-        control.join(", ")
     );
     std::fs::write(dir.join("project.toml"), project).unwrap();
     s

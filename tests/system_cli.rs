@@ -3,11 +3,12 @@
 //! observations in the detection contract, from the simulator's true projections with noise),
 //! checked against the simulator's truth.
 
+use boresight::cage::Cage;
 use boresight::camera::io::{write_camera, CameraFormat, WriteOptions as CamWrite};
 use boresight::camera::{AnyLens, Camera, OpenCv};
 use boresight::sim::dataset::{dataset_truth, write_dataset, ImageFormat, WriteOptions};
 use boresight::sim::hazards::scenario_prints;
-use boresight::sim::{build_scenario, ScenarioConfig};
+use boresight::sim::{build_scenario, Scenario, ScenarioConfig};
 use serde_json::{json, Value};
 use std::path::Path;
 use std::process::Command;
@@ -33,16 +34,17 @@ pub(crate) fn lens() -> AnyLens {
     )
 }
 
-/// Writes the simulated project into `dir`; returns the true boresight (rad) and lever arm.
-fn simulated_project(dir: &Path, seed: u64) -> ([f64; 3], [f64; 3]) {
-    let mut cfg = ScenarioConfig::terrestrial(lens(), 3000, 2000);
-    cfg.seed = seed;
-    let s = build_scenario(cfg).unwrap();
+/// Writes the files of a simulated van test into `dir` (shared with `projlabel`): the
+/// simulator's dataset (images rendered as PNG when `render`), `control.toml` (the cage in
+/// the mapping frame) and `camera_initial.json` (an approximate initial camera: focal length
+/// 1 % off, principal point at the image centre, no distortion). Returns the cage in the
+/// mapping frame.
+pub(crate) fn write_van_test_files(s: &Scenario<AnyLens>, dir: &Path, render: bool) -> Cage {
     write_dataset(
-        &s,
+        s,
         dir,
         &WriteOptions {
-            render: false,
+            render,
             force: false,
             format: ImageFormat::Png,
             extra_files: Vec::new(),
@@ -50,6 +52,76 @@ fn simulated_project(dir: &Path, seed: u64) -> ([f64; 3], [f64; 3]) {
         |_, _| {},
     )
     .unwrap();
+    let mut cage = s.config.cage.clone();
+    for t in &mut cage.targets {
+        t.xyz_m = s.world_from_cage(&t.xyz_m);
+        t.normal = s.world_from_cage_rotation * t.normal;
+    }
+    std::fs::write(
+        dir.join("control.toml"),
+        boresight::cage::cage_to_toml(&cage),
+    )
+    .unwrap();
+    let init = Camera {
+        lens: AnyLens::OpenCv(OpenCv::new(2357.0, 2357.0, 1499.5, 999.5, vec![0.0; 5]).unwrap()),
+        width_px: 3000,
+        height_px: 2000,
+    };
+    let w = write_camera(&init, CameraFormat::Json, &CamWrite::default()).unwrap();
+    std::fs::write(dir.join("camera_initial.json"), w.text).unwrap();
+    cage
+}
+
+/// The project file of a van test written by [`write_van_test_files`] (shared with
+/// `projlabel`): `name`; `measurements`, the camera's line saying where its measurements come
+/// from (`observations = "…"` or `images = {…}`); `control`, the labels of the control
+/// points; `control_extra`, further lines of `[control]`; `tail`, the `[mount]` section and
+/// what follows.
+pub(crate) fn van_test_project_toml(
+    s: &Scenario<AnyLens>,
+    name: &str,
+    measurements: &str,
+    control: &[String],
+    control_extra: &str,
+    tail: &str,
+) -> String {
+    let control: Vec<String> = control.iter().map(|l| format!("\"{l}\"")).collect();
+    format!(
+        r#"[project]
+name = "{name}"
+origin = {{ lat_deg = {}, lon_deg = {}, h_m = {} }}
+output_dir = "results"
+[[camera]]
+id = "cam0"
+initial = "camera_initial.json"
+{measurements}
+family = "metashape12"
+[pos]
+gps_week = {}
+[pos.trajectory]
+sbet = "pos/sbet.out"
+smrmsg = "pos/smrmsg.out"
+[pos.exposure]
+source = "events"
+csv = "pos/events.csv"
+[control]
+file = "control.toml"
+{control_extra}control = [{}]
+{tail}"#,
+        s.tangent.lat_rad.to_degrees(),
+        s.tangent.lon_rad.to_degrees(),
+        s.tangent.h_m,
+        s.gps_week,
+        control.join(", ")
+    )
+}
+
+/// Writes the simulated project into `dir`; returns the true boresight (rad) and lever arm.
+fn simulated_project(dir: &Path, seed: u64) -> ([f64; 3], [f64; 3]) {
+    let mut cfg = ScenarioConfig::terrestrial(lens(), 3000, 2000);
+    cfg.seed = seed;
+    let s = build_scenario(cfg).unwrap();
+    let cage = write_van_test_files(&s, dir, false);
     // Observations: true projections of the coded targets + N(0, 0.05 px).
     let truth = dataset_truth(&s, &scenario_prints(&s));
     let mut state = seed.wrapping_mul(6364136223846793005).wrapping_add(1);
@@ -86,59 +158,19 @@ fn simulated_project(dir: &Path, seed: u64) -> ([f64; 3], [f64; 3]) {
         json!({"images": images}).to_string(),
     )
     .unwrap();
-    // Control in the mapping frame.
-    let mut cage = s.config.cage.clone();
-    for t in &mut cage.targets {
-        t.xyz_m = s.world_from_cage(&t.xyz_m);
-        t.normal = s.world_from_cage_rotation * t.normal;
-    }
-    std::fs::write(
-        dir.join("control.toml"),
-        boresight::cage::cage_to_toml(&cage),
-    )
-    .unwrap();
-    let mut init = Camera {
-        lens: lens(),
-        width_px: 3000,
-        height_px: 2000,
-    };
-    if let AnyLens::OpenCv(m) = &mut init.lens {
-        m.fx = 2357.0;
-        m.fy = 2357.0;
-        m.cx = 1499.5;
-        m.cy = 999.5;
-        m.dist.iter_mut().for_each(|d| *d = 0.0);
-    }
-    let w = write_camera(&init, CameraFormat::Json, &CamWrite::default()).unwrap();
-    std::fs::write(dir.join("camera_initial.json"), w.text).unwrap();
     let control: Vec<String> = cage
         .targets
         .iter()
         .filter(|t| t.role != Some(boresight::cage::Role::Check))
-        .map(|t| format!("\"{}\"", t.label))
+        .map(|t| t.label.to_string())
         .collect();
-    let project = format!(
-        r#"[project]
-name = "simulated van test"
-origin = {{ lat_deg = {}, lon_deg = {}, h_m = {} }}
-output_dir = "results"
-[[camera]]
-id = "cam0"
-initial = "camera_initial.json"
-observations = "observations.json"
-family = "metashape12"
-[pos]
-gps_week = {}
-[pos.trajectory]
-sbet = "pos/sbet.out"
-smrmsg = "pos/smrmsg.out"
-[pos.exposure]
-source = "events"
-csv = "pos/events.csv"
-[control]
-file = "control.toml"
-control = [{}]
-checkpoints = "all-others"
+    let project = van_test_project_toml(
+        &s,
+        "simulated van test",
+        r#"observations = "observations.json""#,
+        &control,
+        "",
+        r#"checkpoints = "all-others"
 [mount]
 preset = "forward-looking"
 lever_arm_m = [0.1, -0.05, -0.2]
@@ -151,11 +183,6 @@ max_iterations = 100
 formats = ["opencv", "json"]
 report = true
 "#,
-        s.tangent.lat_rad.to_degrees(),
-        s.tangent.lon_rad.to_degrees(),
-        s.tangent.h_m,
-        s.gps_week,
-        control.join(", ")
     );
     std::fs::write(dir.join("project.toml"), project).unwrap();
     let m = &s.config.mount;
