@@ -10,7 +10,7 @@
 //! and tiled TIFF files written here by an independent minimal TIFF writer.
 
 use super::cli_util::path_str as s;
-use super::detect_cli::{check_per_file_errors, detect_json, repo};
+use super::detect_cli::{check_per_file_errors, detect_json, repo, tiff_ifd};
 use boresight::detect::batch::{
     detect_image_file_any, detect_image_file_post, gray_any_from_dynamic, gray_from_dynamic,
     load_gray, load_gray_bytes, BatchOptions,
@@ -271,10 +271,16 @@ fn tiff_be(
     entries.push((counts_tag, 4, n as u32, sizes));
     entries.sort_by_key(|e| e.0);
     let ifd_len = 2 + 12 * entries.len() + 4;
-    let mut extra_at = 8 + ifd_len;
+    // Values over 4 bytes follow the directory, padded to even lengths (as `tiff_ifd` writes).
     let extra_len: usize = entries
         .iter()
-        .map(|e| if e.3.len() > 4 { e.3.len() } else { 0 })
+        .map(|e| {
+            if e.3.len() > 4 {
+                e.3.len().next_multiple_of(2)
+            } else {
+                0
+            }
+        })
         .sum();
     let data_at = 8 + ifd_len + extra_len;
     let mut off = data_at;
@@ -293,24 +299,7 @@ fn tiff_be(
     }
     let mut out = b"MM\0*".to_vec();
     out.extend_from_slice(&8u32.to_be_bytes());
-    out.extend_from_slice(&(entries.len() as u16).to_be_bytes());
-    let mut extra = Vec::new();
-    for (tag, ty, count, value) in &entries {
-        out.extend_from_slice(&tag.to_be_bytes());
-        out.extend_from_slice(&ty.to_be_bytes());
-        out.extend_from_slice(&count.to_be_bytes());
-        if value.len() <= 4 {
-            let mut v = value.clone();
-            v.resize(4, 0);
-            out.extend_from_slice(&v);
-        } else {
-            out.extend_from_slice(&(extra_at as u32).to_be_bytes());
-            extra_at += value.len();
-            extra.extend_from_slice(value);
-        }
-    }
-    out.extend_from_slice(&0u32.to_be_bytes());
-    out.extend_from_slice(&extra);
+    out.extend(tiff_ifd(&entries, 8, true));
     assert_eq!(out.len(), data_at);
     for c in &chunks {
         out.extend_from_slice(c);

@@ -482,6 +482,52 @@ fn csv_output_has_one_row_per_target() {
     }
 }
 
+/// A TIFF image file directory (TIFF 6.0) to be placed at file offset `at` (shared with
+/// `clilean`): the entry count, the entries (tag, type, count, value: its bytes already in the
+/// file's byte order, padded to 4 bytes in the entry when they fit), the next-directory
+/// offset 0, then the values longer than 4 bytes, each padded to an even length, in entry
+/// order. `big_endian` is the byte order of the directory's own numbers (`MM` files).
+pub(crate) fn tiff_ifd(entries: &[(u16, u16, u32, Vec<u8>)], at: u32, big_endian: bool) -> Vec<u8> {
+    let u16b = |v: u16| {
+        if big_endian {
+            v.to_be_bytes()
+        } else {
+            v.to_le_bytes()
+        }
+    };
+    let u32b = |v: u32| {
+        if big_endian {
+            v.to_be_bytes()
+        } else {
+            v.to_le_bytes()
+        }
+    };
+    let mut data_at = at + 2 + 12 * entries.len() as u32 + 4;
+    let mut head = u16b(entries.len() as u16).to_vec();
+    let mut data = Vec::new();
+    for (tag, ty, count, bytes) in entries {
+        head.extend_from_slice(&u16b(*tag));
+        head.extend_from_slice(&u16b(*ty));
+        head.extend_from_slice(&u32b(*count));
+        if bytes.len() <= 4 {
+            let mut v = bytes.clone();
+            v.resize(4, 0);
+            head.extend_from_slice(&v);
+        } else {
+            head.extend_from_slice(&u32b(data_at));
+            let mut v = bytes.clone();
+            if v.len() % 2 == 1 {
+                v.push(0);
+            }
+            data_at += v.len() as u32;
+            data.extend_from_slice(&v);
+        }
+    }
+    head.extend_from_slice(&u32b(0));
+    head.extend_from_slice(&data);
+    head
+}
+
 /// A TIFF/EXIF block (little endian): IFD0 with Make, Model and the Exif IFD pointer; the Exif
 /// IFD with DateTimeOriginal, OffsetTimeOriginal, SubSecTimeOriginal, FocalLength and
 /// BodySerialNumber (TIFF 6.0 / EXIF 2.31 layout: entries sorted by tag, values over 4 bytes
@@ -493,32 +539,7 @@ fn exif_block() -> Vec<u8> {
         b.push(0);
         (tag, 2, b.len() as u32, b)
     }
-    fn ifd(entries: &[Entry], at: u32) -> Vec<u8> {
-        let mut data_at = at + 2 + 12 * entries.len() as u32 + 4;
-        let mut head = (entries.len() as u16).to_le_bytes().to_vec();
-        let mut data = Vec::new();
-        for (tag, ty, count, bytes) in entries {
-            head.extend_from_slice(&tag.to_le_bytes());
-            head.extend_from_slice(&ty.to_le_bytes());
-            head.extend_from_slice(&count.to_le_bytes());
-            if bytes.len() <= 4 {
-                let mut v = bytes.clone();
-                v.resize(4, 0);
-                head.extend_from_slice(&v);
-            } else {
-                head.extend_from_slice(&data_at.to_le_bytes());
-                let mut v = bytes.clone();
-                if v.len() % 2 == 1 {
-                    v.push(0);
-                }
-                data_at += v.len() as u32;
-                data.extend_from_slice(&v);
-            }
-        }
-        head.extend_from_slice(&0u32.to_le_bytes());
-        head.extend_from_slice(&data);
-        head
-    }
+    let ifd = |entries: &[Entry], at: u32| tiff_ifd(entries, at, false);
     let exif_entries = vec![
         ascii(0x9003, "2026:02:01 11:00:00"),
         ascii(0x9011, "+01:00"),
