@@ -118,6 +118,21 @@ fn cli_plain_dot_correction_approaches_simulator_truth() {
             "no warning for a missing EXIF focal length: {stderr}"
         );
         assert_eq!(uncoded_xy(&exif_out), uncoded_xy(&plain_out));
+        // The output records the correction: how many dots got it, absent when not applied.
+        let corrected_count = |p: &Path| {
+            read_json(p)["images"][0]
+                .get("plain_dot_corrected")
+                .and_then(|n| n.as_u64())
+        };
+        assert_eq!(corrected_count(&plain_out), None);
+        assert_eq!(corrected_count(&exif_out), None);
+        let moved = uncoded_xy(&corr_out)
+            .iter()
+            .zip(uncoded_xy(&plain_out).iter())
+            .filter(|(a, b)| a != b)
+            .count() as u64;
+        assert!(moved > 0);
+        assert_eq!(corrected_count(&corr_out), Some(moved));
 
         let e_plain = errors(&truth, &uncoded_xy(&plain_out));
         let e_corr = errors(&truth, &uncoded_xy(&corr_out));

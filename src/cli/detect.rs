@@ -620,13 +620,17 @@ pub fn run(a: DetectArgs, ui: Verbosity) -> anyhow::Result<ExitCode> {
                     |gray: &GrayImageAny, out: &mut ImageDetections, res: &mut DetectionResult| {
                         if let Some(c) = &plain_dots {
                             match c.apply(out, res) {
-                                Ok(r) if ui.verbose > 0 => bar.suspend(|| {
-                                    eprintln!(
-                                        "  {}: plain-dot correction: {} corrected, {} unchanged",
-                                        out.path, r.corrected, r.unchanged
-                                    )
-                                }),
-                                Ok(_) => {}
+                                Ok(r) => {
+                                    out.plain_dot_corrected = Some(r.corrected);
+                                    if ui.verbose > 0 {
+                                        bar.suspend(|| {
+                                            eprintln!(
+                                                "  {}: plain-dot correction: {} corrected, {} unchanged",
+                                                out.path, r.corrected, r.unchanged
+                                            )
+                                        });
+                                    }
+                                }
                                 Err(e) => bar.suspend(|| {
                                     eprintln!(
                                         "boresight: warning: {}: plain dots not corrected: {e}",

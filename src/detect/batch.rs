@@ -292,6 +292,13 @@ pub struct ImageDetections {
     /// otherwise.
     #[serde(skip_serializing_if = "Option::is_none", default)]
     pub uncoded_centroids: Option<usize>,
+    /// With the plain-dot eccentricity correction (`boresight detect --plain-dot-correction`,
+    /// [`crate::detect::plain_ecc::correct_plain_dot_eccentricity`]) applied to this image:
+    /// how many uncoded dots it corrected (the others kept their edge centre). Absent when the
+    /// correction was not asked for, or could not be applied (no camera for this image; a
+    /// warning says why).
+    #[serde(skip_serializing_if = "Option::is_none", default)]
+    pub plain_dot_corrected: Option<usize>,
     /// EXIF metadata (fields `null` when absent).
     #[serde(default)]
     pub exif: ImageExif,
