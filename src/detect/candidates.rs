@@ -7,6 +7,17 @@
 //! below `min_contrast` (flat regions, such as the interior of a large dot, stay unknown;
 //! components are then annuli, whose centroid and extent are still good starting values).
 //!
+//! The local contrast is measured on 2 × 2 box means, not on single pixels: a tile is known
+//! when the minimum and maximum of the 2 × 2 box sums over its dilated window differ by at
+//! least `4 · min_contrast` (the box at pixel (x, y) covers x..=x + 1, y..=y + 1, clamped to
+//! the image). Pixel noise of σ grey levels spreads the pixel range of a 40 × 40 window by
+//! about ±3.3 σ but the box means' by half that, so a flat background with the noise of a
+//! real or simulated camera (σ ≈ 2: pixel range ≈ 13 grey levels, above the default contrast
+//! of 12) stays unknown instead of breaking into millions of one-pixel runs and noise
+//! components; a real edge keeps nearly its whole contrast in the box means. The box range
+//! is at most four times the pixel range, so a tile known by this rule was known by the pixel
+//! rule too, and the threshold itself is still the pixels' mid-value.
+//!
 //! ## 8-bit images
 //! For `u8` samples the whole classification is integer: the tile minimum `lo` and maximum
 //! `hi` are bytes, and `v < (lo + hi) / 2` is exactly `v < ⌈(lo + hi) / 2⌉`, so a pixel is
@@ -293,42 +304,87 @@ fn dilate<T: Copy>(src: &[T], tw: usize, th: usize, k: usize, op: impl Fn(T, T) 
     out
 }
 
-/// Per-tile (min, max) on the 8-bit scale, dilated over `k` tiles in each direction, for any
+/// The dilated tile statistics of an image of any sample type, on the 8-bit scale (`f32`),
+/// row-major on the tile grid: the pixel minimum and maximum (which set the threshold) and
+/// the minimum and maximum of the 2 × 2 box sums (which decide whether a tile is known, see
+/// the module documentation).
+struct FloatTiles {
+    lo: Vec<f32>,
+    hi: Vec<f32>,
+    box_lo: Vec<f32>,
+    box_hi: Vec<f32>,
+    tw: usize,
+}
+
+/// The 2 × 2 box sums of row `y`: `out[x] = (v(x, y) + v(x, y + 1)) + (v(x + 1, y) +
+/// v(x + 1, y + 1))`, the column and row indices clamped to the image (so the last column
+/// and the last row count twice); in this order of summation for `f32`.
+fn box_sums_f32<P: Pixel>(img: &GrayImage<P>, y: usize, col: &mut Vec<f32>, out: &mut Vec<f32>) {
+    let yn = (y + 1).min(img.height() - 1);
+    col.clear();
+    col.extend(
+        img.row(y)
+            .iter()
+            .zip(img.row(yn))
+            .map(|(&a, &b)| a.to_f32() + b.to_f32()),
+    );
+    out.clear();
+    out.extend(col.windows(2).map(|p| p[0] + p[1]));
+    if let Some(&last) = col.last() {
+        out.push(last + last);
+    }
+}
+
+/// Per-tile statistics ([`FloatTiles`]) dilated over `k` tiles in each direction, for any
 /// sample type (compared as `f32`).
-fn tile_thresholds<P: Pixel>(
-    img: &GrayImage<P>,
-    tile: usize,
-    k: usize,
-) -> (Vec<f32>, Vec<f32>, usize) {
+fn tile_thresholds<P: Pixel>(img: &GrayImage<P>, tile: usize, k: usize) -> FloatTiles {
     let w = img.width();
     let h = img.height();
     let tw = w.div_ceil(tile);
     let th = h.div_ceil(tile);
     let mut mins = vec![0f32; tw * th];
     let mut maxs = vec![0f32; tw * th];
+    let mut bmins = vec![0f32; tw * th];
+    let mut bmaxs = vec![0f32; tw * th];
     mins.par_chunks_mut(tw)
         .zip(maxs.par_chunks_mut(tw))
+        .zip(bmins.par_chunks_mut(tw).zip(bmaxs.par_chunks_mut(tw)))
         .enumerate()
-        .for_each(|(ty, (mn, mx))| {
-            mn.fill(f32::INFINITY);
-            mx.fill(f32::NEG_INFINITY);
-            for y in ty * tile..((ty + 1) * tile).min(h) {
-                for (tx, chunk) in img.row(y).chunks(tile).enumerate() {
-                    let (a, b) = P::min_max(chunk);
-                    mn[tx] = mn[tx].min(a);
-                    mx[tx] = mx[tx].max(b);
+        .for_each_init(
+            || (Vec::new(), Vec::new()),
+            |(col, sums): &mut (Vec<f32>, Vec<f32>), (ty, ((mn, mx), (bmn, bmx)))| {
+                mn.fill(f32::INFINITY);
+                mx.fill(f32::NEG_INFINITY);
+                bmn.fill(f32::INFINITY);
+                bmx.fill(f32::NEG_INFINITY);
+                for y in ty * tile..((ty + 1) * tile).min(h) {
+                    for (tx, chunk) in img.row(y).chunks(tile).enumerate() {
+                        let (a, b) = P::min_max(chunk);
+                        mn[tx] = mn[tx].min(a);
+                        mx[tx] = mx[tx].max(b);
+                    }
+                    box_sums_f32(img, y, col, sums);
+                    for (tx, chunk) in sums.chunks(tile).enumerate() {
+                        for &v in chunk {
+                            bmn[tx] = bmn[tx].min(v);
+                            bmx[tx] = bmx[tx].max(v);
+                        }
+                    }
                 }
-            }
-        });
-    (
-        dilate(&mins, tw, th, k, f32::min),
-        dilate(&maxs, tw, th, k, f32::max),
+            },
+        );
+    FloatTiles {
+        lo: dilate(&mins, tw, th, k, f32::min),
+        hi: dilate(&maxs, tw, th, k, f32::max),
+        box_lo: dilate(&bmins, tw, th, k, f32::min),
+        box_hi: dilate(&bmaxs, tw, th, k, f32::max),
         tw,
-    )
+    }
 }
 
 /// Per-tile thresholds of an 8-bit image ([`threshold_u8`] of the dilated tile minimum and
-/// maximum), row-major on the tile grid, and the grid's width in tiles.
+/// maximum and of the dilated range of the 2 × 2 box sums), row-major on the tile grid, and
+/// the grid's width in tiles.
 fn tile_thresholds_u8(
     img: &GrayImage<u8>,
     tile: usize,
@@ -341,56 +397,109 @@ fn tile_thresholds_u8(
     let th = h.div_ceil(tile);
     let mut mins = vec![0u8; tw * th];
     let mut maxs = vec![0u8; tw * th];
+    let mut bmins = vec![0u16; tw * th];
+    let mut bmaxs = vec![0u16; tw * th];
+    #[derive(Default)]
+    struct Cols {
+        vmin: Vec<u8>,
+        vmax: Vec<u8>,
+        col: Vec<u16>,
+        smin: Vec<u16>,
+        smax: Vec<u16>,
+    }
     mins.par_chunks_mut(tw)
         .zip(maxs.par_chunks_mut(tw))
+        .zip(bmins.par_chunks_mut(tw).zip(bmaxs.par_chunks_mut(tw)))
         .enumerate()
         .for_each_init(
-            || (Vec::new(), Vec::new()),
-            |(vmin, vmax): &mut (Vec<u8>, Vec<u8>), (ty, (mn, mx))| {
+            Cols::default,
+            |c: &mut Cols, (ty, ((mn, mx), (bmn, bmx)))| {
                 // Column-wise min / max over the tile's rows (whole rows: vectorised), then
-                // per tile across its columns.
+                // per tile across its columns; the same for the 2 × 2 box sums (exact in u16).
                 let y0 = ty * tile;
-                vmin.clear();
-                vmin.extend_from_slice(img.row(y0));
-                vmax.clear();
-                vmax.extend_from_slice(img.row(y0));
-                for y in y0 + 1..(y0 + tile).min(h) {
+                let y1 = (y0 + tile).min(h);
+                c.vmin.clear();
+                c.vmin.extend_from_slice(img.row(y0));
+                c.vmax.clear();
+                c.vmax.extend_from_slice(img.row(y0));
+                c.smin.clear();
+                c.smin.resize(w, u16::MAX);
+                c.smax.clear();
+                c.smax.resize(w, 0);
+                for y in y0..y1 {
                     let row = img.row(y);
-                    for ((a, b), &v) in vmin.iter_mut().zip(vmax.iter_mut()).zip(row) {
-                        *a = (*a).min(v);
-                        *b = (*b).max(v);
+                    if y > y0 {
+                        for ((a, b), &v) in c.vmin.iter_mut().zip(c.vmax.iter_mut()).zip(row) {
+                            *a = (*a).min(v);
+                            *b = (*b).max(v);
+                        }
+                    }
+                    let below = img.row((y + 1).min(h - 1));
+                    c.col.clear();
+                    c.col.extend(
+                        row.iter()
+                            .zip(below)
+                            .map(|(&a, &b)| u16::from(a) + u16::from(b)),
+                    );
+                    let last = c.col[w - 1];
+                    c.col.push(last);
+                    for (((a, b), p), q) in c
+                        .smin
+                        .iter_mut()
+                        .zip(c.smax.iter_mut())
+                        .zip(&c.col)
+                        .zip(&c.col[1..])
+                    {
+                        let s = p + q;
+                        *a = (*a).min(s);
+                        *b = (*b).max(s);
                     }
                 }
                 for (((m, x), a), b) in mn
                     .iter_mut()
                     .zip(mx.iter_mut())
-                    .zip(vmin.chunks(tile))
-                    .zip(vmax.chunks(tile))
+                    .zip(c.vmin.chunks(tile))
+                    .zip(c.vmax.chunks(tile))
                 {
                     *m = a.iter().copied().fold(u8::MAX, u8::min);
                     *x = b.iter().copied().fold(u8::MIN, u8::max);
+                }
+                for (((m, x), a), b) in bmn
+                    .iter_mut()
+                    .zip(bmx.iter_mut())
+                    .zip(c.smin.chunks(tile))
+                    .zip(c.smax.chunks(tile))
+                {
+                    *m = a.iter().copied().fold(u16::MAX, u16::min);
+                    *x = b.iter().copied().fold(u16::MIN, u16::max);
                 }
             },
         );
     let lo = dilate(&mins, tw, th, k, u8::min);
     let hi = dilate(&maxs, tw, th, k, u8::max);
+    let blo = dilate(&bmins, tw, th, k, u16::min);
+    let bhi = dilate(&bmaxs, tw, th, k, u16::max);
     let thr = lo
         .iter()
         .zip(&hi)
-        .map(|(&lo, &hi)| threshold_u8(lo, hi, min_contrast))
+        .zip(blo.iter().zip(&bhi))
+        .map(|((&lo, &hi), (&blo, &bhi))| {
+            threshold_u8(lo, hi, f32::from(bhi - blo) >= 4.0 * min_contrast)
+        })
         .collect();
     (thr, tw)
 }
 
 /// The threshold byte of a tile with (dilated) minimum `lo` and maximum `hi`: `None`
-/// (unknown) where `hi − lo < min_contrast` (as `f32`, the rule of the other sample types),
-/// else `⌈(lo + hi) / 2⌉`, so that `v < thr` ⇔ `v < (lo + hi) / 2` exactly.
+/// (unknown) unless `known` (the range of its 2 × 2 box sums reaches 4 · `min_contrast`, the
+/// rule of the other sample types), else `⌈(lo + hi) / 2⌉`, so that `v < thr` ⇔
+/// `v < (lo + hi) / 2` exactly.
 #[inline]
-fn threshold_u8(lo: u8, hi: u8, min_contrast: f32) -> Option<u8> {
-    if f32::from(hi) - f32::from(lo) < min_contrast {
-        None
-    } else {
+fn threshold_u8(lo: u8, hi: u8, known: bool) -> Option<u8> {
+    if known {
         Some(((u16::from(lo) + u16::from(hi) + 1) >> 1) as u8)
+    } else {
+        None
     }
 }
 
@@ -436,27 +545,24 @@ fn classify_u8(
 }
 
 /// Classifies row `y` of an image of any sample type into `s.class` from the dilated tile
-/// minima `lo` and maxima `hi` (`f32` on the 8-bit scale).
-#[allow(clippy::too_many_arguments)]
+/// statistics `t` (`f32` on the 8-bit scale).
 fn classify_float<P: Pixel>(
     img: &GrayImage<P>,
-    lo: &[f32],
-    hi: &[f32],
-    tw: usize,
+    t: &FloatTiles,
     tile: usize,
     min_contrast: f32,
     y: usize,
     s: &mut Scratch,
 ) {
     let row = img.row(y);
-    let t = (y / tile) * tw;
+    let t0 = (y / tile) * t.tw;
     s.class.resize(row.len(), 0);
     for ((tx, chunk), cls) in row.chunks(tile).enumerate().zip(s.class.chunks_mut(tile)) {
-        let (lo, hi) = (lo[t + tx], hi[t + tx]);
-        if hi - lo < min_contrast {
+        let i = t0 + tx;
+        if t.box_hi[i] - t.box_lo[i] < 4.0 * min_contrast {
             cls.fill(0);
         } else {
-            let mid = 0.5 * (lo + hi);
+            let mid = 0.5 * (t.lo[i] + t.hi[i]);
             for (c, &v) in cls.iter_mut().zip(chunk) {
                 *c = 1 + u8::from(v.to_f32() < mid);
             }
@@ -558,12 +664,12 @@ fn find_blobs_banded<P: Pixel>(
             |y: usize, s: &mut Scratch| classify_u8(img8, &thr, tw, tile, y, s),
         )
     } else {
-        let (lo, hi, tw) = tile_thresholds(img, tile, k);
+        let t = tile_thresholds(img, tile, k);
         label_image(
             img.height(),
             band_rows,
             filters,
-            |y: usize, s: &mut Scratch| classify_float(img, &lo, &hi, tw, tile, min_contrast, y, s),
+            |y: usize, s: &mut Scratch| classify_float(img, &t, tile, min_contrast, y, s),
         )
     }
 }
@@ -890,7 +996,8 @@ mod tests {
     }
 
     /// The reference: per-pixel classes straight from the definition (the min / max of the
-    /// pixels of the `(2k + 1)²` tiles around the pixel's tile, as `f32`), a flood fill per
+    /// pixels, and of the 2 × 2 box sums, of the `(2k + 1)²` tiles around the pixel's tile, as
+    /// `f32`), a flood fill per
     /// component (4-connected) with a label per pixel, moments summed per pixel in `f64`,
     /// the same filters, ordered by (top row, left column, class, first pixel in raster order).
     fn naive_blobs<P: Pixel>(
@@ -912,18 +1019,34 @@ mod tests {
                 tmax[t] = tmax[t].max(v);
             }
         }
+        // 2 × 2 box sums, indices clamped to the image, summed as (v(x, y) + v(x, y + 1)) +
+        // (v(x + 1, y) + v(x + 1, y + 1)).
+        let mut bmin = vec![f32::INFINITY; tw * th];
+        let mut bmax = vec![f32::NEG_INFINITY; tw * th];
+        for y in 0..h {
+            for x in 0..w {
+                let v = |xx: usize, yy: usize| img.row(yy.min(h - 1))[xx.min(w - 1)].to_f32();
+                let s = (v(x, y) + v(x, y + 1)) + (v(x + 1, y) + v(x + 1, y + 1));
+                let t = (y / tile) * tw + x / tile;
+                bmin[t] = bmin[t].min(s);
+                bmax[t] = bmax[t].max(s);
+            }
+        }
         let mut class = vec![0u8; w * h];
         for y in 0..h {
             for x in 0..w {
                 let (tx, ty) = (x / tile, y / tile);
                 let (mut lo, mut hi) = (f32::INFINITY, f32::NEG_INFINITY);
+                let (mut blo, mut bhi) = (f32::INFINITY, f32::NEG_INFINITY);
                 for yy in ty.saturating_sub(k)..=(ty + k).min(th - 1) {
                     for xx in tx.saturating_sub(k)..=(tx + k).min(tw - 1) {
                         lo = lo.min(tmin[yy * tw + xx]);
                         hi = hi.max(tmax[yy * tw + xx]);
+                        blo = blo.min(bmin[yy * tw + xx]);
+                        bhi = bhi.max(bmax[yy * tw + xx]);
                     }
                 }
-                class[y * w + x] = if hi - lo < min_contrast {
+                class[y * w + x] = if bhi - blo < 4.0 * min_contrast {
                     0
                 } else if img.row(y)[x].to_f32() < 0.5 * (lo + hi) {
                     2
@@ -1160,24 +1283,62 @@ mod tests {
 
     #[test]
     fn integer_threshold_equals_the_f32_rule() {
-        for mc in [0.5f32, 1.0, 8.0, 12.0, 12.5, 200.0] {
-            for lo in 0..=255u8 {
-                for hi in lo..=255u8 {
-                    let (lf, hf) = (f32::from(lo), f32::from(hi));
-                    let t = threshold_u8(lo, hi, mc);
-                    assert_eq!(t.is_none(), hf - lf < mc, "lo {lo} hi {hi} mc {mc}");
-                    if let Some(t) = t {
-                        for v in 0..=255u8 {
-                            assert_eq!(
-                                v < t,
-                                f32::from(v) < 0.5 * (lf + hf),
-                                "v {v} lo {lo} hi {hi}"
-                            );
-                        }
-                    }
+        for lo in 0..=255u8 {
+            for hi in lo..=255u8 {
+                assert_eq!(threshold_u8(lo, hi, false), None);
+                let (lf, hf) = (f32::from(lo), f32::from(hi));
+                let t = threshold_u8(lo, hi, true).expect("known");
+                for v in 0..=255u8 {
+                    assert_eq!(
+                        v < t,
+                        f32::from(v) < 0.5 * (lf + hf),
+                        "v {v} lo {lo} hi {hi}"
+                    );
                 }
             }
         }
+    }
+
+    /// Gaussian-like noise of σ ≈ 2.2 grey levels on a flat background (the simulator's is 2): its
+    /// pixel range over a 40 × 40 window exceeds a contrast of 12, but the range of its 2 × 2
+    /// box sums stays below 4 × 12, so the background is unknown (no noise components), while
+    /// a dot of contrast 30 on it is still found whole.
+    #[test]
+    fn pixel_noise_does_not_make_a_flat_background_known() {
+        let (w, h) = (240usize, 200usize);
+        let mut state = 31u64;
+        let mut d: Vec<u8> = (0..w * h)
+            .map(|_| {
+                // Sum of 4 uniform values in 0..4: range 0..=12, σ = √5 ≈ 2.2.
+                let mut s = 0u32;
+                for _ in 0..4 {
+                    state = state
+                        .wrapping_mul(6364136223846793005)
+                        .wrapping_add(1442695040888963407);
+                    s += ((state >> 33) % 4) as u32;
+                }
+                (100 + s) as u8
+            })
+            .collect();
+        let img = GrayImage::new(w, h, d.clone()).expect("sizes");
+        let (lo, hi) = u8::min_max(img.data());
+        assert!(hi - lo >= 12.0, "noise too weak for the test: {lo}..{hi}");
+        assert!(find_blobs(&img, 8, 2, 12.0, 1, 1, 1000).is_empty());
+        let (cx, cy, r) = (120.0f64, 100.0f64, 6.0f64);
+        for y in 0..h {
+            for x in 0..w {
+                if (x as f64 - cx).powi(2) + (y as f64 - cy).powi(2) <= r * r {
+                    d[y * w + x] -= 30;
+                }
+            }
+        }
+        let img = GrayImage::new(w, h, d).expect("sizes");
+        let blobs = find_blobs(&img, 8, 2, 12.0, 4, 2, 100);
+        let dots: Vec<_> = blobs.iter().filter(|b| b.dark && b.area > 50).collect();
+        assert_eq!(dots.len(), 1, "{blobs:?}");
+        assert!((dots[0].cx - cx).abs() < 0.5 && (dots[0].cy - cy).abs() < 0.5);
+        assert!((100..=125).contains(&dots[0].area), "area {}", dots[0].area);
+        check_against_naive(&img, 12.0, (1, 1, 1000), &[1, 7, 64], "noisy dot");
     }
 
     #[test]
