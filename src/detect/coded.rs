@@ -45,6 +45,10 @@ const OTHER_GRID_FLOOR_PX: f64 = 0.2;
 const SMALL_DOT_RADIUS_PX: f64 = 6.0;
 /// Most rays of the coarse (bilinear) edge pass, whose fit only seeds the measured pass.
 const COARSE_RAYS: usize = 64;
+
+/// A candidate whose coarse ray fit has a robust edge RMS above this multiple of the final
+/// edge-RMS tolerance is dropped before the measured ray pass (see `process_candidate`).
+const COARSE_RMS_FACTOR: f64 = 4.0;
 /// An uncoded dot's ellipse is on its edge where the normalised image (0 dot, 1 background)
 /// along it is within this of 0.5 ...
 const EDGE_LEVEL_BAND: f64 = 0.3;
@@ -239,9 +243,9 @@ enum RaySampling {
     /// Bilinear (4 taps): the coarse first pass, whose edge points only seed the fit.
     Bilinear,
     /// Bicubic (16 taps, smooth derivative) around the peak: the pass whose edge points are
-    /// measured. The ray is scanned bilinearly, and only the 7 samples around the bilinear
-    /// peak of the derivative are taken bicubically (the whole ray when the bicubic peak is
-    /// not among them).
+    /// measured. The ray is scanned bilinearly, and only the 5 samples around the bilinear
+    /// peak of the derivative are taken bicubically (7 when the bicubic peak is next to it,
+    /// the whole ray when it is further away).
     Bicubic,
 }
 
@@ -318,12 +322,25 @@ fn edge_along_ray<P: Pixel>(
     scan(buf, false)?;
     let (j, g) = derivative_peak(buf, sign, h);
     if sampling == RaySampling::Bicubic && j >= 3 && j + 3 < n {
-        // Bicubic samples j−3 ..= j+3: derivatives at j−2 ..= j+2, peak among j−1 ..= j+1.
+        // Bicubic samples j−2 ..= j+2 first (v[1..=5]): derivatives at j−1 ..= j+1. When the
+        // bicubic peak is at j (the bilinear one), its subpixel offset needs only these.
         let mut v = [0f64; 7];
-        for (k, vk) in v.iter_mut().enumerate() {
+        let cubic = |k: usize| -> Option<f64> {
             let s = (j + k - 3) as f64;
-            *vk = f64::from(img.sample_cubic(x0 + s * dx, y0 + s * dy)?);
+            Some(f64::from(img.sample_cubic(x0 + s * dx, y0 + s * dy)?))
+        };
+        for (k, vk) in v.iter_mut().enumerate().take(6).skip(1) {
+            *vk = cubic(k)?;
         }
+        let d = |k: usize| sign * (v[k + 1] - v[k - 1]) / (2.0 * h);
+        let g3 = d(3);
+        if g3 > d(2) && g3 >= d(4) {
+            return at(j, g3, peak_offset(&v, 3, g3, sign, h));
+        }
+        // Otherwise samples j−3 and j+3 too: derivatives at j−2 ..= j+2, peak among
+        // j−1 ..= j+1.
+        v[0] = cubic(0)?;
+        v[6] = cubic(6)?;
         let (k, gk) = derivative_peak(&v, sign, h);
         if (2..=4).contains(&k) {
             return at(j + k - 3, gk, peak_offset(&v, k, gk, sign, h));
@@ -1064,6 +1081,16 @@ fn process_candidate<P: Pixel>(
         0.6,
     )?;
     let fit1 = robust_fit(&pts)?;
+    // The measured pass below narrows the search around this fit and repeats it at most once,
+    // so it cannot turn a coarse outline that is far off an ellipse into a dot's: a coarse
+    // robust RMS of more than `COARSE_RMS_FACTOR` times the final fit's tolerance is a
+    // carrier with its code sectors, an occluder, a distractor or clutter (on the simulated
+    // and real 24-MP frames and the tuning scenes the accepted candidates stay below ~2×),
+    // dropped before the costliest ray pass (the same `None` the edge-RMS test would give).
+    let coarse_tol = (opts.max_relative_edge_rms * fit1.ellipse.semi_minor_px).max(0.12);
+    if fit1.rms > COARSE_RMS_FACTOR * coarse_tol {
+        return None;
+    }
     // Pass 2: rays from the fitted centre, narrow range, bicubic; repeated once (from the new
     // centre) only when the centre or an axis moved by more than a fifth of the search
     // half-width, i.e. when some edges may have been near the end of their search range.
