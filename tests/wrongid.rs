@@ -520,7 +520,6 @@ fn targets_of_every_family_are_read_on_their_own_grid() {
 /// was an id before them: at least one such rejection is required, so that the test shows the
 /// checks at work.
 #[test]
-#[ignore = "fails (measured at the end of the wrongid2 session): nearly all-filled rings with one or two narrow gaps (e.g. metashape12 id 161 read as metashape14 561, aicon 1 <-> 1) are read on the other grid; the erosion term of the transition fit absorbs the gap-width difference. Open work."]
 fn other_family_rings_are_never_read() {
     let mut wrong = Vec::new();
     let mut by_reason = std::collections::BTreeMap::new();
@@ -576,4 +575,171 @@ fn is_a_ring_of(pattern: &TargetPattern, family: Family) -> bool {
             (1..20).all(|j| dark(at(0.05 + 0.9 * f64::from(j) / 19.0)) == first)
         })
     })
+}
+
+/// A view of the target with the dot radius `r_px` and the print tilted by `tilt_deg`
+/// (turned by 0.4 rad in the image when tilted).
+fn view_at(r_px: f64, tilt_deg: f64) -> View {
+    View {
+        cx: 84.3,
+        cy: 85.6,
+        r_px,
+        tilt_rad: tilt_deg.to_radians(),
+        turn_rad: if tilt_deg > 0.0 { 0.4 } else { 0.0 },
+    }
+}
+
+/// Renders 4 ids (spread over the numbers: the first, the last, two between) of every family in
+/// both polarities in each of `setups` (view, blur σ px), and reads each with the code book of
+/// every other family with the same ring radii. Returns the number of cases, the ids read
+/// (print family, id, reading family, polarity, tilt, blur, ids) and the rejection counts by
+/// reason.
+#[allow(clippy::type_complexity)]
+fn read_other_family_rings(
+    setups: &[(View, f64)],
+) -> (
+    usize,
+    Vec<(Family, u32, Family, Polarity, f64, f64, Vec<u32>)>,
+    std::collections::BTreeMap<String, usize>,
+) {
+    let mut wrong = Vec::new();
+    let mut by_reason = std::collections::BTreeMap::new();
+    let mut cases = 0;
+    for print in Family::ALL {
+        for read in same_ring_families(print) {
+            for id in spread_ids(print, 4) {
+                for polarity in [Polarity::BlackOnWhite, Polarity::WhiteOnBlack] {
+                    let pattern = TargetPattern::coded(print, id, polarity, 1.0).expect("pattern");
+                    if is_a_ring_of(&pattern, read) {
+                        continue;
+                    }
+                    for &(view, blur) in setups {
+                        cases += 1;
+                        let img = render_pattern(&pattern, u64::from(id), view, Cover::None, blur);
+                        let res = detect_coded_targets(&img, &options_for(read)).expect("detect");
+                        let (ids, reasons) = at_target(&res, view);
+                        if !ids.is_empty() {
+                            wrong.push((print, id, read, polarity, view.tilt_rad, blur, ids));
+                        }
+                        for r in reasons {
+                            *by_reason.entry(format!("{r:?}")).or_insert(0usize) += 1;
+                        }
+                    }
+                }
+            }
+        }
+    }
+    (cases, wrong, by_reason)
+}
+
+/// As [`other_family_rings_are_never_read`], in both polarities, 4 ids per family (the last
+/// ones are the nearly all-filled rings with one or two narrow gaps, e.g. metashape12 161 read
+/// as metashape14 561, which the transition fit with a free erosion let through), frontal
+/// under blur σ 0.5 and 1.0 px and at 55° under 0.5 px: never an id. At least one rejection
+/// must come from the transition checks (they run last, so each was an id before them). At
+/// 55° under 1.0 px and under 1.5 px see the ignored
+/// [`other_family_rings_at_55_deg_or_heavy_blur_are_never_read`].
+#[test]
+fn other_family_rings_are_never_read_in_either_polarity_under_blur() {
+    let setups = [
+        (view_at(6.0, 0.0), 0.5),
+        (view_at(6.0, 0.0), 1.0),
+        (view_at(6.5, 55.0), 0.5),
+    ];
+    let (cases, wrong, by_reason) = read_other_family_rings(&setups);
+    eprintln!("{cases} cases; rejections {by_reason:?}; read: {wrong:?}");
+    assert!(cases >= 300, "only {cases} cases");
+    assert!(
+        wrong.is_empty(),
+        "other-family rings read as ids: {wrong:?}"
+    );
+    let by_transitions = by_reason.get("SectorCountMismatch").copied().unwrap_or(0)
+        + by_reason.get("OffGridTransition").copied().unwrap_or(0);
+    assert!(by_transitions >= 1, "rejections: {by_reason:?}");
+}
+
+/// The same at 55° under blur σ 1.0 px and frontal and at 55° under 1.5 px, and the own
+/// family read at 45° under 1.5 px: the erosion estimate (the ring's own levels,
+/// `ring_levels` in `detect::coded`) is not exact when the blur is a large part of a narrow
+/// run and of the ring band, so the pinned residuals of the two grids come too close.
+#[test]
+#[ignore = "fails (measured, wrongid3): at 55 deg and blur 1.0 px 3 other-family readings survive (metashape12 161 read as metashape14 561 white on black, metashape14 561 as metashape16 2001 in both polarities); at blur 1.5 px 6 (aicon14 1 and 516 as aicon12 1 and 147, metashape14 1 as metashape16 1, mostly at 55 deg); and aicon14 516 at 45 deg, blur 1.5 px, is rejected on its own grid (SectorCountMismatch: pinned residual 0.50 px on its own grid, 0.07 px on 12 sectors). Open work."]
+fn other_family_rings_at_55_deg_or_heavy_blur_are_never_read() {
+    let setups = [
+        (view_at(6.5, 55.0), 1.0),
+        (view_at(6.0, 0.0), 1.5),
+        (view_at(6.5, 55.0), 1.5),
+    ];
+    let (cases, wrong, by_reason) = read_other_family_rings(&setups);
+    eprintln!("{cases} cases; rejections {by_reason:?}; read: {wrong:?}");
+    assert!(
+        wrong.is_empty(),
+        "other-family rings read as ids: {wrong:?}"
+    );
+    let pattern =
+        TargetPattern::coded(Family::Aicon14, 516, Polarity::BlackOnWhite, 1.0).expect("pattern");
+    let view = view_at(6.0, 45.0);
+    let img = render_pattern(&pattern, 516, view, Cover::None, 1.5);
+    let res = detect_coded_targets(&img, &options_for(Family::Aicon14)).expect("detect");
+    assert_eq!(at_target(&res, view).0, vec![516]);
+}
+
+/// Recall guard for the sector-count checks in harder cases: targets of every family (4 ids
+/// each, both polarities) read with their own family's code book, dot radius 6 px at 45° under
+/// blur σ 1.0 px and at 65° under 1.0 px, and small dots (r = 4 px) frontal under 1.0 px. None
+/// is rejected by the sector-count or transition checks (`SectorCountMismatch`,
+/// `OffGridTransition`); every frontal and 45° one is read. At 65° the vote itself leaves
+/// some sectors undecided on the lowest ids (`AmbiguousSector`: measured metashape14 and
+/// metashape16 id 1, black on white), which is not what this guards. (At blur 1.5 see the
+/// ignored [`other_family_rings_at_55_deg_or_heavy_blur_are_never_read`]; r = 4 px at 55° is beyond
+/// the vote: most rings are `AmbiguousSector` there.)
+#[test]
+fn own_family_targets_are_read_oblique_blurred_and_small() {
+    let mut failures = Vec::new();
+    let mut by_checks = Vec::new();
+    let mut cases = 0;
+    let setups = [
+        (view_at(6.0, 45.0), 1.0),
+        (view_at(6.0, 65.0), 1.0),
+        (view_at(4.0, 0.0), 1.0),
+    ];
+    for family in Family::ALL {
+        for id in spread_ids(family, 4) {
+            for polarity in [Polarity::BlackOnWhite, Polarity::WhiteOnBlack] {
+                let pattern = TargetPattern::coded(family, id, polarity, 1.0).expect("pattern");
+                for &(view, blur) in &setups {
+                    cases += 1;
+                    let img = render_pattern(&pattern, u64::from(id), view, Cover::None, blur);
+                    let res = detect_coded_targets(&img, &options_for(family)).expect("detect");
+                    let (ids, reasons) = at_target(&res, view);
+                    if reasons.iter().any(|r| {
+                        matches!(
+                            r,
+                            RejectReason::SectorCountMismatch | RejectReason::OffGridTransition
+                        )
+                    }) {
+                        by_checks.push((family, id, polarity, view.tilt_rad, reasons.clone()));
+                    }
+                    if ids != vec![id] && view.tilt_rad < 1.0 {
+                        failures.push((
+                            family,
+                            id,
+                            polarity,
+                            view.r_px,
+                            view.tilt_rad,
+                            ids,
+                            reasons,
+                        ));
+                    }
+                }
+            }
+        }
+    }
+    eprintln!("{cases} cases; rejected by the checks: {by_checks:?}; not read: {failures:?}");
+    assert_eq!(cases, 144);
+    assert!(
+        by_checks.is_empty(),
+        "rejected by the checks: {by_checks:?}"
+    );
+    assert!(failures.is_empty(), "not read: {failures:?}");
 }

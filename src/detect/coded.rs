@@ -840,17 +840,105 @@ fn other_sector_count_fits_better(qm: &[f64], nbits: usize) -> bool {
 /// (in [0, 1), linearly interpolated between the two samples around it) and its direction,
 /// +1 where a filled run starts and −1 where it ends.
 fn ring_transitions(qm: &[f64]) -> Vec<(f64, f64)> {
+    ring_transitions_at(qm, 0.5)
+}
+
+/// The code transitions of the ring profile `qm` at the threshold `level` instead of ½ (as
+/// [`ring_transitions`], which is this at ½).
+fn ring_transitions_at(qm: &[f64], level: f64) -> Vec<(f64, f64)> {
     let m = qm.len();
     let mut ts = Vec::new();
     for i in 0..m {
         let (v0, v1) = (qm[i], qm[(i + 1) % m]);
-        if (v0 < 0.5) != (v1 < 0.5) {
-            let t = (0.5 - v0) / (v1 - v0);
-            let dir = if v1 < 0.5 { 1.0 } else { -1.0 };
+        if (v0 < level) != (v1 < level) {
+            let t = (level - v0) / (v1 - v0);
+            let dir = if v1 < level { 1.0 } else { -1.0 };
             ts.push((((i as f64 + 0.5 + t) / m as f64).rem_euclid(1.0), dir));
         }
     }
     ts
+}
+
+/// The ring's own dark and bright levels in the normalised profile `qm` (0 = dot colour,
+/// 1 = the gap's background), from its transitions at ½ `ts` ([`ring_transitions`]): the
+/// mean of the central third of the widest filled run (the ring band is narrower than the dot,
+/// so under blur its filled sectors can stay lighter than the dot's centre, and the radial
+/// blur at the sampled radii lightens them too), and the larger of 1 and the mean of the
+/// central third of the widest empty run (an empty sector lies between the white gap and the
+/// white quiet zone, so it is at least as bright as the gap, which blur can darken on small
+/// dots). Halfway between them every straight transition edge is crossed where it is printed,
+/// whatever the blur: a run is then no wider or narrower than printed (no erosion), except runs
+/// narrower than about twice the blur, which never reach the levels. `None` for fewer than two
+/// transitions.
+fn ring_levels(qm: &[f64], ts: &[(f64, f64)]) -> Option<(f64, f64)> {
+    if ts.len() < 2 {
+        return None;
+    }
+    let m = qm.len() as f64;
+    // Runs between consecutive transitions (turns, sorted): (start, width, filled).
+    let mut order: Vec<(f64, f64)> = ts.to_vec();
+    order.sort_by(|a, b| a.0.total_cmp(&b.0));
+    let k = order.len();
+    let (mut dark, mut bright) = ((0.0, f64::NAN), (0.0, f64::NAN));
+    for i in 0..k {
+        let (t0, dir) = order[i];
+        let t1 = order[(i + 1) % k].0;
+        let width = (t1 - t0).rem_euclid(1.0);
+        let width = if width == 0.0 { 1.0 } else { width };
+        // The central third of the run, as sample indices (sample j at (j + ½)/m turns).
+        let lo = ((t0 + width / 3.0) * m - 0.5).ceil() as i64;
+        let hi = ((t0 + 2.0 * width / 3.0) * m - 0.5).floor() as i64;
+        if hi < lo {
+            continue;
+        }
+        let n = qm.len() as i64;
+        let mean =
+            (lo..=hi).map(|j| qm[j.rem_euclid(n) as usize]).sum::<f64>() / (hi - lo + 1) as f64;
+        let slot = if dir > 0.0 { &mut dark } else { &mut bright };
+        if width > slot.0 {
+            *slot = (width, mean);
+        }
+    }
+    if !(dark.1.is_finite() && bright.1.is_finite()) {
+        return None;
+    }
+    Some((dark.1, bright.1.max(1.0)))
+}
+
+/// How far (turns, RMS) the transitions `ts` lie from a grid of `n` equal sectors with the
+/// phase free and **no erosion** (every run as wide as printed): for transitions taken halfway
+/// between the ring's own levels ([`ring_levels`], [`ring_transitions_at`]), whose runs keep
+/// their printed widths. With the erosion free ([`grid_residual_rms`]) two transitions fit
+/// every grid exactly, and four nearly: a ring of another family with one or two narrow gaps
+/// (a 12-sector ring's 30° gap read as a 14-sector's 25.7°) fits its own grid and the wrong one
+/// alike; with the erosion pinned the run widths in turns must be whole sectors of `n`. Each
+/// transition is assigned to its nearest boundary (phase started at the circular mean, four
+/// rounds); the sum of squares over `ts.len() − 1` degrees of freedom. 0 for fewer than two
+/// transitions.
+fn pinned_grid_residual_rms(ts: &[(f64, f64)], n: usize) -> f64 {
+    if ts.len() < 2 || n == 0 {
+        return 0.0;
+    }
+    let nf = n as f64;
+    let k = ts.len() as f64;
+    let wrapped = |x: f64| (x + 0.5).rem_euclid(1.0) - 0.5;
+    let (sx, sy) = ts.iter().fold((0.0, 0.0), |(sx, sy), &(t, _)| {
+        let (s, c) = (TAU * nf * t).sin_cos();
+        (sx + c, sy + s)
+    });
+    let mut phase = sy.atan2(sx) / TAU;
+    for _ in 0..4 {
+        phase += ts
+            .iter()
+            .map(|&(t, _)| wrapped(nf * t - phase))
+            .sum::<f64>()
+            / k;
+    }
+    let ss: f64 = ts
+        .iter()
+        .map(|&(t, _)| wrapped(nf * t - phase).powi(2))
+        .sum();
+    (ss / (k - 1.0)).sqrt() / nf
 }
 
 /// How far (turns, RMS) the transitions `ts` ([`ring_transitions`]) lie from a grid of `n`
@@ -1435,6 +1523,23 @@ fn process_candidate<P: Pixel>(
             return reject(RejectReason::SectorCountMismatch, radius * ro);
         }
     }
+    // The same with the erosion pinned (transitions halfway between the ring's own levels, run
+    // widths as printed): with it free, a ring of another family with one or two narrow gaps
+    // fits this grid as well as its own.
+    if let Some((lo, hi)) = ring_levels(&qm, &transitions) {
+        let mid = ring_transitions_at(&qm, 0.5 * (lo + hi));
+        let own_pinned = pinned_grid_residual_rms(&mid, nbits);
+        if own_pinned * px_per_turn > OTHER_GRID_FLOOR_PX {
+            let other_fits = crate::targets::Family::ALL
+                .iter()
+                .map(|f| f.bits() as usize)
+                .filter(|&n| n != nbits)
+                .any(|n| OTHER_GRID_FACTOR * pinned_grid_residual_rms(&mid, n) < own_pinned);
+            if other_fits {
+                return reject(RejectReason::SectorCountMismatch, radius * ro);
+            }
+        }
+    }
     if own_rms * px_per_turn > transition_tolerance_px(tilt, ecc_bound, ri, ro) {
         return reject(RejectReason::OffGridTransition, radius * ro);
     }
@@ -1510,8 +1615,9 @@ fn process_candidate<P: Pixel>(
 #[cfg(test)]
 mod tests {
     use super::{
-        grid_decidedness, grid_residual_rms, other_sector_count_fits_better, ring_transitions,
-        OTHER_GRID_FACTOR, SAMPLES_PER_SECTOR,
+        grid_decidedness, grid_residual_rms, other_sector_count_fits_better,
+        pinned_grid_residual_rms, ring_levels, ring_transitions, ring_transitions_at,
+        OTHER_GRID_FACTOR, OTHER_GRID_FLOOR_PX, SAMPLES_PER_SECTOR,
     };
     use crate::targets::Family;
 
@@ -1691,5 +1797,85 @@ mod tests {
         // but one, BENCHMARKS.md "Wrong ids (wrongid2)").
         assert!(passed >= 50, "only {passed} foreign readings passed");
         assert!(caught * 100 >= 45 * passed, "{caught} of {passed} caught");
+    }
+
+    /// Rings with few transitions (≤ 4, one or two filled runs) of every family, read on the
+    /// grid of every other family with the same ring radii (sampled as the detector does, at
+    /// 12 samples per sector of the reading family), lighter than the dot (dark level 0.2, so
+    /// that at the threshold ½ every filled run looks narrower: an erosion) and blurred: with
+    /// the erosion free ([`grid_residual_rms`]) the printed grid never fits three times better
+    /// than the wrong one on some of them (the old check could not reject them); with the
+    /// erosion pinned (transitions halfway between the ring's own levels) the printed grid
+    /// fits three times better on every one whose transitions do not also lie on the reading
+    /// grid (then no detector can tell), and its own residual stays below 0.05 sector.
+    #[test]
+    fn pinned_erosion_tells_few_transition_rings_of_another_sector_count() {
+        let floor_turns = OTHER_GRID_FLOOR_PX / (std::f64::consts::TAU * 2.875 * 6.0);
+        let (mut cases, mut free_missed, mut pinned_missed) = (0, 0, Vec::new());
+        for print in Family::ALL {
+            let np = print.bits();
+            for read in Family::ALL {
+                let nr = read.bits() as usize;
+                if read == print || read.ring_radii() != print.ring_radii() {
+                    continue;
+                }
+                let m = nr * SAMPLES_PER_SECTOR;
+                for &code in print.codes() {
+                    // Transition positions (sector boundaries of the print where the bit flips).
+                    let flips: Vec<u32> = (0..np)
+                        .filter(|&s| (code >> s & 1) != (code >> ((s + np - 1) % np) & 1))
+                        .collect();
+                    if flips.len() > 4 {
+                        continue;
+                    }
+                    // On the reading grid too when every distance between transitions is a
+                    // whole number of its sectors.
+                    let on_both = flips.iter().all(|&a| {
+                        let x = f64::from(a - flips[0]) * nr as f64 / f64::from(np);
+                        (x - x.round()).abs() < 1e-9
+                    });
+                    if on_both {
+                        continue;
+                    }
+                    for phase in [0.013, 0.031] {
+                        cases += 1;
+                        // Each sample the mean over its width (16 subsamples: the pixel
+                        // area of a render), then the 3-tap blur of `profile`.
+                        let fine = profile(code, np, 16 * m, phase, 0.0);
+                        let raw: Vec<f64> = (0..m)
+                            .map(|i| {
+                                (0..16).map(|j| fine[(16 * i + j) % (16 * m)]).sum::<f64>() / 16.0
+                            })
+                            .collect();
+                        let qm: Vec<f64> = (0..m)
+                            .map(|i| (raw[(i + m - 1) % m] + raw[i] + raw[(i + 1) % m]) / 3.0)
+                            .map(|v| 0.2 + 0.8 * v)
+                            .collect();
+                        let ts = ring_transitions(&qm);
+                        if 3.0 * grid_residual_rms(&ts, np as usize) >= grid_residual_rms(&ts, nr) {
+                            free_missed += 1;
+                        }
+                        let (lo, hi) = ring_levels(&qm, &ts).expect("levels");
+                        let mid = ring_transitions_at(&qm, 0.5 * (lo + hi));
+                        let own = pinned_grid_residual_rms(&mid, np as usize);
+                        let wrong = pinned_grid_residual_rms(&mid, nr);
+                        assert!(own * f64::from(np) <= 0.05, "{print:?} {code:b}: {own}");
+                        if !(OTHER_GRID_FACTOR * own < wrong && wrong > floor_turns) {
+                            pinned_missed.push((print, code, read, own, wrong));
+                        }
+                    }
+                }
+            }
+        }
+        eprintln!(
+            "{cases} cases, free erosion missed {free_missed}, pinned missed {pinned_missed:?}"
+        );
+        assert!(cases >= 100, "only {cases} cases");
+        // Measured: 2458 cases, the free erosion missed 229, the pinned none.
+        assert!(free_missed >= 100, "free erosion missed only {free_missed}");
+        assert!(
+            pinned_missed.is_empty(),
+            "pinned erosion missed {pinned_missed:?}"
+        );
     }
 }
