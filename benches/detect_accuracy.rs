@@ -12,13 +12,25 @@
 //!   bad id with the detector's reason, and the largest centre errors of each scene.
 //! - `DETACC_SCENES=centre-r3,...`: only these scenes (diagnostics; the table is then partial).
 //! - `DETACC_NO_ECC=1`: switch the eccentricity correction off (diagnostics).
+//! - `DETACC_SIGMA_CSV=path`: also write every σ-honesty record (scene, kind, true radius,
+//!   angle, blur, detected x/y, error, `sigma_px`) as CSV (diagnostics; the demo scene's
+//!   records go to `path.demo.csv`).
+//! - `DETACC_DEMO=N` (default 0): also the σ-honesty table of the `boresight demo` scene
+//!   (3000 × 2000, the shipped cage, renderer defaults, no hazards), N of its 33 exposures, of
+//!   scenario seed `DETACC_DEMO_SEED` (default 1, the demo's).
+//!
+//! After the goals table, a σ-honesty table (sigma1): for every coded (right id) and uncoded
+//! detection of a fully visible cage target, z = error / `sigma_px` per axis; z RMS ≈ 1 when
+//! the reported σ is the standard error of the centre, by kind × radius, blur and angle.
 
 #[path = "detect_accuracy/scenes.rs"]
 mod scenes;
 
+use scenes::demo_sigma_records;
 use scenes::{
     centre_rms, goal_centre_large, goal_centre_small, goal_recall_60, goal_recall_70, recall,
-    run_scene, scenes_for_seed, BadId, Exclusion, SceneKind, TargetRecord,
+    run_scene, scenes_for_seed, sigma_stats, BadId, Exclusion, SceneKind, SigmaRecord,
+    TargetRecord, SIGMA_RADIUS_BINS,
 };
 use std::time::Instant;
 
@@ -53,6 +65,7 @@ fn main() {
     let mut records: Vec<TargetRecord> = Vec::new();
     let mut wrong: Vec<BadId> = Vec::new();
     let mut on_distr: Vec<BadId> = Vec::new();
+    let mut sigmas: Vec<SigmaRecord> = Vec::new();
     let mut n_images = 0usize;
     let mut t_detect = 0.0;
     println!(
@@ -154,6 +167,7 @@ fn main() {
                 }
             }
             records.extend(recs);
+            sigmas.extend(scores.iter().flat_map(|s| s.sigma.iter().cloned()));
             wrong.extend(wr);
             on_distr.extend(od);
         }
@@ -234,4 +248,102 @@ fn main() {
         r_heavy.found,
         r_heavy.total
     );
+    let csv = std::env::var("DETACC_SIGMA_CSV").ok();
+    sigma_table("the benchmark's scenes", &sigmas, csv.as_deref());
+    let demo: usize = env_or("DETACC_DEMO", "0").parse().unwrap_or(0);
+    if demo > 0 {
+        let seed: u64 = env_or("DETACC_DEMO_SEED", "1").parse().unwrap_or(1);
+        let t = Instant::now();
+        let recs = demo_sigma_records(seed, 3000, 2000, demo);
+        let title = format!(
+            "the demo scene (seed {seed}, {demo} exposures, 3000x2000; {:.1} s)",
+            t.elapsed().as_secs_f64()
+        );
+        let path = csv.map(|p| format!("{p}.demo.csv"));
+        sigma_table(&title, &recs, path.as_deref());
+    }
+}
+
+/// Prints the σ-honesty table of `sigmas` and writes them to `csv` if given.
+fn sigma_table(title: &str, sigmas: &[SigmaRecord], csv: Option<&str>) {
+    if let Some(path) = csv {
+        let mut csv =
+            String::from("scene,kind,radius_px,angle_deg,blur_px,x,y,ex_px,ey_px,sigma_px\n");
+        for r in sigmas {
+            csv.push_str(&format!(
+                "{},{},{},{},{},{:.17e},{:.17e},{},{},{}\n",
+                r.kind.name(),
+                if r.coded { "coded" } else { "uncoded" },
+                r.radius_px,
+                r.angle_deg,
+                r.blur_sigma_px,
+                r.x,
+                r.y,
+                r.error_px.0,
+                r.error_px.1,
+                r.sigma_px
+            ));
+        }
+        if let Err(e) = std::fs::write(path, csv) {
+            eprintln!("cannot write {path}: {e}");
+        }
+    }
+    println!();
+    println!(
+        "σ honesty (sigma1), {title}: z = error / sigma_px per axis over every matched detection of a fully visible target (z RMS ≈ 1 when honest; groups of < 30 in brackets)"
+    );
+    println!();
+    println!("| kind | group | n | z RMS | median σ px | RMS error px (per axis) |");
+    println!("|---|---|---|---|---|---|");
+    let row = |kind: &str, group: String, sel: &dyn Fn(&SigmaRecord) -> bool| {
+        if let Some(s) = sigma_stats(sigmas, sel) {
+            let z = if s.n >= 30 {
+                format!("{:.2}", s.z_rms)
+            } else {
+                format!("({:.2})", s.z_rms)
+            };
+            println!(
+                "| {kind} | {group} | {} | {z} | {:.4} | {:.4} |",
+                s.n, s.median_sigma_px, s.rms_error_px
+            );
+        }
+    };
+    for (coded, kind) in [(true, "coded"), (false, "uncoded")] {
+        row(kind, "all".into(), &|r| r.coded == coded);
+        for (lo, hi) in SIGMA_RADIUS_BINS {
+            row(kind, format!("r {lo}–{hi} px"), &|r| {
+                r.coded == coded && r.radius_px >= lo && r.radius_px < hi
+            });
+        }
+        for (lo, hi) in [(0.0, 0.75), (0.75, 1.0), (1.0, 1.25), (1.25, 9.0)] {
+            row(kind, format!("blur σ {lo}–{hi} px"), &|r| {
+                r.coded == coded && r.blur_sigma_px >= lo && r.blur_sigma_px < hi
+            });
+        }
+        for (lo, hi) in [
+            (0.0, 30.0),
+            (30.0, 50.0),
+            (50.0, 60.0),
+            (60.0, 70.0),
+            (70.0, 90.0),
+        ] {
+            row(kind, format!("angle {lo}–{hi}°"), &|r| {
+                r.coded == coded && r.angle_deg >= lo && r.angle_deg < hi
+            });
+        }
+        for k in [
+            SceneKind::Recall,
+            SceneKind::Blurred,
+            SceneKind::LowContrast,
+            SceneKind::Motion,
+            SceneKind::HeavyBlur,
+            SceneKind::CentreLarge,
+            SceneKind::CentreSmall,
+            SceneKind::Demo,
+        ] {
+            row(kind, format!("scene {}", k.name()), &|r| {
+                r.coded == coded && r.kind == k
+            });
+        }
+    }
 }

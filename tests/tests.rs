@@ -34,6 +34,7 @@ mod project;
 mod projlabel;
 mod report;
 mod robustness;
+mod sigma1;
 mod sim;
 mod system;
 mod system4;

@@ -49,6 +49,8 @@ pub enum SceneKind {
     CentreLarge,
     /// Dots ≈ 3 px, PSF σ 0.8 px, noise 2 DN: the small-dot centre-accuracy goal.
     CentreSmall,
+    /// The `boresight demo` scene ([`demo_frames`]): σ honesty only.
+    Demo,
 }
 
 impl SceneKind {
@@ -62,6 +64,7 @@ impl SceneKind {
             SceneKind::HeavyBlur => "heavy-blur",
             SceneKind::CentreLarge => "centre-r5",
             SceneKind::CentreSmall => "centre-r3",
+            SceneKind::Demo => "demo",
         }
     }
 }
@@ -410,6 +413,202 @@ pub struct ImageScore {
     pub wrong: Vec<BadId>,
     /// Ids reported on distractors.
     pub on_distractors: Vec<BadId>,
+    /// Every detection (coded with the right id, or uncoded) matched to a fully visible cage
+    /// target of its kind: the σ-honesty records.
+    pub sigma: Vec<SigmaRecord>,
+}
+
+/// A detection matched to its truth target, for the σ-honesty table (sigma1): is the reported
+/// `sigma_px` the standard error of the centre?
+#[derive(Debug, Clone)]
+pub struct SigmaRecord {
+    /// The scene.
+    pub kind: SceneKind,
+    /// Coded target (else an uncoded dot).
+    pub coded: bool,
+    /// True dot radius, px.
+    pub radius_px: f64,
+    /// Viewing angle, degrees.
+    pub angle_deg: f64,
+    /// Effective blur σ of the scene, px.
+    pub blur_sigma_px: f64,
+    /// The detector's `sigma_px`.
+    pub sigma_px: f64,
+    /// Centre error (detection − truth), px.
+    pub error_px: (f64, f64),
+    /// Detected position, px.
+    pub x: f64,
+    /// See `x`.
+    pub y: f64,
+}
+
+impl SigmaRecord {
+    /// The normalised squared error |e|² / (2σ²) (mean 1 for an honest σ).
+    pub fn z2(&self) -> f64 {
+        (self.error_px.0.powi(2) + self.error_px.1.powi(2)) / (2.0 * self.sigma_px.powi(2))
+    }
+}
+
+/// σ-honesty statistics of a group of [`SigmaRecord`]s.
+#[derive(Debug, Clone, Copy)]
+pub struct SigmaStats {
+    /// Records in the group.
+    pub n: usize,
+    /// RMS of z = error / σ per axis, √(mean |e|²/(2σ²)) (≈ 1 when honest).
+    pub z_rms: f64,
+    /// Median reported σ, px.
+    pub median_sigma_px: f64,
+    /// RMS centre error per axis, √(mean |e|²/2), px.
+    pub rms_error_px: f64,
+}
+
+/// The σ-honesty statistics of the records that pass `select` (`None` if there are none).
+pub fn sigma_stats(
+    records: &[SigmaRecord],
+    select: impl Fn(&SigmaRecord) -> bool,
+) -> Option<SigmaStats> {
+    let g: Vec<&SigmaRecord> = records.iter().filter(|r| select(r)).collect();
+    if g.is_empty() {
+        return None;
+    }
+    let n = g.len();
+    let z_rms = (g.iter().map(|r| r.z2()).sum::<f64>() / n as f64).sqrt();
+    let rms_error_px = (g
+        .iter()
+        .map(|r| (r.error_px.0.powi(2) + r.error_px.1.powi(2)) / 2.0)
+        .sum::<f64>()
+        / n as f64)
+        .sqrt();
+    let mut s: Vec<f64> = g.iter().map(|r| r.sigma_px).collect();
+    s.sort_by(f64::total_cmp);
+    let median_sigma_px = if n % 2 == 1 {
+        s[n / 2]
+    } else {
+        0.5 * (s[n / 2 - 1] + s[n / 2])
+    };
+    Some(SigmaStats {
+        n,
+        z_rms,
+        median_sigma_px,
+        rms_error_px,
+    })
+}
+
+/// The radius bins of the σ-honesty table, px (lower bound inclusive, upper exclusive).
+pub const SIGMA_RADIUS_BINS: [(f64, f64); 6] = [
+    (2.0, 3.0),
+    (3.0, 4.0),
+    (4.0, 6.0),
+    (6.0, 10.0),
+    (10.0, 20.0),
+    (20.0, f64::INFINITY),
+];
+
+/// The scene of `boresight demo` / `boresight simulate terrestrial` (sigma1): the shipped cage
+/// as it is (coded and uncoded targets), the renderer's defaults, no hazards, the default
+/// camera at `width × height` (the demo's 3000 × 2000 unless smaller for speed), scenario seed
+/// `seed`; `images` exposures evenly spread over the 33. Detected with the options of
+/// `boresight calibrate` (the cage's family, library defaults otherwise), every coded (right
+/// id) and uncoded detection of a fully visible target matched to its truth.
+pub fn demo_sigma_records(seed: u64, width: u32, height: u32, images: usize) -> Vec<SigmaRecord> {
+    let mut c = ScenarioConfig::terrestrial(lens(width, height), width, height);
+    c.seed = seed;
+    c.max_images = Some(images);
+    let family = c
+        .cage
+        .targets
+        .iter()
+        .find_map(|t| match t.kind {
+            TargetKind::Coded(f) => Some(f),
+            _ => None,
+        })
+        .unwrap_or(FAMILY);
+    let blur = c.render.psf_sigma_px;
+    let s = build_scenario(c).unwrap_or_else(|e| panic!("scenario: {e}"));
+    let prints = scenario_prints(&s);
+    let opts = DetectOptions {
+        codebook: Some(CodeBook::from_family(family)),
+        ..DetectOptions::default()
+    };
+    let mut out = Vec::new();
+    for i in 0..s.exposures.len() {
+        let (Some(truth), Some(img)) =
+            (image_truth(&s, &prints, i), render_exposure(&s, &prints, i))
+        else {
+            continue;
+        };
+        let data: Vec<f32> = img.data.iter().map(|&v| f32::from(v)).collect();
+        let image = GrayImageF32::new(img.width as usize, img.height as usize, data)
+            .unwrap_or_else(|e| panic!("image: {e}"));
+        let res = detect_coded_targets(&image, &opts).unwrap_or_else(|e| panic!("detect: {e}"));
+        let frame = Frame {
+            image,
+            targets: truth.targets,
+            distractors: truth.distractors,
+        };
+        out.extend(match_sigma(SceneKind::Demo, blur, &frame, &res.targets));
+    }
+    out
+}
+
+/// Matches every coded (right id) and uncoded detection to the nearest fully visible cage
+/// target of its kind within `max(0.8 r, 2)` px (and nearer than any distractor).
+fn sigma_records(spec: &SceneSpec, frame: &Frame, dets: &[Detection]) -> Vec<SigmaRecord> {
+    match_sigma(spec.kind, spec.blur_sigma_px(), frame, dets)
+}
+
+/// [`sigma_records`] with the scene kind and blur σ (px) given.
+fn match_sigma(
+    kind: SceneKind,
+    blur_sigma_px: f64,
+    frame: &Frame,
+    dets: &[Detection],
+) -> Vec<SigmaRecord> {
+    let mut out = Vec::new();
+    for d in dets {
+        let coded = match d.kind {
+            DetectionKind::Coded => true,
+            DetectionKind::Uncoded => false,
+            _ => continue,
+        };
+        let near = |t: &TargetTruth| {
+            let dist = (t.x - d.x).hypot(t.y - d.y);
+            (dist <= (0.8 * t.radius_px).max(2.0)).then_some(dist)
+        };
+        let best_t = frame
+            .targets
+            .iter()
+            .filter_map(|t| near(t).map(|dd| (t, dd)))
+            .min_by(|a, b| a.1.total_cmp(&b.1));
+        let best_d = frame
+            .distractors
+            .iter()
+            .filter_map(near)
+            .min_by(f64::total_cmp);
+        let Some((t, dt)) = best_t else { continue };
+        if best_d.is_some_and(|x| x < dt) || t.cut_by_border || t.occluded {
+            continue;
+        }
+        let ok = if coded {
+            t.kind == "coded" && t.id == d.id
+        } else {
+            t.kind == "uncoded"
+        };
+        if ok {
+            out.push(SigmaRecord {
+                kind,
+                coded,
+                radius_px: t.radius_px,
+                angle_deg: t.viewing_angle_deg,
+                blur_sigma_px,
+                sigma_px: d.sigma_px,
+                error_px: (d.x - t.x, d.y - t.y),
+                x: d.x,
+                y: d.y,
+            });
+        }
+    }
+    out
 }
 
 /// Quiet zone radius (metashape: outer ring 3.5 + 1 dot radii) and the radius up to which the
@@ -445,7 +644,10 @@ pub fn score_frame(
 ) -> ImageScore {
     let dets = &result.targets;
     let (w, h) = (frame.image.width() as f64, frame.image.height() as f64);
-    let mut out = ImageScore::default();
+    let mut out = ImageScore {
+        sigma: sigma_records(spec, frame, dets),
+        ..ImageScore::default()
+    };
     let coded: Vec<&Detection> = dets
         .iter()
         .filter(|d| d.kind == DetectionKind::Coded)

@@ -11,6 +11,7 @@ use super::refine::{
     eccentricity_bound_px, eccentricity_worth_applying, refine_dot_intensity, IntensityFit,
     RefineWindow,
 };
+use super::sigma;
 
 use super::{
     DetectError, DetectOptions, Detection, DetectionKind, DetectionResult, Polarity, RejectReason,
@@ -1127,7 +1128,10 @@ fn process_candidate<P: Pixel>(
     } else {
         Polarity::WhiteOnBlack
     };
-    let sigma_dot = fit.rms * (2.0 / fit.n as f64).sqrt();
+    // σ of the ray-edge centre (`sigma`; a small dot gets here only if its refinement fails).
+    let sigma_dot =
+        sigma::edge_centre_sigma_px(fit.rms, fit.n, &fit.ellipse, radius <= SMALL_DOT_RADIUS_PX);
+    let max_dim = img.width().max(img.height()) as f64;
     let fit_quality =
         (1.0 - fit.rms / (opts.max_relative_edge_rms * e.semi_minor_px).max(0.12)).clamp(0.0, 1.0);
     let reject = |reason: RejectReason, reach: f64| {
@@ -1200,7 +1204,7 @@ fn process_candidate<P: Pixel>(
             Some(f) => (
                 f.ellipse,
                 orient(f.ellipse.conic(), (f.ellipse.cx, f.ellipse.cy)),
-                f.sigma_centre_px,
+                sigma::intensity_centre_sigma_px(f.sigma_centre_px),
             ),
             None => (e, dot_conic, sigma_dot),
         }
@@ -1261,7 +1265,8 @@ fn process_candidate<P: Pixel>(
                 kind: DetectionKind::Uncoded,
                 x: e.cx,
                 y: e.cy,
-                sigma_px: sigma_dot,
+                // No eccentricity correction on an uncoded dot: its bias is in the σ.
+                sigma_px: sigma::with_perspective_bias(sigma_dot, &e, max_dim),
                 radius_px: radius,
                 confidence: conf,
                 polarity: Some(polarity),
@@ -1442,6 +1447,7 @@ fn process_candidate<P: Pixel>(
     let mut x = e.cx;
     let mut y = e.cy;
     let mut sigma = sigma_dot;
+    let mut ecc_evaluated = false;
     if opts.eccentricity_correction {
         let sector = TAU / nbits as f64;
         let phase = TAU * (off as f64 + frac_off) / m as f64;
@@ -1466,6 +1472,7 @@ fn process_candidate<P: Pixel>(
             let sigma_corr = sigma_t / (k2 - 1.0);
             if n_out >= 12 {
                 if let Some((ux, uy)) = concentric_centre(&dot_conic, &oe.conic(), 1.0 / ro) {
+                    ecc_evaluated = true;
                     let shift = ((ux - e.cx).powi(2) + (uy - e.cy).powi(2)).sqrt();
                     // Apply when the correction is plausibly small and significant against its
                     // formal σ (which is pessimistic): > 5σ, or > 1.5σ when the arcs
@@ -1480,13 +1487,15 @@ fn process_candidate<P: Pixel>(
                     {
                         x = ux;
                         y = uy;
-                        // The dot centre enters with weight k²/(k²−1); the ring fit's own
-                        // contribution (weight 1/(k²−1), many pixels) is not included.
-                        sigma = k2 / (k2 - 1.0) * sigma_dot;
+                        sigma = sigma::corrected_centre_sigma_px(sigma_dot, k2, sigma_corr);
                     }
                 }
             }
         }
+    }
+    if !ecc_evaluated {
+        // The perspective bias was not measured (correction off, no usable ring fit).
+        sigma = sigma::with_perspective_bias(sigma, &e, max_dim);
     }
     let confidence = (min_margin.clamp(0.0, 1.0) * (0.5 + 0.5 * fit_quality)).clamp(0.0, 1.0);
     Some(Outcome::Accept(

@@ -61,9 +61,17 @@
 //!    removes the perspective (eccentricity) bias of the plain ellipse centre. The correction
 //!    is applied when it is significant and plausibly small; [`Detection::ellipse`] keeps the
 //!    plain dot ellipse.
-//! 5. `sigma_px` = RMS Sampson residual of the dot's ray edge points × √(2/n) (the standard
-//!    error of a circle centre from `n` evenly spread edge points), × k²/(k²−1) when the
-//!    eccentricity correction (ring radius k dot radii) was applied.
+//! 5. `sigma_px`: the standard error of each centre coordinate, px, biases included (`sigma`,
+//!    sigma1), the quadrature sum of (a) the fit's statistical error — for small dots (≤ 6 px)
+//!    the intensity-model refinement's covariance scaled by its residual variance, otherwise
+//!    the RMS Sampson residual of the ray edge points × √(2/n), n counting independent points
+//!    (at most one per perimeter pixel on a small dot whose refinement failed); (b) for the
+//!    intensity refinement a model floor of 0.005 px (pixel integration and grid phase that
+//!    the model does not represent); (c) where the eccentricity correction was not evaluated
+//!    (uncoded dots, no usable ring fit) the expected perspective bias of the ellipse centre,
+//!    r²·sin θ·cos θ / f over √2, f taken as the larger image dimension. (a) and (b) are
+//!    × k²/(k²−1) when the correction (ring radius k dot radii) was applied. Measured against
+//!    simulator truth by the accuracy benchmark's σ-honesty table (z = error/σ RMS ≈ 1).
 //!
 //! Chessboards: [`detect_chessboard`] (see [`chessboard`] for the corner order).
 //!
@@ -87,6 +95,7 @@ pub mod label;
 pub mod overlay;
 pub mod plain_ecc;
 mod refine;
+mod sigma;
 
 pub use self::chessboard::{
     chessboard_detections, corner_subpix, detect_chessboard, ChessboardError, ChessboardOptions,
