@@ -35,6 +35,7 @@ mod project;
 mod projlabel;
 mod report;
 mod robustness;
+mod sigma1;
 mod sim;
 mod system;
 mod system4;
