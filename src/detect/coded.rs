@@ -923,6 +923,16 @@ fn ring_levels(qm: &[f64], ts: &[(f64, f64)]) -> Option<(f64, f64)> {
     Some((dark.1, bright.1.max(1.0)))
 }
 
+/// The circular mean of the transitions `ts` (turns) in units of a sector of an `nf`-sector
+/// grid: the start of the phase in [`pinned_grid_residual_rms`] and [`grid_residual_rms`].
+fn circular_mean_phase(ts: &[(f64, f64)], nf: f64) -> f64 {
+    let (sx, sy) = ts.iter().fold((0.0, 0.0), |(sx, sy), &(t, _)| {
+        let (s, c) = (TAU * nf * t).sin_cos();
+        (sx + c, sy + s)
+    });
+    sy.atan2(sx) / TAU
+}
+
 /// How far (turns, RMS) the transitions `ts` lie from a grid of `n` equal sectors with the
 /// phase free and **no erosion** (every run as wide as printed): for transitions taken halfway
 /// between the ring's own levels ([`ring_levels`], [`ring_transitions_at`]), whose runs keep
@@ -940,11 +950,7 @@ fn pinned_grid_residual_rms(ts: &[(f64, f64)], n: usize) -> f64 {
     let nf = n as f64;
     let k = ts.len() as f64;
     let wrapped = |x: f64| (x + 0.5).rem_euclid(1.0) - 0.5;
-    let (sx, sy) = ts.iter().fold((0.0, 0.0), |(sx, sy), &(t, _)| {
-        let (s, c) = (TAU * nf * t).sin_cos();
-        (sx + c, sy + s)
-    });
-    let mut phase = sy.atan2(sx) / TAU;
+    let mut phase = circular_mean_phase(ts, nf);
     for _ in 0..4 {
         phase += ts
             .iter()
@@ -976,11 +982,7 @@ fn grid_residual_rms(ts: &[(f64, f64)], n: usize) -> f64 {
     let nf = n as f64;
     let k = ts.len() as f64;
     let wrapped = |x: f64| (x + 0.5).rem_euclid(1.0) - 0.5;
-    let (sx, sy) = ts.iter().fold((0.0, 0.0), |(sx, sy), &(t, _)| {
-        let (s, c) = (TAU * nf * t).sin_cos();
-        (sx + c, sy + s)
-    });
-    let mut phase = sy.atan2(sx) / TAU;
+    let mut phase = circular_mean_phase(ts, nf);
     let mut erosion = 0.0;
     let residual =
         |phase: f64, erosion: f64, (t, dir): (f64, f64)| wrapped(nf * t - phase - erosion * dir);
