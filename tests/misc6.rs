@@ -35,7 +35,7 @@ fn cli_default_detect_options() -> DetectOptions {
 }
 
 /// The uncoded dots of one output image: (x, y) in output order.
-fn uncoded_xy(img: &serde_json::Value) -> Vec<(f64, f64)> {
+pub(crate) fn uncoded_xy(img: &serde_json::Value) -> Vec<(f64, f64)> {
     img["targets"]
         .as_array()
         .expect("targets")

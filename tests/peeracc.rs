@@ -36,14 +36,7 @@ fn render_sheet(camera: &Camera, tilt: Matrix3<f64>, seed: u64, path: &Path) -> 
 
 /// The uncoded detections `(x, y)` of the first image of a detection output file.
 fn uncoded_xy(out: &Path) -> Vec<(f64, f64)> {
-    let v = read_json(out);
-    v["images"][0]["targets"]
-        .as_array()
-        .expect("targets")
-        .iter()
-        .filter(|t| t["kind"] == "uncoded")
-        .map(|t| (t["x"].as_f64().expect("x"), t["y"].as_f64().expect("y")))
-        .collect()
+    crate::misc6::uncoded_xy(&read_json(out)["images"][0])
 }
 
 /// Distance from each truth point to the nearest detection (within 2 px), `None` if missed.

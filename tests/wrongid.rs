@@ -521,36 +521,14 @@ fn targets_of_every_family_are_read_on_their_own_grid() {
 /// checks at work.
 #[test]
 fn other_family_rings_are_never_read() {
-    let mut wrong = Vec::new();
-    let mut by_reason = std::collections::BTreeMap::new();
-    let mut pairs = 0;
-    for print in Family::ALL {
-        for read in same_ring_families(print) {
-            pairs += 1;
-            for id in spread_ids(print, 16) {
-                let pattern =
-                    TargetPattern::coded(print, id, Polarity::BlackOnWhite, 1.0).expect("pattern");
-                if is_a_ring_of(&pattern, read) {
-                    // The same print is a valid ring of `read` (e.g. transitions only half a
-                    // turn apart): no detector can tell them apart.
-                    continue;
-                }
-                for view in views() {
-                    let img = render_pattern(&pattern, u64::from(id), view, Cover::None, 0.9);
-                    let res = detect_coded_targets(&img, &options_for(read)).expect("detect");
-                    let (ids, reasons) = at_target(&res, view);
-                    if !ids.is_empty() {
-                        wrong.push((print, id, read, view.tilt_rad, ids));
-                    }
-                    for r in reasons {
-                        *by_reason.entry(format!("{r:?}")).or_insert(0usize) += 1;
-                    }
-                }
-            }
-        }
-    }
-    eprintln!("{pairs} family pairs; rejections {by_reason:?}; read: {wrong:?}");
+    let pairs: usize = Family::ALL
+        .iter()
+        .map(|&f| same_ring_families(f).len())
+        .sum();
     assert_eq!(pairs, 14);
+    let setups: Vec<(View, f64)> = views().into_iter().map(|v| (v, 0.9)).collect();
+    let (cases, wrong, by_reason) = read_other_family_rings(&setups, 16, &[Polarity::BlackOnWhite]);
+    eprintln!("{pairs} family pairs, {cases} cases; rejections {by_reason:?}; read: {wrong:?}");
     assert!(
         wrong.is_empty(),
         "other-family rings read as ids: {wrong:?}"
@@ -589,14 +567,16 @@ fn view_at(r_px: f64, tilt_deg: f64) -> View {
     }
 }
 
-/// Renders 4 ids (spread over the numbers: the first, the last, two between) of every family in
-/// both polarities in each of `setups` (view, blur σ px), and reads each with the code book of
+/// Renders `ids_per_family` ids (spread over the numbers, the first and the last included) of
+/// every family in each of `polarities` and `setups` (view, blur σ px), and reads each with the code book of
 /// every other family with the same ring radii. Returns the number of cases, the ids read
 /// (print family, id, reading family, polarity, tilt, blur, ids) and the rejection counts by
 /// reason.
 #[allow(clippy::type_complexity)]
 fn read_other_family_rings(
     setups: &[(View, f64)],
+    ids_per_family: u32,
+    polarities: &[Polarity],
 ) -> (
     usize,
     Vec<(Family, u32, Family, Polarity, f64, f64, Vec<u32>)>,
@@ -607,8 +587,8 @@ fn read_other_family_rings(
     let mut cases = 0;
     for print in Family::ALL {
         for read in same_ring_families(print) {
-            for id in spread_ids(print, 4) {
-                for polarity in [Polarity::BlackOnWhite, Polarity::WhiteOnBlack] {
+            for id in spread_ids(print, ids_per_family) {
+                for &polarity in polarities {
                     let pattern = TargetPattern::coded(print, id, polarity, 1.0).expect("pattern");
                     if is_a_ring_of(&pattern, read) {
                         continue;
@@ -646,7 +626,11 @@ fn other_family_rings_are_never_read_in_either_polarity_under_blur() {
         (view_at(6.0, 0.0), 1.0),
         (view_at(6.5, 55.0), 0.5),
     ];
-    let (cases, wrong, by_reason) = read_other_family_rings(&setups);
+    let (cases, wrong, by_reason) = read_other_family_rings(
+        &setups,
+        4,
+        &[Polarity::BlackOnWhite, Polarity::WhiteOnBlack],
+    );
     eprintln!("{cases} cases; rejections {by_reason:?}; read: {wrong:?}");
     assert!(cases >= 300, "only {cases} cases");
     assert!(
@@ -670,7 +654,11 @@ fn other_family_rings_at_55_deg_or_heavy_blur_are_never_read() {
         (view_at(6.0, 0.0), 1.5),
         (view_at(6.5, 55.0), 1.5),
     ];
-    let (cases, wrong, by_reason) = read_other_family_rings(&setups);
+    let (cases, wrong, by_reason) = read_other_family_rings(
+        &setups,
+        4,
+        &[Polarity::BlackOnWhite, Polarity::WhiteOnBlack],
+    );
     eprintln!("{cases} cases; rejections {by_reason:?}; read: {wrong:?}");
     assert!(
         wrong.is_empty(),
