@@ -101,6 +101,41 @@ fn parse_det(line: &str) -> Vec<f64> {
         .collect()
 }
 
+/// Compiles the C program `src` to `exe` against `include/boresight.h` and the cdylib `lib`
+/// (strict C99, warnings are errors, `-rpath` to the library's folder); panics with cc's
+/// output when it fails.
+pub(crate) fn compile_c(src: &Path, exe: &Path, lib: &Path) {
+    let libdir = lib.parent().expect("lib dir");
+    let cc = Command::new("cc")
+        .args(["-std=c99", "-Wall", "-Wextra", "-Werror", "-O1", "-I"])
+        .arg(repo("include"))
+        .arg(src)
+        .arg("-o")
+        .arg(exe)
+        .arg(format!("-L{}", s(libdir)))
+        .arg("-lboresight")
+        .arg(format!("-Wl,-rpath,{}", s(libdir)))
+        .arg("-lm")
+        .output()
+        .expect("run cc");
+    assert!(
+        cc.status.success(),
+        "cc failed:\n{}",
+        String::from_utf8_lossy(&cc.stderr)
+    );
+}
+
+/// `rows` rows of `row_len` bytes from `src` copied into a buffer of row pitch `stride`
+/// (≥ `row_len`), the padding filled with `fill`: a frame as acquisition software hands it over.
+pub(crate) fn pad_rows(src: &[u8], row_len: usize, stride: usize, fill: u8) -> Vec<u8> {
+    let rows = src.len() / row_len;
+    let mut raw = vec![fill; stride * rows];
+    for (r, row) in src.chunks_exact(row_len).enumerate() {
+        raw[r * stride..r * stride + row_len].copy_from_slice(row);
+    }
+    raw
+}
+
 #[test]
 fn c_program_detects_projects_and_unprojects() {
     if !have_cc() {
@@ -131,10 +166,7 @@ fn c_program_detects_projects_and_unprojects() {
     let (w, h) = (gray8.width() as usize, gray8.height() as usize);
     // A padded stride, as acquisition buffers often have.
     let stride = w + 13;
-    let mut raw = vec![7u8; stride * h];
-    for (r, row) in gray8.as_raw().chunks_exact(w).enumerate() {
-        raw[r * stride..r * stride + w].copy_from_slice(row);
-    }
+    let raw = pad_rows(gray8.as_raw(), w, stride, 7);
     std::fs::write(d.join("image.raw"), &raw).expect("raw");
     let mut family = None;
     let mut truth_txt = String::new();
@@ -187,10 +219,7 @@ fn c_program_detects_projects_and_unprojects() {
     .to_luma8();
     let (cw, ch) = (chess.width() as usize, chess.height() as usize);
     let cstride = cw + 3;
-    let mut craw = vec![255u8; cstride * ch];
-    for (r, row) in chess.as_raw().chunks_exact(cw).enumerate() {
-        craw[r * cstride..r * cstride + cw].copy_from_slice(row);
-    }
+    let craw = pad_rows(chess.as_raw(), cw, cstride, 255);
     std::fs::write(d.join("chess.raw"), &craw).expect("chess.raw");
     let reference: Value = serde_json::from_str(
         &std::fs::read_to_string(repo("tests/data/opencv_calib/opencv_left_corners.json"))
@@ -214,24 +243,7 @@ fn c_program_detects_projects_and_unprojects() {
 
     // Compile and run the C program.
     let exe = d.join("test_capi");
-    let libdir = lib.parent().expect("lib dir");
-    let cc = Command::new("cc")
-        .args(["-std=c99", "-Wall", "-Wextra", "-Werror", "-O1", "-I"])
-        .arg(repo("include"))
-        .arg(repo("tests/c/test_capi.c"))
-        .arg("-o")
-        .arg(&exe)
-        .arg(format!("-L{}", s(libdir)))
-        .arg("-lboresight")
-        .arg(format!("-Wl,-rpath,{}", s(libdir)))
-        .arg("-lm")
-        .output()
-        .expect("run cc");
-    assert!(
-        cc.status.success(),
-        "cc failed:\n{}",
-        String::from_utf8_lossy(&cc.stderr)
-    );
+    compile_c(&repo("tests/c/test_capi.c"), &exe, &lib);
     let run = Command::new(&exe)
         .arg(d.join("image.raw"))
         .args([w.to_string(), h.to_string(), stride.to_string()])

@@ -6,7 +6,7 @@
 //! References: the library functions called directly on the same pixels (the CLI must add
 //! nothing and lose nothing), the simulator's dot sheet (`pmdots::render_dot_sheet`).
 
-use super::capi::{cdylib, have_cc};
+use super::capi::{cdylib, compile_c, have_cc, pad_rows};
 use super::cli_util::{path_str as s, run_boresight, run_detect};
 use super::detect_cli::detect_json;
 use super::pmdots::{render_dot_sheet, sheet_lens};
@@ -289,32 +289,13 @@ fn c_api_green_channel_recipe_equals_cli_channel_green() {
     });
     let png = d.join("colour.png");
     rgb.save(&png).expect("png");
-    let (wu, hu) = (w as usize, h as usize);
+    let wu = w as usize;
     let rgb_stride = 3 * wu + 5;
-    let mut raw = vec![0u8; rgb_stride * hu];
-    for (r, row) in rgb.as_raw().chunks_exact(3 * wu).enumerate() {
-        raw[r * rgb_stride..r * rgb_stride + 3 * wu].copy_from_slice(row);
-    }
+    let raw = pad_rows(rgb.as_raw(), 3 * wu, rgb_stride, 0);
     std::fs::write(d.join("frame.rgb"), &raw).expect("raw");
     std::fs::write(d.join("green.c"), GREEN_RECIPE_C).expect("c");
     let prog = d.join("green");
-    let libdir = lib.parent().expect("lib dir");
-    let cc = Command::new("cc")
-        .args(["-std=c99", "-Wall", "-Wextra", "-Werror", "-O1", "-I"])
-        .arg(repo.join("include"))
-        .arg(d.join("green.c"))
-        .arg("-o")
-        .arg(&prog)
-        .arg(format!("-L{}", s(libdir)))
-        .arg("-lboresight")
-        .arg(format!("-Wl,-rpath,{}", s(libdir)))
-        .output()
-        .expect("run cc");
-    assert!(
-        cc.status.success(),
-        "cc failed:\n{}",
-        String::from_utf8_lossy(&cc.stderr)
-    );
+    compile_c(&d.join("green.c"), &prog, &lib);
     let run = Command::new(&prog)
         .arg(d.join("frame.rgb"))
         .args([w.to_string(), h.to_string(), rgb_stride.to_string()])
