@@ -36,6 +36,7 @@ mod projlabel;
 mod report;
 mod robustness;
 mod sigma1;
+mod sigma2;
 mod sim;
 mod system;
 mod system4;

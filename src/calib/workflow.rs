@@ -257,10 +257,12 @@ impl Chessboard {
 /// Builds the calibration input from the chessboard corners of a detection output
 /// (`boresight detect --chessboard`): a detection of kind `chessboard` with id `k` observes
 /// corner `k` of `board` ([`Chessboard::object_points`]). Coded and uncoded detections and
-/// ids beyond the board are counted in [`InputStats`] and not used. A corner with
-/// `sigma_px = 0` (the detector's "no estimate") gets σ = 1 px, so that a board detected
-/// without per-corner σ is an unweighted least-squares problem, as OpenCV's
-/// `calibrateCamera`.
+/// ids beyond the board are counted in [`InputStats`] and not used. Each corner is weighted by
+/// its `sigma_px` (the standard error of the saddle-point refinement,
+/// [`crate::detect::chessboard::corner_subpix_with_sigma`]); a corner with `sigma_px = 0`
+/// ("no estimate": detection files written before sigma2, or positions from
+/// [`crate::detect::chessboard_detections`]) gets σ = 1 px, so that such a board is an
+/// unweighted least-squares problem, as OpenCV's `calibrateCamera`.
 ///
 /// # Errors
 /// As [`input_from_detections`].
@@ -337,7 +339,8 @@ fn match_detections(
                 stats.unknown_ids += 1;
                 continue;
             }
-            // A chessboard corner without a σ estimate (0): 1 px, equal weights.
+            // A chessboard corner without a σ estimate (0: older files, positions only): 1 px,
+            // equal weights.
             let sigma_px = if kind == DetectionKind::Chessboard && d.sigma_px == 0.0 {
                 1.0
             } else {

@@ -175,6 +175,7 @@ fn saddle_candidates(
 /// window.
 /// `img` may hold any sample type ([`GrayImage<P>`]: `u8`, `u16`, `f32`), read on the 8-bit
 /// scale, so an 8-bit image is never widened.
+/// [`corner_subpix_with_sigma`] also gives the standard error of q.
 #[must_use]
 pub fn corner_subpix<P: Pixel>(
     img: &GrayImage<P>,
@@ -183,6 +184,60 @@ pub fn corner_subpix<P: Pixel>(
     eps_px: f64,
     max_iter: usize,
 ) -> Option<(f64, f64)> {
+    corner_subpix_with_sigma(img, start, win, eps_px, max_iter).map(|c| (c.x, c.y))
+}
+
+/// A refined chessboard corner: position and standard error (sigma2).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ChessboardCorner {
+    /// Corner position, px, OpenCV convention (centre of the top-left pixel at (0, 0)).
+    pub x: f64,
+    /// See `x`.
+    pub y: f64,
+    /// Standard error of `x` and of `y` (per coordinate), px: see [`corner_subpix_with_sigma`].
+    pub sigma_px: f64,
+    /// Whether the subpixel refinement succeeded (else the corner is the integer saddle
+    /// point of the smoothed image and `sigma_px` is [`UNREFINED_CORNER_SIGMA_PX`]).
+    pub refined: bool,
+}
+
+/// Model floor of the refined corner, px per coordinate: the bias of the gradient-orthogonality
+/// criterion on noise-free corners that the noise propagation cannot show (pixel integration
+/// and the grid phase of the bilinear resampling, blur against the window, lens curvature
+/// across the window). Measured on noise-free supersampled 16-bit renderings (blur 0.5–1.5 px,
+/// viewing angles 0–60°, `tests/sigma2.rs` with seeds 1–3): RMS corner error 0.0205 px per
+/// axis (BENCHMARKS.md "σ honesty, chessboards and dot sizes (sigma2)").
+pub const CORNER_MODEL_FLOOR_PX: f64 = 0.02;
+
+/// σ of a corner whose subpixel refinement failed, px per coordinate: the saddle point is
+/// found on the pixel grid of the smoothed image, so its error is at least the rounding
+/// error (1/√12 px), taken as 0.5 px.
+pub const UNREFINED_CORNER_SIGMA_PX: f64 = 0.5;
+
+/// [`corner_subpix`] with the standard error of the result (sigma2).
+///
+/// The corner q solves F(q) = Σ m·gᵢ·(gᵢ·oᵢ) = 0 (oᵢ the integer offsets of the window's
+/// samples from q, gᵢ their gradients). Its covariance is the first-order propagation of the
+/// image noise through that equation: dq = A⁻¹·(∂F/∂I)·dI with A = Σ m·gᵢ·gᵢᵀ, where ∂F/∂I is
+/// taken exactly through the central differences and the bilinear resampling, so the
+/// correlation they give neighbouring samples is accounted for, and the pixel noise σₙ
+/// is estimated from the window itself: an X-junction is point-symmetric about its corner, so
+/// I(q + o) − I(q − o) (disjoint pixels for every o ≠ 0) is noise alone, of variance
+/// 2·σₙ²·Σw² (w the bilinear weights); σₙ² = median of the squared differences / 0.455 (the
+/// median of χ²₁), robust against the few asymmetric samples (a neighbouring board edge, a
+/// speck). σ per coordinate = √(trace(cov)/2), with [`CORNER_MODEL_FLOOR_PX`] added in
+/// quadrature. The noise is assumed independent between pixels (true of sensor noise; on
+/// JPEG or demosaiced images it is correlated and σ is then optimistic).
+///
+/// Returns `None` if the refinement leaves the window or the window leaves the image.
+#[must_use]
+pub fn corner_subpix_with_sigma<P: Pixel>(
+    img: &GrayImage<P>,
+    start: (f64, f64),
+    win: usize,
+    eps_px: f64,
+    max_iter: usize,
+) -> Option<ChessboardCorner> {
     let win_i = win as isize;
     let n = 2 * win + 1;
     let wf = win as f64;
@@ -197,7 +252,11 @@ pub fn corner_subpix<P: Pixel>(
     let m = n + 2;
     let mut sub = vec![0f64; m * m];
     let mut q = start;
+    // The normal matrix of the last iteration and where its window was sampled.
+    let (mut a, mut b, mut c) = (0.0, 0.0, 0.0);
+    let mut sampled_at = q;
     for _ in 0..max_iter {
+        sampled_at = q;
         for i in 0..m {
             for j in 0..m {
                 let x = q.0 + (j as isize - win_i - 1) as f64;
@@ -205,7 +264,8 @@ pub fn corner_subpix<P: Pixel>(
                 sub[i * m + j] = f64::from(img.sample(x, y)?);
             }
         }
-        let (mut a, mut b, mut c, mut bb1, mut bb2) = (0.0, 0.0, 0.0, 0.0, 0.0);
+        let (mut bb1, mut bb2) = (0.0, 0.0);
+        (a, b, c) = (0.0, 0.0, 0.0);
         for i in 0..n {
             let py = i as f64 - wf;
             for j in 0..n {
@@ -236,7 +296,126 @@ pub fn corner_subpix<P: Pixel>(
             break;
         }
     }
-    Some(q)
+    let sigma_px = corner_sigma_px(&sub, &mask, win, sampled_at, (a, b, c))?;
+    Some(ChessboardCorner {
+        x: q.0,
+        y: q.1,
+        sigma_px,
+        refined: true,
+    })
+}
+
+/// The standard error of the corner of [`corner_subpix_with_sigma`] from its last window
+/// `sub` ((2·win+3)² bilinear samples at `at` + integer offsets), the `mask` and the normal
+/// matrix (a, b, c) = Σ m·(gx², gx·gy, gy²).
+fn corner_sigma_px(
+    sub: &[f64],
+    mask: &[f64],
+    win: usize,
+    at: (f64, f64),
+    (a, b, c): (f64, f64, f64),
+) -> Option<f64> {
+    let n = 2 * win + 1;
+    let m = n + 2;
+    let wf = win as f64;
+    // ∂F/∂sub: F = Σ mask·g·(g·o); dF = Σ mask·[(g·o)·I + g·oᵀ]·dg, dg = central differences.
+    let mut dfd = vec![[0f64; 2]; m * m];
+    for i in 0..n {
+        let oy = i as f64 - wf;
+        for j in 0..n {
+            let ox = j as f64 - wf;
+            let k = (i + 1) * m + (j + 1);
+            let gx = sub[k + 1] - sub[k - 1];
+            let gy = sub[k + m] - sub[k - m];
+            let mm = mask[i * n + j];
+            let go = gx * ox + gy * oy;
+            // Columns of the 2 × 2 matrix: ∂F/∂gx and ∂F/∂gy.
+            let col_x = [mm * (go + gx * ox), mm * gy * ox];
+            let col_y = [mm * gx * oy, mm * (go + gy * oy)];
+            for t in 0..2 {
+                dfd[k + 1][t] += col_x[t];
+                dfd[k - 1][t] -= col_x[t];
+                dfd[k + m][t] += col_y[t];
+                dfd[k - m][t] -= col_y[t];
+            }
+        }
+    }
+    // Through the bilinear resampling (the same weights for every sample) to the pixels.
+    let fx = at.0 - at.0.floor();
+    let fy = at.1 - at.1.floor();
+    let w = [
+        (1.0 - fx) * (1.0 - fy),
+        fx * (1.0 - fy),
+        (1.0 - fx) * fy,
+        fx * fy,
+    ];
+    let sum_w2: f64 = w.iter().map(|v| v * v).sum();
+    let (mut s00, mut s01, mut s11) = (0.0, 0.0, 0.0);
+    for r in 0..=m {
+        for cc in 0..=m {
+            let mut f = [0f64; 2];
+            for (dr, dc, wv) in [(0, 0, w[0]), (0, 1, w[1]), (1, 0, w[2]), (1, 1, w[3])] {
+                // Pixel (r, cc) enters sample (r − dr, cc − dc) with weight wv.
+                if r >= dr && cc >= dc && r - dr < m && cc - dc < m {
+                    let d = dfd[(r - dr) * m + (cc - dc)];
+                    f[0] += wv * d[0];
+                    f[1] += wv * d[1];
+                }
+            }
+            s00 += f[0] * f[0];
+            s01 += f[0] * f[1];
+            s11 += f[1] * f[1];
+        }
+    }
+    // Pixel noise from the point symmetry of the X-junction.
+    let mut d2: Vec<f64> = Vec::with_capacity(m * m / 2);
+    let centre = m / 2;
+    for i in 0..m {
+        for j in 0..m {
+            let (di, dj) = (i as isize - centre as isize, j as isize - centre as isize);
+            // Each pair once: the half plane (di > 0) or (di = 0, dj > 0).
+            if di > 0 || (di == 0 && dj > 0) {
+                let (i2, j2) = (
+                    (centre as isize - di) as usize,
+                    (centre as isize - dj) as usize,
+                );
+                let d = sub[i * m + j] - sub[i2 * m + j2];
+                d2.push(d * d);
+            }
+        }
+    }
+    d2.sort_by(f64::total_cmp);
+    let med = if d2.is_empty() {
+        return None;
+    } else if d2.len() % 2 == 1 {
+        d2[d2.len() / 2]
+    } else {
+        0.5 * (d2[d2.len() / 2 - 1] + d2[d2.len() / 2])
+    };
+    let noise_var = med / 0.4549 / (2.0 * sum_w2);
+    // cov = σₙ²·A⁻¹·S·A⁻¹.
+    let det = a * c - b * b;
+    if !(det.abs() > 1e-12) {
+        return None;
+    }
+    let inv = [[c / det, -b / det], [-b / det, a / det]];
+    let s = [[s00, s01], [s01, s11]];
+    let mut cov = [[0f64; 2]; 2];
+    for (r, row) in cov.iter_mut().enumerate() {
+        for (cc, v) in row.iter_mut().enumerate() {
+            let mut acc = 0.0;
+            for k in 0..2 {
+                for l in 0..2 {
+                    acc += inv[r][k] * s[k][l] * inv[l][cc];
+                }
+            }
+            *v = noise_var * acc;
+        }
+    }
+    let sigma = (0.5 * (cov[0][0] + cov[1][1])).max(0.0).sqrt();
+    sigma
+        .is_finite()
+        .then(|| sigma.hypot(CORNER_MODEL_FLOOR_PX))
 }
 
 /// Grows a lattice from `seed`; returns grid coordinates → candidate index.
@@ -366,6 +545,7 @@ fn unique_window(
 /// the module documentation), refined to subpixel, px, OpenCV pixel convention.
 /// `img` may hold any sample type ([`GrayImage<P>`]: `u8`, `u16`, `f32`), read on the 8-bit
 /// scale, so an 8-bit image is never widened (the blurred copies of the search are `f32`).
+/// [`detect_chessboard_corners`] also gives every corner's standard error.
 ///
 /// # Errors
 /// [`ChessboardError::BadPattern`] for fewer than 2 corners in either direction.
@@ -373,6 +553,20 @@ pub fn detect_chessboard<P: Pixel>(
     img: &GrayImage<P>,
     options: &ChessboardOptions,
 ) -> Result<Option<Vec<(f64, f64)>>, ChessboardError> {
+    Ok(detect_chessboard_corners(img, options)?
+        .map(|cs| cs.into_iter().map(|c| (c.x, c.y)).collect()))
+}
+
+/// [`detect_chessboard`] with every corner's standard error ([`corner_subpix_with_sigma`];
+/// a corner whose refinement failed keeps its saddle point with
+/// [`UNREFINED_CORNER_SIGMA_PX`]). Same order, pixel convention and errors.
+///
+/// # Errors
+/// [`ChessboardError::BadPattern`] for fewer than 2 corners in either direction.
+pub fn detect_chessboard_corners<P: Pixel>(
+    img: &GrayImage<P>,
+    options: &ChessboardOptions,
+) -> Result<Option<Vec<ChessboardCorner>>, ChessboardError> {
     let (pw, ph) = (options.pattern_width, options.pattern_height);
     if pw < 2 || ph < 2 {
         return Err(ChessboardError::BadPattern {
@@ -436,14 +630,19 @@ pub fn detect_chessboard<P: Pixel>(
             };
             let mut out = Vec::with_capacity(ordered.len());
             for p in ordered {
-                let q = corner_subpix(
+                let q = corner_subpix_with_sigma(
                     img,
                     p,
                     options.subpix_half_window,
                     options.subpix_eps_px,
                     options.subpix_max_iter,
                 )
-                .unwrap_or(p);
+                .unwrap_or(ChessboardCorner {
+                    x: p.0,
+                    y: p.1,
+                    sigma_px: UNREFINED_CORNER_SIGMA_PX,
+                    refined: false,
+                });
                 out.push(q);
             }
             return Ok(Some(out));
@@ -539,21 +738,55 @@ fn order_like_opencv(
 
 /// The corners of [`detect_chessboard`] as [`Detection`](super::Detection)s for the detection
 /// output contract: `kind: chessboard`, `id` = row-major corner index (OpenCV's order),
-/// `sigma_px`, `radius_px` and `confidence` left at 0, 0 and 1 (no per-corner estimate yet).
+/// `sigma_px`, `radius_px` and `confidence` left at 0, 0 and 1 (positions only: no σ).
+/// [`chessboard_corner_detections`] gives the corners of [`detect_chessboard_corners`] with
+/// their σ; a `sigma_px` of 0 means "no estimate" to the calibration
+/// (`calib::workflow::input_from_chessboard_detections` then uses 1 px).
 #[must_use]
 pub fn chessboard_detections(corners: &[(f64, f64)]) -> Vec<super::Detection> {
-    corners
+    let cs: Vec<ChessboardCorner> = corners
         .iter()
-        .enumerate()
-        .map(|(i, &(x, y))| super::Detection {
-            id: Some(i as u32),
-            family: None,
-            kind: super::DetectionKind::Chessboard,
+        .map(|&(x, y)| ChessboardCorner {
             x,
             y,
             sigma_px: 0.0,
+            refined: true,
+        })
+        .collect();
+    let mut d = chessboard_corner_detections(&cs);
+    for t in &mut d {
+        t.confidence = 1.0;
+    }
+    d
+}
+
+/// Reference σ of [`chessboard_corner_detections`]' confidence, px: a corner of this σ has
+/// confidence ½.
+pub const CORNER_CONFIDENCE_SIGMA_PX: f64 = 0.1;
+
+/// The corners of [`detect_chessboard_corners`] as [`Detection`](super::Detection)s:
+/// `kind: chessboard`, `id` = row-major corner index (OpenCV's order), `sigma_px` the corner's
+/// standard error (px per coordinate), `radius_px` 0, `confidence` =
+/// 1 / (1 + (σ / [`CORNER_CONFIDENCE_SIGMA_PX`])²) for a refined corner (≈ 1 for a sharp,
+/// low-noise corner, ½ at σ = 0.1 px) and 0 for one whose subpixel refinement failed.
+#[must_use]
+pub fn chessboard_corner_detections(corners: &[ChessboardCorner]) -> Vec<super::Detection> {
+    corners
+        .iter()
+        .enumerate()
+        .map(|(i, c)| super::Detection {
+            id: Some(i as u32),
+            family: None,
+            kind: super::DetectionKind::Chessboard,
+            x: c.x,
+            y: c.y,
+            sigma_px: c.sigma_px,
             radius_px: 0.0,
-            confidence: 1.0,
+            confidence: if c.refined {
+                1.0 / (1.0 + (c.sigma_px / CORNER_CONFIDENCE_SIGMA_PX).powi(2))
+            } else {
+                0.0
+            },
             polarity: None,
             ellipse: None,
             code: None,

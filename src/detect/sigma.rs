@@ -7,12 +7,14 @@
 //! 1. the **statistical** error of the fit that gave the centre:
 //!    - the intensity-model refinement of small dots (`refine`): its covariance scaled by the
 //!      weighted residual variance (pixels are independent samples there), and
-//!    - the ray edge-point fit otherwise: RMS Sampson residual × √(2/n) (the standard error of a
-//!      circle centre from n evenly spread edge points), where n counts *independent* edge
-//!      points: on a dot that had to fall back to its rays (refinement failed, radius
-//!      ≤ 6 px), rays closer than a pixel apart share pixels
-//!      and interpolation correlates neighbours, so n is at most the number of edge pixels (the
-//!      ellipse's perimeter in px);
+//!    - the edge fits otherwise: RMS Sampson residual of the ray edge points × √(2/n) (the
+//!      standard error of a circle centre from n evenly spread edge points), where n counts
+//!      *independent* edge measurements: on a dot that had to fall back to its rays
+//!      (refinement failed, radius ≤ 6 px), rays closer than a pixel apart share pixels and
+//!      interpolation correlates neighbours, so n is at most the number of edge pixels (the
+//!      ellipse's perimeter in px); on larger dots the centre is the gradient (dual-conic)
+//!      refinement, which uses every pixel of a band about the edge: n = 3 per pixel of
+//!      perimeter (measured, sigma2; [`GRADIENT_SAMPLES_PER_PERIMETER_PX`]);
 //! 2. a **model floor** for the intensity refinement, [`INTENSITY_MODEL_FLOOR_PX`]: the model
 //!    (Gaussian blur of an ideal ellipse, first-order distance) is not the rendered or imaged
 //!    dot exactly (box integration of the pixel, the subpixel phase of the pixel grid), which
@@ -47,15 +49,34 @@ pub(crate) fn intensity_centre_sigma_px(formal_px: f64) -> f64 {
     formal_px.hypot(INTENSITY_MODEL_FLOOR_PX)
 }
 
-/// Standard error (px per coordinate) of the centre of the ray edge-point fit: `rms_px` the RMS
-/// Sampson residual of its `n` edge points on `e`. `small` (a small dot whose intensity
-/// refinement failed): at most one independent point per pixel of the perimeter.
+/// Independent gradient samples per pixel of perimeter in the gradient (dual-conic) refinement
+/// of a dot larger than the small-dot limit: its band (±2.5 px and more about the edge) holds
+/// about this many pixels of significant gradient across the edge under blur σ 0.5–1.5 px, each
+/// an independent measurement of the edge, where the ray fit has about one per pixel of
+/// perimeter. Measured (sigma2): on the tuning seeds 1, 3, 5, 7 the centre error of dots of
+/// 6–20 px at 0–30° (where the perspective term is small) was 1/1.45 of the ray fit's
+/// rms·√(2/n) with n = 1.5 rays per pixel of perimeter, i.e. n_eff ≈ 3.1 per pixel.
+pub(crate) const GRADIENT_SAMPLES_PER_PERIMETER_PX: f64 = 3.0;
+
+/// Standard error (px per coordinate) of a dot centre from the ray edge-point fit's residual:
+/// `rms_px` the RMS Sampson residual of its `n` edge points on `e`.
+/// - `small` (a small dot whose intensity refinement failed, so the ray fit is the centre): at
+///   most one independent point per pixel of the perimeter, rms·√(2/min(n, perimeter)).
+/// - otherwise the reported centre is the gradient (dual-conic) refinement of that ellipse,
+///   which measures the edge with every band pixel: rms·√(2/n_eff), n_eff =
+///   [`GRADIENT_SAMPLES_PER_PERIMETER_PX`] × perimeter (the ray count does not enter: rays
+///   closer than a pixel share pixels). Before sigma2 this was the ray fit's rms·√(2/n), which
+///   was pessimistic by ≈ 1.45 on large dots seen frontally (z RMS 0.69–0.73).
 #[must_use]
 pub(crate) fn edge_centre_sigma_px(rms_px: f64, n: usize, e: &Ellipse, small: bool) -> f64 {
     let perimeter_px =
         std::f64::consts::TAU * (0.5 * (e.semi_major_px.powi(2) + e.semi_minor_px.powi(2))).sqrt();
     let n = n as f64;
-    let n_eff = if small { n.min(perimeter_px) } else { n };
+    let n_eff = if small {
+        n.min(perimeter_px)
+    } else {
+        GRADIENT_SAMPLES_PER_PERIMETER_PX * perimeter_px
+    };
     rms_px * (2.0 / n_eff.max(1.0)).sqrt()
 }
 
@@ -106,8 +127,9 @@ mod tests {
         let s = edge_centre_sigma_px(0.05, 40, &e, true);
         let p = std::f64::consts::TAU * 3.0;
         assert!((s - 0.05 * (2.0 / p).sqrt()).abs() < 1e-12, "{s}");
+        // Not small: the gradient refinement's n_eff = 3 per pixel of perimeter, whatever n.
         let s = edge_centre_sigma_px(0.05, 40, &e, false);
-        assert!((s - 0.05 * (2.0f64 / 40.0).sqrt()).abs() < 1e-12, "{s}");
+        assert!((s - 0.05 * (2.0 / (3.0 * p)).sqrt()).abs() < 1e-12, "{s}");
         // Fewer rays than edge pixels: the rays count.
         let s = edge_centre_sigma_px(0.05, 10, &e, true);
         assert!((s - 0.05 * (2.0f64 / 10.0).sqrt()).abs() < 1e-12, "{s}");
