@@ -7,7 +7,10 @@
 //!   `detect_accuracy/scenes.rs`: the terrestrial cage with every hazard, dot radius
 //!   ≈ 5–10 px, Gaussian PSF σ 0.8 px, noise 2 DN, 8 bit) of each seed (comma-separated,
 //!   default `21,22`): two 2400 × 1600 exposures per seed, and one 6000 × 4000 (24 MP) exposure
-//!   of the first seed. Writes `DIR/<name>.png` and `DIR/<name>.truth.json` =
+//!   of the first seed (`big24mp_s<seed>_i0`), and one 6000 × 4000 frame of a denser target
+//!   field with ≈ 150 coded targets in view (`dense24mp_s<seed>_i0`, the issue's "24-megapixel
+//!   frame with ~150 coded targets": [`dense_cage`] seen from the scenario's station with the
+//!   most coded targets in view). Writes `DIR/<name>.png` and `DIR/<name>.truth.json` =
 //!   `{"width", "height", "seed", "psf_sigma_px", "noise_dn", "targets": [...],
 //!   "distractors": [...]}` with the simulator's `TargetTruth` records (projected centres in
 //!   the OpenCV pixel convention, centre of the top-left pixel at (0, 0)).
@@ -21,10 +24,18 @@
 #[path = "detect_accuracy/scenes.rs"]
 mod scenes;
 
+use boresight::cage::{Cage, CageTarget, TargetKind};
+use boresight::camera::{AnyLens, OpenCv};
 use boresight::detect::batch::load_gray;
+use boresight::detect::GrayImageF32;
 use boresight::detect::{CodeBook, DetectOptions};
+use boresight::sim::dataset::render_exposure;
+use boresight::sim::hazards::scenario_prints;
+use boresight::sim::render::RenderOptions;
+use boresight::sim::truth::image_truth;
+use boresight::sim::{build_scenario, Hazards, ScenarioConfig};
 use boresight::targets::Family;
-use scenes::{render_scene, scenes_for_seed, SceneKind, SceneSpec};
+use scenes::{render_scene, scene_cage, scenes_for_seed, Frame, SceneKind, SceneSpec, FAMILY};
 use std::path::Path;
 use std::time::Instant;
 
@@ -32,7 +43,15 @@ mod common;
 use common::{cpu_s, detect_any};
 
 fn write_scene(dir: &Path, name: &str, spec: &SceneSpec) -> anyhow::Result<usize> {
-    let frames = render_scene(spec);
+    write_frames(dir, name, spec, &render_scene(spec))
+}
+
+fn write_frames(
+    dir: &Path,
+    name: &str,
+    spec: &SceneSpec,
+    frames: &[Frame],
+) -> anyhow::Result<usize> {
     for (k, f) in frames.iter().enumerate() {
         let stem = format!("{name}_i{k}");
         let (w, h) = (f.image.width() as u32, f.image.height() as u32);
@@ -59,7 +78,11 @@ fn write_scene(dir: &Path, name: &str, spec: &SceneSpec) -> anyhow::Result<usize
             dir.join(format!("{stem}.truth.json")),
             serde_json::to_string(&truth)?,
         )?;
-        println!("wrote {stem}.png ({w}x{h}, {} targets)", f.targets.len());
+        let coded = f.targets.iter().filter(|t| t.kind == "coded").count();
+        println!(
+            "wrote {stem}.png ({w}x{h}, {} targets, {coded} coded)",
+            f.targets.len()
+        );
     }
     Ok(frames.len())
 }
@@ -77,10 +100,109 @@ fn write(dir: &Path, seeds: &[u64]) -> anyhow::Result<()> {
         for spec in scenes_for_seed(seed, 6000, 4000, 1, true) {
             if spec.kind == SceneKind::CentreLarge {
                 write_scene(dir, &format!("big24mp_s{seed}"), &spec)?;
+                let frame = render_dense(&spec)?;
+                write_frames(dir, &format!("dense24mp_s{seed}"), &spec, &[frame])?;
             }
         }
     }
     Ok(())
+}
+
+/// The scene's cage (`scene_cage`: turned, dots scaled, two thirds coded) with a second copy of
+/// every target shifted by 0.175 m along its print's x axis (half the back wall's grid step;
+/// the copies of the rods, posts and floor targets stand beside the originals), the copies
+/// coded (`metashape12` numbers after the cage's own, as long as the family has codes) or else
+/// uncoded (labels 2001…): 248 targets, 161 of them coded.
+fn dense_cage(spec: &SceneSpec) -> Cage {
+    let mut cage = scene_cage(spec);
+    let mut next = cage
+        .targets
+        .iter()
+        .filter(|t| t.kind != TargetKind::Uncoded)
+        .map(|t| t.label)
+        .max()
+        .unwrap_or(0)
+        + 1;
+    let mut plain = 2000;
+    let copies: Vec<CageTarget> = cage
+        .targets
+        .iter()
+        .map(|t| {
+            let (x, _) = t.print_axes();
+            let (label, kind) = if next <= FAMILY.count() {
+                next += 1;
+                (next - 1, TargetKind::Coded(FAMILY))
+            } else {
+                plain += 1;
+                (plain, TargetKind::Uncoded)
+            };
+            CageTarget {
+                label,
+                kind,
+                xyz_m: t.xyz_m + x * 0.175,
+                ..t.clone()
+            }
+        })
+        .collect();
+    cage.targets.extend(copies);
+    cage
+}
+
+/// The lens of `scenes.rs` (fx = 0.778 · width, radial and tangential distortion).
+fn lens(w: u32, h: u32) -> anyhow::Result<AnyLens> {
+    let s = f64::from(w) / 3000.0;
+    Ok(AnyLens::OpenCv(OpenCv::new(
+        2333.3 * s,
+        2333.3 * s,
+        (f64::from(w) - 1.0) / 2.0 + 3.2 * s,
+        (f64::from(h) - 1.0) / 2.0 - 2.1 * s,
+        vec![-0.08, 0.05, 1e-4, -5e-5, -0.01],
+    )?))
+}
+
+/// One exposure of [`dense_cage`] with the hazards and render options of `scenes.rs`'s
+/// `render_scene` for `spec` (a centre-accuracy scene: 16 × 16 edge subsamples, the given
+/// noise), taken from the one of the scenario's 33 stations that sees the most coded targets.
+fn render_dense(spec: &SceneSpec) -> anyhow::Result<Frame> {
+    let mut c =
+        ScenarioConfig::terrestrial(lens(spec.width, spec.height)?, spec.width, spec.height);
+    c.seed = spec.seed;
+    c.cage = dense_cage(spec);
+    c.hazards = Hazards {
+        occlusions: 12,
+        distractors: true,
+        border_cuts: true,
+        low_contrast: spec.low_contrast,
+        motion_blur_px: spec.motion_blur_px,
+        motion_direction_rad: (spec.seed % 7) as f64 * 0.45,
+    };
+    c.render = RenderOptions {
+        psf_sigma_px: spec.psf_sigma_px,
+        edge_subsamples: 16,
+        ..RenderOptions::default()
+    };
+    if let Some(dn) = spec.noise_dn {
+        let o = &c.render;
+        let gain = 255.0 / o.full_well_e;
+        let e_bg = o.full_well_e * o.exposure * o.background;
+        c.render.read_noise_e = ((dn / gain).powi(2) - e_bg).max(0.0).sqrt();
+    }
+    let s = build_scenario(c)?;
+    let prints = scenario_prints(&s);
+    let (i, truth) = (0..s.exposures.len())
+        .filter_map(|i| Some((i, image_truth(&s, &prints, i)?)))
+        .max_by_key(|(i, t)| {
+            let coded = t.targets.iter().filter(|t| t.kind == "coded").count();
+            (coded, std::cmp::Reverse(*i))
+        })
+        .ok_or_else(|| anyhow::anyhow!("no exposure"))?;
+    let img = render_exposure(&s, &prints, i).ok_or_else(|| anyhow::anyhow!("exposure {i}"))?;
+    let data: Vec<f32> = img.data.iter().map(|&v| f32::from(v)).collect();
+    Ok(Frame {
+        image: GrayImageF32::new(img.width as usize, img.height as usize, data)?,
+        targets: truth.targets,
+        distractors: truth.distractors,
+    })
 }
 
 fn median(mut v: Vec<f64>) -> f64 {
