@@ -50,16 +50,6 @@ const COARSE_RAYS: usize = 64;
 /// A candidate whose coarse ray fit has a robust edge RMS above this multiple of the final
 /// edge-RMS tolerance is dropped before the measured ray pass (see `process_candidate`).
 const COARSE_RMS_FACTOR: f64 = 4.0;
-/// The measured ray pass of an outline with at least `PROBE_MIN_RAYS` rays takes every
-/// `PROBE_STRIDE`-th ray first (the probe) and stops when the robust fit of the probe's
-/// points has an edge RMS above `PROBE_RMS_FACTOR` times the final edge-RMS tolerance (see
-/// `process_candidate`); otherwise it takes the other rays, and the points are the same, in
-/// the same order, as without the probe.
-const PROBE_MIN_RAYS: usize = 96;
-/// See [`PROBE_MIN_RAYS`].
-const PROBE_STRIDE: usize = 4;
-/// See [`PROBE_MIN_RAYS`].
-const PROBE_RMS_FACTOR: f64 = 2.5;
 /// An uncoded dot's ellipse is on its edge where the normalised image (0 dot, 1 background)
 /// along it is within this of 0.5 ...
 const EDGE_LEVEL_BAND: f64 = 0.3;
@@ -372,18 +362,11 @@ fn edge_along_ray<P: Pixel>(
     at(j, g, peak_offset(buf, j, g, sign, h))
 }
 
-/// The probe of [`ray_edges`]: called with the probe rays' edge points, `false` ends the search.
-type RayProbe<'a> = &'a dyn Fn(&[(f64, f64)]) -> bool;
-
 /// Edge points of an ellipse-shaped boundary: rays from `c` in the directions `A·(cos φ, sin φ)`
 /// for `n` evenly spaced parameters φ = 2π·i/n (directions by an exact-enough rotation
 /// recurrence instead of `n` sine/cosine calls), searching t·|A(cos φ, sin φ)| with t in
 /// [lo, hi]. `None` as soon as fewer than `min_frac · n` rays can still succeed (the caller
 /// would reject the candidate anyway), which ends the search early on non-dots.
-///
-/// With `probe` and `n ≥ PROBE_MIN_RAYS`, the rays i ≡ 0 (mod `PROBE_STRIDE`) are searched
-/// first and `probe` is called with their edge points: `false` ends the search (`None`). The
-/// directions and the returned points (in ray order) do not depend on the probe.
 #[allow(clippy::too_many_arguments)]
 fn ray_edges<P: Pixel>(
     img: &GrayImage<P>,
@@ -396,19 +379,29 @@ fn ray_edges<P: Pixel>(
     min_grad: f64,
     sampling: RaySampling,
     min_frac: f64,
-    probe: Option<RayProbe<'_>>,
 ) -> Option<Vec<(f64, f64)>> {
     let mut buf = Vec::with_capacity(64);
+    let mut pts = Vec::with_capacity(n);
     let (ds, dc) = (TAU / n as f64).sin_cos();
     let (mut s, mut co) = (0.0f64, 1.0f64);
     let need = min_frac * n as f64;
     let mut failed = 0usize;
-    // The edge point along direction (co, s), or `None`.
-    let mut ray = |co: f64, s: f64| -> Option<(f64, f64)> {
+    for i in 0..n {
+        if i > 0 {
+            // Rotate by 2π/n; renormalise every 16 steps against drift.
+            let (ns, nc) = (s * dc + co * ds, co * dc - s * ds);
+            s = ns;
+            co = nc;
+            if i % 16 == 0 {
+                let r = (s * s + co * co).sqrt();
+                s /= r;
+                co /= r;
+            }
+        }
         let dx = a[0][0] * co + a[0][1] * s;
         let dy = a[1][0] * co + a[1][1] * s;
         let len = (dx * dx + dy * dy).sqrt();
-        if len > 0.0 {
+        let found = if len > 0.0 {
             let u = (dx / len, dy / len);
             edge_along_ray(
                 img,
@@ -424,64 +417,18 @@ fn ray_edges<P: Pixel>(
             .map(|t| (c.0 + t * u.0, c.1 + t * u.1))
         } else {
             None
-        }
-    };
-    let mut dirs = Vec::with_capacity(n);
-    for i in 0..n {
-        if i > 0 {
-            // Rotate by 2π/n; renormalise every 16 steps against drift.
-            let (ns, nc) = (s * dc + co * ds, co * dc - s * ds);
-            s = ns;
-            co = nc;
-            if i % 16 == 0 {
-                let r = (s * s + co * co).sqrt();
-                s /= r;
-                co /= r;
-            }
-        }
-        dirs.push((co, s));
-    }
-    let probe = probe.filter(|_| n >= PROBE_MIN_RAYS);
-    let mut found: Vec<Option<(f64, f64)>> = vec![None; n];
-    let mut run = |i: usize, found: &mut [Option<(f64, f64)>], failed: &mut usize| -> bool {
-        let (co, s) = dirs[i];
-        found[i] = ray(co, s);
-        if found[i].is_none() {
-            *failed += 1;
-            if ((n - *failed) as f64) < need {
-                return false;
-            }
-        }
-        true
-    };
-    if let Some(probe) = probe {
-        for i in (0..n).step_by(PROBE_STRIDE) {
-            if !run(i, &mut found, &mut failed) {
-                return None;
-            }
-        }
-        let pts: Vec<(f64, f64)> = found
-            .iter()
-            .step_by(PROBE_STRIDE)
-            .flatten()
-            .copied()
-            .collect();
-        if !probe(&pts) {
-            return None;
-        }
-        for i in (0..n).filter(|i| i % PROBE_STRIDE != 0) {
-            if !run(i, &mut found, &mut failed) {
-                return None;
-            }
-        }
-    } else {
-        for i in 0..n {
-            if !run(i, &mut found, &mut failed) {
-                return None;
+        };
+        match found {
+            Some(p) => pts.push(p),
+            None => {
+                failed += 1;
+                if ((n - failed) as f64) < need {
+                    return None;
+                }
             }
         }
     }
-    Some(found.into_iter().flatten().collect())
+    Some(pts)
 }
 
 /// Robust ellipse fit: direct fit, then gradient-weighted refits with rejection of points by
@@ -1230,7 +1177,6 @@ fn process_candidate<P: Pixel>(
         min_grad,
         RaySampling::Bilinear,
         0.6,
-        None,
     )?;
     let fit1 = robust_fit(&pts)?;
     // The measured pass below narrows the search around this fit and repeats it at most once,
@@ -1246,18 +1192,6 @@ fn process_candidate<P: Pixel>(
     // Pass 2: rays from the fitted centre, narrow range, bicubic; repeated once (from the new
     // centre) only when the centre or an axis moved by more than a fifth of the search
     // half-width, i.e. when some edges may have been near the end of their search range.
-    // The probe of the measured pass (see `PROBE_MIN_RAYS`): a quarter of the rays whose robust
-    // fit is already far off an ellipse (more than `PROBE_RMS_FACTOR` times the tolerance the
-    // final fit must meet) is a carrier, an occluder or clutter, dropped before the other
-    // three quarters (the same `None` the edge-RMS test would give). A probe whose fit fails
-    // lets the pass go on.
-    let probe_ok = |pts: &[(f64, f64)]| -> bool {
-        robust_fit(pts).is_none_or(|f| {
-            f.rms
-                <= PROBE_RMS_FACTOR
-                    * (opts.max_relative_edge_rms * f.ellipse.semi_minor_px).max(0.12)
-        })
-    };
     let mut fit = fit1;
     for _ in 0..2 {
         let e = fit.ellipse;
@@ -1274,7 +1208,6 @@ fn process_candidate<P: Pixel>(
             min_grad,
             RaySampling::Bicubic,
             0.75,
-            Some(&probe_ok),
         )?;
         fit = robust_fit(&pts)?;
         if (fit.n as f64) < 0.7 * n as f64 {
