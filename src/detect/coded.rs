@@ -1132,12 +1132,19 @@ fn process_candidate<P: Pixel>(
     // Cheap contrast check before any edge work: the centre against 8 points just outside the
     // moment ellipse must differ by the minimum contrast, with the blob's polarity, at ≥ 6.
     {
+        // The 8 directions (1.7·cos t, 1.7·sin t), t = 2πk/8, computed once per process (the
+        // same values as per candidate; ~40,000 candidates of a 24-MP photo end here).
+        static DIRS: std::sync::OnceLock<[(f64, f64); 8]> = std::sync::OnceLock::new();
+        let dirs = DIRS.get_or_init(|| {
+            std::array::from_fn(|k| {
+                let t = TAU * k as f64 / 8.0;
+                (1.7 * t.cos(), 1.7 * t.sin())
+            })
+        });
         let a0 = e0.affine();
         let centre = f64::from(img.sample(e0.cx, e0.cy)?);
         let mut ok = 0;
-        for k in 0..8 {
-            let t = TAU * k as f64 / 8.0;
-            let (c, s) = (1.7 * t.cos(), 1.7 * t.sin());
+        for &(c, s) in dirs {
             let x = e0.cx + a0[0][0] * c + a0[0][1] * s;
             let y = e0.cy + a0[1][0] * c + a0[1][1] * s;
             if let Some(v) = img.sample(x, y) {
