@@ -617,7 +617,7 @@ fn read_other_family_rings(
 /// as metashape14 561, which the transition fit with a free erosion let through), frontal
 /// under blur σ 0.5 and 1.0 px and at 55° under 0.5 px: never an id. At least one rejection
 /// must come from the transition checks (they run last, so each was an id before them). At
-/// 55° under 1.0 px and under 1.5 px see the ignored
+/// 55° under 1.0 px and under 1.5 px see
 /// [`other_family_rings_at_55_deg_or_heavy_blur_are_never_read`].
 #[test]
 fn other_family_rings_are_never_read_in_either_polarity_under_blur() {
@@ -643,11 +643,12 @@ fn other_family_rings_are_never_read_in_either_polarity_under_blur() {
 }
 
 /// The same at 55° under blur σ 1.0 px and frontal and at 55° under 1.5 px, and the own
-/// family read at 45° under 1.5 px: the erosion estimate (the ring's own levels,
-/// `ring_levels` in `detect::coded`) is not exact when the blur is a large part of a narrow
-/// run and of the ring band, so the pinned residuals of the two grids come too close.
+/// family read at 45° under 1.5 px. The transition checks alone failed here (wrongid3: 3
+/// readings survived at 55°/1.0 px, 6 at 1.5 px, and aicon14 516 at 45°/1.5 px was rejected
+/// on its own grid): the mid-level crossing is not where the print's edge is when the blur is
+/// a large part of a narrow run and of the ring band. Passes with the blurred-profile model of
+/// each sector count (`detect::profile`, `RejectReason::AmbiguousSectorCount`).
 #[test]
-#[ignore = "fails (measured, wrongid3): at 55 deg and blur 1.0 px 3 other-family readings survive (metashape12 161 read as metashape14 561 white on black, metashape14 561 as metashape16 2001 in both polarities); at blur 1.5 px 6 (aicon14 1 and 516 as aicon12 1 and 147, metashape14 1 as metashape16 1, mostly at 55 deg); and aicon14 516 at 45 deg, blur 1.5 px, is rejected on its own grid (SectorCountMismatch: pinned residual 0.50 px on its own grid, 0.07 px on 12 sectors). Open work."]
 fn other_family_rings_at_55_deg_or_heavy_blur_are_never_read() {
     let setups = [
         (view_at(6.5, 55.0), 1.0),
@@ -675,11 +676,11 @@ fn other_family_rings_at_55_deg_or_heavy_blur_are_never_read() {
 /// Recall guard for the sector-count checks in harder cases: targets of every family (4 ids
 /// each, both polarities) read with their own family's code book, dot radius 6 px at 45° under
 /// blur σ 1.0 px and at 65° under 1.0 px, and small dots (r = 4 px) frontal under 1.0 px. None
-/// is rejected by the sector-count or transition checks (`SectorCountMismatch`,
-/// `OffGridTransition`); every frontal and 45° one is read. At 65° the vote itself leaves
+/// is rejected by the sector-count, transition or profile checks (`SectorCountMismatch`,
+/// `OffGridTransition`, `AmbiguousSectorCount`); every frontal and 45° one is read. At 65° the vote itself leaves
 /// some sectors undecided on the lowest ids (`AmbiguousSector`: measured metashape14 and
 /// metashape16 id 1, black on white), which is not what this guards. (At blur 1.5 see the
-/// ignored [`other_family_rings_at_55_deg_or_heavy_blur_are_never_read`]; r = 4 px at 55° is beyond
+/// [`other_family_rings_at_55_deg_or_heavy_blur_are_never_read`]; r = 4 px at 55° is beyond
 /// the vote: most rings are `AmbiguousSector` there.)
 #[test]
 fn own_family_targets_are_read_oblique_blurred_and_small() {
@@ -703,7 +704,9 @@ fn own_family_targets_are_read_oblique_blurred_and_small() {
                     if reasons.iter().any(|r| {
                         matches!(
                             r,
-                            RejectReason::SectorCountMismatch | RejectReason::OffGridTransition
+                            RejectReason::SectorCountMismatch
+                                | RejectReason::OffGridTransition
+                                | RejectReason::AmbiguousSectorCount
                         )
                     }) {
                         by_checks.push((family, id, polarity, view.tilt_rad, reasons.clone()));

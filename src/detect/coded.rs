@@ -7,6 +7,7 @@ use super::ellipse::{
     Ellipse,
 };
 use super::image::{GrayImage, Pixel};
+use super::profile;
 use super::refine::{
     eccentricity_bound_px, eccentricity_worth_applying, refine_dot_intensity, IntensityFit,
     RefineWindow,
@@ -38,6 +39,23 @@ const TRANSITION_TOL_TILT_PX: f64 = 0.6;
 const OTHER_GRID_FACTOR: f64 = 3.0;
 /// ... provided its own grid's RMS is at least this (px along the ring): below, both are noise.
 const OTHER_GRID_FLOOR_PX: f64 = 0.2;
+/// The blurred-profile comparison of the sector counts (`profile::compare_grids`) runs for
+/// readings with at most this many code transitions ...
+const PROFILE_MAX_TRANSITIONS: usize = 4;
+/// ... or a dot ellipse's semi-minor axis below this (px: the ring band is then ~1.25 times
+/// it, a few px, and the blur a large part of it) ...
+const PROFILE_SMALL_MINOR_PX: f64 = 3.5;
+/// ... or another sector count's pinned transition residual below this multiple of the own's.
+const PROFILE_CLOSE_SECOND: f64 = 2.0;
+/// Dots of a smaller mean radius (px) must have their own sector count explain the ring
+/// profile clearly better ([`profile::CLEAR_RATIO`]) than every other; larger ones only not
+/// worse. Below it (the lower end of issue 4's recall population) a ring's narrowest runs are
+/// ~2–4 px wide, comparable to the blur.
+const PROFILE_SMALL_RADIUS_PX: f64 = 4.0;
+/// The lowest bright level of the profile model (normalised, 1 = the gap's median): an empty
+/// sector is white between the white gap and quiet zone, so at least as bright as the gap,
+/// less noise.
+const PROFILE_BRIGHT_MIN: f64 = 0.97;
 /// Dots up to this mean radius (px) get the intensity-model refinement (`refine`): their ~20–40
 /// edge pixels are too few for the edge and gradient fits (centre RMS 0.08 px at r ≈ 3 px on
 /// the simulator, 0.02 px with the refinement). Larger dots keep the gradient fit, which is
@@ -1560,22 +1578,58 @@ fn process_candidate<P: Pixel>(
     // The same with the erosion pinned (transitions halfway between the ring's own levels, run
     // widths as printed): with it free, a ring of another family with one or two narrow gaps
     // fits this grid as well as its own.
+    let mut close_second = false;
     if let Some((lo, hi)) = ring_levels(&qm, &transitions) {
         let mid = ring_transitions_at(&qm, 0.5 * (lo + hi));
         let own_pinned = pinned_grid_residual_rms(&mid, nbits);
-        if own_pinned * px_per_turn > OTHER_GRID_FLOOR_PX {
-            let other_fits = crate::targets::Family::ALL
-                .iter()
-                .map(|f| f.bits() as usize)
-                .filter(|&n| n != nbits)
-                .any(|n| OTHER_GRID_FACTOR * pinned_grid_residual_rms(&mid, n) < own_pinned);
-            if other_fits {
-                return reject(RejectReason::SectorCountMismatch, radius * ro);
-            }
+        let best_other = crate::targets::Family::ALL
+            .iter()
+            .map(|f| f.bits() as usize)
+            .filter(|&n| n != nbits)
+            .map(|n| pinned_grid_residual_rms(&mid, n))
+            .fold(f64::INFINITY, f64::min);
+        if own_pinned * px_per_turn > OTHER_GRID_FLOOR_PX
+            && OTHER_GRID_FACTOR * best_other < own_pinned
+        {
+            return reject(RejectReason::SectorCountMismatch, radius * ro);
         }
+        close_second = best_other < PROFILE_CLOSE_SECOND * own_pinned;
     }
     if own_rms * px_per_turn > transition_tolerance_px(tilt, ecc_bound, ri, ro) {
         return reject(RejectReason::OffGridTransition, radius * ro);
+    }
+    // The blurred-profile model (`profile`), for the readings where the transition checks
+    // above are weakest: few transitions, a ring band of few px, or another grid close behind.
+    // The own grid must explain the ring's profile clearly better than every other family's
+    // sector count, else the ring could be another family's and is not read.
+    if transitions.len() <= PROFILE_MAX_TRANSITIONS
+        || e.semi_minor_px < PROFILE_SMALL_MINOR_PX
+        || close_second
+    {
+        let dot_blur = refine_dot_in_gap(img, &e, bg, fg, gap_units).map(|f| f.blur_px);
+        let frame = profile::RingFrame {
+            a,
+            rho: 0.5 * (ri + ro),
+        };
+        let limits = profile::ModelLimits::with_dot_blur(dot_blur, PROFILE_BRIGHT_MIN);
+        let others: Vec<usize> = crate::targets::Family::ALL
+            .iter()
+            .map(|f| f.bits() as usize)
+            .collect();
+        let verdict =
+            profile::compare_grids(&qm, nbits, &others, frame, limits, profile::NOISE_FLOOR);
+        // A dot of a few px: its ring's profile may fit several sector counts about equally
+        // (the blur a large part of its runs), so the own grid must be clearly better; a
+        // larger one: the model is sharp enough that no other grid may fit better.
+        let needed = if radius < PROFILE_SMALL_RADIUS_PX {
+            profile::CLEAR_RATIO
+        } else {
+            1.0
+        };
+        match verdict {
+            Some(v) if v.ratio >= needed => {}
+            _ => return reject(RejectReason::AmbiguousSectorCount, radius * ro),
+        }
     }
     // Eccentricity correction from the ring boundaries on the filled sectors.
     let mut x = e.cx;

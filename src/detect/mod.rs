@@ -94,6 +94,7 @@ mod image;
 pub mod label;
 pub mod overlay;
 pub mod plain_ecc;
+mod profile;
 mod refine;
 mod sigma;
 
@@ -409,6 +410,12 @@ pub enum RejectReason {
     /// hidden under an occluding edge or a white carrier, or a foreign shape in the ring,
     /// moves a transition off the grid while the sector means can still read as a valid code.
     OffGridTransition,
+    /// The ring's angular profile is not explained clearly better by this family's sector
+    /// count than by another family's: a blurred model of the printed runs (phase, levels and
+    /// blur fitted) leaves about as small a residual on another sector count, which happens
+    /// when the blur is a large part of the ring's narrow runs or of its band (small dots,
+    /// heavy blur, oblique views). The ring could be another family's: not read.
+    AmbiguousSectorCount,
     /// A ring was seen but no code book was given.
     NoCodeBook,
 }

@@ -110,6 +110,7 @@ fn short_reason(r: RejectReason) -> &'static str {
         RejectReason::PartialOcclusion => "occluded",
         RejectReason::SectorCountMismatch => "other family",
         RejectReason::OffGridTransition => "off grid",
+        RejectReason::AmbiguousSectorCount => "sector count?",
         RejectReason::NoCodeBook => "nocodebook",
     }
 }

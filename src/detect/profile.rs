@@ -1,0 +1,677 @@
+//! Blurred-profile model of a code ring (issue 4: zero ids on distractors, "reject, never
+//! guess").
+//!
+//! The angular profile of a ring read along the sampling circle (`qm` in `detect::coded`:
+//! normalised, 0 = dot colour, 1 = background, sample `i` at print angle 2π(i + ½)/m,
+//! counter-clockwise on the print) is modelled for a grid of `n` equal sectors as the printed
+//! run pattern (a code of `n` bits, the phase free) with fitted dark and bright levels,
+//! convolved with a Gaussian blur of fitted σ (px, across each sector edge in the image).
+//! Where the blur is a large part of a narrow run or of the ring band (small dots, heavy
+//! blur, oblique views), the half-level crossings of the profile are not where the print's
+//! edges are and transition-based grid fits can confuse sector counts; the model reproduces
+//! the blurred profile itself, so another family's ring read on this family's grid leaves a
+//! residual that the model of its own sector count does not.
+//!
+//! Geometry: the ring is sampled at `rho` dot radii on the ellipse-normalised circle, image
+//! point `c + rho·A·(cos φ, −sin φ)` (`A` maps the unit circle onto the dot ellipse, px,
+//! OpenCV pixel convention). A sector edge at print angle θ is the image line through the
+//! centre along `A·(cos θ, −sin θ)`; a sample at φ lies `rho·|det A|·sin(φ − θ)/|A·(cos θ,
+//! −sin θ)|` px from it, so the edge's blur σ px is σ·|A·u(θ)|/(rho·|det A|) in angle.
+
+use std::f64::consts::{PI, TAU};
+
+/// Phases per sector width tried before the local refinement.
+const PHASES_PER_SECTOR: usize = 24;
+/// Blur σ range searched (px across an edge): from nearly sharp to more than any scene the
+/// detector reads rings in (the vote fails well before).
+const BLUR_MIN_PX: f64 = 0.3;
+/// Upper end of the blur σ range, px.
+const BLUR_MAX_PX: f64 = 3.0;
+/// Refinement rounds (phase, blur, bit flips).
+const ROUNDS: usize = 3;
+/// The own grid explains a profile clearly better than another sector count when
+/// [`GridVerdict::ratio`] is at least this ...
+pub(super) const CLEAR_RATIO: f64 = 1.5;
+/// ... with this noise floor (normalised profile units, RMS): residuals below it cannot tell
+/// grids apart.
+pub(super) const NOISE_FLOOR: f64 = 0.01;
+/// Two fits are the same printed ring when their edges agree to this fraction of the narrower
+/// sector ([`same_ring`]); the narrowest real difference, a 12-sector gap against a 14-sector
+/// one, moves each edge by 0.083 of a 14-sector.
+const SAME_EDGE_SECTORS: f64 = 0.04;
+
+/// The sampling circle of a ring profile: the dot ellipse's affine map `a` (px per unit of
+/// the normalised frame, image y down) and the sampling radius `rho` (dot radii).
+#[derive(Debug, Clone, Copy)]
+pub(super) struct RingFrame {
+    /// Maps the unit circle onto the dot ellipse (px), as `Ellipse::affine`.
+    pub a: [[f64; 2]; 2],
+    /// Sampling radius in dot radii (the ring band's middle).
+    pub rho: f64,
+}
+
+impl RingFrame {
+    /// Image px per radian of print angle, measured across (perpendicular to) a sector edge
+    /// at print angle `theta`.
+    fn px_per_rad_across(&self, theta: f64) -> f64 {
+        let (s, c) = theta.sin_cos();
+        let (ux, uy) = (c, -s);
+        let x = self.a[0][0] * ux + self.a[0][1] * uy;
+        let y = self.a[1][0] * ux + self.a[1][1] * uy;
+        let det = (self.a[0][0] * self.a[1][1] - self.a[0][1] * self.a[1][0]).abs();
+        let len = x.hypot(y);
+        if len > 0.0 {
+            self.rho * det / len
+        } else {
+            0.0
+        }
+    }
+}
+
+/// The best blurred-profile model of a ring profile on a grid of `sectors` equal sectors.
+#[derive(Debug, Clone, PartialEq)]
+pub(super) struct GridFit {
+    /// Number of sectors of the grid.
+    pub sectors: usize,
+    /// Print angle (turns, in [0, 1)) where sector 0 starts.
+    pub phase_turns: f64,
+    /// Bit `s` set: sector `s` (counter-clockwise from the phase) is filled (dot colour).
+    pub code: u32,
+    /// Fitted Gaussian blur σ, px across the sector edges.
+    pub blur_px: f64,
+    /// Fitted level of a wide filled run (normalised profile units).
+    pub dark: f64,
+    /// Fitted level of a wide empty run.
+    pub bright: f64,
+    /// RMS residual of the profile samples (normalised units).
+    pub rms: f64,
+}
+
+impl GridFit {
+    /// The sector edges of the fit: (print angle in turns, +1 where a filled run starts).
+    #[must_use]
+    pub fn edges(&self) -> Vec<(f64, f64)> {
+        edges_of(self.code, self.sectors, self.phase_turns)
+            .into_iter()
+            .map(|(t, d)| (t / TAU, d))
+            .collect()
+    }
+}
+
+/// The standard normal distribution function (Abramowitz & Stegun 7.1.26 for erf, absolute
+/// error below 1.5·10⁻⁷).
+fn norm_cdf(z: f64) -> f64 {
+    let x = z.abs() / std::f64::consts::SQRT_2;
+    let t = 1.0 / (1.0 + 0.327_591_1 * x);
+    let poly = t
+        * (0.254_829_592
+            + t * (-0.284_496_736
+                + t * (1.421_413_741 + t * (-1.453_152_027 + t * 1.061_405_429))));
+    let erfc = poly * (-x * x).exp();
+    if z >= 0.0 {
+        1.0 - 0.5 * erfc
+    } else {
+        0.5 * erfc
+    }
+}
+
+/// The sector edges of `code` on `n` sectors starting at `phase_turns`: (print angle, rad;
+/// +1 where a filled run starts, −1 where it ends).
+fn edges_of(code: u32, n: usize, phase_turns: f64) -> Vec<(f64, f64)> {
+    let bit = |s: usize| code & (1 << (s % n)) != 0;
+    (0..n)
+        .filter(|&s| bit(s) != bit(s + n - 1))
+        .map(|s| {
+            let t = (phase_turns + s as f64 / n as f64).rem_euclid(1.0);
+            (TAU * t, if bit(s) { 1.0 } else { -1.0 })
+        })
+        .collect()
+}
+
+/// The model's filled fraction at the sample angles `phis` (rad) for the `edges` (rad,
+/// direction) blurred by `blur_px`: 1 inside a wide filled run, 0 inside a wide empty one, the
+/// Gaussian-blurred run pattern in between. Each edge contributes its blurred step minus a
+/// sawtooth, which makes its contribution periodic; the sum is the pattern up to a constant,
+/// removed with the sharp pattern's value in a filled run. Writes into `out`.
+fn filled_fraction(
+    phis: &[f64],
+    edges: &[(f64, f64)],
+    scales: &[f64],
+    blur_px: f64,
+    out: &mut Vec<f64>,
+) {
+    out.clear();
+    out.resize(phis.len(), 0.0);
+    let wrap = |x: f64| x - TAU * ((x + PI) / TAU).floor();
+    for (&(theta, dir), &scale) in edges.iter().zip(scales) {
+        let k = scale / blur_px.max(1e-6);
+        for (o, &phi) in out.iter_mut().zip(phis) {
+            let d = wrap(phi - theta);
+            let z = k * d;
+            let step = if z > 6.0 {
+                1.0
+            } else if z < -6.0 {
+                0.0
+            } else {
+                norm_cdf(z)
+            };
+            *o += dir * (step - (d + PI) / TAU);
+        }
+    }
+    // The constant: the sharp pattern's value just after a run start (inside a filled run).
+    if let Some(&(t0, _)) = edges.iter().find(|e| e.1 > 0.0) {
+        let probe = t0 + 1e-9;
+        let sharp: f64 = edges
+            .iter()
+            .map(|&(theta, dir)| {
+                let d = wrap(probe - theta);
+                dir * (if d >= 0.0 { 1.0 } else { 0.0 } - (d + PI) / TAU)
+            })
+            .sum();
+        let k = sharp - 1.0;
+        for o in out.iter_mut() {
+            *o -= k;
+        }
+    }
+}
+
+/// Least squares `qm ≈ bright + (dark − bright)·f` with `bright ≥ bright_min`: (dark,
+/// bright, residual sum of squares).
+fn fit_levels(qm: &[f64], f: &[f64], bright_min: f64) -> (f64, f64, f64) {
+    let n = qm.len() as f64;
+    let (sf, sq) = (f.iter().sum::<f64>(), qm.iter().sum::<f64>());
+    let sff: f64 = f.iter().map(|v| v * v).sum();
+    let sfq: f64 = f.iter().zip(qm).map(|(a, b)| a * b).sum();
+    let den = n * sff - sf * sf;
+    let (mut b, mut c) = if den.abs() > 1e-12 {
+        let c = (n * sfq - sf * sq) / den;
+        ((sq - c * sf) / n, c)
+    } else {
+        (sq / n, 0.0)
+    };
+    if b < bright_min {
+        // qm − bright_min ≈ c·f.
+        b = bright_min;
+        c = if sff > 0.0 { (sfq - b * sf) / sff } else { 0.0 };
+    }
+    let rss: f64 = f
+        .iter()
+        .zip(qm)
+        .map(|(&fv, &q)| (q - b - c * fv).powi(2))
+        .sum();
+    (b + c, b, rss)
+}
+
+/// Reusable buffers and the fixed inputs of one profile's fits.
+struct Fitter<'a> {
+    qm: &'a [f64],
+    frame: RingFrame,
+    bright_min: f64,
+    phis: Vec<f64>,
+    f: Vec<f64>,
+    scales: Vec<f64>,
+    evals: usize,
+}
+
+impl Fitter<'_> {
+    /// (dark, bright, rss) of `code` on `n` sectors at `phase_turns` under `blur_px`.
+    fn eval(&mut self, code: u32, n: usize, phase_turns: f64, blur_px: f64) -> (f64, f64, f64) {
+        self.evals += 1;
+        let edges = edges_of(code, n, phase_turns);
+        if edges.is_empty() {
+            return (f64::NAN, f64::NAN, f64::INFINITY);
+        }
+        self.scales.clear();
+        for &(t, _) in &edges {
+            self.scales.push(self.frame.px_per_rad_across(t));
+        }
+        let mut f = std::mem::take(&mut self.f);
+        filled_fraction(&self.phis, &edges, &self.scales, blur_px, &mut f);
+        let r = fit_levels(self.qm, &f, self.bright_min);
+        self.f = f;
+        r
+    }
+}
+
+/// Sector means of `qm` on `n` sectors from sample position `phase` (samples): the code with
+/// every sector whose mean is below `level` filled, and the sum of |mean − `level`| (how
+/// decided).
+fn code_at(qm: &[f64], n: usize, phase: f64, level: f64) -> (u32, f64) {
+    let m = qm.len() as i64;
+    let width = qm.len() as f64 / n as f64;
+    let mut code = 0u32;
+    let mut score = 0.0;
+    for s in 0..n {
+        let lo = (phase + s as f64 * width - 0.5).ceil() as i64;
+        let hi = (phase + (s + 1) as f64 * width - 0.5).ceil() as i64;
+        let sum: f64 = (lo..hi).map(|j| qm[j.rem_euclid(m) as usize]).sum();
+        let mean = sum / (hi - lo).max(1) as f64;
+        if mean < level {
+            code |= 1 << s;
+        }
+        score += (mean - level).abs();
+    }
+    (code, score)
+}
+
+/// Golden-section minimum of `g` on [lo, hi] (`iters` steps): (argument, value).
+fn golden(mut g: impl FnMut(f64) -> f64, lo: f64, hi: f64, iters: usize) -> (f64, f64) {
+    let r = 0.5 * (5f64.sqrt() - 1.0);
+    let (mut a, mut b) = (lo, hi);
+    let mut x1 = b - r * (b - a);
+    let mut x2 = a + r * (b - a);
+    let (mut f1, mut f2) = (g(x1), g(x2));
+    for _ in 0..iters {
+        if f1 <= f2 {
+            b = x2;
+            x2 = x1;
+            f2 = f1;
+            x1 = b - r * (b - a);
+            f1 = g(x1);
+        } else {
+            a = x1;
+            x1 = x2;
+            f1 = f2;
+            x2 = a + r * (b - a);
+            f2 = g(x2);
+        }
+    }
+    if f1 <= f2 {
+        (x1, f1)
+    } else {
+        (x2, f2)
+    }
+}
+
+/// What the model may assume about the ring: the blur σ range (px across an edge) and the
+/// lowest bright level (normalised; an empty sector lies between the white gap, which is 1 by
+/// the normalisation, and the white quiet zone, so it is at least about as bright as the gap).
+#[derive(Debug, Clone, Copy)]
+pub(super) struct ModelLimits {
+    /// (lowest, highest) blur σ, px.
+    pub blur_range_px: (f64, f64),
+    /// Lowest bright level.
+    pub bright_min: f64,
+}
+
+impl ModelLimits {
+    /// The limits when the dot's edge blur `dot_blur_px` (Gaussian σ, px, e.g. from the
+    /// dot's intensity fit) is known: the ring's edges have the same blur up to the sampling's
+    /// own smoothing and an anisotropic blur, so σ within [0.75, 1.33]× the dot's (within
+    /// [`BLUR_MIN_PX`], [`BLUR_MAX_PX`]); unknown or not finite: the whole range.
+    #[must_use]
+    pub fn with_dot_blur(dot_blur_px: Option<f64>, bright_min: f64) -> ModelLimits {
+        let full = (BLUR_MIN_PX, BLUR_MAX_PX);
+        let blur_range_px = match dot_blur_px {
+            Some(b) if b.is_finite() && b > 0.0 => {
+                let lo = (0.75 * b).clamp(BLUR_MIN_PX, BLUR_MAX_PX);
+                let hi = (1.33 * b).clamp(BLUR_MIN_PX, BLUR_MAX_PX);
+                if hi > lo * 1.01 {
+                    (lo, hi)
+                } else {
+                    full
+                }
+            }
+            _ => full,
+        };
+        ModelLimits {
+            blur_range_px,
+            bright_min,
+        }
+    }
+}
+
+/// The best blurred-profile model of the ring profile `qm` (see the module documentation) on
+/// a grid of `n` sectors: phase, code, blur σ (within `limits`) and the two levels (bright
+/// at least `limits.bright_min`). Started at the phase whose sector means are most decided (of
+/// `PHASES_PER_SECTOR` per sector), then `ROUNDS` rounds of a golden-section search of the
+/// phase (± half a sector), of the blur, and of single bit flips (kept when they lower the
+/// residual), so that a wrong grid gets its best pattern too. Returns the fit and the number
+/// of model evaluations; `None` if `n` is 0 or above 31, `qm` has fewer than 2 samples per
+/// sector, or no phase gives a pattern with both filled and empty sectors.
+pub(super) fn fit_grid(
+    qm: &[f64],
+    n: usize,
+    frame: RingFrame,
+    limits: ModelLimits,
+) -> Option<(GridFit, usize)> {
+    if n == 0 || n > 31 || qm.len() < 2 * n {
+        return None;
+    }
+    let m = qm.len();
+    let width = m as f64 / n as f64;
+    let full = (1u32 << n) - 1;
+    // Halfway between the profile's extremes: under heavy blur a one-sector run never
+    // reaches ½.
+    let (lo, hi) = qm
+        .iter()
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &v| {
+            (a.min(v), b.max(v))
+        });
+    let level = 0.5 * (lo + hi);
+    let (mut phase_s, mut code) = (0.0, 0u32);
+    let mut best_score = f64::NEG_INFINITY;
+    for t in 0..PHASES_PER_SECTOR {
+        let p = width * t as f64 / PHASES_PER_SECTOR as f64;
+        let (c, sc) = code_at(qm, n, p, level);
+        if c != 0 && c != full && sc > best_score {
+            best_score = sc;
+            phase_s = p;
+            code = c;
+        }
+    }
+    if code == 0 || code == full {
+        return None;
+    }
+    let mut fitter = Fitter {
+        qm,
+        frame,
+        bright_min: limits.bright_min,
+        phis: (0..m).map(|i| TAU * (i as f64 + 0.5) / m as f64).collect(),
+        f: Vec::with_capacity(m),
+        scales: Vec::new(),
+        evals: 0,
+    };
+    // Sample position p starts the grid at angle position p, i.e. print angle p/m turns.
+    let mut phase = phase_s / m as f64;
+    let (blur_lo, blur_hi) = limits.blur_range_px;
+    let mut blur = (blur_lo * blur_hi).sqrt();
+    let mut rss = fitter.eval(code, n, phase, blur).2;
+    let sector = 1.0 / n as f64;
+    for round in 0..ROUNDS {
+        let half = if round == 0 { 0.5 } else { 0.15 } * sector;
+        let (p, v) = golden(
+            |p| fitter.eval(code, n, p, blur).2,
+            phase - half,
+            phase + half,
+            if round == 0 { 14 } else { 9 },
+        );
+        if v < rss {
+            phase = p;
+            rss = v;
+        }
+        let (lb, v) = golden(
+            |lb| fitter.eval(code, n, phase, lb.exp()).2,
+            blur_lo.ln(),
+            blur_hi.ln(),
+            12,
+        );
+        if v < rss {
+            blur = lb.exp();
+            rss = v;
+        }
+        let mut flipped = false;
+        for s in 0..n {
+            let c = code ^ (1 << s);
+            if c == 0 || c == full {
+                continue;
+            }
+            let v = fitter.eval(c, n, phase, blur).2;
+            if v < rss {
+                code = c;
+                rss = v;
+                flipped = true;
+            }
+        }
+        if round > 0 && !flipped {
+            break;
+        }
+    }
+    let (dark, bright, rss) = fitter.eval(code, n, phase, blur);
+    let dof = (m as f64 - 4.0).max(1.0);
+    Some((
+        GridFit {
+            sectors: n,
+            phase_turns: phase.rem_euclid(1.0),
+            code,
+            blur_px: blur,
+            dark,
+            bright,
+            rms: (rss / dof).sqrt(),
+        },
+        fitter.evals,
+    ))
+}
+
+/// Whether two fits describe the same printed ring: as many edges, each edge of one within a
+/// `SAME_EDGE_SECTORS` of the narrower sector of an edge of the other with the same direction. A ring of
+/// one family that is also, exactly, a ring of another (transitions on boundaries common to
+/// both grids) cannot be told apart by any profile: it does not count as a competing grid.
+#[must_use]
+pub(super) fn same_ring(a: &GridFit, b: &GridFit) -> bool {
+    let (ea, eb) = (a.edges(), b.edges());
+    if ea.len() != eb.len() {
+        return false;
+    }
+    let tol = SAME_EDGE_SECTORS / a.sectors.max(b.sectors) as f64;
+    let dist = |x: f64, y: f64| {
+        let d = (x - y).rem_euclid(1.0);
+        d.min(1.0 - d)
+    };
+    ea.iter()
+        .all(|&(t, d)| eb.iter().any(|&(u, e)| e == d && dist(t, u) <= tol))
+}
+
+/// The verdict of the blurred-profile comparison of a ring read on `own` sectors.
+#[derive(Debug, Clone, PartialEq)]
+pub(super) struct GridVerdict {
+    /// The model on the own grid.
+    pub own: GridFit,
+    /// The best model on another sector count that is not the same printed ring (`None` if
+    /// every other grid fails or gives the same ring).
+    pub rival: Option<GridFit>,
+    /// (rival RMS² + floor²) / (own RMS² + floor²): how much better the own grid explains the
+    /// profile (infinite without a rival).
+    pub ratio: f64,
+    /// Model evaluations spent (cost).
+    pub evals: usize,
+}
+
+/// Fits the profile `qm` on the `own` sector count and on every other count of `others`
+/// (duplicates and `own` skipped) and compares the residuals with the noise floor `floor`
+/// (normalised units, RMS): see [`GridVerdict`]. `None` if the own grid cannot be fitted.
+pub(super) fn compare_grids(
+    qm: &[f64],
+    own: usize,
+    others: &[usize],
+    frame: RingFrame,
+    limits: ModelLimits,
+    floor: f64,
+) -> Option<GridVerdict> {
+    let (own_fit, mut evals) = fit_grid(qm, own, frame, limits)?;
+    let mut seen = vec![own];
+    let mut rival: Option<GridFit> = None;
+    for &n in others {
+        if seen.contains(&n) {
+            continue;
+        }
+        seen.push(n);
+        let Some((fit, e)) = fit_grid(qm, n, frame, limits) else {
+            continue;
+        };
+        evals += e;
+        if same_ring(&own_fit, &fit) {
+            continue;
+        }
+        if rival.as_ref().is_none_or(|r| fit.rms < r.rms) {
+            rival = Some(fit);
+        }
+    }
+    let f2 = floor * floor;
+    let ratio = rival.as_ref().map_or(f64::INFINITY, |r| {
+        (r.rms * r.rms + f2) / (own_fit.rms * own_fit.rms + f2)
+    });
+    Some(GridVerdict {
+        own: own_fit,
+        rival,
+        ratio,
+        evals,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::{
+        compare_grids, fit_grid, norm_cdf, ModelLimits, RingFrame, CLEAR_RATIO, NOISE_FLOOR,
+    };
+    use std::f64::consts::TAU;
+
+    /// A frontal frame: dot radius `r` px, sampling radius `rho` dot radii.
+    fn frontal(r: f64, rho: f64) -> RingFrame {
+        RingFrame {
+            a: [[r, 0.0], [0.0, r]],
+            rho,
+        }
+    }
+
+    /// The blurred profile of `code` on `n` sectors at `phase` turns, sampled at `m` points,
+    /// computed independently by numerical convolution along the circle (frontal frame, px per
+    /// radian `px_per_rad`), between levels `dark` and `bright`.
+    #[allow(clippy::too_many_arguments)]
+    fn reference_profile(
+        code: u32,
+        n: usize,
+        phase: f64,
+        m: usize,
+        blur_px: f64,
+        px_per_rad: f64,
+        dark: f64,
+        bright: f64,
+    ) -> Vec<f64> {
+        let filled = |turn: f64| {
+            let pos = ((turn - phase).rem_euclid(1.0) * n as f64).floor() as usize % n;
+            code & (1 << pos) != 0
+        };
+        let sig_turns = blur_px / px_per_rad / TAU;
+        (0..m)
+            .map(|i| {
+                let t = (i as f64 + 0.5) / m as f64;
+                let k = 4000;
+                let (mut acc, mut wsum) = (0.0, 0.0);
+                for j in 0..=k {
+                    let x = -6.0 + 12.0 * j as f64 / k as f64;
+                    let w = (-0.5 * x * x).exp();
+                    wsum += w;
+                    if filled(t + x * sig_turns) {
+                        acc += w;
+                    }
+                }
+                let f = acc / wsum;
+                bright + (dark - bright) * f
+            })
+            .collect()
+    }
+
+    /// No blur prior, no bright floor.
+    fn free() -> ModelLimits {
+        ModelLimits::with_dot_blur(None, f64::NEG_INFINITY)
+    }
+
+    /// The detector's limits: the dot blur known, empty sectors at least 0.97.
+    fn known(blur: f64) -> ModelLimits {
+        ModelLimits::with_dot_blur(Some(blur), 0.97)
+    }
+
+    #[test]
+    fn normal_cdf_matches_known_values() {
+        assert!((norm_cdf(0.0) - 0.5).abs() < 1e-7);
+        assert!((norm_cdf(1.0) - 0.841_344_746).abs() < 2e-7);
+        assert!((norm_cdf(-1.959_963_985) - 0.025).abs() < 2e-7);
+    }
+
+    /// A synthetic blurred profile of known grid, phase, levels and blur is recovered: the
+    /// code (up to the rotation the phase absorbs), the phase to 1/100 of a sector, the blur
+    /// to 10 %, the levels to 0.01, and a residual at the reference's discretisation level.
+    #[test]
+    fn blurred_profile_of_known_grid_is_recovered() {
+        let cases = [
+            (0b0000_1011_0110u32, 12usize, 0.013, 1.2, 3.0, 0.25, 0.95),
+            (0b1111_1110_1111, 12, 0.051, 0.8, 6.0, 0.05, 1.0),
+            (0b00_1110_0110_1001, 14, 0.030, 1.5, 2.5, 0.3, 1.02),
+            (0b0110_1100_0101_1001, 16, 0.002, 0.6, 8.0, 0.0, 1.0),
+        ];
+        for &(code, n, phase, blur, r, dark, bright) in &cases {
+            let rho = 2.875;
+            let m = 12 * 12;
+            let qm = reference_profile(code, n, phase, m, blur, rho * r, dark, bright);
+            let (fit, _) = fit_grid(&qm, n, frontal(r, rho), free()).expect("fit");
+            // Same edges in turns (the code may be rotated against `phase` by whole sectors).
+            let expected = super::edges_of(code, n, phase);
+            let got = fit.edges();
+            assert_eq!(got.len(), expected.len(), "{fit:?}");
+            for &(t, d) in &expected {
+                let t = t / TAU;
+                let ok = got.iter().any(|&(u, e)| {
+                    let dd = (u - t).rem_euclid(1.0);
+                    e == d && dd.min(1.0 - dd) < 0.01 / n as f64
+                });
+                assert!(ok, "edge {t} missing in {fit:?}");
+            }
+            assert!(
+                (fit.blur_px / blur - 1.0).abs() < 0.1,
+                "{fit:?} blur {blur}"
+            );
+            assert!((fit.dark - dark).abs() < 0.01, "{fit:?}");
+            assert!((fit.bright - bright).abs() < 0.01, "{fit:?}");
+            assert!(fit.rms < 0.003, "{fit:?}");
+        }
+    }
+
+    /// Another grid's profile is told apart: rings of 12, 14 and 16 sectors (one narrow gap,
+    /// few or many transitions) on dots of 4–6 px under blur σ 1.0–1.5 px with ±1 % noise are
+    /// explained clearly better (ratio ≥ `CLEAR_RATIO`) by their own sector count's model than by the
+    /// other's, and read on the other grid the ratio is below its inverse. On a dot of 2.5 px under blur
+    /// 1.2 px the one-gap 14-sector ring is not told apart from a 12-sector one (the blurred
+    /// dip of a 25.7° gap and that of a 30° gap with a little less blur and depth differ by
+    /// less than the noise): the ratio stays below `CLEAR_RATIO`, which is why the detector
+    /// rejects rather than reads when the own grid is not clearly better.
+    #[test]
+    fn profile_of_another_sector_count_is_told_apart() {
+        let cases = [
+            (0b11_1111_1011_1111u32, 14usize, 12usize, 1.2, 6.0),
+            (0b11_1111_1011_1111, 14, 16, 1.5, 6.0),
+            (0b1111_1101_1111, 12, 14, 1.0, 4.0),
+            (0b0000_1111_0011, 12, 14, 1.3, 5.0),
+            (0b0011_0111_0001_1011, 16, 14, 1.0, 4.0),
+        ];
+        let mut state = 0x9E37_79B9_7F4A_7C15u64;
+        let mut noisy = |code: u32, n: usize, blur: f64, r: f64| {
+            let rho = 2.875;
+            let mut qm = reference_profile(code, n, 0.021, 144, blur, rho * r, 0.3, 1.0);
+            for v in &mut qm {
+                state ^= state << 13;
+                state ^= state >> 7;
+                state ^= state << 17;
+                *v += 0.02 * ((state % 1001) as f64 / 1000.0 - 0.5);
+            }
+            qm
+        };
+        for &(code, n, other, blur, r) in &cases {
+            let qm = noisy(code, n, blur, r);
+            let v = compare_grids(
+                &qm,
+                n,
+                &[other],
+                frontal(r, 2.875),
+                known(blur),
+                NOISE_FLOOR,
+            )
+            .expect("fit");
+            assert!(v.ratio > CLEAR_RATIO, "own {n} vs {other}: {v:?}");
+            let w = compare_grids(
+                &qm,
+                other,
+                &[n],
+                frontal(r, 2.875),
+                known(blur),
+                NOISE_FLOOR,
+            )
+            .expect("fit");
+            assert!(w.ratio < 1.0 / CLEAR_RATIO, "read on {other}: {w:?}");
+        }
+        let qm = noisy(0b11_1111_1011_1111, 14, 1.2, 2.5);
+        let w =
+            compare_grids(&qm, 12, &[14], frontal(2.5, 2.875), free(), NOISE_FLOOR).expect("fit");
+        assert!(w.ratio < CLEAR_RATIO, "tiny dot read on 12: {w:?}");
+    }
+}
