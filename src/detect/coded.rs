@@ -47,11 +47,13 @@ const PROFILE_MAX_TRANSITIONS: usize = 4;
 const PROFILE_SMALL_MINOR_PX: f64 = 3.5;
 /// ... or another sector count's pinned transition residual below this multiple of the own's.
 const PROFILE_CLOSE_SECOND: f64 = 2.0;
-/// Dots of a smaller mean radius (px) must have their own sector count explain the ring
-/// profile clearly better ([`profile::CLEAR_RATIO`]) than every other; larger ones only not
-/// worse. Below it (the lower end of issue 4's recall population) a ring's narrowest runs are
-/// ~2–4 px wide, comparable to the blur.
-const PROFILE_SMALL_RADIUS_PX: f64 = 4.0;
+/// Only dots of a smaller mean radius (px) get the profile comparison, and must have their
+/// own sector count explain the ring profile clearly better ([`profile::CLEAR_RATIO`]) than
+/// every other: there a ring's narrowest runs are ~2–4 px wide, comparable to the blur. Kept
+/// below issue 4's recall population (r ≥ 4 px): applied to larger dots with "not worse" as
+/// the rule (wrongid4's first versions), it rejected own-family rings with one or two gaps at
+/// 65° (`wrongid::own_family_targets_are_read_oblique_blurred_and_small`).
+const PROFILE_SMALL_RADIUS_PX: f64 = 3.75;
 /// The lowest bright level of the profile model (normalised, 1 = the gap's median): an empty
 /// sector is white between the white gap and quiet zone, so at least as bright as the gap,
 /// less noise.
@@ -1602,9 +1604,10 @@ fn process_candidate<P: Pixel>(
     // above are weakest: few transitions, a ring band of few px, or another grid close behind.
     // The own grid must explain the ring's profile clearly better than every other family's
     // sector count, else the ring could be another family's and is not read.
-    if transitions.len() <= PROFILE_MAX_TRANSITIONS
-        || e.semi_minor_px < PROFILE_SMALL_MINOR_PX
-        || close_second
+    if radius < PROFILE_SMALL_RADIUS_PX
+        && (transitions.len() <= PROFILE_MAX_TRANSITIONS
+            || e.semi_minor_px < PROFILE_SMALL_MINOR_PX
+            || close_second)
     {
         let dot_blur = refine_dot_in_gap(img, &e, bg, fg, gap_units).map(|f| f.blur_px);
         let frame = profile::RingFrame {
@@ -1619,15 +1622,9 @@ fn process_candidate<P: Pixel>(
         let verdict =
             profile::compare_grids(&qm, nbits, &others, frame, limits, profile::NOISE_FLOOR);
         // A dot of a few px: its ring's profile may fit several sector counts about equally
-        // (the blur a large part of its runs), so the own grid must be clearly better; a
-        // larger one: the model is sharp enough that no other grid may fit better.
-        let needed = if radius < PROFILE_SMALL_RADIUS_PX {
-            profile::CLEAR_RATIO
-        } else {
-            1.0
-        };
+        // (the blur a large part of its runs), so the own grid must be clearly better.
         match verdict {
-            Some(v) if v.ratio >= needed => {}
+            Some(v) if v.ratio >= profile::CLEAR_RATIO => {}
             _ => return reject(RejectReason::AmbiguousSectorCount, radius * ro),
         }
     }
