@@ -25,15 +25,13 @@
 mod scenes;
 
 use boresight::cage::{Cage, CageTarget, TargetKind};
-use boresight::camera::{AnyLens, OpenCv};
 use boresight::detect::batch::load_gray;
 use boresight::detect::GrayImageF32;
 use boresight::detect::{CodeBook, DetectOptions};
+use boresight::sim::build_scenario;
 use boresight::sim::dataset::render_exposure;
 use boresight::sim::hazards::scenario_prints;
-use boresight::sim::render::RenderOptions;
 use boresight::sim::truth::image_truth;
-use boresight::sim::{build_scenario, Hazards, ScenarioConfig};
 use boresight::targets::Family;
 use scenes::{render_scene, scene_cage, scenes_for_seed, Frame, SceneKind, SceneSpec, FAMILY};
 use std::path::Path;
@@ -148,45 +146,13 @@ fn dense_cage(spec: &SceneSpec) -> Cage {
     cage
 }
 
-/// The lens of `scenes.rs` (fx = 0.778 · width, radial and tangential distortion).
-fn lens(w: u32, h: u32) -> anyhow::Result<AnyLens> {
-    let s = f64::from(w) / 3000.0;
-    Ok(AnyLens::OpenCv(OpenCv::new(
-        2333.3 * s,
-        2333.3 * s,
-        (f64::from(w) - 1.0) / 2.0 + 3.2 * s,
-        (f64::from(h) - 1.0) / 2.0 - 2.1 * s,
-        vec![-0.08, 0.05, 1e-4, -5e-5, -0.01],
-    )?))
-}
-
 /// One exposure of [`dense_cage`] with the hazards and render options of `scenes.rs`'s
-/// `render_scene` for `spec` (a centre-accuracy scene: 16 × 16 edge subsamples, the given
-/// noise), taken from the one of the scenario's 33 stations that sees the most coded targets.
+/// scenario for `spec` (`scene_config`: a centre-accuracy scene, 16 × 16 edge subsamples, the
+/// given noise), taken from the one of the scenario's 33 stations that sees the most coded targets.
 fn render_dense(spec: &SceneSpec) -> anyhow::Result<Frame> {
-    let mut c =
-        ScenarioConfig::terrestrial(lens(spec.width, spec.height)?, spec.width, spec.height);
-    c.seed = spec.seed;
+    let mut c = scenes::scene_config(spec);
     c.cage = dense_cage(spec);
-    c.hazards = Hazards {
-        occlusions: 12,
-        distractors: true,
-        border_cuts: true,
-        low_contrast: spec.low_contrast,
-        motion_blur_px: spec.motion_blur_px,
-        motion_direction_rad: (spec.seed % 7) as f64 * 0.45,
-    };
-    c.render = RenderOptions {
-        psf_sigma_px: spec.psf_sigma_px,
-        edge_subsamples: 16,
-        ..RenderOptions::default()
-    };
-    if let Some(dn) = spec.noise_dn {
-        let o = &c.render;
-        let gain = 255.0 / o.full_well_e;
-        let e_bg = o.full_well_e * o.exposure * o.background;
-        c.render.read_noise_e = ((dn / gain).powi(2) - e_bg).max(0.0).sqrt();
-    }
+    c.max_images = None;
     let s = build_scenario(c)?;
     let prints = scenario_prints(&s);
     let (i, truth) = (0..s.exposures.len())

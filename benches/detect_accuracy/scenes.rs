@@ -296,6 +296,28 @@ pub struct Frame {
 
 /// Renders the exposures of a scene.
 pub fn render_scene(spec: &SceneSpec) -> Vec<Frame> {
+    let s = build_scenario(scene_config(spec)).unwrap_or_else(|e| panic!("scenario: {e}"));
+    let prints = scenario_prints(&s);
+    (0..s.exposures.len())
+        .filter_map(|i| {
+            let truth = image_truth(&s, &prints, i)?;
+            let img = render_exposure(&s, &prints, i)?;
+            let data: Vec<f32> = img.data.iter().map(|&v| f32::from(v)).collect();
+            let image = GrayImageF32::new(img.width as usize, img.height as usize, data)
+                .unwrap_or_else(|e| panic!("image: {e}"));
+            Some(Frame {
+                image,
+                targets: truth.targets,
+                distractors: truth.distractors,
+            })
+        })
+        .collect()
+}
+
+/// The scenario of `spec`: the terrestrial cage of [`scene_cage`], every hazard, the render
+/// options (PSF, edge subsamples, read noise for the spec's noise in DN) and `spec.images`
+/// exposures. Callers may change the cage or the exposure count before building it.
+pub fn scene_config(spec: &SceneSpec) -> ScenarioConfig<AnyLens> {
     let mut c = ScenarioConfig::terrestrial(lens(spec.width, spec.height), spec.width, spec.height);
     c.seed = spec.seed;
     c.max_images = Some(spec.images);
@@ -329,22 +351,7 @@ pub fn render_scene(spec: &SceneSpec) -> Vec<Frame> {
         let e_bg = o.full_well_e * o.exposure * bg;
         c.render.read_noise_e = ((dn / gain).powi(2) - e_bg).max(0.0).sqrt();
     }
-    let s = build_scenario(c).unwrap_or_else(|e| panic!("scenario: {e}"));
-    let prints = scenario_prints(&s);
-    (0..s.exposures.len())
-        .filter_map(|i| {
-            let truth = image_truth(&s, &prints, i)?;
-            let img = render_exposure(&s, &prints, i)?;
-            let data: Vec<f32> = img.data.iter().map(|&v| f32::from(v)).collect();
-            let image = GrayImageF32::new(img.width as usize, img.height as usize, data)
-                .unwrap_or_else(|e| panic!("image: {e}"));
-            Some(Frame {
-                image,
-                targets: truth.targets,
-                distractors: truth.distractors,
-            })
-        })
-        .collect()
+    c
 }
 
 /// Why a truth target is outside the recall population.
