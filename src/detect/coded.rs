@@ -1340,7 +1340,9 @@ fn process_candidate<P: Pixel>(
     // fit stays when it fails. The ring is read with the ellipse above (`c`, `a`), so the
     // refinement runs only once the candidate is an uncoded dot, or a coded one whose ring has
     // been read cleanly (the costliest step of a small dot is not spent on rejected rings).
-    let refine_small = || -> (Ellipse, [f64; 6], f64) {
+    // Also returns the refinement's blur σ, px (None when it did not run or failed), which
+    // the blurred-profile check of the ring reuses.
+    let refine_small = || -> (Ellipse, [f64; 6], f64, Option<f64>) {
         let refined = (radius <= SMALL_DOT_RADIUS_PX)
             .then(|| refine_dot_in_gap(img, &e, bg, fg, gap_units))
             .flatten();
@@ -1349,8 +1351,9 @@ fn process_candidate<P: Pixel>(
                 f.ellipse,
                 orient(f.ellipse.conic(), (f.ellipse.cx, f.ellipse.cy)),
                 sigma::intensity_centre_sigma_px(f.sigma_centre_px),
+                Some(f.blur_px),
             ),
-            None => (e, dot_conic, sigma_dot),
+            None => (e, dot_conic, sigma_dot, None),
         }
     };
 
@@ -1377,7 +1380,7 @@ fn process_candidate<P: Pixel>(
         inside as f64 >= EDGE_LEVEL_FRACTION * 64.0
     };
     let uncoded = |conf: f64| {
-        let (e, _, sigma_dot) = refine_small();
+        let (e, _, sigma_dot, _) = refine_small();
         let (e, radius) = if on_edge(&e) {
             (e, radius)
         } else {
@@ -1536,7 +1539,7 @@ fn process_candidate<P: Pixel>(
     if ambiguous {
         return reject(RejectReason::AmbiguousSector, radius * ro);
     }
-    let (e, dot_conic, sigma_dot) = refine_small();
+    let (e, dot_conic, sigma_dot, dot_blur) = refine_small();
     // Every filled sector must be a printed one (radial extent), else the ring is partly
     // hidden or overlaid and could read as another valid code.
     let mismatch = ring_sector_mismatch(
@@ -1616,7 +1619,6 @@ fn process_candidate<P: Pixel>(
             || e.semi_minor_px < PROFILE_SMALL_MINOR_PX
             || close_second)
     {
-        let dot_blur = refine_dot_in_gap(img, &e, bg, fg, gap_units).map(|f| f.blur_px);
         let frame = profile::RingFrame {
             a,
             rho: 0.5 * (ri + ro),
