@@ -43,6 +43,7 @@ mod system4;
 mod system_cli;
 mod targets;
 mod wrongid;
+mod wrongid5;
 mod xcheck_calib;
 mod xcheck_data;
 mod xcheck_e2e;

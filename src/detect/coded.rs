@@ -14,6 +14,7 @@ use super::refine::{
 };
 use super::sigma;
 
+use super::ring_check::{self, Neighbour, UNCODED_CARRIER_RADII};
 use super::{
     DetectError, DetectOptions, Detection, DetectionKind, DetectionResult, Polarity, RejectReason,
     Rejected,
@@ -116,7 +117,15 @@ pub fn detect_coded_targets<P: Pixel>(
         })
         .filter_map(|b| process_candidate(img, b, options))
         .collect();
-    let mut result = reject_overlapping_rings(merge(outcomes, options), options);
+    // Rings under a neighbour's possible carrier are tested while the plain dots are still
+    // in the list (they can be the neighbour), then dropped if not wanted.
+    let (merged, rejected_dots) = merge(outcomes);
+    let merged =
+        ring_check::reject_rings_under_neighbour_carriers(img, merged, &rejected_dots, options);
+    let mut result = reject_overlapping_rings(merged, options);
+    if !options.report_uncoded {
+        result.targets.retain(|d| d.kind != DetectionKind::Uncoded);
+    }
     if let Some(lens) = &options.plain_dot_lens {
         let _ = super::plain_ecc::correct_plain_dot_eccentricity(
             &mut result.targets,
@@ -129,17 +138,25 @@ pub fn detect_coded_targets<P: Pixel>(
 
 enum Outcome {
     Accept(Detection, f64),
-    Reject(Rejected, f64),
+    /// A rejection, its reach, and the candidate's dot (every rejection made after the dot
+    /// fit) as a neighbour that may hide part of another ring ([`Neighbour`]).
+    Reject(Rejected, f64, Option<Neighbour>),
 }
 
 /// Suppresses duplicates: a coded target owns everything within its outer ring radius.
-fn merge(outcomes: Vec<Outcome>, options: &DetectOptions) -> DetectionResult {
+/// Plain dots are kept (the caller drops them unless `report_uncoded`). Also returns the dots
+/// of the rejected candidates that had one (neighbours for [`ring_check`]).
+fn merge(outcomes: Vec<Outcome>) -> (DetectionResult, Vec<Neighbour>) {
+    let mut neighbours: Vec<Neighbour> = Vec::new();
     let mut acc: Vec<(Detection, f64)> = Vec::new();
     let mut rej: Vec<(Rejected, f64)> = Vec::new();
     for o in outcomes {
         match o {
             Outcome::Accept(d, r) => acc.push((d, r)),
-            Outcome::Reject(r, rad) => rej.push((r, rad)),
+            Outcome::Reject(r, rad, n) => {
+                neighbours.extend(n);
+                rej.push((r, rad));
+            }
         }
     }
     // Coded first, then by confidence.
@@ -175,12 +192,9 @@ fn merge(outcomes: Vec<Outcome>, options: &DetectOptions) -> DetectionResult {
         }
     }
     let mut targets: Vec<Detection> = kept.into_iter().map(|(d, _)| d).collect();
-    if !options.report_uncoded {
-        targets.retain(|d| d.kind != DetectionKind::Uncoded);
-    }
     targets.sort_by(|a, b| a.y.total_cmp(&b.y).then(a.x.total_cmp(&b.x)));
     rejected.sort_by(|a, b| a.y.total_cmp(&b.y).then(a.x.total_cmp(&b.x)));
-    DetectionResult { targets, rejected }
+    (DetectionResult { targets, rejected }, neighbours)
 }
 
 /// Rejects both of two coded targets whose code rings overlap: `ρ < ro·(1 + r_B/r_A)` with
@@ -1286,6 +1300,11 @@ fn process_candidate<P: Pixel>(
                 reason,
             },
             reach,
+            Some(Neighbour {
+                ellipse: e,
+                polarity: Some(polarity),
+                carrier_radii: UNCODED_CARRIER_RADII,
+            }),
         ))
     };
     // Dot and background intensities.

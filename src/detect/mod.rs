@@ -96,6 +96,7 @@ pub mod overlay;
 pub mod plain_ecc;
 mod profile;
 mod refine;
+mod ring_check;
 mod sigma;
 
 pub use self::chessboard::{

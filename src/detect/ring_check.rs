@@ -1,0 +1,312 @@
+//! Checks of a read code ring against the neighbouring detections that could hide part of it
+//! (issue 4: "reject (never guess) on partial occlusion").
+//!
+//! A print in front of a coded target (a nearer target of the cage on another plane, seen
+//! overlapping) hides part of the farther ring under its white carrier. White on white no
+//! edge shows: a hidden filled sector reads as a clean empty one. When the carrier hides only
+//! filled sectors and the empty sectors around them, every sector of the farther ring reads
+//! cleanly, with its transitions on the grid and every visible filled sector of the right
+//! radial extent, and the ring reads as another code: a valid code with two sectors hidden as
+//! another valid id, a misprint (a valid code with one sector added) as the valid id. The
+//! reading itself cannot tell (the image of such a ring is that of the other code's print), so
+//! the check uses the neighbour: the nearer print's dot is detected, and its carrier's extent
+//! follows from its dot (`UNCODED_CARRIER_RADII` for a plain dot, the quiet-zone radius
+//! `ro + 1` for a coded target, in its dot radii). Where that extent covers part of the ring,
+//! the ring may be hidden there; an empty-looking sample of the ring there is then no
+//! evidence of an empty sector. Which print is in front is not known from the image (both
+//! carriers are white), so a genuine ring in front of a neighbour whose carrier extent reaches
+//! over its empty sectors is rejected too: the price of never guessing.
+//!
+//! Pixel convention: OpenCV's (centre of the top-left pixel at (0, 0)); ellipses are the dot
+//! ellipses of the detections (not eccentricity-corrected), print angles counter-clockwise.
+
+use super::ellipse::Ellipse;
+use super::image::{GrayImage, Pixel};
+use super::{DetectOptions, DetectionKind, DetectionResult, Polarity, RejectReason, Rejected};
+use std::f64::consts::TAU;
+
+/// The white surround of a plain (uncoded) dot, in its dot radii: the simulator's and
+/// [`crate::targets::TargetPattern::quiet_zone_radius`]'s 3 r.
+pub(super) const UNCODED_CARRIER_RADII: f64 = 3.0;
+
+/// Angular samples per sector of the ring in the test (as the ring reading's).
+const SAMPLES_PER_SECTOR: usize = 12;
+
+/// Fractions of the ring band (from the inner to the outer circle) sampled.
+const BAND_FRACTIONS: [f64; 3] = [0.25, 0.5, 0.75];
+
+/// The fewest empty-looking ring samples under a neighbour's carrier that reject the ring
+/// (a fraction of a sector's samples at one radius: fewer cannot turn a sector's vote, and a
+/// sliver of overlap at the carrier's blurred rim is not counted).
+const MIN_SUSPECT_SAMPLES: usize = 8;
+
+/// A's ink (ring samples reading darker than ½) this far (px) inside a neighbour's carrier
+/// extent shows that A is in front of that neighbour there (its white carrier would hide it):
+/// the neighbour then hides nothing of A. Beyond blur and the ellipses' errors.
+const INK_DEPTH_PX: f64 = 1.5;
+
+/// A rejected candidate's dot is used as a neighbour only with A's polarity, a mean radius
+/// within these factors of A's, and an axis ratio (minor / major) of at least
+/// `REJECTED_MIN_AXIS_RATIO` times A's: a fitted dot of the same print size seen on a plane of
+/// a similar tilt, not a carrier disc fitted as a dot of the other polarity or a ring sector.
+const REJECTED_RADIUS_RANGE: (f64, f64) = (0.5, 2.5);
+const REJECTED_MIN_AXIS_RATIO: f64 = 0.6;
+
+/// Margin (px) by which a neighbour's carrier extent is shrunk before testing a ring sample
+/// (its edge is blurred over about a pixel; a sample within it is not clearly under it).
+const CARRIER_EDGE_MARGIN_PX: f64 = 0.5;
+
+/// A dot that may carry a print in front of a ring: a detection, or a rejected candidate
+/// whose dot was fitted (a nearer target whose own ring or quiet zone failed a check, e.g.
+/// because the farther target's carrier lies behind part of it).
+#[derive(Debug, Clone, Copy)]
+pub(super) struct Neighbour {
+    /// The dot ellipse (px, OpenCV convention).
+    pub ellipse: Ellipse,
+    /// The dot's polarity, if known.
+    pub polarity: Option<Polarity>,
+    /// The radius (in its dot radii) of the white surround its print is assumed to have.
+    pub carrier_radii: f64,
+}
+
+/// Inverse of a 2 × 2 matrix (`None` if singular).
+fn inverse(m: &[[f64; 2]; 2]) -> Option<[[f64; 2]; 2]> {
+    let det = m[0][0] * m[1][1] - m[0][1] * m[1][0];
+    if !(det.abs() > 1e-12) {
+        return None;
+    }
+    Some([
+        [m[1][1] / det, -m[0][1] / det],
+        [-m[1][0] / det, m[0][0] / det],
+    ])
+}
+
+/// A neighbour's possible carrier: its dot centre (px), the inverse of its dot ellipse's
+/// affine map (image offset → print units of dot radii), the carrier's radius in dot radii
+/// shrunk by the edge margin, the dot's radius likewise grown, and whether its polarity
+/// differs from the tested ring's.
+struct Cover {
+    c: (f64, f64),
+    inv: [[f64; 2]; 2],
+    carrier: f64,
+    ink: f64,
+    dot: f64,
+    opposite: bool,
+}
+
+impl Cover {
+    /// The point's distance from the neighbour's centre in its dot radii.
+    fn rho(&self, x: f64, y: f64) -> f64 {
+        let (dx, dy) = (x - self.c.0, y - self.c.1);
+        let u = self.inv[0][0] * dx + self.inv[0][1] * dy;
+        let v = self.inv[1][0] * dx + self.inv[1][1] * dy;
+        u.hypot(v)
+    }
+}
+
+/// Rejects coded targets whose code ring lies partly under the possible carrier of another
+/// detection (coded or plain) or of a rejected candidate's dot (`rejected_dots`, assumed to
+/// carry [`UNCODED_CARRIER_RADII`]) and looks empty there ([`RejectReason::PartialOcclusion`]).
+/// Neighbours whose centre lies within A's ring (`ro + ½` of A's dot radii) are parts of A and
+/// not used.
+///
+/// For every coded detection A with a dot ellipse, the neighbours B whose carrier extent
+/// (B's dot ellipse scaled by `ro + 1` for a coded B, by [`UNCODED_CARRIER_RADII`] for a plain
+/// one, less [`CARRIER_EDGE_MARGIN_PX`]) can reach A's ring: A's ring is sampled at
+/// `bits · 12` print angles on three circles of its band (A's dot ellipse scaled), and a sample
+/// under B's carrier counts as suspect when it reads like A's background (normalised by A's
+/// dot and gap levels, above ½), or lies on B's dot, or when B's polarity is A's opposite
+/// (its carrier then looks like A's ink). [`MIN_SUSPECT_SAMPLES`] or more reject A, unless
+/// A's ink shows [`INK_DEPTH_PX`] or more inside B's extent (A is then in front of B).
+/// Rejected candidates count only as plausible dots ([`REJECTED_RADIUS_RANGE`],
+/// [`REJECTED_MIN_AXIS_RATIO`], A's polarity). Run on
+/// the merged detections before plain dots are dropped (so that plain neighbours count); only
+/// coded detections are tested. Detections without an ellipse are neither tested nor used.
+pub(super) fn reject_rings_under_neighbour_carriers<P: Pixel>(
+    img: &GrayImage<P>,
+    mut res: DetectionResult,
+    rejected_dots: &[Neighbour],
+    options: &DetectOptions,
+) -> DetectionResult {
+    let Some(cb) = &options.codebook else {
+        return res;
+    };
+    let (ri, ro) = cb.ring_radii();
+    let bits = cb.bits() as usize;
+    let m = bits * SAMPLES_PER_SECTOR;
+    let dets = &res.targets;
+    let mut hit = vec![false; dets.len()];
+    for (i, a) in dets.iter().enumerate() {
+        if a.kind != DetectionKind::Coded {
+            continue;
+        }
+        let Some(ea) = a.ellipse else {
+            continue;
+        };
+        let reach_a = ro * ea.semi_major_px;
+        let Some(inv_a) = inverse(&ea.affine()) else {
+            continue;
+        };
+        let own = Cover {
+            c: (ea.cx, ea.cy),
+            inv: inv_a,
+            carrier: 0.0,
+            ink: 0.0,
+            dot: 0.0,
+            opposite: false,
+        };
+        let detected = dets
+            .iter()
+            .enumerate()
+            .filter(|&(j, _)| j != i)
+            .filter_map(|(_, b)| {
+                Some(Neighbour {
+                    ellipse: b.ellipse?,
+                    polarity: b.polarity,
+                    carrier_radii: match b.kind {
+                        DetectionKind::Coded => ro + 1.0,
+                        _ => UNCODED_CARRIER_RADII,
+                    },
+                })
+            });
+        let ratio = |e: &Ellipse| e.semi_minor_px / e.semi_major_px.max(1e-9);
+        let radius = |e: &Ellipse| (e.semi_minor_px * e.semi_major_px).sqrt();
+        let plausible = |b: &&Neighbour| {
+            let q = radius(&b.ellipse) / radius(&ea);
+            b.polarity == a.polarity
+                && (REJECTED_RADIUS_RANGE.0..=REJECTED_RADIUS_RANGE.1).contains(&q)
+                && ratio(&b.ellipse) >= REJECTED_MIN_AXIS_RATIO * ratio(&ea)
+        };
+        let covers: Vec<Cover> = detected
+            .chain(rejected_dots.iter().filter(plausible).copied())
+            .filter_map(|b| {
+                let eb = b.ellipse;
+                let k = b.carrier_radii;
+                let reach = reach_a + k * eb.semi_major_px;
+                if (eb.cx - ea.cx).abs() > reach || (eb.cy - ea.cy).abs() > reach {
+                    return None;
+                }
+                if own.rho(eb.cx, eb.cy) < ro + 0.5 {
+                    return None;
+                }
+                let margin = CARRIER_EDGE_MARGIN_PX / eb.semi_minor_px.max(1e-9);
+                Some(Cover {
+                    c: (eb.cx, eb.cy),
+                    inv: inverse(&eb.affine())?,
+                    carrier: k - margin,
+                    ink: k - INK_DEPTH_PX / eb.semi_minor_px.max(1e-9),
+                    dot: 1.0 + margin,
+                    opposite: b.polarity.is_some() && b.polarity != a.polarity,
+                })
+            })
+            .collect();
+        if covers.is_empty() {
+            continue;
+        }
+        hit[i] = ring_under_covers(img, &ea, ri, ro, m, &covers);
+    }
+    if !hit.contains(&true) {
+        return res;
+    }
+    let mut kept = Vec::with_capacity(res.targets.len());
+    for (d, h) in res.targets.into_iter().zip(hit) {
+        if h {
+            res.rejected.push(Rejected {
+                x: d.x,
+                y: d.y,
+                reason: RejectReason::PartialOcclusion,
+            });
+        } else {
+            kept.push(d);
+        }
+    }
+    res.targets = kept;
+    res.rejected
+        .sort_by(|a, b| a.y.total_cmp(&b.y).then(a.x.total_cmp(&b.x)));
+    res
+}
+
+/// Whether A's ring (dot ellipse `e`, ring radii `ri`, `ro` in dot radii, `m` angles per
+/// circle) has [`MIN_SUSPECT_SAMPLES`] suspect samples under one of `covers`.
+fn ring_under_covers<P: Pixel>(
+    img: &GrayImage<P>,
+    e: &super::ellipse::Ellipse,
+    ri: f64,
+    ro: f64,
+    m: usize,
+    covers: &[Cover],
+) -> bool {
+    let a = e.affine();
+    let at = |rho: f64, phi: f64| -> (f64, f64) {
+        // Print (cos φ, sin φ) with y up → image y down.
+        let (s, c) = phi.sin_cos();
+        (
+            e.cx + rho * (a[0][0] * c - a[0][1] * s),
+            e.cy + rho * (a[1][0] * c - a[1][1] * s),
+        )
+    };
+    // A's levels: the dot's centre and the gap circle (medians), as the reading's.
+    let mut fg: Vec<f64> = Vec::with_capacity(33);
+    for (rho, n) in [(0.0, 1), (0.25, 16), (0.5, 16)] {
+        for k in 0..n {
+            let (x, y) = at(rho, TAU * k as f64 / n as f64);
+            if let Some(v) = img.sample(x, y) {
+                fg.push(f64::from(v));
+            }
+        }
+    }
+    let gap_rho = 0.5 * (1.0 + ri);
+    let mut bg: Vec<f64> = (0..64)
+        .filter_map(|k| {
+            let (x, y) = at(gap_rho, TAU * (k as f64 + 0.5) / 64.0);
+            img.sample(x, y).map(f64::from)
+        })
+        .collect();
+    if fg.is_empty() || bg.is_empty() {
+        return false;
+    }
+    let (fg, bg) = (median(&mut fg), median(&mut bg));
+    if !((bg - fg).abs() > 0.0) {
+        return false;
+    }
+    let norm = |v: f64| (v - fg) / (bg - fg);
+    for cover in covers {
+        let mut suspect = 0usize;
+        let mut ink = 0usize;
+        for f in BAND_FRACTIONS {
+            let rho = ri + (ro - ri) * f;
+            for k in 0..m {
+                let (x, y) = at(rho, TAU * (k as f64 + 0.5) / m as f64);
+                let r = cover.rho(x, y);
+                if r >= cover.carrier {
+                    continue;
+                }
+                let under_dot = r < cover.dot;
+                let Some(v) = img.sample(x, y).map(|v| norm(f64::from(v))) else {
+                    continue;
+                };
+                if cover.opposite || under_dot || v > 0.5 {
+                    suspect += 1;
+                } else if r < cover.ink {
+                    ink += 1;
+                }
+            }
+        }
+        // A's ink deep under the neighbour's extent: A is the nearer print there.
+        let in_front = !cover.opposite && ink >= 2;
+        if !in_front && suspect >= MIN_SUSPECT_SAMPLES {
+            return true;
+        }
+    }
+    false
+}
+
+fn median(v: &mut [f64]) -> f64 {
+    v.sort_by(f64::total_cmp);
+    let n = v.len();
+    if n % 2 == 1 {
+        v[n / 2]
+    } else {
+        0.5 * (v[n / 2 - 1] + v[n / 2])
+    }
+}
