@@ -299,6 +299,50 @@ fn peak_offset(v: &[f64], j: usize, g: f64, sign: f64, h: f64) -> f64 {
     }
 }
 
+/// The bilinear profile of `n` samples from `p0` in steps of `d` (stepped incrementally),
+/// reduced on the fly to [`derivative_peak`] of it: (index j, derivative, samples j−2 ..= j+2,
+/// those outside the profile 0). The same numbers as sampling into a buffer first, without
+/// the buffer; `None` if a sample is outside the image.
+#[inline]
+fn bilinear_peak<P: Pixel>(
+    img: &GrayImage<P>,
+    p0: (f64, f64),
+    d: (f64, f64),
+    n: usize,
+    sign: f64,
+    h: f64,
+) -> Option<(usize, f64, [f64; 5])> {
+    let (mut x, mut y) = p0;
+    let (mut best_j, mut best_g) = (0usize, f64::NEG_INFINITY);
+    let mut win = [0f64; 5];
+    let mut pending = false;
+    // The last three samples: v[k−3], v[k−2], v[k−1].
+    let (mut p3, mut p2, mut p1) = (0f64, 0f64, 0f64);
+    for k in 0..n {
+        let v = f64::from(img.sample(x, y)?);
+        x += d.0;
+        y += d.1;
+        if pending {
+            win[4] = v;
+            pending = false;
+        }
+        if k >= 2 {
+            // Derivative at j = k − 1.
+            let g = sign * (v - p2) / (2.0 * h);
+            if g > best_g {
+                best_j = k - 1;
+                best_g = g;
+                win = [p3, p2, p1, v, 0.0];
+                pending = true;
+            }
+        }
+        p3 = p2;
+        p2 = p1;
+        p1 = v;
+    }
+    Some((best_j, best_g, win))
+}
+
 /// Finds the subpixel edge along the ray `c + t·u`, t in [t0, t1], where the intensity
 /// changes in the direction `sign` (+1: increasing outward). Returns t. The samples are
 /// 0.5 px apart, stepped incrementally along the ray.
@@ -340,8 +384,7 @@ fn edge_along_ray<P: Pixel>(
         (g >= min_grad).then_some(t0 - h + (j as f64 + off) * h)
     };
     let cubic_full = sampling == RaySampling::Bicubic;
-    scan(buf, false)?;
-    let (j, g) = derivative_peak(buf, sign, h);
+    let (j, g, win) = bilinear_peak(img, (x0, y0), (dx, dy), n, sign, h)?;
     if sampling == RaySampling::Bicubic && j >= 3 && j + 3 < n {
         // Bicubic samples j−2 ..= j+2 first (v[1..=5]): derivatives at j−1 ..= j+1. When the
         // bicubic peak is at j (the bilinear one), its subpixel offset needs only these.
@@ -370,7 +413,7 @@ fn edge_along_ray<P: Pixel>(
         if j < 2 || j + 2 >= n {
             return None;
         }
-        return at(j, g, peak_offset(buf, j, g, sign, h));
+        return at(j, g, peak_offset(&win, 2, g, sign, h));
     }
     // The bicubic peak is not next to the bilinear one (or too close to an end): the whole
     // ray bicubically.
@@ -541,9 +584,11 @@ fn gradient_band<P: Pixel>(
     let mut out = Vec::new();
     let [a, b, c, dd, ee, ff] = *guess;
     let band2 = band * band;
+    let mut spans = [(0usize, 0usize); 2];
     for y in y0..=y1 {
         let yf = y as f64;
-        for x in x0..=x1 {
+        let nspans = band_row_spans(guess, yf, band, x0, x1, &mut spans);
+        for x in spans[..nspans].iter().flat_map(|&(s, e)| s..=e) {
             let xf = x as f64;
             // |Sampson distance| = |v| / |∇v| ≤ band, without the root and the division.
             let v = a * xf * xf + b * xf * yf + c * yf * yf + dd * xf + ee * yf + ff;
@@ -576,6 +621,203 @@ fn gradient_band<P: Pixel>(
         }
     }
     out
+}
+
+/// The columns of row `y` in `x0..=x1` that can pass `gradient_band`'s band test
+/// |v| ≤ band·|∇v| of the conic `q`: at most two inclusive spans written to `spans`, their
+/// number returned. A superset (the caller applies the exact test): along the row |∇v| is at
+/// most its larger value at the two ends (|∇v| is convex in x), so the test implies
+/// |v| ≤ T = band · that bound, and v is a quadratic in x whose level sets ±T are solved for,
+/// with a one-pixel margin against rounding; the whole row when the quadratic is degenerate.
+fn band_row_spans(
+    q: &[f64; 6],
+    y: f64,
+    band: f64,
+    x0: usize,
+    x1: usize,
+    spans: &mut [(usize, usize); 2],
+) -> usize {
+    let [a, b, c, d, e, f] = *q;
+    let grad = |x: f64| {
+        let vx = 2.0 * a * x + b * y + d;
+        let vy = b * x + 2.0 * c * y + e;
+        (vx * vx + vy * vy).sqrt()
+    };
+    let t = band * grad(x0 as f64).max(grad(x1 as f64));
+    // v(x) = a x² + bb x + cc along the row, oriented so that its x² coefficient is positive.
+    let s = if a < 0.0 { -1.0 } else { 1.0 };
+    let (qa, qb, qc) = (s * a, s * (b * y + d), s * (c * y * y + e * y + f));
+    let whole = |spans: &mut [(usize, usize); 2]| {
+        spans[0] = (x0, x1);
+        1
+    };
+    // Roots good to ≪ 1 px need qa not tiny against qb (|qb / qa| ≲ 2 · the conic's centre
+    // coordinate for an ellipse in pixel coordinates).
+    if !(qa > 1e-6 * qb.abs() && t.is_finite() && qc.is_finite()) {
+        return whole(spans);
+    }
+    // Roots of qa x² + qb x + (qc − level); a discriminant within rounding of 0 counts as 0
+    // (the tangent row keeps its vertex ± the margin).
+    let roots = |level: f64| -> Option<(f64, f64)> {
+        let disc = qb * qb - 4.0 * qa * (qc - level);
+        (disc >= -1e-12 * qb * qb).then(|| {
+            let r = disc.max(0.0).sqrt();
+            ((-qb - r) / (2.0 * qa), (-qb + r) / (2.0 * qa))
+        })
+    };
+    // {v ≤ T} = [r1, r2]; {v ≥ −T} = outside (q1, q2).
+    let Some((r1, r2)) = roots(t) else {
+        return 0;
+    };
+    let (lo, hi) = (x0 as f64, x1 as f64);
+    let mut n = 0;
+    let mut push = |from: f64, to: f64| {
+        let (from, to) = ((from - 1.0).max(lo), (to + 1.0).min(hi));
+        if from <= to {
+            let mut start = from.floor() as usize;
+            if n > 0 {
+                start = start.max(spans[n - 1].1 + 1);
+            }
+            let end = to.ceil() as usize;
+            if start <= end {
+                spans[n] = (start, end);
+                n += 1;
+            }
+        }
+    };
+    match roots(-t) {
+        Some((q1, q2)) if q2 - q1 > 2.0 => {
+            push(r1, q1);
+            push(q2, r2);
+        }
+        _ => push(r1, r2),
+    }
+    n
+}
+
+#[cfg(test)]
+mod speed_tests {
+    //! The shortcuts of the ray search and the gradient band (detspeed10) against the plain
+    //! computations they replace.
+    use super::{band_row_spans, bilinear_peak, derivative_peak};
+    use crate::detect::ellipse::Ellipse;
+    use crate::detect::image::GrayImage;
+
+    /// A small deterministic generator (no test dependency on `rand`).
+    struct Lcg(u64);
+    impl Lcg {
+        fn next(&mut self) -> f64 {
+            self.0 = self
+                .0
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            (self.0 >> 11) as f64 / (1u64 << 53) as f64
+        }
+    }
+
+    #[test]
+    fn band_row_spans_cover_every_pixel_of_the_band_once() {
+        let mut rng = Lcg(7);
+        let (w, h) = (4000usize, 3000usize);
+        for case in 0..300 {
+            let r = 1.5 + 90.0 * rng.next() * rng.next();
+            let e = Ellipse {
+                cx: 100.0 + (w as f64 - 200.0) * rng.next(),
+                cy: 100.0 + (h as f64 - 200.0) * rng.next(),
+                semi_major_px: r,
+                semi_minor_px: r * (0.25 + 0.75 * rng.next()),
+                angle_rad: 6.3 * rng.next(),
+            };
+            // Both orientations and an arbitrary scale of the conic.
+            let scale = if case % 2 == 0 { 1.0 } else { -3.7e-4 };
+            let q = e.conic().map(|c| c * scale);
+            let band = 0.5 + 6.0 * rng.next();
+            let [a, b, c, dd, ee, ff] = q;
+            let reach = e.semi_major_px + band + 1.0;
+            let x0 = ((e.cx - reach).floor().max(1.0)) as usize;
+            let x1 = ((e.cx + reach).ceil() as usize).min(w - 2);
+            let y0 = ((e.cy - reach).floor().max(1.0)) as usize;
+            let y1 = ((e.cy + reach).ceil() as usize).min(h - 2);
+            let mut spans = [(0usize, 0usize); 2];
+            for y in y0..=y1 {
+                let yf = y as f64;
+                let n = band_row_spans(&q, yf, band, x0, x1, &mut spans);
+                let listed: Vec<usize> = spans[..n].iter().flat_map(|&(s, e)| s..=e).collect();
+                assert!(
+                    listed.windows(2).all(|p| p[0] < p[1]),
+                    "case {case}: spans overlap"
+                );
+                assert!(listed.iter().all(|&x| (x0..=x1).contains(&x)));
+                for x in x0..=x1 {
+                    let xf = x as f64;
+                    let v = a * xf * xf + b * xf * yf + c * yf * yf + dd * xf + ee * yf + ff;
+                    let vx = 2.0 * a * xf + b * yf + dd;
+                    let vy = b * xf + 2.0 * c * yf + ee;
+                    if v * v <= band * band * (vx * vx + vy * vy) {
+                        assert!(
+                            listed.binary_search(&x).is_ok(),
+                            "case {case}: pixel ({x}, {y}) of the band not in the spans"
+                        );
+                    }
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn bilinear_peak_equals_the_buffered_profile() {
+        let (w, h) = (64usize, 48usize);
+        let mut rng = Lcg(11);
+        let data: Vec<u8> = (0..w * h)
+            .map(|i| {
+                let (x, y) = ((i % w) as f64, (i / w) as f64);
+                let r = ((x - 30.0).powi(2) + (y - 22.0).powi(2)).sqrt();
+                (if r < 12.0 { 40.0 } else { 200.0 } + 20.0 * rng.next()) as u8
+            })
+            .collect();
+        let img = GrayImage::new(w, h, data).unwrap();
+        for k in 0..200 {
+            let phi = 0.1 + k as f64 * 0.37;
+            let (ux, uy) = (phi.cos(), phi.sin());
+            let p0 = (
+                30.0 + 2.0 * rng.next() + 3.0 * ux,
+                22.0 + 2.0 * rng.next() + 3.0 * uy,
+            );
+            let d = (0.5 * ux, 0.5 * uy);
+            let n = 5 + (k % 40);
+            let sign = if k % 3 == 0 { -1.0 } else { 1.0 };
+            // The reference: the whole profile into a buffer, then its derivative peak.
+            let mut buf = Vec::new();
+            let (mut x, mut y) = p0;
+            let mut inside = true;
+            for _ in 0..n {
+                match img.sample(x, y) {
+                    Some(v) => buf.push(f64::from(v)),
+                    None => inside = false,
+                }
+                x += d.0;
+                y += d.1;
+            }
+            let got = bilinear_peak(&img, p0, d, n, sign, 0.5);
+            if !inside {
+                assert!(got.is_none(), "ray {k} leaves the image");
+                continue;
+            }
+            let (j, g, win) = got.unwrap();
+            let (jr, gr) = derivative_peak(&buf, sign, 0.5);
+            assert_eq!((j, g.to_bits()), (jr, gr.to_bits()), "ray {k}");
+            for (i, wv) in win.iter().enumerate() {
+                let idx = j as isize + i as isize - 2;
+                if idx >= 0 && (idx as usize) < n {
+                    assert_eq!(
+                        wv.to_bits(),
+                        buf[idx as usize].to_bits(),
+                        "ray {k} sample {idx}"
+                    );
+                }
+            }
+        }
+    }
 }
 
 /// Refines an ellipse with the gradient dual-conic fit (two passes); `None` if the fit fails or

@@ -380,13 +380,16 @@ impl<P: Pixel> GrayImage<P> {
         if !(x >= 0.0 && y >= 0.0) {
             return None;
         }
-        // Truncation is the floor for x, y ≥ 0 (and avoids a libm call).
-        let (ix, iy) = (x as usize, y as usize);
-        if ix.saturating_add(1) >= self.width || iy.saturating_add(1) >= self.height {
+        // Truncation is the floor for x, y ≥ 0 (and avoids a libm call). Through `i64`: one
+        // instruction each way on x86-64 (the saturating `f64 → usize` and `usize → f64`
+        // conversions take several); huge x saturates and fails the bounds test.
+        let (jx, jy) = (x as i64, y as i64);
+        if jx.saturating_add(1) >= self.width as i64 || jy.saturating_add(1) >= self.height as i64 {
             return None;
         }
-        let fx = (x - ix as f64) as f32;
-        let fy = (y - iy as f64) as f32;
+        let fx = (x - jx as f64) as f32;
+        let fy = (y - jy as f64) as f32;
+        let (ix, iy) = (jx as usize, jy as usize);
         let i = iy * self.width + ix;
         let a = self.data[i].to_f32();
         let b = self.data[i + 1].to_f32();
@@ -407,12 +410,14 @@ impl<P: Pixel> GrayImage<P> {
         if !(x >= 1.0 && y >= 1.0) {
             return None;
         }
-        let (ix, iy) = (x as usize, y as usize);
-        if ix.saturating_add(2) >= self.width || iy.saturating_add(2) >= self.height {
+        // Through `i64` as in `sample`.
+        let (jx, jy) = (x as i64, y as i64);
+        if jx.saturating_add(2) >= self.width as i64 || jy.saturating_add(2) >= self.height as i64 {
             return None;
         }
-        let wx = keys((x - ix as f64) as f32);
-        let wy = keys((y - iy as f64) as f32);
+        let wx = keys((x - jx as f64) as f32);
+        let wy = keys((y - jy as f64) as f32);
+        let (ix, iy) = (jx as usize, jy as usize);
         // Vertical pass first (four lanes, one per column: vectorises), then horizontal.
         let mut col = [0.0f32; 4];
         let s0 = (iy - 1) * self.width + ix - 1;
