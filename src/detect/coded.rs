@@ -70,6 +70,11 @@ const COARSE_RAYS: usize = 64;
 /// A candidate whose coarse ray fit has a robust edge RMS above this multiple of the final
 /// edge-RMS tolerance is dropped before the measured ray pass (see `process_candidate`).
 const COARSE_RMS_FACTOR: f64 = 4.0;
+
+/// Moment-ellipse semi-minor axis (px) from which the coarse ray pass samples its profiles
+/// every 1 px instead of every 0.5 px: its long rays (1.15 semi-axes) are then the costliest
+/// part of the coarse pass, and its points only seed the measured pass (~0.1 px is enough).
+const COARSE_STEP_1PX_FROM: f64 = 12.0;
 /// An uncoded dot's ellipse is on its edge where the normalised image (0 dot, 1 background)
 /// along it is within this of 0.5 ...
 const EDGE_LEVEL_BAND: f64 = 0.3;
@@ -345,7 +350,7 @@ fn bilinear_peak<P: Pixel>(
 
 /// Finds the subpixel edge along the ray `c + t·u`, t in [t0, t1], where the intensity
 /// changes in the direction `sign` (+1: increasing outward). Returns t. The samples are
-/// 0.5 px apart, stepped incrementally along the ray.
+/// `h` px apart, stepped incrementally along the ray.
 #[allow(clippy::too_many_arguments)]
 fn edge_along_ray<P: Pixel>(
     img: &GrayImage<P>,
@@ -356,9 +361,9 @@ fn edge_along_ray<P: Pixel>(
     sign: f64,
     min_grad: f64,
     sampling: RaySampling,
+    h: f64,
     buf: &mut Vec<f64>,
 ) -> Option<f64> {
-    let h = 0.5;
     let n = ((t1 - t0) / h).ceil() as usize + 3;
     if n < 5 {
         return None;
@@ -428,8 +433,9 @@ fn edge_along_ray<P: Pixel>(
 /// Edge points of an ellipse-shaped boundary: rays from `c` in the directions `A·(cos φ, sin φ)`
 /// for `n` evenly spaced parameters φ = 2π·i/n (directions by an exact-enough rotation
 /// recurrence instead of `n` sine/cosine calls), searching t·|A(cos φ, sin φ)| with t in
-/// [lo, hi]. `None` as soon as fewer than `min_frac · n` rays can still succeed (the caller
-/// would reject the candidate anyway), which ends the search early on non-dots.
+/// [lo, hi], with profile samples `h` px apart. `None` as soon as fewer than `min_frac · n`
+/// rays can still succeed (the caller would reject the candidate anyway), which ends the
+/// search early on non-dots.
 #[allow(clippy::too_many_arguments)]
 fn ray_edges<P: Pixel>(
     img: &GrayImage<P>,
@@ -441,6 +447,7 @@ fn ray_edges<P: Pixel>(
     sign: f64,
     min_grad: f64,
     sampling: RaySampling,
+    h: f64,
     min_frac: f64,
 ) -> Option<Vec<(f64, f64)>> {
     let mut buf = Vec::with_capacity(64);
@@ -475,6 +482,7 @@ fn ray_edges<P: Pixel>(
                 sign,
                 min_grad,
                 sampling,
+                h,
                 &mut buf,
             )
             .map(|t| (c.0 + t * u.0, c.1 + t * u.1))
@@ -1438,6 +1446,11 @@ fn process_candidate<P: Pixel>(
         sign,
         min_grad,
         RaySampling::Bilinear,
+        if e0.semi_minor_px >= COARSE_STEP_1PX_FROM {
+            1.0
+        } else {
+            0.5
+        },
         0.6,
     )?;
     let fit1 = robust_fit(&pts)?;
@@ -1469,6 +1482,7 @@ fn process_candidate<P: Pixel>(
             sign,
             min_grad,
             RaySampling::Bicubic,
+            0.5,
             0.75,
         )?;
         fit = robust_fit(&pts)?;
