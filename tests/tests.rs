@@ -26,6 +26,7 @@ mod misc6;
 mod montecarlo;
 #[cfg(feature = "opencv")]
 mod opencv_live;
+mod patch_render;
 mod peeracc;
 mod pm3;
 mod pmdots;

@@ -12,6 +12,7 @@
 //!
 //! Pixel convention: OpenCV's (centre of the top-left pixel at (0, 0)).
 
+use super::patch_render;
 use boresight::detect::{
     detect_coded_targets, CodeBook, DetectOptions, DetectionKind, DetectionResult, GrayImageF32,
     Polarity, RejectReason,
@@ -145,70 +146,16 @@ fn render_pattern(
     cover: Cover,
     blur_px: f64,
 ) -> GrayImageF32 {
-    let n = 4;
-    let mut img = vec![0.0f64; W * H];
-    for row in 0..H {
-        for col in 0..W {
-            let mut acc = 0.0;
-            for j in 0..n {
-                for i in 0..n {
-                    let x = col as f64 - 0.5 + (i as f64 + 0.5) / n as f64;
-                    let y = row as f64 - 0.5 + (j as f64 + 0.5) / n as f64;
-                    let (u, v) = view.to_print(x, y);
-                    acc += scene_value(pattern, cover, u, v);
-                }
-            }
-            img[row * W + col] = acc / (n * n) as f64;
-        }
-    }
-    let blurred = gaussian_blur(&img, blur_px);
-    let mut state = 0x2545_F491_4F6C_DD1Du64 ^ seed;
-    let mut data = Vec::with_capacity(IMAGE_W * IMAGE_H);
-    for row in 0..IMAGE_H {
-        for col in 0..IMAGE_W {
-            let inside = (OX..OX + W).contains(&col) && (OY..OY + H).contains(&row);
-            let v = if inside {
-                blurred[(row - OY) * W + (col - OX)]
-            } else {
-                GREY
-            };
-            state ^= state << 13;
-            state ^= state >> 7;
-            state ^= state << 17;
-            let noise = (state % 5) as f64 - 2.0;
-            data.push((v + noise).clamp(0.0, 255.0) as f32);
-        }
-    }
-    GrayImageF32::new(IMAGE_W, IMAGE_H, data).expect("image")
-}
-
-fn gaussian_blur(img: &[f64], sigma: f64) -> Vec<f64> {
-    let rad = (3.0 * sigma).ceil() as i64;
-    let k: Vec<f64> = (-rad..=rad)
-        .map(|i| (-(i * i) as f64 / (2.0 * sigma * sigma)).exp())
-        .collect();
-    let sum: f64 = k.iter().sum();
-    let k: Vec<f64> = k.iter().map(|v| v / sum).collect();
-    let pass = |src: &[f64], horizontal: bool| -> Vec<f64> {
-        let mut out = vec![0.0; W * H];
-        for row in 0..H as i64 {
-            for col in 0..W as i64 {
-                let mut acc = 0.0;
-                for (t, &kv) in k.iter().enumerate() {
-                    let o = t as i64 - rad;
-                    let (c, r) = if horizontal {
-                        ((col + o).clamp(0, W as i64 - 1), row)
-                    } else {
-                        (col, (row + o).clamp(0, H as i64 - 1))
-                    };
-                    acc += kv * src[(r * W as i64 + c) as usize];
-                }
-                out[(row * W as i64 + col) as usize] = acc;
-            }
-        }
-        out
+    let layout = patch_render::Layout {
+        size: (W, H),
+        image: (IMAGE_W, IMAGE_H),
+        origin: (OX, OY),
+        grey: GREY,
     };
-    pass(&pass(img, true), false)
+    patch_render::render(layout, blur_px, 0x2545_F491_4F6C_DD1Du64 ^ seed, |x, y| {
+        let (u, v) = view.to_print(x, y);
+        scene_value(pattern, cover, u, v)
+    })
 }
 
 /// The largest share of a filled sector of target `id` hidden by `cover` (by a polar grid

@@ -1,0 +1,95 @@
+//! Rendering of a small print patch into a grey test image, shared by the ring-reading tests
+//! (`wrongid`, `wrongid5`): 4 × 4 supersampling of a scene function over the patch, a separable
+//! Gaussian blur (edges clamped), the patch placed in a uniform grey frame, and ±2 DN
+//! integer noise from an xorshift generator. Pixel convention: OpenCV's (centre of the
+//! top-left pixel at (0, 0)); the scene function is evaluated at patch coordinates (px).
+
+use boresight::detect::GrayImageF32;
+
+/// A patch of `size` (w, h) px placed at `origin` (column, row) in an image of `image`
+/// (w, h) px whose other pixels are `grey`.
+#[derive(Debug, Clone, Copy)]
+pub struct Layout {
+    pub size: (usize, usize),
+    pub image: (usize, usize),
+    pub origin: (usize, usize),
+    pub grey: f64,
+}
+
+/// Renders `value(x, y)` (grey value at patch position x, y in px) supersampled, blurred by
+/// `blur_px`, placed by `layout`, with noise from the generator state `noise_state`.
+pub fn render(
+    layout: Layout,
+    blur_px: f64,
+    noise_state: u64,
+    value: impl Fn(f64, f64) -> f64,
+) -> GrayImageF32 {
+    let (w, h) = layout.size;
+    let n = 4;
+    let mut img = vec![0.0f64; w * h];
+    for row in 0..h {
+        for col in 0..w {
+            let mut acc = 0.0;
+            for j in 0..n {
+                for i in 0..n {
+                    let x = col as f64 - 0.5 + (i as f64 + 0.5) / n as f64;
+                    let y = row as f64 - 0.5 + (j as f64 + 0.5) / n as f64;
+                    acc += value(x, y);
+                }
+            }
+            img[row * w + col] = acc / (n * n) as f64;
+        }
+    }
+    let blurred = gaussian_blur(&img, w, h, blur_px);
+    let (iw, ih) = layout.image;
+    let (ox, oy) = layout.origin;
+    let mut state = noise_state;
+    let mut data = Vec::with_capacity(iw * ih);
+    for row in 0..ih {
+        for col in 0..iw {
+            let inside = (ox..ox + w).contains(&col) && (oy..oy + h).contains(&row);
+            let v = if inside {
+                blurred[(row - oy) * w + (col - ox)]
+            } else {
+                layout.grey
+            };
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            let noise = (state % 5) as f64 - 2.0;
+            data.push((v + noise).clamp(0.0, 255.0) as f32);
+        }
+    }
+    GrayImageF32::new(iw, ih, data).expect("image")
+}
+
+/// Separable Gaussian blur of a `w` × `h` row-major image (kernel radius 3σ, edges clamped).
+pub fn gaussian_blur(img: &[f64], w: usize, h: usize, sigma: f64) -> Vec<f64> {
+    let rad = (3.0 * sigma).ceil() as i64;
+    let k: Vec<f64> = (-rad..=rad)
+        .map(|i| (-(i * i) as f64 / (2.0 * sigma * sigma)).exp())
+        .collect();
+    let sum: f64 = k.iter().sum();
+    let k: Vec<f64> = k.iter().map(|v| v / sum).collect();
+    let (wi, hi) = (w as i64, h as i64);
+    let pass = |src: &[f64], horizontal: bool| -> Vec<f64> {
+        let mut out = vec![0.0; w * h];
+        for row in 0..hi {
+            for col in 0..wi {
+                let mut acc = 0.0;
+                for (t, &kv) in k.iter().enumerate() {
+                    let o = t as i64 - rad;
+                    let (c, r) = if horizontal {
+                        ((col + o).clamp(0, wi - 1), row)
+                    } else {
+                        (col, (row + o).clamp(0, hi - 1))
+                    };
+                    acc += kv * src[(r * wi + c) as usize];
+                }
+                out[(row * wi + col) as usize] = acc;
+            }
+        }
+        out
+    };
+    pass(&pass(img, true), false)
+}
