@@ -4,7 +4,7 @@
 //! integer noise from an xorshift generator. Pixel convention: OpenCV's (centre of the
 //! top-left pixel at (0, 0)); the scene function is evaluated at patch coordinates (px).
 
-use boresight::detect::GrayImageF32;
+use boresight::detect::{DetectionKind, DetectionResult, GrayImageF32, RejectReason};
 
 /// A patch of `size` (w, h) px placed at `origin` (column, row) in an image of `image`
 /// (w, h) px whose other pixels are `grey`.
@@ -92,4 +92,24 @@ pub fn gaussian_blur(img: &[f64], w: usize, h: usize, sigma: f64) -> Vec<f64> {
         out
     };
     pass(&pass(img, true), false)
+}
+
+/// The ids of the coded detections and the reasons of the rejections within 2 px of `centre`
+/// (image px).
+pub fn coded_near(res: &DetectionResult, centre: (f64, f64)) -> (Vec<u32>, Vec<RejectReason>) {
+    let (cx, cy) = centre;
+    let near = |x: f64, y: f64| (x - cx).hypot(y - cy) < 2.0;
+    let ids = res
+        .targets
+        .iter()
+        .filter(|d| d.kind == DetectionKind::Coded && near(d.x, d.y))
+        .map(|d| d.id.unwrap_or(0))
+        .collect();
+    let reasons = res
+        .rejected
+        .iter()
+        .filter(|r| near(r.x, r.y))
+        .map(|r| r.reason)
+        .collect();
+    (ids, reasons)
 }

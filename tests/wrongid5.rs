@@ -25,8 +25,8 @@
 
 use super::patch_render;
 use boresight::detect::{
-    detect_coded_targets, CodeBook, DetectOptions, DetectionKind, DetectionResult, GrayImageF32,
-    Polarity, RejectReason,
+    detect_coded_targets, CodeBook, DetectOptions, DetectionResult, GrayImageF32, Polarity,
+    RejectReason,
 };
 use boresight::targets::{Family, TargetPattern};
 
@@ -132,21 +132,7 @@ fn options_for(family: Family) -> DetectOptions {
 
 /// The coded ids and the rejections within 2 px of A's centre.
 fn at_target(res: &DetectionResult, view: View) -> (Vec<u32>, Vec<RejectReason>) {
-    let (cx, cy) = (view.cx + OX as f64, view.cy + OY as f64);
-    let near = |x: f64, y: f64| (x - cx).hypot(y - cy) < 2.0;
-    let ids = res
-        .targets
-        .iter()
-        .filter(|d| d.kind == DetectionKind::Coded && near(d.x, d.y))
-        .map(|d| d.id.unwrap_or(0))
-        .collect();
-    let reasons = res
-        .rejected
-        .iter()
-        .filter(|r| near(r.x, r.y))
-        .map(|r| r.reason)
-        .collect();
-    (ids, reasons)
+    patch_render::coded_near(res, (view.cx + OX as f64, view.cy + OY as f64))
 }
 
 /// One construction: the code printed on A, the run of sectors hidden (first, count), and the

@@ -211,7 +211,7 @@ fn merge(outcomes: Vec<Outcome>) -> (DetectionResult, Vec<Neighbour>) {
 /// farther target can read as another valid code with every sector clean. Which one is in
 /// front is not known, so both go to [`DetectionResult::rejected`] with
 /// [`RejectReason::PartialOcclusion`].
-fn reject_overlapping_rings(mut res: DetectionResult, options: &DetectOptions) -> DetectionResult {
+fn reject_overlapping_rings(res: DetectionResult, options: &DetectOptions) -> DetectionResult {
     let Some(cb) = &options.codebook else {
         return res;
     };
@@ -248,11 +248,18 @@ fn reject_overlapping_rings(mut res: DetectionResult, options: &DetectOptions) -
             }
         }
     }
+    reject_as_occluded(res, &hit)
+}
+
+/// Moves the targets flagged in `hit` (one flag per target, in order) to
+/// [`DetectionResult::rejected`] as [`RejectReason::PartialOcclusion`], keeping `rejected`
+/// sorted by (y, x). Used by the overlap test above and by `ring_check`.
+pub(super) fn reject_as_occluded(mut res: DetectionResult, hit: &[bool]) -> DetectionResult {
     if !hit.contains(&true) {
         return res;
     }
     let mut kept = Vec::with_capacity(res.targets.len());
-    for (d, h) in res.targets.into_iter().zip(hit) {
+    for (d, &h) in res.targets.into_iter().zip(hit) {
         if h {
             res.rejected.push(Rejected {
                 x: d.x,

@@ -22,7 +22,7 @@
 
 use super::ellipse::Ellipse;
 use super::image::{GrayImage, Pixel};
-use super::{DetectOptions, DetectionKind, DetectionResult, Polarity, RejectReason, Rejected};
+use super::{DetectOptions, DetectionKind, DetectionResult, Polarity};
 use std::f64::consts::TAU;
 
 /// The white surround of a plain (uncoded) dot, in its dot radii: the simulator's and
@@ -106,7 +106,7 @@ impl Cover {
 
 /// Rejects coded targets whose code ring lies partly under the possible carrier of another
 /// detection (coded or plain) or of a rejected candidate's dot (`rejected_dots`, assumed to
-/// carry [`UNCODED_CARRIER_RADII`]) and looks empty there ([`RejectReason::PartialOcclusion`]).
+/// carry [`UNCODED_CARRIER_RADII`]) and looks empty there ([`RejectReason::PartialOcclusion`](super::RejectReason::PartialOcclusion)).
 /// Neighbours whose centre lies within A's ring (`ro + ½` of A's dot radii) are parts of A and
 /// not used.
 ///
@@ -124,7 +124,7 @@ impl Cover {
 /// coded detections are tested. Detections without an ellipse are neither tested nor used.
 pub(super) fn reject_rings_under_neighbour_carriers<P: Pixel>(
     img: &GrayImage<P>,
-    mut res: DetectionResult,
+    res: DetectionResult,
     rejected_dots: &[Neighbour],
     options: &DetectOptions,
 ) -> DetectionResult {
@@ -205,25 +205,7 @@ pub(super) fn reject_rings_under_neighbour_carriers<P: Pixel>(
         }
         hit[i] = ring_under_covers(img, &ea, ri, ro, m, &covers);
     }
-    if !hit.contains(&true) {
-        return res;
-    }
-    let mut kept = Vec::with_capacity(res.targets.len());
-    for (d, h) in res.targets.into_iter().zip(hit) {
-        if h {
-            res.rejected.push(Rejected {
-                x: d.x,
-                y: d.y,
-                reason: RejectReason::PartialOcclusion,
-            });
-        } else {
-            kept.push(d);
-        }
-    }
-    res.targets = kept;
-    res.rejected
-        .sort_by(|a, b| a.y.total_cmp(&b.y).then(a.x.total_cmp(&b.x)));
-    res
+    super::coded::reject_as_occluded(res, &hit)
 }
 
 /// Whether A's ring (dot ellipse `e`, ring radii `ri`, `ro` in dot radii, `m` angles per
