@@ -1328,7 +1328,8 @@ fn longest_circular_run(v: &[f64], pred: impl Fn(f64) -> bool) -> usize {
     best.min(n)
 }
 
-fn median(v: &mut [f64]) -> f64 {
+/// The median of `v` (sorted in place); NaN for an empty slice.
+pub(super) fn median(v: &mut [f64]) -> f64 {
     v.sort_by(f64::total_cmp);
     let n = v.len();
     if n == 0 {

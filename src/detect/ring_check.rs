@@ -247,7 +247,7 @@ fn ring_under_covers<P: Pixel>(
     if fg.is_empty() || bg.is_empty() {
         return false;
     }
-    let (fg, bg) = (median(&mut fg), median(&mut bg));
+    let (fg, bg) = (super::coded::median(&mut fg), super::coded::median(&mut bg));
     if !((bg - fg).abs() > 0.0) {
         return false;
     }
@@ -281,14 +281,4 @@ fn ring_under_covers<P: Pixel>(
         }
     }
     false
-}
-
-fn median(v: &mut [f64]) -> f64 {
-    v.sort_by(f64::total_cmp);
-    let n = v.len();
-    if n % 2 == 1 {
-        v[n / 2]
-    } else {
-        0.5 * (v[n / 2 - 1] + v[n / 2])
-    }
 }
