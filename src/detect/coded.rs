@@ -594,14 +594,16 @@ fn orient(q: [f64; 6], centre: (f64, f64)) -> [f64; 6] {
 
 /// Pixels within `band` px (Sampson distance) of the conic `guess` whose Sobel gradient points
 /// along the outward normal (`sign` = +1: intensity increasing outward) within ~35°, and that
-/// pass `keep(x, y)`: (x, y, gx, gy) for [`fit_dual_conic`].
+/// pass `keep(x, y)`: (x, y, gx, gy) for [`fit_dual_conic`]. `keep` is a pure predicate of the
+/// position, tested before the Sobel gradient (the same pixels as after it; the ring support's
+/// sector test drops most of its band there, see [`FilledSectors`]).
 fn gradient_band<P: Pixel>(
     img: &GrayImage<P>,
     guess: &[f64; 6],
     e: &Ellipse,
     band: f64,
     sign: f64,
-    keep: &dyn Fn(f64, f64) -> bool,
+    keep: &impl Fn(f64, f64) -> bool,
 ) -> Vec<(f64, f64, f64, f64)> {
     let w = img.width();
     let h = img.height();
@@ -623,7 +625,7 @@ fn gradient_band<P: Pixel>(
             let v = a * xf * xf + b * xf * yf + c * yf * yf + dd * xf + ee * yf + ff;
             let vx = 2.0 * a * xf + b * yf + dd;
             let vy = b * xf + 2.0 * c * yf + ee;
-            if !(v * v <= band2 * (vx * vx + vy * vy)) {
+            if !(v * v <= band2 * (vx * vx + vy * vy)) || !keep(xf, yf) {
                 continue;
             }
             let i = y * w + x;
@@ -643,7 +645,7 @@ fn gradient_band<P: Pixel>(
                 continue;
             }
             let cosang = sign * (gx * nx + gy * ny) / (gn * nn);
-            if cosang < 0.8 || !keep(xf, yf) {
+            if cosang < 0.8 {
                 continue;
             }
             out.push((xf, yf, gx, gy));
@@ -728,7 +730,10 @@ fn band_row_spans(
 mod speed_tests {
     //! The shortcuts of the ray search and the gradient band (detspeed10) against the plain
     //! computations they replace.
-    use super::{band_row_spans, bilinear_peak, derivative_peak};
+    use super::{
+        band_row_spans, bilinear_peak, circular_sum, derivative_peak, fast_atan2, grid_score,
+        FilledSectors, FAST_ATAN2_MAX_ERR_RAD,
+    };
     use crate::detect::ellipse::Ellipse;
     use crate::detect::image::GrayImage;
 
@@ -790,6 +795,137 @@ mod speed_tests {
                     }
                 }
             }
+        }
+    }
+
+    #[test]
+    fn fast_atan2_is_within_its_bound() {
+        let mut worst = 0f64;
+        let n = 400_000;
+        for k in 0..=n {
+            let t = -std::f64::consts::PI + std::f64::consts::TAU * k as f64 / n as f64;
+            for r in [1e-3, 1.0, 37.5] {
+                let (y, x) = (r * t.sin(), r * t.cos());
+                let mut d = (fast_atan2(y, x) - y.atan2(x)).abs();
+                // ±π are the same direction.
+                d = d.min((d - std::f64::consts::TAU).abs());
+                worst = worst.max(d);
+            }
+        }
+        assert!(worst <= FAST_ATAN2_MAX_ERR_RAD, "worst error {worst:e} rad");
+        assert_eq!(fast_atan2(0.0, 0.0), 0.0);
+    }
+
+    #[test]
+    fn filled_sector_test_equals_the_exact_atan2_test() {
+        let mut rng = Lcg(5);
+        let mut kept = 0usize;
+        let mut total = 0usize;
+        for case in 0..200 {
+            let nbits = [12usize, 14, 16, 20][case % 4];
+            let code = (rng.next() * f64::from(1u32 << nbits)) as u32;
+            let r = 3.0 + 60.0 * rng.next();
+            let e = Ellipse {
+                cx: 500.0 * rng.next(),
+                cy: 400.0 * rng.next(),
+                semi_major_px: r,
+                semi_minor_px: r * (0.25 + 0.75 * rng.next()),
+                angle_rad: 6.3 * rng.next(),
+            };
+            let a = e.affine();
+            let phase = 7.0 * rng.next() - 0.5;
+            let fs = FilledSectors::new((e.cx, e.cy), &a, code, nbits, phase);
+            // Random points about the ring, and points right at the decision angles.
+            for k in 0..4000 {
+                let (x, y) = if k % 2 == 0 {
+                    let rho = 3.5 * r * rng.next();
+                    let t = 6.3 * rng.next();
+                    (e.cx + rho * t.cos(), e.cy + rho * t.sin())
+                } else {
+                    let s = (rng.next() * nbits as f64) as usize;
+                    let f = [0.2, 0.8, 0.0, 1.0][k / 2 % 4] + 2e-3 * (rng.next() - 0.5);
+                    let phi = phase + (s as f64 + f) * std::f64::consts::TAU / nbits as f64;
+                    let rho = 0.5 + 3.0 * rng.next();
+                    let (ux, uy) = (rho * phi.cos(), -rho * phi.sin());
+                    (
+                        e.cx + a[0][0] * ux + a[0][1] * uy,
+                        e.cy + a[1][0] * ux + a[1][1] * uy,
+                    )
+                };
+                let want = fs.keep_exact(x, y);
+                assert_eq!(fs.keep(x, y), want, "case {case} point ({x}, {y})");
+                kept += usize::from(want);
+                total += 1;
+            }
+        }
+        // Both outcomes occur.
+        assert!(
+            kept > total / 10 && kept < total * 9 / 10,
+            "{kept} of {total}"
+        );
+    }
+
+    #[test]
+    fn grid_score_equals_the_per_index_modulo_sum() {
+        // The sum before detspeed12: every index reduced modulo the profile length.
+        fn reference(qm: &[f64], n: usize, phase: f64) -> f64 {
+            let m = qm.len() as i64;
+            let width = qm.len() as f64 / n as f64;
+            (0..n)
+                .map(|s| {
+                    let lo = (phase + s as f64 * width - 0.5).ceil() as i64;
+                    let hi = (phase + (s + 1) as f64 * width - 0.5).ceil() as i64;
+                    let sum: f64 = (lo..hi).map(|j| qm[j.rem_euclid(m) as usize]).sum();
+                    (sum / (hi - lo).max(1) as f64 - 0.5).abs()
+                })
+                .sum()
+        }
+        let mut rng = Lcg(3);
+        for case in 0..400 {
+            let bits = [12usize, 14, 16, 20][case % 4];
+            let qm: Vec<f64> = (0..bits * 12)
+                .map(|_| {
+                    if rng.next() < 0.02 {
+                        -0.0
+                    } else {
+                        1.4 * rng.next() - 0.2
+                    }
+                })
+                .collect();
+            for n in [12usize, 14, 16, 20, 7] {
+                let width = qm.len() as f64 / n as f64;
+                for phase in [
+                    0.0,
+                    width * rng.next(),
+                    12.0 * rng.next(),
+                    width - 1e-9,
+                    11.0,
+                ] {
+                    assert_eq!(
+                        grid_score(&qm, n, phase).to_bits(),
+                        reference(&qm, n, phase).to_bits(),
+                        "case {case} n {n} phase {phase}"
+                    );
+                }
+            }
+        }
+        // Ranges before, across and after the wrap, longer than a turn, empty.
+        let v: Vec<f64> = (0..10).map(|_| rng.next()).collect();
+        for (lo, hi) in [
+            (-3i64, 4i64),
+            (7, 13),
+            (0, 10),
+            (-12, 5),
+            (4, 4),
+            (5, 2),
+            (9, 31),
+        ] {
+            let want: f64 = (lo..hi).map(|j| v[j.rem_euclid(10) as usize]).sum();
+            assert_eq!(
+                circular_sum(&v, lo, hi).to_bits(),
+                want.to_bits(),
+                "{lo}..{hi}"
+            );
         }
     }
 
@@ -856,7 +992,7 @@ fn refine_dual<P: Pixel>(
     e: &Ellipse,
     band: f64,
     sign: f64,
-    keep: &dyn Fn(f64, f64) -> bool,
+    keep: &impl Fn(f64, f64) -> bool,
 ) -> Option<([f64; 6], Ellipse, usize)> {
     let mut cur = *e;
     let mut q = cur.conic();
@@ -898,7 +1034,7 @@ fn fit_support_scaled_shifted<P: Pixel>(
     k: f64,
     band_units: f64,
     sign: f64,
-    keep: &dyn Fn(f64, f64) -> bool,
+    keep: &impl Fn(f64, f64) -> bool,
 ) -> Option<(Ellipse, usize, f64, f64)> {
     let mut cur = Ellipse {
         semi_major_px: e.semi_major_px * k,
@@ -1101,17 +1237,37 @@ fn ring_sector_mismatch<P: Pixel>(
 /// sector pulls its mean towards ½). The sector alignment of the vote (`n` = the family's bits,
 /// whole-sample phases) and the sector-count check ([`grid_decidedness`]) both use it.
 fn grid_score(qm: &[f64], n: usize, phase: f64) -> f64 {
-    let m = qm.len() as i64;
     let width = qm.len() as f64 / n as f64;
     (0..n)
         .map(|s| {
             // Samples i with (i + ½ − phase) / width in [s, s + 1).
             let lo = (phase + s as f64 * width - 0.5).ceil() as i64;
             let hi = (phase + (s + 1) as f64 * width - 0.5).ceil() as i64;
-            let sum: f64 = (lo..hi).map(|j| qm[j.rem_euclid(m) as usize]).sum();
-            (sum / (hi - lo).max(1) as f64 - 0.5).abs()
+            (circular_sum(qm, lo, hi) / (hi - lo).max(1) as f64 - 0.5).abs()
         })
         .sum()
+}
+
+/// Σ `v[j mod v.len()]` over j in `lo..hi`, added in that order (the same number as the
+/// per-index modulo sum), as at most two contiguous slices when the range is shorter than a
+/// turn (a sector always is).
+#[inline]
+fn circular_sum(v: &[f64], lo: i64, hi: i64) -> f64 {
+    let m = v.len() as i64;
+    if hi <= lo {
+        return std::iter::empty::<f64>().sum();
+    }
+    let len = hi - lo;
+    if m == 0 || len > m {
+        return (lo..hi).map(|j| v[j.rem_euclid(m) as usize]).sum();
+    }
+    let start = lo.rem_euclid(m) as usize;
+    let end = start + len as usize;
+    if end <= v.len() {
+        v[start..end].iter().sum()
+    } else {
+        v[start..].iter().chain(&v[..end - v.len()]).sum()
+    }
 }
 
 /// How decided the ring profile `qm` is on a grid of `n` equal sectors: the mean over sectors
@@ -1385,6 +1541,116 @@ fn sample_circle<P: Pixel>(
         out.push(f64::from(img.sample(x, y)?));
     }
     Some(())
+}
+
+/// The eccentricity correction's support on the ring's outer edge: a position is kept when it
+/// lies in a filled sector of `code`, in the middle 60 % of the sector's angle (away from the
+/// sector's radial edges, whose gradients do not belong to the outer circle). Angles are print
+/// angles about the dot centre `c`, through the inverse of the dot's affine map `A`
+/// (`c + A·(cos φ, −sin φ)` is the unit circle), sector `s` spanning
+/// `[phase + s·w, phase + (s+1)·w)`, w = 2π / `nbits`.
+struct FilledSectors {
+    c: (f64, f64),
+    ainv: [[f64; 2]; 2],
+    code: u32,
+    nbits: usize,
+    phase: f64,
+    sector: f64,
+    inv_sector: f64,
+}
+
+/// Bound of the error of [`fast_atan2`], rad (Abramowitz & Stegun 4.4.49: ≈ 1e-5; measured
+/// 1.15e-5 over 1.2 million directions by the unit test `fast_atan2_is_within_its_bound`).
+const FAST_ATAN2_MAX_ERR_RAD: f64 = 1.5e-5;
+
+/// Margin (in sectors) around the sector test's decision points 0.2 and 0.8 within which
+/// [`FilledSectors::keep`] uses the exact `atan2`: 30 times the error of [`fast_atan2`] over
+/// the narrowest sector (20 bits: 2π/20 rad), so that outside it both angles decide the same;
+/// ≈ 0.6 % of the band pixels fall inside (≈ 1.4e-3).
+const SECTOR_EXACT_MARGIN: f64 = 30.0 * FAST_ATAN2_MAX_ERR_RAD / (TAU / 20.0);
+
+/// `atan2(y, x)` to within [`FAST_ATAN2_MAX_ERR_RAD`] (in (−π, π]; 0 at the origin): octant
+/// reduction and the polynomial of Abramowitz & Stegun 4.4.49 on [0, 1].
+#[inline]
+fn fast_atan2(y: f64, x: f64) -> f64 {
+    let (ax, ay) = (x.abs(), y.abs());
+    let (mn, mx) = if ay > ax { (ax, ay) } else { (ay, ax) };
+    if !(mx > 0.0) {
+        return 0.0;
+    }
+    let z = mn / mx;
+    let z2 = z * z;
+    let mut t = z
+        * (0.999_866_0
+            + z2 * (-0.330_299_5 + z2 * (0.180_141_0 + z2 * (-0.085_133_0 + z2 * 0.020_835_1))));
+    if ay > ax {
+        t = std::f64::consts::FRAC_PI_2 - t;
+    }
+    if x < 0.0 {
+        t = std::f64::consts::PI - t;
+    }
+    if y < 0.0 {
+        -t
+    } else {
+        t
+    }
+}
+
+impl FilledSectors {
+    fn new(c: (f64, f64), a: &[[f64; 2]; 2], code: u32, nbits: usize, phase: f64) -> Self {
+        let det = a[0][0] * a[1][1] - a[0][1] * a[1][0];
+        let sector = TAU / nbits as f64;
+        Self {
+            c,
+            ainv: [
+                [a[1][1] / det, -a[0][1] / det],
+                [-a[1][0] / det, a[0][0] / det],
+            ],
+            code,
+            nbits,
+            phase,
+            sector,
+            inv_sector: 1.0 / sector,
+        }
+    }
+
+    /// The print-frame direction (ux, uy) of the image position (x, y).
+    #[inline]
+    fn unit(&self, x: f64, y: f64) -> (f64, f64) {
+        let (dx, dy) = (x - self.c.0, y - self.c.1);
+        (
+            self.ainv[0][0] * dx + self.ainv[0][1] * dy,
+            self.ainv[1][0] * dx + self.ainv[1][1] * dy,
+        )
+    }
+
+    /// The test with the exact `atan2` (the reference).
+    fn keep_exact(&self, x: f64, y: f64) -> bool {
+        let (ux, uy) = self.unit(x, y);
+        let print_angle = (-uy).atan2(ux);
+        let pos = ((print_angle - self.phase) / self.sector).rem_euclid(self.nbits as f64);
+        let s = (pos.floor() as usize).min(self.nbits - 1);
+        let frac = pos - pos.floor();
+        self.code & (1 << s) != 0 && frac > 0.2 && frac < 0.8
+    }
+
+    /// The same decision as [`Self::keep_exact`] from [`fast_atan2`]: its angle is within
+    /// [`FAST_ATAN2_MAX_ERR_RAD`] of the exact one, so when its position within the sector is
+    /// more than [`SECTOR_EXACT_MARGIN`] from 0.2 and 0.8 the exact position is on the same
+    /// side of both and in the same sector (a position near a sector's ends, where the two
+    /// may name neighbouring sectors, is rejected by either); within the margin the exact test.
+    #[inline]
+    fn keep(&self, x: f64, y: f64) -> bool {
+        let (ux, uy) = self.unit(x, y);
+        let n = self.nbits as f64;
+        let pos = ((fast_atan2(-uy, ux) - self.phase) * self.inv_sector).rem_euclid(n);
+        let fl = pos.floor();
+        let frac = pos - fl;
+        if (frac - 0.2).abs() <= SECTOR_EXACT_MARGIN || (frac - 0.8).abs() <= SECTOR_EXACT_MARGIN {
+            return self.keep_exact(x, y);
+        }
+        frac > 0.2 && frac < 0.8 && self.code & (1 << (fl as usize).min(self.nbits - 1)) != 0
+    }
 }
 
 fn process_candidate<P: Pixel>(
@@ -1926,23 +2192,9 @@ fn process_candidate<P: Pixel>(
     let mut sigma = sigma_dot;
     let mut ecc_evaluated = false;
     if opts.eccentricity_correction {
-        let sector = TAU / nbits as f64;
-        let phase = TAU * (off as f64 + frac_off) / m as f64;
-        let det = a[0][0] * a[1][1] - a[0][1] * a[1][0];
-        let ainv = [
-            [a[1][1] / det, -a[0][1] / det],
-            [-a[1][0] / det, a[0][0] / det],
-        ];
-        let keep = |x: f64, y: f64| -> bool {
-            let (dx, dy) = (x - c.0, y - c.1);
-            let ux = ainv[0][0] * dx + ainv[0][1] * dy;
-            let uy = ainv[1][0] * dx + ainv[1][1] * dy;
-            let print_angle = (-uy).atan2(ux);
-            let pos = ((print_angle - phase) / sector).rem_euclid(nbits as f64);
-            let s = (pos.floor() as usize).min(nbits - 1);
-            let frac = pos - pos.floor();
-            code & (1 << s) != 0 && frac > 0.2 && frac < 0.8
-        };
+        let sectors =
+            FilledSectors::new(c, &a, code, nbits, TAU * (off as f64 + frac_off) / m as f64);
+        let keep = |x: f64, y: f64| sectors.keep(x, y);
         let outer_fit = fit_support_scaled_shifted(img, &e, ro, 0.45 * (ro - ri), sign, &keep);
         if let Some((oe, n_out, sigma_t, cond)) = outer_fit {
             let k2 = ro * ro;
