@@ -580,10 +580,10 @@ fn other_family_rings_are_never_read_in_either_polarity_under_blur() {
 /// readings survived at 55°/1.0 px, 6 at 1.5 px, and aicon14 516 at 45°/1.5 px was rejected
 /// on its own grid): the mid-level crossing is not where the print's edge is when the blur is
 /// a large part of a narrow run and of the ring band. With the blurred-profile model of each
-/// sector count (`detect::profile`) applied to these dots, 1 reading was left (see the ignore
-/// note).
+/// sector count (`detect::profile`) applied to these dots, 1 reading was left (wrongid4), none
+/// with the radial share and the blur-aware ellipse of wrongid8 (see the ignore note).
 #[test]
-#[ignore = "fails (measured, wrongid4, with the profile model applied to every dot): 1 reading survives (aicon14 516 read as aicon12 147 at 55 deg, blur 1.5 px; 9 before); the committed detector applies the model only below a mean radius of 3.75 px, so these 6-px cases are back to wrongid3's result (not rerun). Open work."]
+#[ignore = "fails on its own-family check only (wrongid8): aicon14 516 at 45 deg, blur 1.5 px is rejected by the ring checks before the profile model runs; the other-family part passes since wrongid8 (336 cases, 0 read; 9 with wrongid3's checks alone). Open work."]
 fn other_family_rings_at_55_deg_or_heavy_blur_are_never_read() {
     let setups = [
         (view_at(6.5, 55.0), 1.0),
@@ -605,7 +605,12 @@ fn other_family_rings_at_55_deg_or_heavy_blur_are_never_read() {
     let view = view_at(6.0, 45.0);
     let img = render_pattern(&pattern, 516, view, Cover::None, 1.5);
     let res = detect_coded_targets(&img, &options_for(Family::Aicon14)).expect("detect");
-    assert_eq!(at_target(&res, view).0, vec![516]);
+    let (ids, reasons) = at_target(&res, view);
+    assert_eq!(
+        ids,
+        vec![516],
+        "aicon14 516 at 45°, blur 1.5 px: {reasons:?}"
+    );
 }
 
 /// Recall guard for the sector-count checks in harder cases: targets of every family (4 ids

@@ -48,6 +48,19 @@ const PROFILE_MAX_TRANSITIONS: usize = 4;
 const PROFILE_SMALL_MINOR_PX: f64 = 3.5;
 /// ... or another sector count's pinned transition residual below this multiple of the own's.
 const PROFILE_CLOSE_SECOND: f64 = 2.0;
+/// On dots of a mean radius of at least [`PROFILE_SMALL_RADIUS_PX`] the profile comparison
+/// runs only for rings with at most [`PROFILE_MAX_TRANSITIONS`] transitions (one or two
+/// filled runs: the rings whose gaps another grid can place nearly as well; every other-family
+/// reading of `tests/wrongid8.rs` on these dots had 4) and, of those, only where the
+/// transition checks are weak: another grid close behind ([`PROFILE_CLOSE_SECOND`]), a
+/// semi-minor axis below [`PROFILE_SMALL_MINOR_PX`], or a blur σ of at least this share of
+/// the ring band's narrowest width across (semi-minor axis × band width in dot radii): then
+/// the outer sampling circle, a quarter of the band inside its edge, lies within 1σ of the
+/// edge, the band's blurred share there drops below ~0.85 and the half-level crossings the
+/// transition checks use move. Dots of a well-focused frame stay below it (the dense 24-MP
+/// frame: ≤ 0.17 at blur ≈ 0.85 px); the heavy-blur other-family rings of `wrongid8` that
+/// need the model are at ≥ 0.31.
+const PROFILE_BLUR_BAND_SHARE: f64 = 0.25;
 /// Only dots of a smaller mean radius (px) get the profile comparison, and must have their
 /// own sector count explain the ring profile clearly better ([`profile::CLEAR_RATIO`]) than
 /// every other: there a ring's narrowest runs are ~2–4 px wide, comparable to the blur. Kept
@@ -1897,13 +1910,25 @@ fn process_candidate<P: Pixel>(
     // above are weakest: few transitions, a ring band of few px, or another grid close behind.
     // The own grid must explain the ring's profile clearly better than every other family's
     // sector count, else the ring could be another family's and is not read.
-    if radius < PROFILE_SMALL_RADIUS_PX
-        && (transitions.len() <= PROFILE_MAX_TRANSITIONS
-            || e.semi_minor_px < PROFILE_SMALL_MINOR_PX
-            || close_second)
-    {
+    let small = radius < PROFILE_SMALL_RADIUS_PX;
+    let few_transitions = transitions.len() <= PROFILE_MAX_TRANSITIONS;
+    let narrow_minor = e.semi_minor_px < PROFILE_SMALL_MINOR_PX;
+    // The ring band's narrowest width across (px) against the dot's blur.
+    let blurred_band =
+        dot_blur.is_some_and(|b| b >= PROFILE_BLUR_BAND_SHARE * e.semi_minor_px * (ro - ri));
+    let run_model = if small {
+        few_transitions || narrow_minor || close_second
+    } else {
+        few_transitions && (close_second || narrow_minor || blurred_band)
+    };
+    if run_model {
+        // The samples mapped through the dot's own (blur-aware, where refined) ellipse.
+        let dot_a = e.affine();
+        let circle_rhos = fracs.map(|f| ri + (ro - ri) * f);
+        let geom =
+            profile::RingSamples::new(c, &a, &circle_rhos, &phis, (e.cx, e.cy), &dot_a, (ri, ro));
         let frame = profile::RingFrame {
-            a,
+            a: dot_a,
             rho: 0.5 * (ri + ro),
         };
         let limits = profile::ModelLimits::with_dot_blur(dot_blur, PROFILE_BRIGHT_MIN);
@@ -1911,12 +1936,25 @@ fn process_candidate<P: Pixel>(
             .iter()
             .map(|f| f.bits() as usize)
             .collect();
-        let verdict =
-            profile::compare_grids(&qm, nbits, &others, frame, limits, profile::NOISE_FLOOR);
+        let verdict = profile::compare_grids(
+            &qm,
+            nbits,
+            &others,
+            frame,
+            geom.as_ref(),
+            limits,
+            profile::NOISE_FLOOR,
+        );
+        let need = if small {
+            profile::CLEAR_RATIO
+        } else {
+            profile::NOT_WORSE_RATIO
+        };
         // A dot of a few px: its ring's profile may fit several sector counts about equally
-        // (the blur a large part of its runs), so the own grid must be clearly better.
+        // (the blur a large part of its runs), so the own grid must be clearly better; on a
+        // larger dot, not worse.
         match verdict {
-            Some(v) if v.ratio >= profile::CLEAR_RATIO => {}
+            Some(v) if v.ratio >= need => {}
             _ => return reject(RejectReason::AmbiguousSectorCount, radius * ro),
         }
     }

@@ -32,6 +32,10 @@ const ROUNDS: usize = 3;
 /// The own grid explains a profile clearly better than another sector count when
 /// [`GridVerdict::ratio`] is at least this ...
 pub(super) const CLEAR_RATIO: f64 = 1.5;
+/// On dots of a mean radius from `PROFILE_SMALL_RADIUS_PX` (`detect::coded`, 3.75 px) the
+/// model's own error is well below the differences between grids, so the own grid need only
+/// be not worse than every other ([`GridVerdict::ratio`] at least this).
+pub(super) const NOT_WORSE_RATIO: f64 = 1.0;
 /// ... with this noise floor (normalised profile units, RMS): residuals below it cannot tell
 /// grids apart.
 pub(super) const NOISE_FLOOR: f64 = 0.01;
@@ -128,49 +132,68 @@ fn edges_of(code: u32, n: usize, phase_turns: f64) -> Vec<(f64, f64)> {
         .collect()
 }
 
-/// The model's filled fraction at the sample angles `phis` (rad) for the `edges` (rad,
-/// direction) blurred by `blur_px`: 1 inside a wide filled run, 0 inside a wide empty one, the
-/// Gaussian-blurred run pattern in between. Each edge contributes its blurred step minus a
-/// sawtooth, which makes its contribution periodic; the sum is the pattern up to a constant,
-/// removed with the sharp pattern's value in a filled run. Writes into `out`.
+/// Blurred steps further than this many σ from a sample are taken as sharp (Φ(−5) ≈ 3·10⁻⁷).
+const STEP_CUT_SIGMAS: f64 = 5.0;
+
+/// The model's filled fraction at the sample angles `phis` (rad, increasing around the circle
+/// but for one wrap, nearly evenly spaced) of the run pattern `code` on `n` sectors from
+/// `phase_turns` with its `edges` (rad, direction; [`edges_of`]) blurred by `blur_px`: 1 inside
+/// a wide filled run, 0 inside a wide empty one, the Gaussian-blurred run pattern in between.
+/// The sharp pattern plus, for each edge, its blurred step minus its sharp step at the samples
+/// within [`STEP_CUT_SIGMAS`] of it (found by walking from the sample nearest the edge; the
+/// correction is zero beyond). Writes into `out`.
+#[allow(clippy::too_many_arguments)]
 fn filled_fraction(
     phis: &[f64],
+    code: u32,
+    n: usize,
+    phase_turns: f64,
     edges: &[(f64, f64)],
     scales: &[f64],
     blur_px: f64,
     out: &mut Vec<f64>,
 ) {
+    let m = phis.len();
     out.clear();
-    out.resize(phis.len(), 0.0);
+    let nf = n as f64;
+    out.extend(phis.iter().map(|&phi| {
+        let pos = ((phi / TAU - phase_turns) * nf).rem_euclid(nf);
+        let s = (pos as usize).min(n - 1);
+        if code >> s & 1 == 1 {
+            1.0
+        } else {
+            0.0
+        }
+    }));
+    if m == 0 {
+        return;
+    }
     let wrap = |x: f64| x - TAU * ((x + PI) / TAU).floor();
+    let phi0 = phis[0];
+    let spacing = TAU / m as f64;
     for (&(theta, dir), &scale) in edges.iter().zip(scales) {
         let k = scale / blur_px.max(1e-6);
-        for (o, &phi) in out.iter_mut().zip(phis) {
-            let d = wrap(phi - theta);
-            let z = k * d;
-            let step = if z > 6.0 {
-                1.0
-            } else if z < -6.0 {
-                0.0
-            } else {
-                norm_cdf(z)
-            };
-            *o += dir * (step - (d + PI) / TAU);
+        let reach = STEP_CUT_SIGMAS / k.max(1e-9);
+        let i0 = (wrap(theta - phi0).rem_euclid(TAU) / spacing).round() as usize % m;
+        let mut add = |j: usize| -> f64 {
+            let d = wrap(phis[j] - theta);
+            if d.abs() <= reach {
+                let sharp = if d >= 0.0 { 1.0 } else { 0.0 };
+                out[j] += dir * (norm_cdf(k * d) - sharp);
+            }
+            d
+        };
+        // Forward from the nearest sample while within reach ahead, then backward.
+        let mut steps = 0;
+        let mut j = i0;
+        while steps < m && add(j) <= reach {
+            j = (j + 1) % m;
+            steps += 1;
         }
-    }
-    // The constant: the sharp pattern's value just after a run start (inside a filled run).
-    if let Some(&(t0, _)) = edges.iter().find(|e| e.1 > 0.0) {
-        let probe = t0 + 1e-9;
-        let sharp: f64 = edges
-            .iter()
-            .map(|&(theta, dir)| {
-                let d = wrap(probe - theta);
-                dir * (if d >= 0.0 { 1.0 } else { 0.0 } - (d + PI) / TAU)
-            })
-            .sum();
-        let k = sharp - 1.0;
-        for o in out.iter_mut() {
-            *o -= k;
+        let mut j = (i0 + m - 1) % m;
+        while steps < m && add(j) >= -reach {
+            j = (j + m - 1) % m;
+            steps += 1;
         }
     }
 }
@@ -202,18 +225,205 @@ fn fit_levels(qm: &[f64], f: &[f64], bright_min: f64) -> (f64, f64, f64) {
     (b + c, b, rss)
 }
 
+/// Where the profile's samples lie on the print, for the radial part of the model: the
+/// samples are taken on the sampling ellipse (the dot's gradient fit, whose axes the blur
+/// biases by a few per cent on a small oblique dot), and mapped through the dot's own ellipse
+/// (its blur-aware intensity fit where there is one) to print angle and print radius. The
+/// profile `qm` is the mean of `circles` sampling circles; sample `i` of circle `j` lies at
+/// print radius `rhos[i·circles + j]` (dot radii) and, on the middle circle, at print angle
+/// `phis[i]` (rad).
+#[derive(Debug, Clone)]
+pub(super) struct RingSamples {
+    phis: Vec<f64>,
+    rhos: Vec<f64>,
+    circles: usize,
+    /// Image px per unit of print radius (across the ring's circles) at each sample.
+    radial_px: Vec<f64>,
+    /// The printed band (inner, outer radius, dot radii).
+    band: (f64, f64),
+    /// Mean of (print angle − sampling angle), rad: turns a phase found on the sample indices
+    /// into the print frame (the two ellipses' axis angles may differ by anything on a nearly
+    /// circular dot).
+    offset_rad: f64,
+}
+
+impl RingSamples {
+    /// The samples at angles `phis` (rad, counter-clockwise on the print, evenly spaced) on
+    /// the circles of radii `circle_rhos` (dot radii) of the sampling ellipse (`centre`, `a`,
+    /// image point `centre + rho·a·(cos φ, −sin φ)`), mapped through the dot ellipse
+    /// (`dot_centre`, `dot_a`); `band` is the printed ring (dot radii). `None` if `dot_a` is
+    /// singular or there are no samples or circles.
+    #[must_use]
+    pub fn new(
+        centre: (f64, f64),
+        a: &[[f64; 2]; 2],
+        circle_rhos: &[f64],
+        phis: &[f64],
+        dot_centre: (f64, f64),
+        dot_a: &[[f64; 2]; 2],
+        band: (f64, f64),
+    ) -> Option<RingSamples> {
+        let det = dot_a[0][0] * dot_a[1][1] - dot_a[0][1] * dot_a[1][0];
+        let k = circle_rhos.len();
+        if det.abs() < 1e-12 || k == 0 || phis.is_empty() {
+            return None;
+        }
+        let inv = [
+            [dot_a[1][1] / det, -dot_a[0][1] / det],
+            [-dot_a[1][0] / det, dot_a[0][0] / det],
+        ];
+        let mid = k / 2;
+        let mut out = RingSamples {
+            phis: Vec::with_capacity(phis.len()),
+            rhos: Vec::with_capacity(phis.len() * k),
+            circles: k,
+            radial_px: Vec::with_capacity(phis.len()),
+            band,
+            offset_rad: 0.0,
+        };
+        let (mut sx, mut sy) = (0.0, 0.0);
+        for &phi in phis {
+            let (s, co) = phi.sin_cos();
+            let (ux, uy) = (co, -s);
+            let mut print_angle = 0.0;
+            for (j, &rho) in circle_rhos.iter().enumerate() {
+                let dx = centre.0 + rho * (a[0][0] * ux + a[0][1] * uy) - dot_centre.0;
+                let dy = centre.1 + rho * (a[1][0] * ux + a[1][1] * uy) - dot_centre.1;
+                let vx = inv[0][0] * dx + inv[0][1] * dy;
+                let vy = inv[1][0] * dx + inv[1][1] * dy;
+                out.rhos.push(vx.hypot(vy));
+                if j == mid {
+                    print_angle = (-vy).atan2(vx).rem_euclid(TAU);
+                }
+            }
+            // px per unit of print radius = |det A| / |A·u⊥| (u⊥ the tangent direction).
+            // u = (cos θ, −sin θ) has the tangent direction u⊥ = (sin θ, cos θ).
+            let (tx, ty) = print_angle.sin_cos();
+            let wx = dot_a[0][0] * tx + dot_a[0][1] * ty;
+            let wy = dot_a[1][0] * tx + dot_a[1][1] * ty;
+            out.radial_px.push(det.abs() / wx.hypot(wy).max(1e-12));
+            let d = print_angle - phi;
+            sx += d.cos();
+            sy += d.sin();
+            out.phis.push(print_angle);
+        }
+        out.offset_rad = sy.atan2(sx);
+        Some(out)
+    }
+}
+
+/// Spacing (in ln σ) of the blur values of a [`RadialTable`]: the radial factors are smooth
+/// in the blur (Φ(x) against ln σ has a second derivative below 0.5), so tabulated once per
+/// ring at this spacing and interpolated linearly they are within ~0.001 of the exact values.
+const RADIAL_TABLE_LN_STEP: f64 = 0.1;
+
+/// The radial factors of a ring's samples (see [`RingSamples`]) tabulated over the blur range:
+/// per blur value and sample, the ring band's share of a filled sector under the blur (mean
+/// over the circles) and the dot's blurred spread (what the dot, 0 in `qm`'s units, darkens
+/// the sample by: added back to `qm` before the levels are fitted).
+#[derive(Debug, Clone)]
+pub(super) struct RadialTable {
+    ln_lo: f64,
+    ln_step: f64,
+    /// Number of blur values.
+    t_n: usize,
+    m: usize,
+    /// `share[t·m + i]`, `spread[t·m + i]` at blur value `t`.
+    share: Vec<f64>,
+    spread: Vec<f64>,
+}
+
+impl RadialTable {
+    /// The table of `geom` over `limits`' blur range.
+    #[must_use]
+    pub fn new(geom: &RingSamples, limits: ModelLimits) -> RadialTable {
+        let (lo, hi) = limits.blur_range_px;
+        let (ln_lo, ln_hi) = (lo.ln(), hi.max(lo * 1.001).ln());
+        let t_n = ((ln_hi - ln_lo) / RADIAL_TABLE_LN_STEP).ceil() as usize + 1;
+        let ln_step = (ln_hi - ln_lo) / (t_n - 1) as f64;
+        let m = geom.phis.len();
+        let (ri, ro) = geom.band;
+        let inv_k = 1.0 / geom.circles as f64;
+        let mut share = Vec::with_capacity(t_n * m);
+        let mut spread = Vec::with_capacity(t_n * m);
+        for t in 0..t_n {
+            let blur = (ln_lo + ln_step * t as f64).exp();
+            for i in 0..m {
+                let z = geom.radial_px[i] / blur;
+                let (mut sh, mut dot) = (0.0, 0.0);
+                for &rho in &geom.rhos[i * geom.circles..(i + 1) * geom.circles] {
+                    sh += norm_cdf((rho - ri) * z) - norm_cdf((rho - ro) * z);
+                    dot += norm_cdf((1.0 - rho) * z);
+                }
+                share.push(sh * inv_k);
+                spread.push(dot * inv_k);
+            }
+        }
+        RadialTable {
+            ln_lo,
+            ln_step,
+            t_n,
+            m,
+            share,
+            spread,
+        }
+    }
+
+    /// Interpolated (share, spread) at `blur_px` into the two buffers.
+    fn at(&self, blur_px: f64, share: &mut Vec<f64>, spread: &mut Vec<f64>) {
+        let x = ((blur_px.max(1e-6).ln() - self.ln_lo) / self.ln_step)
+            .clamp(0.0, (self.t_n - 1) as f64);
+        let t = (x.floor() as usize).min(self.t_n - 2);
+        let w = x - t as f64;
+        let (a, b) = (t * self.m, (t + 1) * self.m);
+        share.clear();
+        spread.clear();
+        share.extend((0..self.m).map(|i| self.share[a + i] * (1.0 - w) + self.share[b + i] * w));
+        spread.extend((0..self.m).map(|i| self.spread[a + i] * (1.0 - w) + self.spread[b + i] * w));
+    }
+}
+
 /// Reusable buffers and the fixed inputs of one profile's fits.
 struct Fitter<'a> {
     qm: &'a [f64],
     frame: RingFrame,
+    radial: Option<&'a RadialTable>,
     bright_min: f64,
     phis: Vec<f64>,
     f: Vec<f64>,
     scales: Vec<f64>,
+    /// The blur of the radial factors below (NaN: none yet).
+    radial_blur: f64,
+    /// Per sample: the ring band's share of a filled sector (1 without geometry).
+    share: Vec<f64>,
+    /// Per sample: `qm` plus the dot's blurred spread.
+    target: Vec<f64>,
     evals: usize,
 }
 
 impl Fitter<'_> {
+    /// The radial factors for `blur_px` (kept while the phase and code searches keep the
+    /// blur).
+    fn radial(&mut self, blur_px: f64) {
+        if blur_px == self.radial_blur {
+            return;
+        }
+        self.radial_blur = blur_px;
+        let Some(table) = self.radial else {
+            self.share.clear();
+            self.share.resize(self.qm.len(), 1.0);
+            self.target.clear();
+            self.target.extend_from_slice(self.qm);
+            return;
+        };
+        let mut spread = std::mem::take(&mut self.target);
+        table.at(blur_px, &mut self.share, &mut spread);
+        for (v, &q) in spread.iter_mut().zip(self.qm) {
+            *v += q;
+        }
+        self.target = spread;
+    }
+
     /// (dark, bright, rss) of `code` on `n` sectors at `phase_turns` under `blur_px`.
     fn eval(&mut self, code: u32, n: usize, phase_turns: f64, blur_px: f64) -> (f64, f64, f64) {
         self.evals += 1;
@@ -221,13 +431,26 @@ impl Fitter<'_> {
         if edges.is_empty() {
             return (f64::NAN, f64::NAN, f64::INFINITY);
         }
+        self.radial(blur_px);
         self.scales.clear();
         for &(t, _) in &edges {
             self.scales.push(self.frame.px_per_rad_across(t));
         }
         let mut f = std::mem::take(&mut self.f);
-        filled_fraction(&self.phis, &edges, &self.scales, blur_px, &mut f);
-        let r = fit_levels(self.qm, &f, self.bright_min);
+        filled_fraction(
+            &self.phis,
+            code,
+            n,
+            phase_turns,
+            &edges,
+            &self.scales,
+            blur_px,
+            &mut f,
+        );
+        for (v, &sh) in f.iter_mut().zip(&self.share) {
+            *v *= sh;
+        }
+        let r = fit_levels(&self.target, &f, self.bright_min);
         self.f = f;
         r
     }
@@ -333,9 +556,14 @@ pub(super) fn fit_grid(
     qm: &[f64],
     n: usize,
     frame: RingFrame,
+    geom: Option<(&RingSamples, &RadialTable)>,
     limits: ModelLimits,
 ) -> Option<(GridFit, usize)> {
-    if n == 0 || n > 31 || qm.len() < 2 * n {
+    if n == 0
+        || n > 31
+        || qm.len() < 2 * n
+        || geom.is_some_and(|(g, t)| g.phis.len() != qm.len() || t.m != qm.len())
+    {
         return None;
     }
     let m = qm.len();
@@ -366,14 +594,22 @@ pub(super) fn fit_grid(
     let mut fitter = Fitter {
         qm,
         frame,
+        radial: geom.map(|(_, t)| t),
         bright_min: limits.bright_min,
-        phis: (0..m).map(|i| TAU * (i as f64 + 0.5) / m as f64).collect(),
+        phis: geom.map_or_else(
+            || (0..m).map(|i| TAU * (i as f64 + 0.5) / m as f64).collect(),
+            |(g, _)| g.phis.clone(),
+        ),
         f: Vec::with_capacity(m),
         scales: Vec::new(),
+        radial_blur: f64::NAN,
+        share: Vec::with_capacity(m),
+        target: Vec::with_capacity(m),
         evals: 0,
     };
-    // Sample position p starts the grid at angle position p, i.e. print angle p/m turns.
-    let mut phase = phase_s / m as f64;
+    // Sample position p starts the grid at sampling angle position p, i.e. print angle p/m
+    // turns plus the sampling-to-print offset.
+    let mut phase = phase_s / m as f64 + geom.map_or(0.0, |(g, _)| g.offset_rad / TAU);
     let (blur_lo, blur_hi) = limits.blur_range_px;
     let mut blur = (blur_lo * blur_hi).sqrt();
     let mut rss = fitter.eval(code, n, phase, blur).2;
@@ -406,6 +642,21 @@ pub(super) fn fit_grid(
             if c == 0 || c == full {
                 continue;
             }
+            let v = fitter.eval(c, n, phase, blur).2;
+            if v < rss {
+                code = c;
+                rss = v;
+                flipped = true;
+            }
+        }
+        // Swaps of neighbouring unequal sectors: a run one sector off (e.g. a one-sector gap
+        // at the wrong place) takes two flips, each of which alone may fit worse.
+        for s in 0..n {
+            let t = (s + 1) % n;
+            if (code >> s & 1) == (code >> t & 1) {
+                continue;
+            }
+            let c = code ^ (1 << s) ^ (1 << t);
             let v = fitter.eval(c, n, phase, blur).2;
             if v < rss {
                 code = c;
@@ -475,10 +726,13 @@ pub(super) fn compare_grids(
     own: usize,
     others: &[usize],
     frame: RingFrame,
+    geom: Option<&RingSamples>,
     limits: ModelLimits,
     floor: f64,
 ) -> Option<GridVerdict> {
-    let (own_fit, mut evals) = fit_grid(qm, own, frame, limits)?;
+    let table = geom.map(|g| RadialTable::new(g, limits));
+    let geom = geom.zip(table.as_ref());
+    let (own_fit, mut evals) = fit_grid(qm, own, frame, geom, limits)?;
     let mut seen = vec![own];
     let mut rival: Option<GridFit> = None;
     for &n in others {
@@ -486,7 +740,7 @@ pub(super) fn compare_grids(
             continue;
         }
         seen.push(n);
-        let Some((fit, e)) = fit_grid(qm, n, frame, limits) else {
+        let Some((fit, e)) = fit_grid(qm, n, frame, geom, limits) else {
             continue;
         };
         evals += e;
@@ -594,7 +848,7 @@ mod tests {
             let rho = 2.875;
             let m = 12 * 12;
             let qm = reference_profile(code, n, phase, m, blur, rho * r, dark, bright);
-            let (fit, _) = fit_grid(&qm, n, frontal(r, rho), free()).expect("fit");
+            let (fit, _) = fit_grid(&qm, n, frontal(r, rho), None, free()).expect("fit");
             // Same edges in turns (the code may be rotated against `phase` by whole sectors).
             let expected = super::edges_of(code, n, phase);
             let got = fit.edges();
@@ -653,6 +907,7 @@ mod tests {
                 n,
                 &[other],
                 frontal(r, 2.875),
+                None,
                 known(blur),
                 NOISE_FLOOR,
             )
@@ -663,6 +918,7 @@ mod tests {
                 other,
                 &[n],
                 frontal(r, 2.875),
+                None,
                 known(blur),
                 NOISE_FLOOR,
             )
@@ -670,8 +926,16 @@ mod tests {
             assert!(w.ratio < 1.0 / CLEAR_RATIO, "read on {other}: {w:?}");
         }
         let qm = noisy(0b11_1111_1011_1111, 14, 1.2, 2.5);
-        let w =
-            compare_grids(&qm, 12, &[14], frontal(2.5, 2.875), free(), NOISE_FLOOR).expect("fit");
+        let w = compare_grids(
+            &qm,
+            12,
+            &[14],
+            frontal(2.5, 2.875),
+            None,
+            free(),
+            NOISE_FLOOR,
+        )
+        .expect("fit");
         assert!(w.ratio < CLEAR_RATIO, "tiny dot read on 12: {w:?}");
     }
 }
