@@ -45,6 +45,7 @@ mod system_cli;
 mod targets;
 mod wrongid;
 mod wrongid5;
+mod wrongid7;
 mod xcheck_calib;
 mod xcheck_data;
 mod xcheck_e2e;

@@ -1893,6 +1893,28 @@ fn process_candidate<P: Pixel>(
     if own_rms * px_per_turn > transition_tolerance_px(tilt, ecc_bound, ri, ro) {
         return reject(RejectReason::OffGridTransition, radius * ro);
     }
+    // Every code transition must be radial (the same print angle on the band's inner, middle
+    // and outer circles): an edge of something in front of the ring (a nearer print's dot or
+    // carrier outline, a plate) that stands in for a sector boundary is not (`ring_check`).
+    let skew = ring_check::transition_skew_px(
+        img,
+        c,
+        &a,
+        code,
+        nbits,
+        m,
+        off as f64 + frac_off,
+        ri,
+        ro,
+        &norm,
+    );
+    match skew {
+        None => return reject(RejectReason::BorderCut, radius * ro),
+        Some(s) if s > ring_check::skew_tolerance_px(tilt) => {
+            return reject(RejectReason::PartialOcclusion, radius * ro)
+        }
+        Some(_) => {}
+    }
     // The blurred-profile model (`profile`), for the readings where the transition checks
     // above are weakest: few transitions, a ring band of few px, or another grid close behind.
     // The own grid must explain the ring's profile clearly better than every other family's

@@ -282,3 +282,156 @@ fn ring_under_covers<P: Pixel>(
     }
     false
 }
+
+/// Band fractions (inner → outer) of the circles on which every code transition of a read
+/// ring is located by [`transition_skew_px`]: the reading's inner, middle and outer circles.
+const SKEW_BAND_FRACTIONS: [f64; 3] = [0.25, 0.5, 0.75];
+
+/// Sample step (px of arc) along each circle around a transition.
+const SKEW_STEP_PX: f64 = 0.25;
+
+/// Least contrast (normalised: 0 dot colour, 1 background) between the two sides of a code
+/// transition on one circle for its crossing to count as seen there.
+const SKEW_MIN_CONTRAST: f64 = 0.35;
+
+/// The fixed part (px) of [`skew_tolerance_px`] ...
+const SKEW_TOL_PX: f64 = 1.0;
+/// ... and its part per unit of (axis ratio − 1), px.
+const SKEW_TOL_TILT_PX: f64 = 0.3;
+
+/// The largest [`transition_skew_px`] of a genuine ring whose dot ellipse has this axis ratio
+/// (major / minor), px: 1 px plus 0.3 px per unit of (ratio − 1). Measured on every coded
+/// reading of the tuning seeds 1–7 and 11 (BENCHMARKS.md, "Occluders that are not dots
+/// (wrongid7)"): below 1 px for almost all readings up to a ratio of 2 (60°), up to 1.5 px at
+/// ratios 2.5–3.8 (66–75°, where the band is 2–3 px across along the minor axis and the blur
+/// spans it); the seed-85 reading of a plain print's dot on the ring as a sector 2.7 px at
+/// ratio 1.7, straight edges across a filled sector of the rendered tests (`wrongid7`) 1.5 px
+/// and more.
+pub(super) fn skew_tolerance_px(axis_ratio: f64) -> f64 {
+    SKEW_TOL_PX + SKEW_TOL_TILT_PX * (axis_ratio - 1.0).max(0.0)
+}
+
+/// How far (px along the ring's middle circle) a read ring's code transitions lie off the
+/// radial lines of the print, the largest over its transitions; [`f64::INFINITY`] when a
+/// transition is seen on one of the circles and not on another; `None` when a sample falls
+/// outside the image.
+///
+/// A printed sector boundary is radial: on every circle of the band its dark/light crossing
+/// lies at the same print angle (blur and the ellipse's errors move it by the same angle on
+/// every circle, to first order). An edge that is not the print's (a nearer object's outline
+/// across the ring: a white carrier that hides part of a filled sector, a dark plate over part
+/// of an empty one) is straight on the print plane or nearly so, and a straight line crosses
+/// the circles of the band at different angles unless it runs through the ring's centre
+/// (which would hide the dot): a line at distance t (dot radii) from the centre crosses the
+/// circle of radius ρ at angle acos(t/ρ) from its normal. So when such an edge stands in for a
+/// code transition (the ring then reads as another code with every sector clean), the
+/// crossing moves with the circle's radius.
+///
+/// For each transition of `code` (`nbits` sectors, sector s starting at sample position
+/// `phase + s·m/nbits` of `m` samples per turn, sample i at print angle 2π(i + ½)/m, print
+/// angles counter-clockwise), on each of the [`SKEW_BAND_FRACTIONS`] circles of the band
+/// (`ri`..`ro` dot radii; image point `c + ρ·a·(cos φ, −sin φ)`): samples every
+/// [`SKEW_STEP_PX`] over ±½ sector around the grid angle, the crossing of the level halfway
+/// between the filled side's darkest and the empty side's brightest sample (so that the blur's
+/// erosion of a narrow run does not move it) nearest the grid angle, linearly interpolated.
+/// The spread of a transition's crossings over the circles, in px along the middle circle at
+/// its angle, is its skew. `norm` maps an image value to 0 = dot colour, 1 = background.
+#[allow(clippy::too_many_arguments)]
+pub(super) fn transition_skew_px<P: Pixel>(
+    img: &GrayImage<P>,
+    c: (f64, f64),
+    a: &[[f64; 2]; 2],
+    code: u32,
+    nbits: usize,
+    m: usize,
+    phase: f64,
+    ri: f64,
+    ro: f64,
+    norm: &dyn Fn(f64) -> f64,
+) -> Option<f64> {
+    let sector = TAU / nbits as f64;
+    let half = 0.5 * sector;
+    let filled = |s: usize| code & (1 << (s % nbits)) != 0;
+    let mut worst = 0.0f64;
+    let mut vals: Vec<f64> = Vec::with_capacity(128);
+    for s in 0..nbits {
+        let before = filled(s + nbits - 1);
+        let after = filled(s);
+        if before == after {
+            continue;
+        }
+        let phi0 = TAU * (phase + s as f64 * m as f64 / nbits as f64) / m as f64;
+        // Tangent of the print circle at phi0 in the image, px per dot radius per radian.
+        let (sn, cs) = phi0.sin_cos();
+        let tx = -a[0][0] * sn - a[0][1] * cs;
+        let ty = -a[1][0] * sn - a[1][1] * cs;
+        let tangent = tx.hypot(ty);
+        let mut lo_angle = f64::INFINITY;
+        let mut hi_angle = f64::NEG_INFINITY;
+        let mut seen = 0usize;
+        for f in SKEW_BAND_FRACTIONS {
+            let rho = ri + (ro - ri) * f;
+            let n = ((2.0 * half * rho * tangent / SKEW_STEP_PX).ceil() as usize).max(8) + 1;
+            let dphi = 2.0 * half / (n - 1) as f64;
+            vals.clear();
+            for k in 0..n {
+                let phi = phi0 - half + k as f64 * dphi;
+                let (s, co) = phi.sin_cos();
+                let x = c.0 + rho * (a[0][0] * co - a[0][1] * s);
+                let y = c.1 + rho * (a[1][0] * co - a[1][1] * s);
+                vals.push(norm(f64::from(img.sample(x, y)?)));
+            }
+            let mid = n / 2;
+            let (first, second) = vals.split_at(mid);
+            let side_min = |v: &[f64]| v.iter().copied().fold(f64::INFINITY, f64::min);
+            let side_max = |v: &[f64]| v.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+            // `after` filled: light before the boundary, dark after it.
+            let (dark, light) = if after {
+                (side_min(second), side_max(first))
+            } else {
+                (side_min(first), side_max(second))
+            };
+            if !(light - dark >= SKEW_MIN_CONTRAST) {
+                continue;
+            }
+            let level = 0.5 * (dark + light);
+            // The crossing of `level` in the expected direction nearest the grid angle.
+            let mut best: Option<f64> = None;
+            for k in 0..n - 1 {
+                let (v0, v1) = (vals[k], vals[k + 1]);
+                let crosses = if after {
+                    v0 > level && v1 <= level
+                } else {
+                    v0 <= level && v1 > level
+                };
+                if !crosses {
+                    continue;
+                }
+                let t = if v1 == v0 {
+                    0.5
+                } else {
+                    (level - v0) / (v1 - v0)
+                };
+                let pos = (k as f64 + t) * dphi - half;
+                if best.is_none_or(|b| pos.abs() < b.abs()) {
+                    best = Some(pos);
+                }
+            }
+            let Some(pos) = best else {
+                continue;
+            };
+            seen += 1;
+            lo_angle = lo_angle.min(pos);
+            hi_angle = hi_angle.max(pos);
+        }
+        if seen == 0 {
+            continue;
+        }
+        if seen < SKEW_BAND_FRACTIONS.len() {
+            return Some(f64::INFINITY);
+        }
+        let rho_mid = 0.5 * (ri + ro);
+        worst = worst.max((hi_angle - lo_angle) * rho_mid * tangent);
+    }
+    Some(worst)
+}
