@@ -46,6 +46,8 @@ mod targets;
 mod wrongid;
 mod wrongid5;
 mod wrongid8;
+
+mod wrongid7;
 mod xcheck_calib;
 mod xcheck_data;
 mod xcheck_e2e;
