@@ -45,9 +45,8 @@ mod system_cli;
 mod targets;
 mod wrongid;
 mod wrongid5;
-mod wrongid8;
-
 mod wrongid7;
+mod wrongid8;
 mod xcheck_calib;
 mod xcheck_data;
 mod xcheck_e2e;
