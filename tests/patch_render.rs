@@ -1,5 +1,5 @@
 //! Rendering of a small print patch into a grey test image, shared by the ring-reading tests
-//! (`wrongid`, `wrongid5`): 4 × 4 supersampling of a scene function over the patch, a separable
+//! (`wrongid`, `wrongid5`, `wrongid7`): 4 × 4 supersampling of a scene function over the patch, a separable
 //! Gaussian blur (edges clamped), the patch placed in a uniform grey frame, and ±2 DN
 //! integer noise from an xorshift generator. Pixel convention: OpenCV's (centre of the
 //! top-left pixel at (0, 0)); the scene function is evaluated at patch coordinates (px).
@@ -112,4 +112,43 @@ pub fn coded_near(res: &DetectionResult, centre: (f64, f64)) -> (Vec<u32>, Vec<R
         .map(|r| r.reason)
         .collect();
     (ids, reasons)
+}
+
+/// The view of a print plane (`wrongid5`, `wrongid7`): the target centre in the window (px),
+/// dot radius (px), tilt (the print's y axis foreshortened by cos(tilt)), then turned by
+/// `turn_rad` in the image.
+#[derive(Debug, Clone, Copy)]
+pub struct View {
+    pub cx: f64,
+    pub cy: f64,
+    pub r_px: f64,
+    pub tilt_rad: f64,
+    pub turn_rad: f64,
+}
+
+impl View {
+    pub fn new(r_px: f64, tilt_deg: f64) -> View {
+        View {
+            cx: 150.3,
+            cy: 149.6,
+            r_px,
+            tilt_rad: tilt_deg.to_radians(),
+            turn_rad: if tilt_deg > 0.0 { 0.4 } else { 0.1 },
+        }
+    }
+
+    /// Window point (px) → print point (A's dot radii, y up).
+    pub fn to_print(self, x: f64, y: f64) -> (f64, f64) {
+        let (dx, dy) = (x - self.cx, y - self.cy);
+        let (s, c) = self.turn_rad.sin_cos();
+        let (rx, ry) = (c * dx + s * dy, -s * dx + c * dy);
+        (rx / self.r_px, -ry / (self.tilt_rad.cos() * self.r_px))
+    }
+
+    /// Print point (A's dot radii, y up) → window point (px).
+    pub fn to_window(self, u: f64, v: f64) -> (f64, f64) {
+        let (rx, ry) = (u * self.r_px, -v * self.tilt_rad.cos() * self.r_px);
+        let (s, c) = self.turn_rad.sin_cos();
+        (self.cx + c * rx - s * ry, self.cy + s * rx + c * ry)
+    }
 }

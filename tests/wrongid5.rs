@@ -24,6 +24,7 @@
 //! Pixel convention: OpenCV's (centre of the top-left pixel at (0, 0)).
 
 use super::patch_render;
+use super::patch_render::View;
 use boresight::detect::{
     detect_coded_targets, CodeBook, DetectOptions, DetectionResult, GrayImageF32, Polarity,
     RejectReason,
@@ -41,37 +42,6 @@ const WHITE: f64 = 200.0;
 const GREY: f64 = 110.0;
 /// A plain dot's carrier, in its dot radii (the simulator's).
 const PLAIN_CARRIER: f64 = 3.0;
-
-/// The view of the print plane: the target centre in the window (px), dot radius (px), tilt
-/// (the print's y axis foreshortened by cos(tilt)), then turned by `turn_rad` in the image.
-#[derive(Debug, Clone, Copy)]
-struct View {
-    cx: f64,
-    cy: f64,
-    r_px: f64,
-    tilt_rad: f64,
-    turn_rad: f64,
-}
-
-impl View {
-    fn new(r_px: f64, tilt_deg: f64) -> View {
-        View {
-            cx: 150.3,
-            cy: 149.6,
-            r_px,
-            tilt_rad: tilt_deg.to_radians(),
-            turn_rad: if tilt_deg > 0.0 { 0.4 } else { 0.1 },
-        }
-    }
-
-    /// Window point (px) → print point (A's dot radii, y up).
-    fn to_print(self, x: f64, y: f64) -> (f64, f64) {
-        let (dx, dy) = (x - self.cx, y - self.cy);
-        let (s, c) = self.turn_rad.sin_cos();
-        let (rx, ry) = (c * dx + s * dy, -s * dx + c * dy);
-        (rx / self.r_px, -ry / (self.tilt_rad.cos() * self.r_px))
-    }
-}
 
 /// The nearer plain print B: centre (A's dot radii, print frame), dot radius (A's dot radii),
 /// and whether its dot is drawn (the control draws only its carrier).

@@ -22,6 +22,7 @@
 //! Pixel convention: OpenCV's (centre of the top-left pixel at (0, 0)).
 
 use super::patch_render;
+use super::patch_render::View;
 use boresight::detect::{
     detect_coded_targets, CodeBook, DetectOptions, DetectionResult, GrayImageF32, Polarity,
     RejectReason,
@@ -51,44 +52,6 @@ const SETUPS: [(f64, f64, f64); 6] = [
     (10.0, 60.0, 1.0),
     (12.0, 20.0, 1.2),
 ];
-
-/// The view of A's print plane: the target centre in the window (px), dot radius (px), tilt
-/// (the print's y axis foreshortened by cos(tilt)), then turned by `turn_rad` in the image.
-#[derive(Debug, Clone, Copy)]
-struct View {
-    cx: f64,
-    cy: f64,
-    r_px: f64,
-    tilt_rad: f64,
-    turn_rad: f64,
-}
-
-impl View {
-    fn new(r_px: f64, tilt_deg: f64) -> View {
-        View {
-            cx: 150.3,
-            cy: 149.6,
-            r_px,
-            tilt_rad: tilt_deg.to_radians(),
-            turn_rad: if tilt_deg > 0.0 { 0.4 } else { 0.1 },
-        }
-    }
-
-    /// Window point (px) → print point (A's dot radii, y up).
-    fn to_print(self, x: f64, y: f64) -> (f64, f64) {
-        let (dx, dy) = (x - self.cx, y - self.cy);
-        let (s, c) = self.turn_rad.sin_cos();
-        let (rx, ry) = (c * dx + s * dy, -s * dx + c * dy);
-        (rx / self.r_px, -ry / (self.tilt_rad.cos() * self.r_px))
-    }
-
-    /// Print point (A's dot radii, y up) → window point (px).
-    fn to_window(self, u: f64, v: f64) -> (f64, f64) {
-        let (rx, ry) = (u * self.r_px, -v * self.tilt_rad.cos() * self.r_px);
-        let (s, c) = self.turn_rad.sin_cos();
-        (self.cx + c * rx - s * ry, self.cy + s * rx + c * ry)
-    }
-}
 
 /// What is in front of A.
 #[derive(Debug, Clone, Copy)]
