@@ -1,5 +1,5 @@
 //! Rendering of a small print patch into a grey test image, shared by the ring-reading tests
-//! (`wrongid`, `wrongid5`, `wrongid7`): 4 × 4 supersampling of a scene function over the patch, a separable
+//! (`wrongid`, `wrongid5`, `wrongid7`, `wrongid8`): 4 × 4 supersampling of a scene function over the patch, a separable
 //! Gaussian blur (edges clamped), the patch placed in a uniform grey frame, and ±2 DN
 //! integer noise from an xorshift generator. Pixel convention: OpenCV's (centre of the
 //! top-left pixel at (0, 0)); the scene function is evaluated at patch coordinates (px).
@@ -114,7 +114,7 @@ pub fn coded_near(res: &DetectionResult, centre: (f64, f64)) -> (Vec<u32>, Vec<R
     (ids, reasons)
 }
 
-/// The view of a print plane (`wrongid5`, `wrongid7`): the target centre in the window (px),
+/// The view of a print plane (`wrongid`, `wrongid5`, `wrongid7`, `wrongid8`): the target centre in the window (px),
 /// dot radius (px), tilt (the print's y axis foreshortened by cos(tilt)), then turned by
 /// `turn_rad` in the image.
 #[derive(Debug, Clone, Copy)]
@@ -143,6 +143,11 @@ impl View {
         let (s, c) = self.turn_rad.sin_cos();
         let (rx, ry) = (c * dx + s * dy, -s * dx + c * dy);
         (rx / self.r_px, -ry / (self.tilt_rad.cos() * self.r_px))
+    }
+
+    /// Mean radius of the dot's image ellipse, px.
+    pub fn mean_radius_px(self) -> f64 {
+        self.r_px * self.tilt_rad.cos().sqrt()
     }
 
     /// Print point (A's dot radii, y up) → window point (px).

@@ -13,6 +13,7 @@
 //! Pixel convention: OpenCV's (centre of the top-left pixel at (0, 0)).
 
 use super::patch_render;
+use super::patch_render::View;
 use boresight::detect::{
     detect_coded_targets, CodeBook, DetectOptions, DetectionResult, GrayImageF32, Polarity,
     RejectReason,
@@ -56,27 +57,6 @@ enum Cover {
         from: f64,
         to: f64,
     },
-}
-
-/// The view: the target centre (px), dot radius (px), tilt (the print's y axis foreshortened
-/// by cos(tilt), then the whole turned by `turn_rad` in the image).
-#[derive(Debug, Clone, Copy)]
-struct View {
-    cx: f64,
-    cy: f64,
-    r_px: f64,
-    tilt_rad: f64,
-    turn_rad: f64,
-}
-
-impl View {
-    /// Image point (px) → print point (dot radii, y up).
-    fn to_print(self, x: f64, y: f64) -> (f64, f64) {
-        let (dx, dy) = (x - self.cx, y - self.cy);
-        let (s, c) = self.turn_rad.sin_cos();
-        let (rx, ry) = (c * dx + s * dy, -s * dx + c * dy);
-        (rx / self.r_px, -ry / (self.tilt_rad.cos() * self.r_px))
-    }
 }
 
 /// Reflectance at a print point (dot radii) of target `id` under `cover`.

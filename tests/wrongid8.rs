@@ -19,6 +19,7 @@
 //! Pixel convention: OpenCV's (centre of the top-left pixel at (0, 0)).
 
 use super::patch_render;
+use super::patch_render::View;
 use boresight::detect::{
     detect_coded_targets, CodeBook, DetectOptions, GrayImageF32, Polarity, RejectReason,
 };
@@ -48,32 +49,6 @@ const BLURS_PX: [f64; 3] = [0.5, 1.0, 1.5];
 const ASSERT_MEAN_RADIUS_PX: f64 = 3.75;
 /// ... and blur σ at most this (px; issue 4's goals are for blur ≤ 1 px).
 const ASSERT_BLUR_PX: f64 = 1.0;
-
-/// The view: dot radius (px), the print's y axis foreshortened by cos(tilt), the whole turned
-/// by `turn_rad` in the image; the centre at (`cx`, `cy`) in the window (px).
-#[derive(Debug, Clone, Copy)]
-struct View {
-    cx: f64,
-    cy: f64,
-    r_px: f64,
-    tilt_rad: f64,
-    turn_rad: f64,
-}
-
-impl View {
-    /// Image point (px, window) → print point (dot radii, y up).
-    fn to_print(self, x: f64, y: f64) -> (f64, f64) {
-        let (dx, dy) = (x - self.cx, y - self.cy);
-        let (s, c) = self.turn_rad.sin_cos();
-        let (rx, ry) = (c * dx + s * dy, -s * dx + c * dy);
-        (rx / self.r_px, -ry / (self.tilt_rad.cos() * self.r_px))
-    }
-
-    /// Mean radius of the dot's image ellipse, px.
-    fn mean_radius_px(self) -> f64 {
-        self.r_px * self.tilt_rad.cos().sqrt()
-    }
-}
 
 /// One cell of the grid: view and blur, and the window size (px, square).
 #[derive(Debug, Clone, Copy)]
