@@ -341,10 +341,42 @@ fn peak_offset(v: &[f64], j: usize, g: f64, sign: f64, h: f64) -> f64 {
 /// The bilinear profile of `n` samples from `p0` in steps of `d` (stepped incrementally),
 /// reduced on the fly to [`derivative_peak`] of it: (index j, derivative, samples j−2 ..= j+2,
 /// those outside the profile 0). The same numbers as sampling into a buffer first, without
-/// the buffer; `None` if a sample is outside the image.
+/// the buffer; `None` if a sample is outside the image. A ray whose two ends lie inside the
+/// image ([`GrayImage::segment_inside`]) is sampled without the per-sample border tests.
 #[inline]
 fn bilinear_peak<P: Pixel>(
     img: &GrayImage<P>,
+    p0: (f64, f64),
+    d: (f64, f64),
+    n: usize,
+    sign: f64,
+    h: f64,
+) -> Option<(usize, f64, [f64; 5])> {
+    // The derivative sign·(v[j+1] − v[j−1])/(2h) is compared without the division when 2h is a
+    // power of two (the detector's steps 0.5 and 1 px): the division is then an exact scaling,
+    // so the numerators have the same first strict maximum, and the peak's derivative is the
+    // same division of the same numerator.
+    let exact_scale = {
+        let c = 2.0 * h;
+        c.is_normal() && c > 0.0 && c.to_bits() & ((1u64 << 52) - 1) == 0
+    };
+    match (img.segment_inside(p0, d, n), exact_scale) {
+        (true, true) => {
+            peak_of::<_, false>(|x, y| Some(img.sample_inside(x, y)), p0, d, n, sign, h)
+        }
+        (true, false) => {
+            peak_of::<_, true>(|x, y| Some(img.sample_inside(x, y)), p0, d, n, sign, h)
+        }
+        (false, true) => peak_of::<_, false>(|x, y| img.sample(x, y), p0, d, n, sign, h),
+        (false, false) => peak_of::<_, true>(|x, y| img.sample(x, y), p0, d, n, sign, h),
+    }
+}
+
+/// [`bilinear_peak`] with the sampler `sample`; `DIVIDE`: the derivative of every sample is
+/// divided by 2h before the comparison (else only the peak's, see there).
+#[inline(always)]
+fn peak_of<S: Fn(f64, f64) -> Option<f32>, const DIVIDE: bool>(
+    sample: S,
     p0: (f64, f64),
     d: (f64, f64),
     n: usize,
@@ -358,7 +390,7 @@ fn bilinear_peak<P: Pixel>(
     // The last three samples: v[k−3], v[k−2], v[k−1].
     let (mut p3, mut p2, mut p1) = (0f64, 0f64, 0f64);
     for k in 0..n {
-        let v = f64::from(img.sample(x, y)?);
+        let v = f64::from(sample(x, y)?);
         x += d.0;
         y += d.1;
         if pending {
@@ -366,8 +398,12 @@ fn bilinear_peak<P: Pixel>(
             pending = false;
         }
         if k >= 2 {
-            // Derivative at j = k − 1.
-            let g = sign * (v - p2) / (2.0 * h);
+            // Derivative at j = k − 1 (its numerator unless `DIVIDE`).
+            let g = if DIVIDE {
+                sign * (v - p2) / (2.0 * h)
+            } else {
+                sign * (v - p2)
+            };
             if g > best_g {
                 best_j = k - 1;
                 best_g = g;
@@ -378,6 +414,9 @@ fn bilinear_peak<P: Pixel>(
         p3 = p2;
         p2 = p1;
         p1 = v;
+    }
+    if !DIVIDE {
+        best_g /= 2.0 * h;
     }
     Some((best_j, best_g, win))
 }
@@ -943,6 +982,34 @@ mod speed_tests {
     }
 
     #[test]
+    fn median_by_selection_equals_the_sorted_median() {
+        let mut rng = Lcg(5);
+        for k in 0..3000 {
+            let n = k % 70;
+            let v: Vec<f64> = (0..n)
+                .map(|i| match (k + i) % 7 {
+                    // Ties, signed zeros and a NaN now and then.
+                    0 => (rng.next() * 4.0).floor(),
+                    1 => -0.0,
+                    2 if k % 50 == 0 => f64::NAN,
+                    _ => 255.0 * rng.next() - 20.0,
+                })
+                .collect();
+            let mut sorted = v.clone();
+            sorted.sort_by(f64::total_cmp);
+            let want = if n == 0 {
+                f64::NAN
+            } else if n % 2 == 1 {
+                sorted[n / 2]
+            } else {
+                0.5 * (sorted[n / 2 - 1] + sorted[n / 2])
+            };
+            let got = super::median(&mut v.clone());
+            assert_eq!(got.to_bits(), want.to_bits(), "case {k}: {v:?}");
+        }
+    }
+
+    #[test]
     fn bilinear_peak_equals_the_buffered_profile() {
         let (w, h) = (64usize, 48usize);
         let mut rng = Lcg(11);
@@ -954,16 +1021,19 @@ mod speed_tests {
             })
             .collect();
         let img = GrayImage::new(w, h, data).unwrap();
-        for k in 0..200 {
+        for k in 0..600 {
             let phi = 0.1 + k as f64 * 0.37;
             let (ux, uy) = (phi.cos(), phi.sin());
             let p0 = (
                 30.0 + 2.0 * rng.next() + 3.0 * ux,
                 22.0 + 2.0 * rng.next() + 3.0 * uy,
             );
-            let d = (0.5 * ux, 0.5 * uy);
+            // Steps of 0.5 and 1 px (the detector's: the comparison without the division)
+            // and 0.3 px (with it).
+            let step = [0.5, 1.0, 0.3][k % 3];
+            let d = (step * ux, step * uy);
             let n = 5 + (k % 40);
-            let sign = if k % 3 == 0 { -1.0 } else { 1.0 };
+            let sign = if k % 2 == 0 { -1.0 } else { 1.0 };
             // The reference: the whole profile into a buffer, then its derivative peak.
             let mut buf = Vec::new();
             let (mut x, mut y) = p0;
@@ -976,13 +1046,13 @@ mod speed_tests {
                 x += d.0;
                 y += d.1;
             }
-            let got = bilinear_peak(&img, p0, d, n, sign, 0.5);
+            let got = bilinear_peak(&img, p0, d, n, sign, step);
             if !inside {
                 assert!(got.is_none(), "ray {k} leaves the image");
                 continue;
             }
             let (j, g, win) = got.unwrap();
-            let (jr, gr) = derivative_peak(&buf, sign, 0.5);
+            let (jr, gr) = derivative_peak(&buf, sign, step);
             assert_eq!((j, g.to_bits()), (jr, gr.to_bits()), "ray {k}");
             for (i, wv) in win.iter().enumerate() {
                 let idx = j as isize + i as isize - 2;
@@ -1305,11 +1375,17 @@ fn grid_decidedness(qm: &[f64], n: usize) -> f64 {
 /// than the vote's margins.
 fn other_sector_count_fits_better(qm: &[f64], nbits: usize) -> bool {
     let own = grid_decidedness(qm, nbits);
-    crate::targets::Family::ALL
-        .iter()
-        .map(|f| f.bits() as usize)
-        .filter(|&n| n != nbits)
-        .any(|n| grid_decidedness(qm, n) > own + SECTOR_COUNT_MARGIN)
+    other_sector_counts(nbits).any(|n| grid_decidedness(qm, n) > own + SECTOR_COUNT_MARGIN)
+}
+
+/// The sector counts of `Family::ALL` other than `nbits`, each once, in their first order
+/// (several families share a count, e.g. 12 and 14: the checks over them are the same for
+/// a repeated count, so it is not evaluated twice).
+fn other_sector_counts(nbits: usize) -> impl Iterator<Item = usize> {
+    let all = crate::targets::Family::ALL.map(|f| f.bits() as usize);
+    (0..all.len())
+        .filter(move |&i| all[i] != nbits && !all[..i].contains(&all[i]))
+        .map(move |i| all[i])
 }
 
 /// The code transitions of the ring profile `qm` (normalised, 0 = dot colour, 1 = background;
@@ -1499,15 +1575,19 @@ fn longest_circular_run(v: &[f64], pred: impl Fn(f64) -> bool) -> usize {
 
 /// The median of `v` (sorted in place); NaN for an empty slice.
 pub(super) fn median(v: &mut [f64]) -> f64 {
-    v.sort_by(f64::total_cmp);
+    // By selection in the total order (the same order statistics as a sort, bit for bit;
+    // `v` is left partly reordered).
     let n = v.len();
     if n == 0 {
         return f64::NAN;
     }
+    let (lower, &mut mid, _) = v.select_nth_unstable_by(n / 2, f64::total_cmp);
     if n % 2 == 1 {
-        v[n / 2]
+        mid
     } else {
-        0.5 * (v[n / 2 - 1] + v[n / 2])
+        // The (n/2 − 1)-th value is the largest of those before the n/2-th.
+        let below = lower.iter().copied().max_by(f64::total_cmp).unwrap_or(mid);
+        0.5 * (below + mid)
     }
 }
 
@@ -2140,10 +2220,7 @@ fn process_candidate<P: Pixel>(
     let tilt = e.semi_major_px / e.semi_minor_px;
     let ecc_bound = eccentricity_bound_px(&e, img.width().max(img.height()) as f64);
     if own_rms * px_per_turn > OTHER_GRID_FLOOR_PX {
-        let other_fits = crate::targets::Family::ALL
-            .iter()
-            .map(|f| f.bits() as usize)
-            .filter(|&n| n != nbits)
+        let other_fits = other_sector_counts(nbits)
             .any(|n| OTHER_GRID_FACTOR * grid_residual_rms(&transitions, n) < own_rms);
         if other_fits {
             return reject(RejectReason::SectorCountMismatch, radius * ro);
@@ -2156,10 +2233,7 @@ fn process_candidate<P: Pixel>(
     if let Some((lo, hi)) = ring_levels(&qm, &transitions) {
         let mid = ring_transitions_at(&qm, 0.5 * (lo + hi));
         let own_pinned = pinned_grid_residual_rms(&mid, nbits);
-        let best_other = crate::targets::Family::ALL
-            .iter()
-            .map(|f| f.bits() as usize)
-            .filter(|&n| n != nbits)
+        let best_other = other_sector_counts(nbits)
             .map(|n| pinned_grid_residual_rms(&mid, n))
             .fold(f64::INFINITY, f64::min);
         if own_pinned * px_per_turn > OTHER_GRID_FLOOR_PX
@@ -2367,6 +2441,23 @@ mod tests {
 
     /// Genuine rings of every family, at several phases and with the angle warped by up to
     /// 0.012 turn (4.3°), are never taken for another family's sector count.
+    #[test]
+    fn other_sector_counts_are_every_other_count_once() {
+        for f in Family::ALL {
+            let own = f.bits() as usize;
+            let got: Vec<usize> = super::other_sector_counts(own).collect();
+            let mut want: Vec<usize> = Vec::new();
+            for g in Family::ALL {
+                let n = g.bits() as usize;
+                if n != own && !want.contains(&n) {
+                    want.push(n);
+                }
+            }
+            assert_eq!(got, want, "{}", f.name());
+            assert!(!got.is_empty());
+        }
+    }
+
     #[test]
     fn own_sector_count_is_never_beaten_on_a_genuine_ring() {
         for family in Family::ALL {

@@ -12,6 +12,10 @@
 
 use super::DetectError;
 
+/// How far inside the sampled region both ends of a ray must lie for
+/// [`GrayImage::segment_inside`] to vouch for all its points, px.
+const SEGMENT_MARGIN_PX: f64 = 1e-3;
+
 /// A pixel sample type of [`GrayImage`]: `u8` (0–255), `u16` (0–65535) or `f32` (already on
 /// the 8-bit scale).
 pub trait Pixel: Copy + Send + Sync + std::fmt::Debug + PartialEq + 'static {
@@ -387,6 +391,41 @@ impl<P: Pixel> GrayImage<P> {
         if jx.saturating_add(1) >= self.width as i64 || jy.saturating_add(1) >= self.height as i64 {
             return None;
         }
+        Some(self.bilinear_at(x, y, jx, jy))
+    }
+
+    /// [`Self::sample`] at a point that [`Self::segment_inside`] has vouched for: the same
+    /// value, without the border tests (the slice index checks still apply).
+    #[inline(always)]
+    pub(crate) fn sample_inside(&self, x: f64, y: f64) -> f32 {
+        self.bilinear_at(x, y, x as i64, y as i64)
+    }
+
+    /// Whether [`Self::sample`] is defined at every point of the ray `p0 + k·d`, k in `0..n`,
+    /// with the points stepped incrementally from `p0` (`x += d.0`, as the ray callers do).
+    /// Decided from the segment's two ends: the region where `sample` is defined,
+    /// [0, width − 1) × [0, height − 1), is convex, and both ends must lie inside it by
+    /// [`SEGMENT_MARGIN_PX`], far more than the incremental points can drift from the exact
+    /// segment (≤ n · ulp(2^20) ≈ 1.5e-5 px at the limits below, where it answers at all).
+    /// `false` when it cannot vouch (the caller then tests every sample).
+    #[must_use]
+    pub(crate) fn segment_inside(&self, p0: (f64, f64), d: (f64, f64), n: usize) -> bool {
+        if n == 0 || n > 1 << 16 {
+            return false;
+        }
+        let k = (n - 1) as f64;
+        let (x1, y1) = (p0.0 + k * d.0, p0.1 + k * d.1);
+        let m = SEGMENT_MARGIN_PX;
+        let (wx, wy) = (self.width as f64 - 1.0 - m, self.height as f64 - 1.0 - m);
+        let within = |x: f64, y: f64| x >= m && y >= m && x < wx && y < wy;
+        // Coordinates below 2^20 keep the drift bound (the comparisons fail on NaN).
+        within(p0.0, p0.1) && within(x1, y1) && wx < (1u64 << 20) as f64 && wy < (1u64 << 20) as f64
+    }
+
+    /// The bilinear interpolation of [`Self::sample`] at (x, y) with `jx`, `jy` its floors,
+    /// which the caller has checked (the 2 × 2 neighbourhood inside the image).
+    #[inline(always)]
+    fn bilinear_at(&self, x: f64, y: f64, jx: i64, jy: i64) -> f32 {
         let fx = (x - jx as f64) as f32;
         let fy = (y - jy as f64) as f32;
         let (ix, iy) = (jx as usize, jy as usize);
@@ -397,7 +436,7 @@ impl<P: Pixel> GrayImage<P> {
         let d = self.data[i + self.width + 1].to_f32();
         let top = a + (b - a) * fx;
         let bot = c + (d - c) * fx;
-        Some(top + (bot - top) * fy)
+        top + (bot - top) * fy
     }
 
     /// Bicubic (Catmull-Rom / Keys a = −½) interpolation at (x, y), on the 8-bit scale; `None`
@@ -484,4 +523,65 @@ fn keys(t: f32) -> [f32; 4] {
         -1.5 * t3 + 2.0 * t2 + 0.5 * t,
         0.5 * t3 - 0.5 * t2,
     ]
+}
+
+#[cfg(test)]
+mod segment_tests {
+    use super::GrayImage;
+
+    /// Where `segment_inside` vouches for a ray, every incrementally stepped point samples,
+    /// and `sample_inside` gives `sample`'s value bit for bit; rays ending just outside the
+    /// image (by 0.01–0.5 px) are never vouched for.
+    #[test]
+    fn segment_inside_vouches_only_for_rays_that_sample_everywhere() {
+        let (w, h) = (97usize, 61usize);
+        let mut state = 7u64;
+        let mut rnd = move || {
+            state = state
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            (state >> 11) as f64 / (1u64 << 53) as f64
+        };
+        let data: Vec<u8> = (0..w * h)
+            .map(|i| ((i * 37 + i / w * 11) % 251) as u8)
+            .collect();
+        let img = GrayImage::new(w, h, data).unwrap();
+        let (mut vouched, mut edge_cases) = (0, 0);
+        for k in 0..20_000 {
+            let p0 = (
+                -2.0 + (w as f64 + 4.0) * rnd(),
+                -2.0 + (h as f64 + 4.0) * rnd(),
+            );
+            let phi = std::f64::consts::TAU * rnd();
+            let step = [0.5, 1.0, 0.3][k % 3];
+            let d = (step * phi.cos(), step * phi.sin());
+            let mut n = 1 + (rnd() * 120.0) as usize;
+            if k % 4 == 0 {
+                // End the ray just beyond the sampled region's right or bottom edge.
+                let beyond = 0.01 + 0.49 * rnd();
+                let (dx, dy) = (d.0.abs().max(1e-9), d.1.abs().max(1e-9));
+                let to_x = (w as f64 - 1.0 + beyond - p0.0) / dx;
+                let to_y = (h as f64 - 1.0 + beyond - p0.1) / dy;
+                let t = if d.0 > 0.0 { to_x } else { to_y };
+                if t > 0.0 && t < 200.0 && (d.0 > 0.0 || d.1 > 0.0) {
+                    n = t.floor() as usize + 1;
+                    edge_cases += 1;
+                }
+            }
+            if !img.segment_inside(p0, d, n) {
+                continue;
+            }
+            vouched += 1;
+            let (mut x, mut y) = p0;
+            for i in 0..n {
+                let v = img.sample(x, y);
+                assert!(v.is_some(), "ray {k} point {i} at ({x}, {y}) is outside");
+                assert_eq!(v.unwrap().to_bits(), img.sample_inside(x, y).to_bits());
+                x += d.0;
+                y += d.1;
+            }
+        }
+        assert!(vouched > 4000, "vouched for {vouched} rays only");
+        assert!(edge_cases > 1000, "{edge_cases} rays near the edge");
+    }
 }
