@@ -437,7 +437,7 @@ fn edge_along_ray<P: Pixel>(
     h: f64,
     buf: &mut Vec<f64>,
 ) -> Option<f64> {
-    let n = ((t1 - t0) / h).ceil() as usize + 3;
+    let n = ceil_usize((t1 - t0) / h) + 3;
     if n < 5 {
         return None;
     }
@@ -982,6 +982,62 @@ mod speed_tests {
     }
 
     #[test]
+    fn rounding_helpers_equal_the_std_functions() {
+        let mut rng = Lcg(9);
+        let mut xs: Vec<f64> = vec![
+            0.0,
+            -0.0,
+            0.5,
+            -0.5,
+            1.0,
+            -1.0,
+            12.0,
+            -12.0,
+            24.0,
+            -24.0,
+            11.999999999999998,
+            -24.000000000000004,
+            4_503_599_627_370_496.0,
+            -4_503_599_627_370_496.0,
+            9.3e18,
+            -9.3e18,
+            1e300,
+            -1e300,
+            f64::INFINITY,
+            f64::NEG_INFINITY,
+            f64::NAN,
+            f64::MIN_POSITIVE,
+            -f64::MIN_POSITIVE,
+        ];
+        for n in [14.0f64, 16.0, 20.0] {
+            xs.extend([n, -n, 2.0 * n, -2.0 * n, 3.0 * n, -3.0 * n]);
+        }
+        for k in 0..200_000 {
+            let scale = [1.0, 12.0, 40.0, 1e6, 1e17][k % 5];
+            let x = (2.0 * rng.next() - 1.0) * scale;
+            xs.push(x);
+            xs.push(x.round());
+            xs.push(x.round() + 0.5);
+        }
+        for &x in &xs {
+            assert_eq!(super::ceil_i64(x), x.ceil() as i64, "ceil_i64({x})");
+            assert_eq!(super::ceil_usize(x), x.ceil() as usize, "ceil_usize({x})");
+            assert_eq!(
+                super::floor_small(x).to_bits(),
+                x.floor().to_bits(),
+                "floor({x})"
+            );
+            for n in [12.0, 14.0, 16.0, 20.0, 1.0] {
+                assert_eq!(
+                    super::rem_euclid_near(x, n).to_bits(),
+                    x.rem_euclid(n).to_bits(),
+                    "rem_euclid({x}, {n})"
+                );
+            }
+        }
+    }
+
+    #[test]
     fn median_by_selection_equals_the_sorted_median() {
         let mut rng = Lcg(5);
         for k in 0..3000 {
@@ -1324,8 +1380,8 @@ fn grid_score(qm: &[f64], n: usize, phase: f64) -> f64 {
     (0..n)
         .map(|s| {
             // Samples i with (i + ½ − phase) / width in [s, s + 1).
-            let lo = (phase + s as f64 * width - 0.5).ceil() as i64;
-            let hi = (phase + (s + 1) as f64 * width - 0.5).ceil() as i64;
+            let lo = ceil_i64(phase + s as f64 * width - 0.5);
+            let hi = ceil_i64(phase + (s + 1) as f64 * width - 0.5);
             (circular_sum(qm, lo, hi) / (hi - lo).max(1) as f64 - 0.5).abs()
         })
         .sum()
@@ -1662,6 +1718,60 @@ const FAST_ATAN2_MAX_ERR_RAD: f64 = 1.5e-5;
 /// ≈ 0.6 % of the band pixels fall inside (≈ 1.4e-3).
 const SECTOR_EXACT_MARGIN: f64 = 30.0 * FAST_ATAN2_MAX_ERR_RAD / (TAU / 20.0);
 
+/// `x.ceil() as i64` without the libm call (baseline x86-64 has no rounding instruction):
+/// the truncation, plus one where it is below `x`; the same value for every `x` (NaN → 0,
+/// saturating at the ends).
+#[inline]
+fn ceil_i64(x: f64) -> i64 {
+    let t = x as i64;
+    if (t as f64) < x {
+        t.saturating_add(1)
+    } else {
+        t
+    }
+}
+
+/// `x.ceil() as usize` as [`ceil_i64`] (the same value for every `x`; libm beyond 2^52).
+#[inline]
+fn ceil_usize(x: f64) -> usize {
+    if x < 4_503_599_627_370_496.0 {
+        ceil_i64(x).max(0) as usize
+    } else {
+        x.ceil() as usize
+    }
+}
+
+/// `x.floor()` without the libm call for 0 < x < 2^52 (the truncation, exact there), libm
+/// otherwise (a zero keeps its sign): the same value for every `x`.
+#[inline]
+fn floor_small(x: f64) -> f64 {
+    if x > 0.0 && x < 4_503_599_627_370_496.0 {
+        (x as i64) as f64
+    } else {
+        x.floor()
+    }
+}
+
+/// `x.rem_euclid(n)` for a finite `n > 0` without the `fmod` call when |x| < 2n: `x % n` is
+/// `x` below n, and `x ∓ n` (exact, Sterbenz; a zero with the sign of `x`, as `%` gives it)
+/// from n to 2n; the same value for every `x`.
+#[inline]
+fn rem_euclid_near(x: f64, n: f64) -> f64 {
+    let ax = x.abs();
+    let r = if ax < n {
+        x
+    } else if ax < 2.0 * n {
+        (x - n.copysign(x)).copysign(x)
+    } else {
+        x % n
+    };
+    if r < 0.0 {
+        r + n
+    } else {
+        r
+    }
+}
+
 /// `atan2(y, x)` to within [`FAST_ATAN2_MAX_ERR_RAD`] (in (−π, π]; 0 at the origin): octant
 /// reduction and the polynomial of Abramowitz & Stegun 4.4.49 on [0, 1].
 #[inline]
@@ -1736,8 +1846,8 @@ impl FilledSectors {
     fn keep(&self, x: f64, y: f64) -> bool {
         let (ux, uy) = self.unit(x, y);
         let n = self.nbits as f64;
-        let pos = ((fast_atan2(-uy, ux) - self.phase) * self.inv_sector).rem_euclid(n);
-        let fl = pos.floor();
+        let pos = rem_euclid_near((fast_atan2(-uy, ux) - self.phase) * self.inv_sector, n);
+        let fl = floor_small(pos);
         let frac = pos - fl;
         if (frac - 0.2).abs() <= SECTOR_EXACT_MARGIN || (frac - 0.8).abs() <= SECTOR_EXACT_MARGIN {
             return self.keep_exact(x, y);
