@@ -1023,7 +1023,7 @@ mod speed_tests {
             assert_eq!(super::ceil_i64(x), x.ceil() as i64, "ceil_i64({x})");
             assert_eq!(super::ceil_usize(x), x.ceil() as usize, "ceil_usize({x})");
             assert_eq!(
-                super::floor_small(x).to_bits(),
+                super::floor_exact(x).to_bits(),
                 x.floor().to_bits(),
                 "floor({x})"
             );
@@ -1722,7 +1722,7 @@ const SECTOR_EXACT_MARGIN: f64 = 30.0 * FAST_ATAN2_MAX_ERR_RAD / (TAU / 20.0);
 /// the truncation, plus one where it is below `x`; the same value for every `x` (NaN → 0,
 /// saturating at the ends).
 #[inline]
-fn ceil_i64(x: f64) -> i64 {
+pub(super) fn ceil_i64(x: f64) -> i64 {
     let t = x as i64;
     if (t as f64) < x {
         t.saturating_add(1)
@@ -1741,12 +1741,18 @@ fn ceil_usize(x: f64) -> usize {
     }
 }
 
-/// `x.floor()` without the libm call for 0 < x < 2^52 (the truncation, exact there), libm
-/// otherwise (a zero keeps its sign): the same value for every `x`.
+/// `x.floor()` without the libm call for 0 < |x| < 2^52 (the truncation, exact there, less
+/// one below an integer when negative), libm otherwise (a zero keeps its sign): the same
+/// value for every `x`.
 #[inline]
-fn floor_small(x: f64) -> f64 {
-    if x > 0.0 && x < 4_503_599_627_370_496.0 {
-        (x as i64) as f64
+pub(super) fn floor_exact(x: f64) -> f64 {
+    if x != 0.0 && x.abs() < 4_503_599_627_370_496.0 {
+        let t = (x as i64) as f64;
+        if t > x {
+            t - 1.0
+        } else {
+            t
+        }
     } else {
         x.floor()
     }
@@ -1756,7 +1762,7 @@ fn floor_small(x: f64) -> f64 {
 /// `x` below n, and `x ∓ n` (exact, Sterbenz; a zero with the sign of `x`, as `%` gives it)
 /// from n to 2n; the same value for every `x`.
 #[inline]
-fn rem_euclid_near(x: f64, n: f64) -> f64 {
+pub(super) fn rem_euclid_near(x: f64, n: f64) -> f64 {
     let ax = x.abs();
     let r = if ax < n {
         x
@@ -1847,7 +1853,7 @@ impl FilledSectors {
         let (ux, uy) = self.unit(x, y);
         let n = self.nbits as f64;
         let pos = rem_euclid_near((fast_atan2(-uy, ux) - self.phase) * self.inv_sector, n);
-        let fl = floor_small(pos);
+        let fl = floor_exact(pos);
         let frac = pos - fl;
         if (frac - 0.2).abs() <= SECTOR_EXACT_MARGIN || (frac - 0.8).abs() <= SECTOR_EXACT_MARGIN {
             return self.keep_exact(x, y);

@@ -18,6 +18,7 @@
 //! centre along `A·(cos θ, −sin θ)`; a sample at φ lies `rho·|det A|·sin(φ − θ)/|A·(cos θ,
 //! −sin θ)|` px from it, so the edge's blur σ px is σ·|A·u(θ)|/(rho·|det A|) in angle.
 
+use super::coded::{ceil_i64, floor_exact, rem_euclid_near};
 use std::f64::consts::{PI, TAU};
 
 /// Phases per sector width tried before the local refinement.
@@ -157,7 +158,8 @@ fn filled_fraction(
     out.clear();
     let nf = n as f64;
     out.extend(phis.iter().map(|&phi| {
-        let pos = ((phi / TAU - phase_turns) * nf).rem_euclid(nf);
+        // `rem_euclid` and `floor` below without libm calls (the same values).
+        let pos = rem_euclid_near((phi / TAU - phase_turns) * nf, nf);
         let s = (pos as usize).min(n - 1);
         if code >> s & 1 == 1 {
             1.0
@@ -168,7 +170,7 @@ fn filled_fraction(
     if m == 0 {
         return;
     }
-    let wrap = |x: f64| x - TAU * ((x + PI) / TAU).floor();
+    let wrap = |x: f64| x - TAU * floor_exact((x + PI) / TAU);
     let phi0 = phis[0];
     let spacing = TAU / m as f64;
     for (&(theta, dir), &scale) in edges.iter().zip(scales) {
@@ -465,8 +467,8 @@ fn code_at(qm: &[f64], n: usize, phase: f64, level: f64) -> (u32, f64) {
     let mut code = 0u32;
     let mut score = 0.0;
     for s in 0..n {
-        let lo = (phase + s as f64 * width - 0.5).ceil() as i64;
-        let hi = (phase + (s + 1) as f64 * width - 0.5).ceil() as i64;
+        let lo = ceil_i64(phase + s as f64 * width - 0.5);
+        let hi = ceil_i64(phase + (s + 1) as f64 * width - 0.5);
         let sum: f64 = (lo..hi).map(|j| qm[j.rem_euclid(m) as usize]).sum();
         let mean = sum / (hi - lo).max(1) as f64;
         if mean < level {
