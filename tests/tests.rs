@@ -34,6 +34,7 @@ mod pos;
 mod proj2;
 mod project;
 mod projlabel;
+mod recall8;
 mod report;
 mod robustness;
 mod sigma1;

@@ -103,7 +103,7 @@ fn spread_ids(family: Family, count: u32) -> Vec<u32> {
 
 /// Whether the ring of `pattern` is, at some rotation, a ring of whole sectors of `family`
 /// (then no profile can tell them apart: not a case).
-fn is_a_ring_of(pattern: &TargetPattern, family: Family) -> bool {
+pub(super) fn is_a_ring_of(pattern: &TargetPattern, family: Family) -> bool {
     let (ri, ro) = family.ring_radii();
     let rho = 0.5 * (ri + ro);
     let n = f64::from(family.bits());

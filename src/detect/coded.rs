@@ -1556,6 +1556,160 @@ fn sample_circle<P: Pixel>(
     Some(())
 }
 
+/// The fixed inputs of a ring read ([`read_ring`]): the family's sector count, the sample
+/// angles (rad, `SAMPLES_PER_SECTOR` per sector), the band fractions of the sampling circles,
+/// the band (inner, outer radius) and the quiet-zone circle, in dot radii.
+struct RingParams<'a> {
+    nbits: usize,
+    phis: &'a [f64],
+    fracs: &'a [f64; 3],
+    ri: f64,
+    ro: f64,
+    quiet_rho: f64,
+}
+
+/// A ring read by the sector vote: the normalised profile (mean of the circles), the sector
+/// grid's phase (whole samples and the fraction), the code, the least sector margin, and
+/// whether the quiet zone is clean and every sector decided.
+struct RingVote {
+    qm: Vec<f64>,
+    off: usize,
+    frac_off: f64,
+    code: u32,
+    min_margin: f64,
+    quiet_ok: bool,
+    ambiguous: bool,
+}
+
+/// The outcome of [`read_ring`].
+enum RingRead {
+    Read(RingVote),
+    /// A sampling circle leaves the image.
+    BorderCut,
+    /// No code ring (nothing filled, no angular structure, or a carrier edge): an uncoded dot.
+    Uncoded,
+}
+
+/// Reads the code ring on the sampling ellipse (`c`, `a`: image point `c + ρ·a·(cos φ, −sin φ)`
+/// at ρ dot radii) with the intensities normalised by `norm` (0 dot, 1 background).
+fn read_ring<P: Pixel>(
+    img: &GrayImage<P>,
+    c: (f64, f64),
+    a: &[[f64; 2]; 2],
+    rp: &RingParams,
+    norm: &dyn Fn(f64) -> f64,
+) -> RingRead {
+    let (nbits, phis, fracs, ri, ro) = (rp.nbits, rp.phis, rp.fracs, rp.ri, rp.ro);
+    let m = phis.len();
+    let mut buf = Vec::with_capacity(m);
+    let mut q = vec![[0f64; 3]; m];
+    for (j, f) in fracs.iter().enumerate() {
+        let rho = ri + (ro - ri) * f;
+        if sample_circle(img, c, a, rho, phis, &mut buf).is_none() {
+            return RingRead::BorderCut;
+        }
+        for (i, v) in buf.iter().enumerate() {
+            q[i][j] = norm(*v);
+        }
+    }
+    let qm: Vec<f64> = q.iter().map(|r| (r[0] + r[1] + r[2]) / 3.0).collect();
+    let filled_any = q.iter().flatten().filter(|&&v| v < 0.5).count();
+    if filled_any == 0 {
+        return RingRead::Uncoded;
+    }
+    // A ring zone without angular structure is no code ring. A plain dot on a small carrier
+    // (a white label of ~3 dot radii on a darker surface) has the carrier's edge inside the
+    // ring radii, so the zone reads as one uniformly "filled" annulus at the outer radii.
+    // When every sampled radius is uniform (≤ 5 % or ≥ 95 % of its samples filled) there is
+    // no sector pattern to read: the candidate is an uncoded dot (its own edge checks apply),
+    // never a code.
+    let ring_uniform = (0..fracs.len()).all(|j| {
+        let filled = q.iter().filter(|r| r[j] < 0.5).count();
+        filled * 20 <= m || filled * 20 >= 19 * m
+    });
+    if ring_uniform {
+        return RingRead::Uncoded;
+    }
+    // Quiet zone outside the ring.
+    if sample_circle(img, c, a, rp.quiet_rho, phis, &mut buf).is_none() {
+        return RingRead::BorderCut;
+    }
+    // Clean: ≥ 90 % of the circle is background, and no dark run is longer than a third of a
+    // sector. An object reaching into the ring from outside (an occluding edge, a neighbour's
+    // print) crosses this circle on a wider arc than the one it covers on the ring, so a run
+    // of that length is the sign of an intrusion that could fill an empty sector.
+    let quiet_ok = buf.iter().filter(|&&v| norm(v) > 0.5).count() as f64 >= 0.9 * buf.len() as f64
+        && longest_circular_run(&buf, |v| norm(v) <= 0.5) <= SAMPLES_PER_SECTOR / 3;
+    // The same dot on a carrier whose edge lies between the ring radii (seen tilted, the edge
+    // crosses the outer sampling circles): nothing reaches the innermost ring radius (a
+    // printed sector spans the ring radially and covers ≥ 1/20 of the circle; ≤ 1/40 of the
+    // samples may be dark there) while the circle beyond the ring is dark all round (≥ 90 %).
+    // No code can be read from that: an uncoded dot.
+    let inner_filled = q.iter().filter(|r| r[0] < 0.5).count();
+    let quiet_dark = buf.iter().filter(|&&v| norm(v) <= 0.5).count();
+    if inner_filled * 40 <= m && quiet_dark * 10 >= 9 * buf.len() {
+        return RingRead::Uncoded;
+    }
+    // Sector alignment: the phase whose whole-sector means are most decided (a misaligned
+    // grid mixes neighbouring sectors at every transition), refined to a fraction of a sample.
+    let scores: Vec<f64> = (0..SAMPLES_PER_SECTOR)
+        .map(|off| grid_score(&qm, nbits, off as f64))
+        .collect();
+    let mut best = (0usize, f64::NEG_INFINITY);
+    for (off, &sc) in scores.iter().enumerate() {
+        if sc > best.1 {
+            best = (off, sc);
+        }
+    }
+    let frac_off = {
+        let k = SAMPLES_PER_SECTOR;
+        let (sm, s0, sp) = (
+            scores[(best.0 + k - 1) % k],
+            scores[best.0],
+            scores[(best.0 + 1) % k],
+        );
+        let den = sm - 2.0 * s0 + sp;
+        if den < 0.0 {
+            (0.5 * (sm - sp) / den).clamp(-0.5, 0.5)
+        } else {
+            0.0
+        }
+    };
+    let off = best.0;
+    let mut code = 0u32;
+    let mut min_margin = f64::INFINITY;
+    let mut ambiguous = false;
+    for s in 0..nbits {
+        let idx: Vec<usize> = (SECTOR_MARGIN..SAMPLES_PER_SECTOR - SECTOR_MARGIN)
+            .map(|i| (off + s * SAMPLES_PER_SECTOR + i) % m)
+            .collect();
+        let mu = idx.iter().map(|&i| qm[i]).sum::<f64>() / idx.len() as f64;
+        let filled = mu < 0.5;
+        let disagree = idx
+            .iter()
+            .flat_map(|&i| q[i].iter())
+            .filter(|&&v| (v < 0.5) != filled)
+            .count();
+        let margin = 2.0 * (mu - 0.5).abs();
+        min_margin = min_margin.min(margin);
+        if margin < 0.3 || disagree * 10 > 3 * idx.len() {
+            ambiguous = true;
+        }
+        if filled {
+            code |= 1 << s;
+        }
+    }
+    RingRead::Read(RingVote {
+        qm,
+        off,
+        frac_off,
+        code,
+        min_margin,
+        quiet_ok,
+        ambiguous,
+    })
+}
+
 /// The eccentricity correction's support on the ring's outer edge: a position is kept when it
 /// lies in a filled sector of `code`, in the middle 60 % of the sector's angle (away from the
 /// sector's radial edges, whose gradients do not belong to the outer circle). Angles are print
@@ -1992,116 +2146,64 @@ fn process_candidate<P: Pixel>(
         // Not a clean dot: a blob in clutter or a ring segment.
         return None;
     }
-    // Read the ring.
+    // Read the ring (`read_ring`) on the sampling ellipse: the dot's gradient fit (`c`, `a`).
     let nbits = cb.bits() as usize;
     let m = nbits * SAMPLES_PER_SECTOR;
     let phis: Vec<f64> = (0..m).map(|i| TAU * (i as f64 + 0.5) / m as f64).collect();
     let fracs = [0.25, 0.5, 0.75];
-    let mut q = vec![[0f64; 3]; m];
-    for (j, f) in fracs.iter().enumerate() {
-        let rho = ri + (ro - ri) * f;
-        if sample_circle(img, c, &a, rho, &phis, &mut buf).is_none() {
-            return reject(RejectReason::BorderCut, radius * ro);
-        }
-        for (i, v) in buf.iter().enumerate() {
-            q[i][j] = norm(*v);
-        }
-    }
-    let qm: Vec<f64> = q.iter().map(|r| (r[0] + r[1] + r[2]) / 3.0).collect();
-    let filled_any = q.iter().flatten().filter(|&&v| v < 0.5).count();
-    if filled_any == 0 {
-        return uncoded(fit_quality);
-    }
-    // A ring zone without angular structure is no code ring. A plain dot on a small carrier
-    // (a white label of ~3 dot radii on a darker surface) has the carrier's edge inside the
-    // ring radii, so the zone reads as one uniformly "filled" annulus at the outer radii.
-    // When every sampled radius is uniform (≤ 5 % or ≥ 95 % of its samples filled) there is
-    // no sector pattern to read: the candidate is an uncoded dot (its own edge checks apply),
-    // never a code.
-    let ring_uniform = (0..fracs.len()).all(|j| {
-        let filled = q.iter().filter(|r| r[j] < 0.5).count();
-        filled * 20 <= m || filled * 20 >= 19 * m
-    });
-    if ring_uniform {
-        return uncoded(fit_quality);
-    }
-    // Quiet zone outside the ring.
     let quiet_rho = ro + 0.35 * (ro - ri);
-    if sample_circle(img, c, &a, quiet_rho, &phis, &mut buf).is_none() {
-        return reject(RejectReason::BorderCut, radius * ro);
-    }
-    // Clean: ≥ 90 % of the circle is background, and no dark run is longer than a third of a
-    // sector. An object reaching into the ring from outside (an occluding edge, a neighbour's
-    // print) crosses this circle on a wider arc than the one it covers on the ring, so a run
-    // of that length is the sign of an intrusion that could fill an empty sector.
-    let quiet_ok = buf.iter().filter(|&&v| norm(v) > 0.5).count() as f64 >= 0.9 * buf.len() as f64
-        && longest_circular_run(&buf, |v| norm(v) <= 0.5) <= SAMPLES_PER_SECTOR / 3;
-    // The same dot on a carrier whose edge lies between the ring radii (seen tilted, the edge
-    // crosses the outer sampling circles): nothing reaches the innermost ring radius (a
-    // printed sector spans the ring radially and covers ≥ 1/20 of the circle; ≤ 1/40 of the
-    // samples may be dark there) while the circle beyond the ring is dark all round (≥ 90 %).
-    // No code can be read from that: an uncoded dot.
-    let inner_filled = q.iter().filter(|r| r[0] < 0.5).count();
-    let quiet_dark = buf.iter().filter(|&&v| norm(v) <= 0.5).count();
-    if inner_filled * 40 <= m && quiet_dark * 10 >= 9 * buf.len() {
-        return uncoded(fit_quality);
-    }
-    // Sector alignment: the phase whose whole-sector means are most decided (a misaligned
-    // grid mixes neighbouring sectors at every transition), refined to a fraction of a sample.
-    let scores: Vec<f64> = (0..SAMPLES_PER_SECTOR)
-        .map(|off| grid_score(&qm, nbits, off as f64))
-        .collect();
-    let mut best = (0usize, f64::NEG_INFINITY);
-    for (off, &sc) in scores.iter().enumerate() {
-        if sc > best.1 {
-            best = (off, sc);
-        }
-    }
-    let frac_off = {
-        let k = SAMPLES_PER_SECTOR;
-        let (sm, s0, sp) = (
-            scores[(best.0 + k - 1) % k],
-            scores[best.0],
-            scores[(best.0 + 1) % k],
-        );
-        let den = sm - 2.0 * s0 + sp;
-        if den < 0.0 {
-            (0.5 * (sm - sp) / den).clamp(-0.5, 0.5)
-        } else {
-            0.0
-        }
+    let rp = RingParams {
+        nbits,
+        phis: &phis,
+        fracs: &fracs,
+        ri,
+        ro,
+        quiet_rho,
     };
-    let off = best.0;
-    let mut code = 0u32;
-    let mut min_margin = f64::INFINITY;
-    let mut ambiguous = false;
-    for s in 0..nbits {
-        let idx: Vec<usize> = (SECTOR_MARGIN..SAMPLES_PER_SECTOR - SECTOR_MARGIN)
-            .map(|i| (off + s * SAMPLES_PER_SECTOR + i) % m)
-            .collect();
-        let mu = idx.iter().map(|&i| qm[i]).sum::<f64>() / idx.len() as f64;
-        let filled = mu < 0.5;
-        let disagree = idx
-            .iter()
-            .flat_map(|&i| q[i].iter())
-            .filter(|&&v| (v < 0.5) != filled)
-            .count();
-        let margin = 2.0 * (mu - 0.5).abs();
-        min_margin = min_margin.min(margin);
-        if margin < 0.3 || disagree * 10 > 3 * idx.len() {
-            ambiguous = true;
-        }
-        if filled {
-            code |= 1 << s;
-        }
-    }
-    if !quiet_ok {
+    let mut rr = match read_ring(img, c, &a, &rp, &norm) {
+        RingRead::Read(r) => r,
+        RingRead::BorderCut => return reject(RejectReason::BorderCut, radius * ro),
+        RingRead::Uncoded => return uncoded(fit_quality),
+    };
+    if !rr.quiet_ok {
         return reject(RejectReason::QuietZoneNotClean, radius * ro);
     }
-    if ambiguous {
-        return reject(RejectReason::AmbiguousSector, radius * ro);
-    }
-    let (e, dot_conic, sigma_dot, dot_blur) = refine_small();
+    // The sampling ellipse is the dot's gradient fit, whose minor axis the blur widens on a
+    // small oblique dot (a dot of semi-minor ~2.5 px under a blur of ~1 px: by ~0.3 px, which
+    // the ring's radii multiply by 2–3.5), so the outer circles of the read can land on the
+    // band's outer edge along the minor axis, and a filled sector there reads half empty
+    // there (BENCHMARKS "Recall at 60–70° (recall8)"). An undecided ring of a small dot is
+    // read once more on the blur-aware intensity fit (`refine_small`, which a decided ring
+    // runs next anyway); every check below then uses that ellipse.
+    let (c, a, refined) = if rr.ambiguous {
+        if radius > SMALL_DOT_RADIUS_PX {
+            return reject(RejectReason::AmbiguousSector, radius * ro);
+        }
+        let rs = refine_small();
+        if rs.3.is_none() {
+            // The refinement did not run or failed: nothing better to read with.
+            return reject(RejectReason::AmbiguousSector, radius * ro);
+        }
+        let (rc, ra) = ((rs.0.cx, rs.0.cy), rs.0.affine());
+        match read_ring(img, rc, &ra, &rp, &norm) {
+            RingRead::Read(r) if r.quiet_ok && !r.ambiguous => {
+                rr = r;
+                (rc, ra, Some(rs))
+            }
+            _ => return reject(RejectReason::AmbiguousSector, radius * ro),
+        }
+    } else {
+        (c, a, None)
+    };
+    let RingVote {
+        qm,
+        off,
+        frac_off,
+        code,
+        min_margin,
+        ..
+    } = rr;
+    let (e, dot_conic, sigma_dot, dot_blur) = refined.unwrap_or_else(refine_small);
     // Every filled sector must be a printed one (radial extent), else the ring is partly
     // hidden or overlaid and could read as another valid code.
     let mismatch = ring_sector_mismatch(
