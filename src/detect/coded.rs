@@ -15,6 +15,7 @@ use super::refine::{
 use super::sigma;
 
 use super::ring_check::{self, Neighbour, UNCODED_CARRIER_RADII};
+use super::ring_parts;
 use super::{
     DetectError, DetectOptions, Detection, DetectionKind, DetectionResult, Polarity, RejectReason,
     Rejected,
@@ -101,7 +102,8 @@ const EDGE_LEVEL_FRACTION: f64 = 0.85;
 /// (0, 0)). Coded targets are reported only when every sector of the ring is read unambiguously
 /// and the code is in the family; a target cut by the image border, partly occluded or with an
 /// unreadable ring goes to [`DetectionResult::rejected`] with the reason, never to `targets`.
-/// Candidates are processed in parallel (rayon).
+/// Candidates are processed in parallel (rayon), the parts of a read target's print that
+/// are candidates of their own not at all ([`process_candidates`]).
 ///
 /// # Errors
 /// [`DetectError::BadOption`] if the options are invalid ([`DetectOptions::validate`]).
@@ -109,6 +111,33 @@ pub fn detect_coded_targets<P: Pixel>(
     img: &GrayImage<P>,
     options: &DetectOptions,
 ) -> Result<DetectionResult, DetectError> {
+    detect_coded_targets_counted(img, options, true).map(|(res, _)| res)
+}
+
+/// How many candidates [`process_candidates`] deferred, how many coded targets it read in
+/// its first round, how many candidates it never measured, and its rounds.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub(crate) struct CandidateRounds {
+    /// Candidates of the frame (of the wanted polarity).
+    pub candidates: usize,
+    /// Candidates not processed in the first round.
+    pub deferred: usize,
+    /// Coded targets read (and kept by the merge's duplicate rule) after the first round.
+    pub read_first: usize,
+    /// Candidates never measured (parts of read targets).
+    pub skipped: usize,
+    /// Rounds run.
+    pub rounds: usize,
+}
+
+/// [`detect_coded_targets`], with the skipping of the parts of read targets switched by
+/// `skip_parts` (off: every candidate is processed, as before the rounds; the results are
+/// the same, which `tests` checks), and the rounds' counts.
+pub(crate) fn detect_coded_targets_counted<P: Pixel>(
+    img: &GrayImage<P>,
+    options: &DetectOptions,
+    skip_parts: bool,
+) -> Result<(DetectionResult, CandidateRounds), DetectError> {
     options.validate()?;
     let rmin = options.min_dot_radius_px;
     let rmax = options.max_dot_radius_px;
@@ -126,15 +155,15 @@ pub fn detect_coded_targets<P: Pixel>(
         min_extent,
         max_extent,
     );
-    let outcomes: Vec<Outcome> = blobs
-        .par_iter()
+    let blobs: Vec<&Blob> = blobs
+        .iter()
         .filter(|b| match options.polarity {
             Some(Polarity::BlackOnWhite) => b.dark,
             Some(Polarity::WhiteOnBlack) => !b.dark,
             None => true,
         })
-        .filter_map(|b| process_candidate(img, b, options))
         .collect();
+    let (outcomes, rounds) = process_candidates(img, &blobs, options, skip_parts);
     // Rings under a neighbour's possible carrier are tested while the plain dots are still
     // in the list (they can be the neighbour), then dropped if not wanted.
     let (merged, rejected_dots) = merge(outcomes);
@@ -151,7 +180,122 @@ pub fn detect_coded_targets<P: Pixel>(
             &super::plain_ecc::PlainEccentricityOptions::default(),
         );
     }
-    Ok(result)
+    Ok((result, rounds))
+}
+
+/// Processes the candidates (rayon) and returns their outcomes in the candidates' order,
+/// without measuring the parts of a coded target's print once the target is read.
+///
+/// A target's ring sectors and the surround of its carrier are connected components of
+/// their own; on the simulated 24-MP frames they took ~35–45 % of the per-candidate time
+/// (the sectors ending at the edge-RMS, gap or quiet-zone test, the surrounds after two long
+/// ray passes), and the merge gives whatever they yield to the target. So the candidates are
+/// processed in rounds: first those that [`ring_parts::deferred`] does not hold back (the
+/// best-ranked candidate of each cluster is among them, so every target's dot normally is);
+/// then, of the held-back ones, those that [`ring_parts::skippable`] does not place inside a
+/// target read so far and kept by the merge's duplicate rule (`kept_coded`), the ones
+/// `deferred` holds back among them again waiting for the next round. The rounds end when
+/// every candidate left is skippable against the targets kept after the last round (a target
+/// read later can displace an earlier one in the merge, so the test is repeated against the
+/// final set). The outcomes of the candidates left would all be dropped by [`merge`] and none
+/// is a neighbour `ring_check` would use (the argument is at [`ring_parts::skippable`]), so
+/// the merged result is the one of processing every candidate (`skip_parts` false).
+fn process_candidates<P: Pixel>(
+    img: &GrayImage<P>,
+    blobs: &[&Blob],
+    options: &DetectOptions,
+    skip_parts: bool,
+) -> (Vec<Outcome>, CandidateRounds) {
+    let mut counts = CandidateRounds {
+        candidates: blobs.len(),
+        ..CandidateRounds::default()
+    };
+    let radii = options.codebook.as_ref().map(|cb| cb.ring_radii());
+    let (Some((ri, ro)), true) = (radii, skip_parts) else {
+        counts.rounds = 1;
+        let outcomes = blobs
+            .par_iter()
+            .filter_map(|b| process_candidate(img, b, options))
+            .collect();
+        return (outcomes, counts);
+    };
+    let max_r = options.max_dot_radius_px;
+    let deferred = ring_parts::deferred(blobs, ri, ro, max_r);
+    counts.deferred = deferred.iter().filter(|&&d| d).count();
+    let mut slots: Vec<Option<Option<Outcome>>> = (0..blobs.len()).map(|_| None).collect();
+    let mut todo: Vec<usize> = (0..blobs.len()).filter(|&i| !deferred[i]).collect();
+    let mut waiting: Vec<usize> = (0..blobs.len()).filter(|&i| deferred[i]).collect();
+    loop {
+        let done: Vec<(usize, Option<Outcome>)> = todo
+            .par_iter()
+            .map(|&i| (i, process_candidate(img, blobs[i], options)))
+            .collect();
+        for (i, o) in done {
+            slots[i] = Some(o);
+        }
+        counts.rounds += 1;
+        let rings = kept_coded(&slots, ro, max_r);
+        if counts.rounds == 1 {
+            counts.read_first = rings.len();
+        }
+        let (skip, rest): (Vec<usize>, Vec<usize>) = waiting
+            .iter()
+            .partition(|&&i| ring_parts::skippable(blobs[i], &rings));
+        if rest.is_empty() {
+            counts.skipped = skip.len();
+            break;
+        }
+        let sub: Vec<&Blob> = rest.iter().map(|&i| blobs[i]).collect();
+        let again = ring_parts::deferred(&sub, ri, ro, max_r);
+        let all_wait = again.iter().all(|&d| d);
+        todo = rest
+            .iter()
+            .zip(&again)
+            .filter(|&(_, &d)| all_wait || !d)
+            .map(|(&i, _)| i)
+            .collect();
+        waiting = skip;
+        waiting.extend(
+            rest.iter()
+                .zip(&again)
+                .filter(|&(_, &d)| !all_wait && d)
+                .map(|(&i, _)| i),
+        );
+    }
+    let outcomes = slots.into_iter().flatten().flatten().collect();
+    (outcomes, counts)
+}
+
+/// The coded targets among the outcomes so far (`None`: not processed) that the merge's
+/// duplicate rule keeps ([`keep_unclashed`]; coded detections precede every uncoded one
+/// there, so these are kept whatever uncoded detections come), as [`ring_parts::ReadRing`]s.
+fn kept_coded(
+    slots: &[Option<Option<Outcome>>],
+    ro: f64,
+    max_dot_radius_px: f64,
+) -> ring_parts::ReadRings {
+    let coded: Vec<(Detection, f64)> = slots
+        .iter()
+        .flatten()
+        .flatten()
+        .filter_map(|o| match o {
+            Outcome::Accept(d, r) if d.kind == DetectionKind::Coded => Some((d.clone(), *r)),
+            _ => None,
+        })
+        .collect();
+    let rings = keep_unclashed(coded)
+        .into_iter()
+        .filter_map(|(d, reach)| {
+            Some(ring_parts::ReadRing {
+                x: d.x,
+                y: d.y,
+                reach,
+                dark: d.polarity? == Polarity::BlackOnWhite,
+                ellipse: d.ellipse?,
+            })
+        })
+        .collect();
+    ring_parts::ReadRings::new(rings, ro, max_dot_radius_px)
 }
 
 enum Outcome {
@@ -177,6 +321,30 @@ fn merge(outcomes: Vec<Outcome>) -> (DetectionResult, Vec<Neighbour>) {
             }
         }
     }
+    let kept = keep_unclashed(acc);
+    let mut rejected: Vec<Rejected> = Vec::new();
+    for (r, reach) in rej {
+        let owned = kept.iter().any(|(k, kreach)| {
+            let dist = ((k.x - r.x).powi(2) + (k.y - r.y).powi(2)).sqrt();
+            dist < kreach.max(reach)
+        });
+        let dup = rejected
+            .iter()
+            .any(|q| ((q.x - r.x).powi(2) + (q.y - r.y).powi(2)).sqrt() < 2.0);
+        if !owned && !dup {
+            rejected.push(r);
+        }
+    }
+    let mut targets: Vec<Detection> = kept.into_iter().map(|(d, _)| d).collect();
+    targets.sort_by(|a, b| a.y.total_cmp(&b.y).then(a.x.total_cmp(&b.x)));
+    rejected.sort_by(|a, b| a.y.total_cmp(&b.y).then(a.x.total_cmp(&b.x)));
+    (DetectionResult { targets, rejected }, neighbours)
+}
+
+/// The merge's duplicate rule: the detections sorted coded first, then by confidence (then
+/// x, y), each kept unless it lies within the reach of one kept before (or of its own, or
+/// within half their mean radius).
+fn keep_unclashed(mut acc: Vec<(Detection, f64)>) -> Vec<(Detection, f64)> {
     // Coded first, then by confidence.
     acc.sort_by(|a, b| {
         let ka = a.0.kind != DetectionKind::Coded;
@@ -196,23 +364,7 @@ fn merge(outcomes: Vec<Outcome>) -> (DetectionResult, Vec<Neighbour>) {
             kept.push((d, reach));
         }
     }
-    let mut rejected: Vec<Rejected> = Vec::new();
-    for (r, reach) in rej {
-        let owned = kept.iter().any(|(k, kreach)| {
-            let dist = ((k.x - r.x).powi(2) + (k.y - r.y).powi(2)).sqrt();
-            dist < kreach.max(reach)
-        });
-        let dup = rejected
-            .iter()
-            .any(|q| ((q.x - r.x).powi(2) + (q.y - r.y).powi(2)).sqrt() < 2.0);
-        if !owned && !dup {
-            rejected.push(r);
-        }
-    }
-    let mut targets: Vec<Detection> = kept.into_iter().map(|(d, _)| d).collect();
-    targets.sort_by(|a, b| a.y.total_cmp(&b.y).then(a.x.total_cmp(&b.x)));
-    rejected.sort_by(|a, b| a.y.total_cmp(&b.y).then(a.x.total_cmp(&b.x)));
-    (DetectionResult { targets, rejected }, neighbours)
+    kept
 }
 
 /// Rejects both of two coded targets whose code rings overlap: `ρ < ro·(1 + r_B/r_A)` with

@@ -97,6 +97,7 @@ pub mod plain_ecc;
 mod profile;
 mod refine;
 mod ring_check;
+mod ring_parts;
 mod sigma;
 
 pub use self::chessboard::{

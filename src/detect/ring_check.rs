@@ -49,8 +49,8 @@ const INK_DEPTH_PX: f64 = 1.5;
 /// within these factors of A's, and an axis ratio (minor / major) of at least
 /// `REJECTED_MIN_AXIS_RATIO` times A's: a fitted dot of the same print size seen on a plane of
 /// a similar tilt, not a carrier disc fitted as a dot of the other polarity or a ring sector.
-const REJECTED_RADIUS_RANGE: (f64, f64) = (0.5, 2.5);
-const REJECTED_MIN_AXIS_RATIO: f64 = 0.6;
+pub(super) const REJECTED_RADIUS_RANGE: (f64, f64) = (0.5, 2.5);
+pub(super) const REJECTED_MIN_AXIS_RATIO: f64 = 0.6;
 
 /// Margin (px) by which a neighbour's carrier extent is shrunk before testing a ring sample
 /// (its edge is blurred over about a pixel; a sample within it is not clearly under it).
