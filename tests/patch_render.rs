@@ -1,5 +1,5 @@
 //! Rendering of a small print patch into a grey test image, shared by the ring-reading tests
-//! (`wrongid`, `wrongid5`, `wrongid7`, `wrongid8`): 4 × 4 supersampling of a scene function over the patch, a separable
+//! (`wrongid`, `wrongid5`, `wrongid7`, `wrongid8`, `recall8`): 4 × 4 supersampling of a scene function over the patch, a separable
 //! Gaussian blur (edges clamped), the patch placed in a uniform grey frame, and ±2 DN
 //! integer noise from an xorshift generator. Pixel convention: OpenCV's (centre of the
 //! top-left pixel at (0, 0)); the scene function is evaluated at patch coordinates (px).
@@ -156,4 +156,80 @@ impl View {
         let (s, c) = self.turn_rad.sin_cos();
         (self.cx + c * rx - s * ry, self.cy + s * rx + c * ry)
     }
+}
+
+/// The one-print strip of the rendered other-family and oblique-ring cases (`wrongid8`,
+/// `recall8`): a patch in a 1200 × 136 px image at (500, 4), grey values of ink, white and
+/// background, and the carrier's radius in dot radii. The image is as wide as `wrongid`'s
+/// (the detector's focal-length prior, and so its allowance for perspective, is a quarter of
+/// the larger side), and only as high as the largest window needs (the detection's cost
+/// grows with the pixel count).
+pub mod strip {
+    pub const IMAGE_W: usize = 1200;
+    pub const IMAGE_H: usize = 136;
+    pub const OX: usize = 500;
+    pub const OY: usize = 4;
+    pub const DARK: f64 = 20.0;
+    pub const WHITE: f64 = 200.0;
+    pub const GREY: f64 = 110.0;
+    /// The white carrier's radius, dot radii (beyond the quiet zone of every family).
+    pub const CARRIER: f64 = 4.5;
+}
+
+/// `pattern` (dark on a white carrier of [`strip::CARRIER`] dot radii, grey around) seen
+/// through `view`, on a square patch of `size` px placed in the [`strip`] image, blurred by
+/// `blur_px`, with noise from the generator state `noise_state`.
+pub fn render_print(
+    pattern: &boresight::targets::TargetPattern,
+    view: View,
+    size: usize,
+    blur_px: f64,
+    noise_state: u64,
+) -> GrayImageF32 {
+    use strip::*;
+    let layout = Layout {
+        size: (size, size),
+        image: (IMAGE_W, IMAGE_H),
+        origin: (OX, OY),
+        grey: GREY,
+    };
+    render(layout, blur_px, noise_state, |x, y| {
+        let (u, v) = view.to_print(x, y);
+        print_value(pattern, u, v)
+    })
+}
+
+/// The grey value of a print at print point (u, v) (dot radii): [`strip::DARK`] ink and
+/// [`strip::WHITE`] paper within the carrier of [`strip::CARRIER`] dot radii, [`strip::GREY`]
+/// beyond.
+pub fn print_value(pattern: &boresight::targets::TargetPattern, u: f64, v: f64) -> f64 {
+    use strip::*;
+    if u.hypot(v) > CARRIER {
+        GREY
+    } else if pattern.is_dark_at(u, v) {
+        DARK
+    } else {
+        WHITE
+    }
+}
+
+/// One rendered case on the [`strip`]: view and blur, and the window size (px, square).
+#[derive(Debug, Clone, Copy)]
+pub struct StripCase {
+    pub view: View,
+    pub blur_px: f64,
+    pub size: usize,
+}
+
+/// Half-width and size (px) of the square window of a print of dot radius `r_px` blurred
+/// by `blur_px` on the [`strip`]: the carrier, the blur's reach and a margin.
+pub fn strip_window(r_px: f64, blur_px: f64) -> (usize, usize) {
+    use strip::*;
+    let half = (CARRIER * r_px + 3.0 * blur_px + 4.0).ceil() as usize;
+    let size = 2 * half;
+    assert!(
+        OY + size <= IMAGE_H && OX + size <= IMAGE_W,
+        "window {size} px"
+    );
+    (half, size)
 }

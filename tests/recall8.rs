@@ -16,20 +16,12 @@
 //! Pixel convention: OpenCV's (centre of the top-left pixel at (0, 0)).
 
 use super::patch_render;
+use super::patch_render::strip::{OX, OY};
 use super::patch_render::View;
 use boresight::detect::{detect_coded_targets, CodeBook, DetectOptions, Polarity};
 use boresight::targets::{Family, TargetPattern};
 use rayon::prelude::*;
 
-const IMAGE_W: usize = 1200;
-const IMAGE_H: usize = 136;
-const OX: usize = 500;
-const OY: usize = 4;
-const DARK: f64 = 20.0;
-const WHITE: f64 = 200.0;
-const GREY: f64 = 110.0;
-/// Carrier (quiet zone) radius in dot radii, as in the simulator.
-const CARRIER: f64 = 4.5;
 /// Dot radii (px, the print's, i.e. the image ellipse's semi-major axis), tilts (deg),
 /// blurs (σ, px) and in-image turns (rad) of the grid.
 const RADII_PX: [f64; 3] = [4.5, 5.0, 5.5];
@@ -37,12 +29,8 @@ const TILTS_DEG: [f64; 3] = [64.0, 67.0, 70.0];
 const BLURS_PX: [f64; 2] = [0.8, 1.0];
 const TURNS_RAD: [f64; 3] = [0.2, 1.0, 2.3];
 
-#[derive(Debug, Clone, Copy)]
-struct Setup {
-    view: View,
-    blur_px: f64,
-    size: usize,
-}
+/// One cell of the grid.
+type Setup = patch_render::StripCase;
 
 fn setups() -> Vec<Setup> {
     let mut out = Vec::new();
@@ -50,9 +38,8 @@ fn setups() -> Vec<Setup> {
         for &tilt in &TILTS_DEG {
             for &blur in &BLURS_PX {
                 for (k, &turn) in TURNS_RAD.iter().enumerate() {
-                    let half = (CARRIER * r + 3.0 * blur + 4.0).ceil() as usize;
-                    let size = 2 * half;
-                    assert!(OY + size <= IMAGE_H && OX + size <= IMAGE_W);
+                    // An off-centre (sub-pixel) centre.
+                    let (half, size) = patch_render::strip_window(r, blur);
                     out.push(Setup {
                         view: View {
                             cx: half as f64 + 0.3 - 0.2 * k as f64,
@@ -72,27 +59,12 @@ fn setups() -> Vec<Setup> {
 }
 
 fn render(pattern: &TargetPattern, seed: u64, s: Setup) -> boresight::detect::GrayImageF32 {
-    let layout = patch_render::Layout {
-        size: (s.size, s.size),
-        image: (IMAGE_W, IMAGE_H),
-        origin: (OX, OY),
-        grey: GREY,
-    };
-    let view = s.view;
-    patch_render::render(
-        layout,
+    patch_render::render_print(
+        pattern,
+        s.view,
+        s.size,
         s.blur_px,
         0x2545_F491_4F6C_DD1Du64 ^ seed,
-        |x, y| {
-            let (u, v) = view.to_print(x, y);
-            if u.hypot(v) > CARRIER {
-                GREY
-            } else if pattern.is_dark_at(u, v) {
-                DARK
-            } else {
-                WHITE
-            }
-        },
     )
 }
 

@@ -13,6 +13,7 @@
 //! Pixel convention: OpenCV's (centre of the top-left pixel at (0, 0)).
 
 use super::patch_render;
+use super::patch_render::strip::{CARRIER, DARK, GREY, WHITE};
 use super::patch_render::View;
 use boresight::detect::{
     detect_coded_targets, CodeBook, DetectOptions, DetectionResult, GrayImageF32, Polarity,
@@ -31,11 +32,6 @@ const IMAGE_W: usize = 1200;
 const IMAGE_H: usize = 800;
 const OX: usize = 500;
 const OY: usize = 300;
-const DARK: f64 = 20.0;
-const WHITE: f64 = 200.0;
-const GREY: f64 = 110.0;
-/// Carrier (quiet zone) radius in dot radii, as in the simulator.
-const CARRIER: f64 = 4.5;
 
 /// What hides part of the target, in the target's print frame (units: dot radii, x right,
 /// y up on the print).
@@ -101,13 +97,7 @@ fn scene_value(pattern: &TargetPattern, cover: Cover, u: f64, v: f64) -> f64 {
             return DARK;
         }
     }
-    if u.hypot(v) > CARRIER {
-        GREY
-    } else if pattern.is_dark_at(u, v) {
-        DARK
-    } else {
-        WHITE
-    }
+    patch_render::print_value(pattern, u, v)
 }
 
 /// Renders target `id` under `cover` in the window: 4 × 4 subsamples per pixel, Gaussian PSF σ

@@ -19,6 +19,7 @@
 //! Pixel convention: OpenCV's (centre of the top-left pixel at (0, 0)).
 
 use super::patch_render;
+use super::patch_render::strip::{OX, OY};
 use super::patch_render::View;
 use boresight::detect::{
     detect_coded_targets, CodeBook, DetectOptions, GrayImageF32, Polarity, RejectReason,
@@ -27,18 +28,6 @@ use boresight::targets::{Family, TargetPattern};
 use rayon::prelude::*;
 use std::collections::BTreeMap;
 
-/// The image: as wide as `wrongid`'s (the detector's focal-length prior, and so its
-/// allowance for perspective, is a quarter of the larger side), and only as high as the
-/// largest window needs (the detection's cost grows with the pixel count).
-const IMAGE_W: usize = 1200;
-const IMAGE_H: usize = 136;
-const OX: usize = 500;
-const OY: usize = 4;
-const DARK: f64 = 20.0;
-const WHITE: f64 = 200.0;
-const GREY: f64 = 110.0;
-/// Carrier (quiet zone) radius in dot radii, as in the simulator.
-const CARRIER: f64 = 4.5;
 /// Dot radii (px), tilts (deg) and blurs (σ, px) of the grid.
 const RADII_PX: [f64; 4] = [4.0, 5.0, 8.0, 12.0];
 const TILTS_DEG: [f64; 3] = [0.0, 45.0, 60.0];
@@ -50,26 +39,16 @@ const ASSERT_MEAN_RADIUS_PX: f64 = 3.75;
 /// ... and blur σ at most this (px; issue 4's goals are for blur ≤ 1 px).
 const ASSERT_BLUR_PX: f64 = 1.0;
 
-/// One cell of the grid: view and blur, and the window size (px, square).
-#[derive(Debug, Clone, Copy)]
-struct Setup {
-    view: View,
-    blur_px: f64,
-    size: usize,
-}
+/// One cell of the grid.
+type Setup = patch_render::StripCase;
 
 fn setups() -> Vec<Setup> {
     let mut out = Vec::new();
     for &r in &RADII_PX {
         for &tilt in &TILTS_DEG {
             for &blur in &BLURS_PX {
-                // The carrier, the blur's reach and a margin; an off-centre (sub-pixel) centre.
-                let half = (CARRIER * r + 3.0 * blur + 4.0).ceil() as usize;
-                let size = 2 * half;
-                assert!(
-                    OY + size <= IMAGE_H && OX + size <= IMAGE_W,
-                    "window {size} px"
-                );
+                // An off-centre (sub-pixel) centre.
+                let (half, size) = patch_render::strip_window(r, blur);
                 out.push(Setup {
                     view: View {
                         cx: half as f64 + 0.3,
@@ -119,27 +98,12 @@ pub(super) fn is_a_ring_of(pattern: &TargetPattern, family: Family) -> bool {
 }
 
 fn render(pattern: &TargetPattern, seed: u64, s: Setup) -> GrayImageF32 {
-    let layout = patch_render::Layout {
-        size: (s.size, s.size),
-        image: (IMAGE_W, IMAGE_H),
-        origin: (OX, OY),
-        grey: GREY,
-    };
-    let view = s.view;
-    patch_render::render(
-        layout,
+    patch_render::render_print(
+        pattern,
+        s.view,
+        s.size,
         s.blur_px,
         0x5851_F42D_4C95_7F2Du64 ^ seed,
-        |x, y| {
-            let (u, v) = view.to_print(x, y);
-            if u.hypot(v) > CARRIER {
-                GREY
-            } else if pattern.is_dark_at(u, v) {
-                DARK
-            } else {
-                WHITE
-            }
-        },
     )
 }
 

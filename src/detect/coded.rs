@@ -183,6 +183,12 @@ pub(crate) fn detect_coded_targets_counted<P: Pixel>(
     Ok((result, rounds))
 }
 
+/// Rounds after which every candidate still waiting (and not skippable) is processed at once:
+/// each round ends in a barrier whose straggler (one costly candidate) runs alone on a core,
+/// and on the 24-MP frames nearly every coded target is read in round 1 (dense: 146 of 148),
+/// so later rounds skip little.
+const MAX_DEFERRING_ROUNDS: usize = 2;
+
 /// Processes the candidates (rayon) and returns their outcomes in the candidates' order,
 /// without measuring the parts of a coded target's print once the target is read.
 ///
@@ -246,7 +252,11 @@ fn process_candidates<P: Pixel>(
             break;
         }
         let sub: Vec<&Blob> = rest.iter().map(|&i| blobs[i]).collect();
-        let again = ring_parts::deferred(&sub, ri, ro, max_r);
+        let again = if counts.rounds >= MAX_DEFERRING_ROUNDS {
+            vec![true; sub.len()]
+        } else {
+            ring_parts::deferred(&sub, ri, ro, max_r)
+        };
         let all_wait = again.iter().all(|&d| d);
         todo = rest
             .iter()
@@ -2174,33 +2184,10 @@ fn process_candidate<P: Pixel>(
     opts: &DetectOptions,
 ) -> Option<Outcome> {
     // Initial ellipse from the blob moments (2σ semi-axes; an annulus component gives up to
-    // √2 times the true radius, covered by the search range).
-    let tr = b.sxx + b.syy;
-    let disc = ((b.sxx - b.syy).powi(2) + 4.0 * b.sxy * b.sxy).sqrt();
-    let l1 = 0.5 * (tr + disc);
-    let l2 = 0.5 * (tr - disc);
-    if !(l2 > 0.0) || l2 / l1 < 0.04 {
-        return None;
-    }
-    // A filled ellipse has area 4π·√(λ1 λ2); components up to the threshold window size are
-    // filled (larger dots may be annuli, see `candidates`), so ragged or hollow small blobs
-    // (texture, text, noise) are dropped before any edge work.
-    let extent = (b.x1 - b.x0).max(b.y1 - b.y0) + 1;
-    let fill = f64::from(b.area) / (4.0 * std::f64::consts::PI * (l1 * l2).sqrt());
-    if extent <= 32 && !(0.6..=1.3).contains(&fill) {
-        return None;
-    }
-    let angle = 0.5 * (2.0 * b.sxy).atan2(b.sxx - b.syy);
-    let e0 = Ellipse {
-        cx: b.cx,
-        cy: b.cy,
-        semi_major_px: (2.0 * l1.sqrt()).max(1.0),
-        semi_minor_px: (2.0 * l2.sqrt()).max(1.0),
-        angle_rad: angle,
-    };
-    if e0.semi_major_px > 1.6 * opts.max_dot_radius_px + 3.0 {
-        return None;
-    }
+    // √2 times the true radius, covered by the search range), after the moment-only tests
+    // (axis ratio, fill of a small component, size; [`ring_parts::moment_ellipse`], shared
+    // with the deferral of the parts of a print so that both agree on what can be a dot).
+    let e0 = ring_parts::moment_ellipse(b, opts.max_dot_radius_px)?;
     let sign = if b.dark { 1.0 } else { -1.0 };
     // Cheap contrast check before any edge work: the centre against 8 points just outside the
     // moment ellipse must differ by the minimum contrast, with the blob's polarity, at ≥ 6.

@@ -33,10 +33,14 @@ const DOT_FILL: (f64, f64) = (0.8, 1.2);
 /// Cell of the spatial hash, px.
 const CELL_PX: f64 = 64.0;
 
-/// The moment ellipse of a candidate (2σ semi-axes) if `process_candidate` would go past
-/// its moment-only tests (axis ratio, fill of a small component, size), else `None`: a
-/// candidate that fails them is dropped at once and cannot be a read target.
-fn moment_ellipse(b: &Blob, max_dot_radius_px: f64) -> Option<Ellipse> {
+/// The moment ellipse of a candidate (2σ semi-axes) if it passes the moment-only tests of
+/// `process_candidate` (axis ratio ≥ 0.2; fill 0.6–1.3 of the moment ellipse for components
+/// up to 32 px across: a filled ellipse has area 4π·√(λ1 λ2), and components up to the
+/// threshold window size are filled, so ragged or hollow small blobs (texture, text, noise)
+/// are dropped before any edge work; semi-major axis ≤ 1.6 × the largest dot radius + 3 px),
+/// else `None`: a candidate that fails them is dropped at once and cannot be a read target.
+/// `process_candidate` starts from this ellipse.
+pub(super) fn moment_ellipse(b: &Blob, max_dot_radius_px: f64) -> Option<Ellipse> {
     let tr = b.sxx + b.syy;
     let disc = ((b.sxx - b.syy).powi(2) + 4.0 * b.sxy * b.sxy).sqrt();
     let l1 = 0.5 * (tr + disc);
