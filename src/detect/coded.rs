@@ -232,6 +232,13 @@ fn process_candidates<P: Pixel>(
     let mut todo: Vec<usize> = (0..blobs.len()).filter(|&i| !deferred[i]).collect();
     let mut waiting: Vec<usize> = (0..blobs.len()).filter(|&i| deferred[i]).collect();
     loop {
+        // Largest first (box width + height, a proxy of the ray and band work): each round
+        // ends in a barrier, and a costly candidate started last runs alone on a core. The
+        // outcomes go to their candidates' slots, so the order changes no result.
+        todo.sort_by_key(|&i| {
+            let b = blobs[i];
+            (std::cmp::Reverse((b.x1 - b.x0) + (b.y1 - b.y0)), i)
+        });
         let done: Vec<(usize, Option<Outcome>)> = todo
             .par_iter()
             .map(|&i| (i, process_candidate(img, blobs[i], options)))
