@@ -169,11 +169,41 @@ pub mod strip {
     pub const IMAGE_H: usize = 136;
     pub const OX: usize = 500;
     pub const OY: usize = 4;
-    pub const DARK: f64 = 20.0;
-    pub const WHITE: f64 = 200.0;
-    pub const GREY: f64 = 110.0;
+    pub use super::{DARK, GREY, WHITE};
     /// The white carrier's radius, dot radii (beyond the quiet zone of every family).
     pub const CARRIER: f64 = 4.5;
+}
+
+/// The 300 × 300 px window of the occlusion tests (`wrongid5`, `wrongid7`): a window of `W`
+/// px at (`OX`, `OY`) in a 1200 × 800 px image, and a plain print's carrier.
+pub mod window {
+    pub const IMAGE_W: usize = 1200;
+    pub const IMAGE_H: usize = 800;
+    pub const W: usize = 300;
+    pub const OX: usize = 450;
+    pub const OY: usize = 250;
+    /// A plain dot's carrier, in its dot radii (the simulator's).
+    pub const PLAIN_CARRIER: f64 = 3.0;
+}
+
+/// Grey values of the rendered prints: ink, paper (the carrier) and the background.
+pub const DARK: f64 = 20.0;
+pub const WHITE: f64 = 200.0;
+pub const GREY: f64 = 110.0;
+
+/// `count` (≥ 2) ids spread evenly over `family`'s numbers, the first and the last included.
+pub fn spread_ids(family: boresight::targets::Family, count: u32) -> Vec<u32> {
+    let n = family.count();
+    (0..count).map(|k| 1 + k * (n - 1) / (count - 1)).collect()
+}
+
+/// The families whose rings have the same radii as `f`'s (a print of one fits the other's ring
+/// exactly; only the sector count differs), `f` excluded.
+pub fn same_ring_families(f: boresight::targets::Family) -> Vec<boresight::targets::Family> {
+    boresight::targets::Family::ALL
+        .into_iter()
+        .filter(|&g| g != f && g.ring_radii() == f.ring_radii())
+        .collect()
 }
 
 /// `pattern` (dark on a white carrier of [`strip::CARRIER`] dot radii, grey around) seen

@@ -16,6 +16,7 @@
 //! Pixel convention: OpenCV's (centre of the top-left pixel at (0, 0)).
 
 use super::patch_render;
+use super::patch_render::spread_ids;
 use super::patch_render::strip::{OX, OY};
 use super::patch_render::View;
 use boresight::detect::{detect_coded_targets, CodeBook, DetectOptions, Polarity};
@@ -68,18 +69,12 @@ fn render(pattern: &TargetPattern, seed: u64, s: Setup) -> boresight::detect::Gr
     )
 }
 
-/// Three ids of `family`: the first, a middle one and the last.
-fn spread_ids(family: Family) -> [u32; 3] {
-    let n = family.count();
-    [1, 1 + (n - 1) / 2, n]
-}
-
 /// Each print read with its own code book and with every other family's of the same ring
 /// radii: (print family, id, reader family, ids found at the centre).
 fn readings() -> Vec<(Family, u32, Family, Vec<u32>)> {
     let mut jobs = Vec::new();
     for print in Family::ALL {
-        for id in spread_ids(print) {
+        for id in spread_ids(print, 3) {
             for (k, setup) in setups().into_iter().enumerate() {
                 jobs.push((print, id, k as u64, setup));
             }

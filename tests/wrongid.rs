@@ -15,6 +15,7 @@
 use super::patch_render;
 use super::patch_render::strip::{CARRIER, DARK, GREY, WHITE};
 use super::patch_render::View;
+use super::patch_render::{same_ring_families, spread_ids};
 use boresight::detect::{
     detect_coded_targets, CodeBook, DetectOptions, DetectionResult, GrayImageF32, Polarity,
     RejectReason,
@@ -362,21 +363,6 @@ fn hidden_sector_plus_foreign_patch_is_rejected_not_read_as_the_other_code() {
         failures.is_empty(),
         "not rejected as PartialOcclusion: {failures:?}"
     );
-}
-
-/// The families whose rings have the same radii as `f`'s (a print of one fits the other's ring
-/// exactly; only the sector count differs), `f` excluded.
-fn same_ring_families(f: Family) -> Vec<Family> {
-    Family::ALL
-        .into_iter()
-        .filter(|&g| g != f && g.ring_radii() == f.ring_radii())
-        .collect()
-}
-
-/// `count` ids spread evenly over `family`'s numbers.
-fn spread_ids(family: Family, count: u32) -> Vec<u32> {
-    let n = family.count();
-    (0..count).map(|k| 1 + k * (n - 1) / (count - 1)).collect()
 }
 
 fn options_for(family: Family) -> DetectOptions {

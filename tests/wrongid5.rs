@@ -24,24 +24,14 @@
 //! Pixel convention: OpenCV's (centre of the top-left pixel at (0, 0)).
 
 use super::patch_render;
+use super::patch_render::window::{IMAGE_H, IMAGE_W, OX, OY, PLAIN_CARRIER, W};
 use super::patch_render::View;
+use super::patch_render::{DARK, GREY, WHITE};
 use boresight::detect::{
     detect_coded_targets, CodeBook, DetectOptions, DetectionResult, GrayImageF32, Polarity,
     RejectReason,
 };
 use boresight::targets::{Family, TargetPattern};
-
-const IMAGE_W: usize = 1200;
-const IMAGE_H: usize = 800;
-/// The rendered window (px) and its offset in the image.
-const W: usize = 300;
-const OX: usize = 450;
-const OY: usize = 250;
-const DARK: f64 = 20.0;
-const WHITE: f64 = 200.0;
-const GREY: f64 = 110.0;
-/// A plain dot's carrier, in its dot radii (the simulator's).
-const PLAIN_CARRIER: f64 = 3.0;
 
 /// The nearer plain print B: centre (A's dot radii, print frame), dot radius (A's dot radii),
 /// and whether its dot is drawn (the control draws only its carrier).

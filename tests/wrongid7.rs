@@ -22,7 +22,10 @@
 //! Pixel convention: OpenCV's (centre of the top-left pixel at (0, 0)).
 
 use super::patch_render;
+use super::patch_render::spread_ids;
+use super::patch_render::window::{IMAGE_H, IMAGE_W, OX, OY, PLAIN_CARRIER, W};
 use super::patch_render::View;
+use super::patch_render::{DARK, GREY, WHITE};
 use boresight::detect::{
     detect_coded_targets, CodeBook, DetectOptions, DetectionResult, GrayImageF32, Polarity,
     RejectReason,
@@ -30,17 +33,6 @@ use boresight::detect::{
 use boresight::targets::{Family, TargetPattern};
 use std::f64::consts::TAU;
 
-const IMAGE_W: usize = 1200;
-const IMAGE_H: usize = 800;
-/// The rendered window (px) and its offset in the image.
-const W: usize = 300;
-const OX: usize = 450;
-const OY: usize = 250;
-const DARK: f64 = 20.0;
-const WHITE: f64 = 200.0;
-const GREY: f64 = 110.0;
-/// A plain dot's carrier, in its dot radii (the simulator's).
-const PLAIN_CARRIER: f64 = 3.0;
 const FAMILIES: [Family; 3] = [Family::Metashape12, Family::Metashape14, Family::Aicon12];
 
 /// (dot radius px, tilt °, blur σ px) of the rendered views.
@@ -118,12 +110,6 @@ fn options_for(family: Family) -> DetectOptions {
 /// The coded ids and the rejections within 2 px of A's centre.
 fn at_target(res: &DetectionResult, view: View) -> (Vec<u32>, Vec<RejectReason>) {
     patch_render::coded_near(res, (view.cx + OX as f64, view.cy + OY as f64))
-}
-
-/// Ids of `family` spread over its range.
-fn spread_ids(family: Family, n: u32) -> Vec<u32> {
-    let count = family.count();
-    (0..n).map(|k| 1 + k * (count - 1) / (n - 1)).collect()
 }
 
 /// A plain print B in front of A, seen frontal, with its dot centred on A's ring (the middle of

@@ -21,6 +21,7 @@
 use super::patch_render;
 use super::patch_render::strip::{OX, OY};
 use super::patch_render::View;
+use super::patch_render::{same_ring_families, spread_ids};
 use boresight::detect::{
     detect_coded_targets, CodeBook, DetectOptions, GrayImageF32, Polarity, RejectReason,
 };
@@ -64,20 +65,6 @@ fn setups() -> Vec<Setup> {
         }
     }
     out
-}
-
-/// The families whose rings have the same radii as `f`'s, `f` excluded.
-fn same_ring_families(f: Family) -> Vec<Family> {
-    Family::ALL
-        .into_iter()
-        .filter(|&g| g != f && g.ring_radii() == f.ring_radii())
-        .collect()
-}
-
-/// `count` ids spread evenly over `family`'s numbers (the first and the last included).
-fn spread_ids(family: Family, count: u32) -> Vec<u32> {
-    let n = family.count();
-    (0..count).map(|k| 1 + k * (n - 1) / (count - 1)).collect()
 }
 
 /// Whether the ring of `pattern` is, at some rotation, a ring of whole sectors of `family`

@@ -183,12 +183,6 @@ pub(crate) fn detect_coded_targets_counted<P: Pixel>(
     Ok((result, rounds))
 }
 
-/// Rounds after which every candidate still waiting (and not skippable) is processed at once:
-/// each round ends in a barrier whose straggler (one costly candidate) runs alone on a core,
-/// and on the 24-MP frames nearly every coded target is read in round 1 (dense: 146 of 148),
-/// so later rounds skip little.
-const MAX_DEFERRING_ROUNDS: usize = 2;
-
 /// Processes the candidates (rayon) and returns their outcomes in the candidates' order,
 /// without measuring the parts of a coded target's print once the target is read.
 ///
@@ -198,9 +192,11 @@ const MAX_DEFERRING_ROUNDS: usize = 2;
 /// ray passes), and the merge gives whatever they yield to the target. So the candidates are
 /// processed in rounds: first those that [`ring_parts::deferred`] does not hold back (the
 /// best-ranked candidate of each cluster is among them, so every target's dot normally is);
-/// then, of the held-back ones, those that [`ring_parts::skippable`] does not place inside a
-/// target read so far and kept by the merge's duplicate rule (`kept_coded`), the ones
-/// `deferred` holds back among them again waiting for the next round. The rounds end when
+/// then all the held-back ones that [`ring_parts::skippable`] does not place inside a target
+/// read so far and kept by the merge's duplicate rule (`kept_coded`). The deferral is decided
+/// once: each round ends in a barrier whose straggler runs alone on a core, and on the 24-MP
+/// frames nearly every coded target is read in round 1 (dense: 146 of 148), so deferring
+/// again in later rounds skipped little (detspeed13 ran up to 6 rounds). The rounds end when
 /// every candidate left is skippable against the targets kept after the last round (a target
 /// read later can displace an earlier one in the merge, so the test is repeated against the
 /// final set). The outcomes of the candidates left would all be dropped by [`merge`] and none
@@ -232,9 +228,9 @@ fn process_candidates<P: Pixel>(
     let mut todo: Vec<usize> = (0..blobs.len()).filter(|&i| !deferred[i]).collect();
     let mut waiting: Vec<usize> = (0..blobs.len()).filter(|&i| deferred[i]).collect();
     loop {
-        // Largest first (box width + height, a proxy of the ray and band work): each round
-        // ends in a barrier, and a costly candidate started last runs alone on a core. The
-        // outcomes go to their candidates' slots, so the order changes no result.
+        // Largest first (box width + height, a proxy of the ray and band work): a costly
+        // candidate started last runs alone on a core before the barrier. The outcomes go to
+        // their candidates' slots, so the order changes no result.
         todo.sort_by_key(|&i| {
             let b = blobs[i];
             (std::cmp::Reverse((b.x1 - b.x0) + (b.y1 - b.y0)), i)
@@ -251,6 +247,8 @@ fn process_candidates<P: Pixel>(
         if counts.rounds == 1 {
             counts.read_first = rings.len();
         }
+        // The skipped ones are tested again after every round (a target read later can
+        // displace an earlier one in the merge).
         let (skip, rest): (Vec<usize>, Vec<usize>) = waiting
             .iter()
             .partition(|&&i| ring_parts::skippable(blobs[i], &rings));
@@ -258,26 +256,8 @@ fn process_candidates<P: Pixel>(
             counts.skipped = skip.len();
             break;
         }
-        let sub: Vec<&Blob> = rest.iter().map(|&i| blobs[i]).collect();
-        let again = if counts.rounds >= MAX_DEFERRING_ROUNDS {
-            vec![true; sub.len()]
-        } else {
-            ring_parts::deferred(&sub, ri, ro, max_r)
-        };
-        let all_wait = again.iter().all(|&d| d);
-        todo = rest
-            .iter()
-            .zip(&again)
-            .filter(|&(_, &d)| all_wait || !d)
-            .map(|(&i, _)| i)
-            .collect();
+        todo = rest;
         waiting = skip;
-        waiting.extend(
-            rest.iter()
-                .zip(&again)
-                .filter(|&(_, &d)| !all_wait && d)
-                .map(|(&i, _)| i),
-        );
     }
     let outcomes = slots.into_iter().flatten().flatten().collect();
     (outcomes, counts)
