@@ -184,6 +184,24 @@ pub mod window {
     pub const OY: usize = 250;
     /// A plain dot's carrier, in its dot radii (the simulator's).
     pub const PLAIN_CARRIER: f64 = 3.0;
+
+    use super::View;
+    use boresight::detect::{CodeBook, DetectOptions, DetectionResult, RejectReason};
+    use boresight::targets::Family;
+
+    /// Detection options of the occlusion tests: `family`'s code book, dots from 2.5 px.
+    pub fn options_for(family: Family) -> DetectOptions {
+        DetectOptions {
+            codebook: Some(CodeBook::from_family(family)),
+            min_dot_radius_px: 2.5,
+            ..DetectOptions::default()
+        }
+    }
+
+    /// The coded ids and the rejections within 2 px of A's centre (`view`, in the window).
+    pub fn at_target(res: &DetectionResult, view: View) -> (Vec<u32>, Vec<RejectReason>) {
+        super::coded_near(res, (view.cx + OX as f64, view.cy + OY as f64))
+    }
 }
 
 /// Grey values of the rendered prints: ink, paper (the carrier) and the background.

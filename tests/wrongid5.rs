@@ -24,13 +24,11 @@
 //! Pixel convention: OpenCV's (centre of the top-left pixel at (0, 0)).
 
 use super::patch_render;
+use super::patch_render::window::{at_target, options_for};
 use super::patch_render::window::{IMAGE_H, IMAGE_W, OX, OY, PLAIN_CARRIER, W};
 use super::patch_render::View;
 use super::patch_render::{DARK, GREY, WHITE};
-use boresight::detect::{
-    detect_coded_targets, CodeBook, DetectOptions, DetectionResult, GrayImageF32, Polarity,
-    RejectReason,
-};
+use boresight::detect::{detect_coded_targets, CodeBook, GrayImageF32, Polarity, RejectReason};
 use boresight::targets::{Family, TargetPattern};
 
 /// The nearer plain print B: centre (A's dot radii, print frame), dot radius (A's dot radii),
@@ -80,19 +78,6 @@ fn render(
         let (u, v) = view.to_print(x, y);
         scene_value(a, b, u, v)
     })
-}
-
-fn options_for(family: Family) -> DetectOptions {
-    DetectOptions {
-        codebook: Some(CodeBook::from_family(family)),
-        min_dot_radius_px: 2.5,
-        ..DetectOptions::default()
-    }
-}
-
-/// The coded ids and the rejections within 2 px of A's centre.
-fn at_target(res: &DetectionResult, view: View) -> (Vec<u32>, Vec<RejectReason>) {
-    patch_render::coded_near(res, (view.cx + OX as f64, view.cy + OY as f64))
 }
 
 /// One construction: the code printed on A, the run of sectors hidden (first, count), and the

@@ -23,13 +23,11 @@
 
 use super::patch_render;
 use super::patch_render::spread_ids;
+use super::patch_render::window::{at_target, options_for};
 use super::patch_render::window::{IMAGE_H, IMAGE_W, OX, OY, PLAIN_CARRIER, W};
 use super::patch_render::View;
 use super::patch_render::{DARK, GREY, WHITE};
-use boresight::detect::{
-    detect_coded_targets, CodeBook, DetectOptions, DetectionResult, GrayImageF32, Polarity,
-    RejectReason,
-};
+use boresight::detect::{detect_coded_targets, GrayImageF32, Polarity};
 use boresight::targets::{Family, TargetPattern};
 use std::f64::consts::TAU;
 
@@ -97,19 +95,6 @@ fn render(a: &TargetPattern, cover: Cover, view: View, blur_px: f64, seed: u64) 
             GREY
         }
     })
-}
-
-fn options_for(family: Family) -> DetectOptions {
-    DetectOptions {
-        codebook: Some(CodeBook::from_family(family)),
-        min_dot_radius_px: 2.5,
-        ..DetectOptions::default()
-    }
-}
-
-/// The coded ids and the rejections within 2 px of A's centre.
-fn at_target(res: &DetectionResult, view: View) -> (Vec<u32>, Vec<RejectReason>) {
-    patch_render::coded_near(res, (view.cx + OX as f64, view.cy + OY as f64))
 }
 
 /// A plain print B in front of A, seen frontal, with its dot centred on A's ring (the middle of
