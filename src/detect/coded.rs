@@ -250,7 +250,7 @@ fn process_candidates<P: Pixel>(
         // The skipped ones are tested again after every round (a target read later can
         // displace an earlier one in the merge).
         let (skip, rest): (Vec<usize>, Vec<usize>) = waiting
-            .iter()
+            .par_iter()
             .partition(|&&i| ring_parts::skippable(blobs[i], &rings));
         if rest.is_empty() {
             counts.skipped = skip.len();

@@ -13,6 +13,8 @@
 //!
 //! Pixel convention: OpenCV's (centre of the top-left pixel at (0, 0)).
 
+use rayon::prelude::*;
+
 use super::candidates::Blob;
 use super::ellipse::Ellipse;
 use super::ring_check::{REJECTED_MIN_AXIS_RATIO, REJECTED_RADIUS_RANGE, UNCODED_CARRIER_RADII};
@@ -139,7 +141,7 @@ impl Grid {
 pub(super) fn deferred(blobs: &[&Blob], ri: f64, ro: f64, max_dot_radius_px: f64) -> Vec<bool> {
     let n = blobs.len();
     let geo: Vec<Option<Ellipse>> = blobs
-        .iter()
+        .par_iter()
         .map(|b| moment_ellipse(b, max_dot_radius_px))
         .collect();
     let fill = |i: usize| -> f64 {
@@ -148,51 +150,59 @@ pub(super) fn deferred(blobs: &[&Blob], ri: f64, ro: f64, max_dot_radius_px: f64
         })
     };
     let grid = Grid::new(blobs);
-    // For each A: its rank score, whether it is a pattern around another candidate, and the
-    // candidates B that may be part of its print.
-    let mut score = vec![f64::INFINITY; n];
-    let mut around_other = vec![false; n];
-    let mut parts: Vec<Vec<usize>> = vec![Vec::new(); n];
-    let mut near = Vec::new();
-    for (i, a) in blobs.iter().enumerate() {
-        let Some(ea) = geo[i] else { continue };
-        let (hx, hy) = box_half_widths(&ea, PRINT_REACH * ro);
-        grid.within(blobs, a.cx - hx, a.cy - hy, a.cx + hx, a.cy + hy, &mut near);
-        let (mut sx, mut sy, mut sw) = (0.0, 0.0, 0.0);
-        for &j in &near {
-            let b = blobs[j];
-            if j == i || b.dark != a.dark {
-                continue;
+    // For each A (in parallel: each A's entries depend on A alone): its rank score, whether
+    // it is a pattern around another candidate, and the candidates B that may be part of its
+    // print.
+    let per_a: Vec<(f64, bool, Vec<usize>)> = (0..n)
+        .into_par_iter()
+        .map_init(Vec::new, |near, i| {
+            let a = blobs[i];
+            let Some(ea) = geo[i] else {
+                return (f64::INFINITY, false, Vec::new());
+            };
+            let (hx, hy) = box_half_widths(&ea, PRINT_REACH * ro);
+            grid.within(blobs, a.cx - hx, a.cy - hy, a.cx + hx, a.cy + hy, near);
+            let (mut sx, mut sy, mut sw) = (0.0, 0.0, 0.0);
+            let mut around_other = false;
+            let mut parts = Vec::new();
+            for &j in near.iter() {
+                let b = blobs[j];
+                if j == i || b.dark != a.dark {
+                    continue;
+                }
+                let (u, v) = normalised(&ea, b.cx, b.cy);
+                let rho = u.hypot(v);
+                if rho > PRINT_REACH * ro {
+                    continue;
+                }
+                if rho >= ANNULUS_INNER * ri {
+                    let w = f64::from(b.area);
+                    sx += w * u / rho;
+                    sy += w * v / rho;
+                    sw += w;
+                }
+                let around_b =
+                    rho <= 1.0 && geo[j].is_some_and(|eb| ea.semi_major_px > eb.semi_major_px);
+                around_other |= around_b;
+                let boxed = f64::from(b.x0) - 0.5 >= a.cx - hx - 1.0
+                    && f64::from(b.x1) + 0.5 <= a.cx + hx + 1.0
+                    && f64::from(b.y0) - 0.5 >= a.cy - hy - 1.0
+                    && f64::from(b.y1) + 0.5 <= a.cy + hy + 1.0;
+                // B around A (the surround of A's carrier): on A's dot and larger.
+                let around_a =
+                    rho <= 1.0 && geo[j].is_none_or(|eb| eb.semi_major_px > ea.semi_major_px);
+                if (boxed && !around_b) || around_a {
+                    parts.push(j);
+                }
             }
-            let (u, v) = normalised(&ea, b.cx, b.cy);
-            let rho = u.hypot(v);
-            if rho > PRINT_REACH * ro {
-                continue;
-            }
-            if rho >= ANNULUS_INNER * ri {
-                let w = f64::from(b.area);
-                sx += w * u / rho;
-                sy += w * v / rho;
-                sw += w;
-            }
-            let around_b =
-                rho <= 1.0 && geo[j].is_some_and(|eb| ea.semi_major_px > eb.semi_major_px);
-            around_other[i] |= around_b;
-            let boxed = f64::from(b.x0) - 0.5 >= a.cx - hx - 1.0
-                && f64::from(b.x1) + 0.5 <= a.cx + hx + 1.0
-                && f64::from(b.y0) - 0.5 >= a.cy - hy - 1.0
-                && f64::from(b.y1) + 0.5 <= a.cy + hy + 1.0;
-            // B around A (the surround of A's carrier): on A's dot and larger.
-            let around_a =
-                rho <= 1.0 && geo[j].is_none_or(|eb| eb.semi_major_px > ea.semi_major_px);
-            if (boxed && !around_b) || around_a {
-                parts[i].push(j);
-            }
-        }
-        parts[i].sort_unstable();
-        let centrality = if sw > 0.0 { sx.hypot(sy) / sw } else { 0.0 };
-        score[i] = centrality + (1.0 - fill(i)).abs();
-    }
+            parts.sort_unstable();
+            let centrality = if sw > 0.0 { sx.hypot(sy) / sw } else { 0.0 };
+            (centrality + (1.0 - fill(i)).abs(), around_other, parts)
+        })
+        .collect();
+    let score: Vec<f64> = per_a.iter().map(|p| p.0).collect();
+    let around_other: Vec<bool> = per_a.iter().map(|p| p.1).collect();
+    let parts: Vec<Vec<usize>> = per_a.into_iter().map(|p| p.2).collect();
     let before =
         |a: usize, b: usize| -> bool { score[a] < score[b] || (score[a] == score[b] && a < b) };
     let mut out = vec![false; n];
