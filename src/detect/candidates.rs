@@ -23,14 +23,23 @@
 //! `hi` are bytes, and `v < (lo + hi) / 2` is exactly `v < ⌈(lo + hi) / 2⌉`, so a pixel is
 //! classified by one byte comparison against a per-tile threshold byte (expanded once per tile
 //! row into a row of thresholds and a row of "contrast reached" masks, then compared a whole
-//! row at a time, which the compiler vectorises). `u16` and `f32` samples are compared as
+//! row at a time, which the compiler vectorises). The 8-bit thresholds are computed inside the
+//! labelling bands, each tile row's just before its rows are classified, from the raw
+//! statistics of the `2k + 1` tile rows around it (kept in a small ring, and shared by
+//! consecutive bands of one rayon job), so the image is read from memory once and each row
+//! is classified while it is still in the cache (the thresholds of a tile row are those of
+//! the whole-grid dilation, so the result does not depend on the band layout). The 2 × 2 box
+//! sums (at most 1020) are `i16`, which the x86-64 baseline's min / max instructions take;
+//! where the CPU has AVX2 the same kernels run compiled for it (chosen at run time,
+//! bit-identical). `u16` and `f32` samples are compared as
 //! `f32` on the 8-bit scale; the result is the same definition for every type. (The 8-bit
 //! path is chosen at run time by downcasting the generic image, so callers need no extra
 //! bound.)
 //!
 //! ## Memory
 //! Nothing of image size is allocated here: the threshold lives on the coarse tile grid (one
-//! or two values per 8 × 8 tile), and labelling is union-find over runs rather than a label
+//! or two values per 8 × 8 tile; for 8-bit images only `2k + 1` tile rows per rayon job, plus
+//! a few rows of column statistics), and labelling is union-find over runs rather than a label
 //! per pixel. The image is cut into horizontal bands of [`BAND_ROWS`] rows, labelled
 //! independently in parallel (rayon) with band buffers (one row of classes, the runs, their
 //! parents and moment accumulators) that are reused from band to band within a rayon job and
@@ -382,6 +391,7 @@ fn tile_thresholds<P: Pixel>(img: &GrayImage<P>, tile: usize, k: usize) -> Float
     }
 }
 
+#[cfg(test)]
 /// Per-tile thresholds of an 8-bit image ([`threshold_u8`] of the dilated tile minimum and
 /// maximum and of the dilated range of the 2 × 2 box sums), row-major on the tile grid, and
 /// the grid's width in tiles.
@@ -503,6 +513,361 @@ fn threshold_u8(lo: u8, hi: u8, known: bool) -> Option<u8> {
     }
 }
 
+/// The SIMD level of the 8-bit kernels, chosen once per call at run time: the same integer
+/// code compiled for the x86-64 baseline (SSE2) or, where the CPU has it, with AVX2 enabled
+/// (twice the lanes); the results are bit-identical (integer arithmetic only), which a unit
+/// test checks. The binary stays portable: no `target-cpu` is assumed.
+#[derive(Clone, Copy, Debug, PartialEq)]
+enum Kernels {
+    Plain,
+    #[cfg(target_arch = "x86_64")]
+    Avx2,
+}
+
+impl Kernels {
+    fn detect() -> Self {
+        #[cfg(target_arch = "x86_64")]
+        if std::arch::is_x86_feature_detected!("avx2") {
+            return Kernels::Avx2;
+        }
+        Kernels::Plain
+    }
+}
+
+/// Column buffers of the 8-bit statistics pass over one tile row (`w` values each): the
+/// column-wise minimum and maximum of the pixels, the horizontal pair sums of the previous
+/// and the current row, the column-wise minimum and maximum of the 2 × 2 box sums, and
+/// scratch of [`fold_tiles`].
+#[derive(Default)]
+struct Cols8 {
+    vmin: Vec<u8>,
+    vmax: Vec<u8>,
+    ta: Vec<u8>,
+    tb: Vec<u8>,
+    hprev: Vec<i16>,
+    hnext: Vec<i16>,
+    smin: Vec<i16>,
+    smax: Vec<i16>,
+}
+
+/// `out[x] = v(x) + v(x + 1)` with the column clamped to the row (the last counts twice).
+#[inline(always)]
+fn pair_sums(row: &[u8], out: &mut [i16]) {
+    let w = row.len();
+    for ((o, &a), &b) in out[..w - 1].iter_mut().zip(&row[..w - 1]).zip(&row[1..]) {
+        *o = i16::from(a) + i16::from(b);
+    }
+    out[w - 1] = 2 * i16::from(row[w - 1]);
+}
+
+/// `out[t]` = `op` over the columns `v[t · tile..(t + 1) · tile]` (the last tile clipped to
+/// the row), for an associative, commutative, idempotent `op` (min or max): windows of
+/// doubling length over whole rows (`m[x] = op(m[x], m[x + l])`, vectorised), then the tile
+/// window as two overlapping windows of the largest power of two `l ≤ tile`; `a` and `b`
+/// are scratch.
+#[inline(always)]
+fn fold_tiles<T: Copy>(
+    v: &[T],
+    tile: usize,
+    out: &mut [T],
+    a: &mut Vec<T>,
+    b: &mut Vec<T>,
+    op: impl Fn(T, T) -> T + Copy,
+) {
+    let full = v.len() / tile;
+    if full < out.len() {
+        let s = full * tile;
+        out[full] = v[s..].iter().copied().fold(v[s], op);
+    }
+    if full == 0 {
+        return;
+    }
+    let m = full * tile;
+    a.clear();
+    a.extend_from_slice(&v[..m]);
+    let mut l = 1;
+    // Invariant: a[x] = op over v[x..x + l], for x + l <= m.
+    while 2 * l <= tile {
+        b.clear();
+        b.extend(
+            a[..a.len() - l]
+                .iter()
+                .zip(&a[l..])
+                .map(|(&x, &y)| op(x, y)),
+        );
+        std::mem::swap(a, b);
+        l *= 2;
+    }
+    for (t, o) in out[..full].iter_mut().enumerate() {
+        let s = t * tile;
+        *o = op(a[s], a[s + tile - l]);
+    }
+}
+
+/// The raw (not dilated) statistics of tile row `r` of an 8-bit image, `tw` tiles: the
+/// pixel minimum `lo` and maximum `hi`, and the minimum `blo` and maximum `bhi` of the 2 × 2
+/// box sums (at most 4 · 255, exact in `i16`, for which the x86-64 baseline has min / max
+/// instructions; rows and columns clamped to the image as in [`box_sums_f32`]). Column-wise
+/// over the tile's rows first (whole rows: vectorised), then per tile across its columns.
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+fn tile_row_stats_body(
+    img: &GrayImage<u8>,
+    tile: usize,
+    r: usize,
+    c: &mut Cols8,
+    lo: &mut [u8],
+    hi: &mut [u8],
+    blo: &mut [i16],
+    bhi: &mut [i16],
+) {
+    let (w, h) = (img.width(), img.height());
+    let y0 = r * tile;
+    let y1 = (y0 + tile).min(h);
+    c.vmin.clear();
+    c.vmin.extend_from_slice(img.row(y0));
+    c.vmax.clear();
+    c.vmax.extend_from_slice(img.row(y0));
+    c.hprev.resize(w, 0);
+    c.hnext.resize(w, 0);
+    c.smin.clear();
+    c.smin.resize(w, i16::MAX);
+    c.smax.clear();
+    c.smax.resize(w, i16::MIN);
+    pair_sums(img.row(y0), &mut c.hprev);
+    for y in y0..y1 {
+        // Box at row y: rows y and y + 1 (clamped).
+        let below = img.row((y + 1).min(h - 1));
+        if y + 1 < y1 {
+            for ((a, b), &v) in c.vmin.iter_mut().zip(c.vmax.iter_mut()).zip(below) {
+                *a = (*a).min(v);
+                *b = (*b).max(v);
+            }
+        }
+        pair_sums(below, &mut c.hnext);
+        for (((a, b), &p), &q) in c
+            .smin
+            .iter_mut()
+            .zip(c.smax.iter_mut())
+            .zip(&c.hprev)
+            .zip(&c.hnext)
+        {
+            let s = p + q;
+            *a = (*a).min(s);
+            *b = (*b).max(s);
+        }
+        std::mem::swap(&mut c.hprev, &mut c.hnext);
+    }
+    fold_tiles(&c.vmin, tile, lo, &mut c.ta, &mut c.tb, u8::min);
+    fold_tiles(&c.vmax, tile, hi, &mut c.ta, &mut c.tb, u8::max);
+    fold_tiles(&c.smin, tile, blo, &mut c.hprev, &mut c.hnext, i16::min);
+    fold_tiles(&c.smax, tile, bhi, &mut c.hprev, &mut c.hnext, i16::max);
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+#[allow(clippy::too_many_arguments)]
+unsafe fn tile_row_stats_avx2(
+    img: &GrayImage<u8>,
+    tile: usize,
+    r: usize,
+    c: &mut Cols8,
+    lo: &mut [u8],
+    hi: &mut [u8],
+    blo: &mut [i16],
+    bhi: &mut [i16],
+) {
+    tile_row_stats_body(img, tile, r, c, lo, hi, blo, bhi);
+}
+
+/// Row classes from the per-pixel thresholds `thr` and masks `mask` (0 = unknown, 1 =
+/// bright, 2 = dark): `(1 + (v < thr)) & mask`.
+#[inline(always)]
+fn classify_row_body(row: &[u8], thr: &[u8], mask: &[u8], class: &mut [u8]) {
+    for (((c, &v), &t), &m) in class.iter_mut().zip(row).zip(thr).zip(mask) {
+        *c = (1 + u8::from(v < t)) & m;
+    }
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn classify_row_avx2(row: &[u8], thr: &[u8], mask: &[u8], class: &mut [u8]) {
+    classify_row_body(row, thr, mask, class);
+}
+
+/// The state of the fused 8-bit pass of one rayon job: the raw statistics of the last
+/// `2k + 1` tile rows computed (a ring: tile row `r` in slot `r % (2k + 1)`), so that the
+/// thresholds of a band's tile rows are computed just ahead of the rows classified (the
+/// image rows are read from memory once and are still in the cache when classified), and
+/// consecutive bands of one job share their margin rows.
+#[derive(Default)]
+struct Fused8 {
+    cols: Cols8,
+    lo: Vec<u8>,
+    hi: Vec<u8>,
+    blo: Vec<i16>,
+    bhi: Vec<i16>,
+    /// Tile rows `rows.0..rows.1` are in the ring.
+    rows: (usize, usize),
+    vlo: Vec<u8>,
+    vhi: Vec<u8>,
+    vblo: Vec<i16>,
+    vbhi: Vec<i16>,
+    dlo: Vec<u8>,
+    dhi: Vec<u8>,
+    dblo: Vec<i16>,
+    dbhi: Vec<i16>,
+}
+
+/// The parameters of the fused 8-bit pass.
+#[derive(Clone, Copy)]
+struct Fused8Params {
+    tile: usize,
+    k: usize,
+    /// The smallest range of 2 × 2 box sums (0..=1020) that makes a tile known:
+    /// `f32::from(range) >= 4 · min_contrast`, evaluated once per value (1021: never).
+    min_box_range: i16,
+    kernels: Kernels,
+}
+
+impl Fused8Params {
+    fn new(tile: usize, k: usize, min_contrast: f32, kernels: Kernels) -> Self {
+        let min_box_range = (0..=1020i16)
+            .find(|&d| f32::from(d) >= 4.0 * min_contrast)
+            .unwrap_or(1021);
+        Fused8Params {
+            tile,
+            k,
+            min_box_range,
+            kernels,
+        }
+    }
+}
+
+/// `out[i] = op` over `v[i − k..=i + k]` (clipped to the row), by shifted copies.
+fn dilate_row<T: Copy>(v: &[T], k: usize, out: &mut Vec<T>, op: impl Fn(T, T) -> T) {
+    let n = v.len();
+    out.clear();
+    out.extend_from_slice(v);
+    for d in 1..=k.min(n - 1) {
+        for (o, &x) in out[..n - d].iter_mut().zip(&v[d..]) {
+            *o = op(*o, x);
+        }
+        for (o, &x) in out[d..].iter_mut().zip(&v[..n - d]) {
+            *o = op(*o, x);
+        }
+    }
+}
+
+impl Fused8 {
+    /// Expands the thresholds of tile row `ty` into one threshold byte `thr` and one mask
+    /// byte `mask` (3 = known, 0 = unknown) per pixel: the raw statistics of the tile rows
+    /// `ty − k..=ty + k` (computing those not in the ring), dilated vertically then
+    /// horizontally (min and max commute, so this is the separable dilation of the whole
+    /// grid), then [`threshold_u8`]'s rule.
+    fn thresholds(
+        &mut self,
+        img: &GrayImage<u8>,
+        p: Fused8Params,
+        ty: usize,
+        thr: &mut Vec<u8>,
+        mask: &mut Vec<u8>,
+    ) {
+        let (w, h) = (img.width(), img.height());
+        let (tile, k) = (p.tile, p.k);
+        let (tw, th) = (w.div_ceil(tile), h.div_ceil(tile));
+        let n = 2 * k + 1;
+        if self.lo.len() != n * tw {
+            self.lo.resize(n * tw, 0);
+            self.hi.resize(n * tw, 0);
+            self.blo.resize(n * tw, 0);
+            self.bhi.resize(n * tw, 0);
+            self.rows = (0, 0);
+        }
+        let (r0, r1) = (ty.saturating_sub(k), (ty + k + 1).min(th));
+        let (a, b) = self.rows;
+        // The ring's rows are reused when the window moved forward over them.
+        let start = if a <= r0 && r0 <= b && b <= r1 { b } else { r0 };
+        for r in start..r1 {
+            let s = (r % n) * tw..(r % n + 1) * tw;
+            let (lo, hi) = (&mut self.lo[s.clone()], &mut self.hi[s.clone()]);
+            let (blo, bhi) = (&mut self.blo[s.clone()], &mut self.bhi[s]);
+            match p.kernels {
+                Kernels::Plain => {
+                    tile_row_stats_body(img, tile, r, &mut self.cols, lo, hi, blo, bhi)
+                }
+                #[cfg(target_arch = "x86_64")]
+                // SAFETY: `Kernels::Avx2` is only chosen when the CPU has AVX2.
+                Kernels::Avx2 => unsafe {
+                    tile_row_stats_avx2(img, tile, r, &mut self.cols, lo, hi, blo, bhi)
+                },
+            }
+        }
+        self.rows = (r0, r1);
+        let slot = |r: usize| (r % n) * tw..(r % n + 1) * tw;
+        self.vlo.clear();
+        self.vlo.extend_from_slice(&self.lo[slot(r0)]);
+        self.vhi.clear();
+        self.vhi.extend_from_slice(&self.hi[slot(r0)]);
+        self.vblo.clear();
+        self.vblo.extend_from_slice(&self.blo[slot(r0)]);
+        self.vbhi.clear();
+        self.vbhi.extend_from_slice(&self.bhi[slot(r0)]);
+        for r in r0 + 1..r1 {
+            let s = slot(r);
+            for (o, &v) in self.vlo.iter_mut().zip(&self.lo[s.clone()]) {
+                *o = (*o).min(v);
+            }
+            for (o, &v) in self.vhi.iter_mut().zip(&self.hi[s.clone()]) {
+                *o = (*o).max(v);
+            }
+            for (o, &v) in self.vblo.iter_mut().zip(&self.blo[s.clone()]) {
+                *o = (*o).min(v);
+            }
+            for (o, &v) in self.vbhi.iter_mut().zip(&self.bhi[s]) {
+                *o = (*o).max(v);
+            }
+        }
+        dilate_row(&self.vlo, k, &mut self.dlo, u8::min);
+        dilate_row(&self.vhi, k, &mut self.dhi, u8::max);
+        dilate_row(&self.vblo, k, &mut self.dblo, i16::min);
+        dilate_row(&self.vbhi, k, &mut self.dbhi, i16::max);
+        thr.resize(tw * tile, 0);
+        mask.resize(tw * tile, 0);
+        for ((((t, m), (&lo, &hi)), &blo), &bhi) in thr
+            .chunks_exact_mut(tile)
+            .zip(mask.chunks_exact_mut(tile))
+            .zip(self.dlo.iter().zip(&self.dhi))
+            .zip(&self.dblo)
+            .zip(&self.dbhi)
+        {
+            let v = threshold_u8(lo, hi, bhi - blo >= p.min_box_range);
+            t.fill(v.unwrap_or(0));
+            m.fill(if v.is_some() { 3 } else { 0 });
+        }
+        thr.truncate(w);
+        mask.truncate(w);
+    }
+}
+
+/// Classifies row `y` of an 8-bit image into `s.class` (0 = unknown, 1 = bright, 2 = dark),
+/// computing the thresholds of its tile row when it enters one ([`Fused8::thresholds`]).
+fn classify_fused_u8(img: &GrayImage<u8>, p: Fused8Params, y: usize, s: &mut Scratch) {
+    let ty = y / p.tile;
+    if s.tile_row != Some(ty) {
+        s.fused.thresholds(img, p, ty, &mut s.thr, &mut s.mask);
+        s.tile_row = Some(ty);
+    }
+    let row = img.row(y);
+    s.class.resize(row.len(), 0);
+    match p.kernels {
+        Kernels::Plain => classify_row_body(row, &s.thr, &s.mask, &mut s.class),
+        #[cfg(target_arch = "x86_64")]
+        // SAFETY: `Kernels::Avx2` is only chosen when the CPU has AVX2.
+        Kernels::Avx2 => unsafe { classify_row_avx2(row, &s.thr, &s.mask, &mut s.class) },
+    }
+}
+
 /// Band-local scratch of a row classifier: the class row and, for 8-bit images, the current
 /// tile row's thresholds expanded to one per pixel.
 #[derive(Default)]
@@ -511,8 +876,10 @@ struct Scratch {
     tile_row: Option<usize>,
     thr: Vec<u8>,
     mask: Vec<u8>,
+    fused: Fused8,
 }
 
+#[cfg(test)]
 /// Classifies row `y` of an 8-bit image into `s.class` (0 = unknown, 1 = bright, 2 = dark).
 fn classify_u8(
     img: &GrayImage<u8>,
@@ -571,20 +938,27 @@ fn classify_float<P: Pixel>(
 }
 
 /// The end (exclusive) of the run of value `c` that starts at `s` in `class`: compares eight
-/// bytes at a time (the first byte that differs is the lowest non-zero byte of the XOR).
+/// bytes at a time (the first byte that differs is the lowest non-zero byte of the XOR), and
+/// once eight bytes matched, 32 at a time (long runs: mostly the unknown background).
 #[inline]
 fn run_end(class: &[u8], s: usize, c: u8) -> usize {
     let w = class.len();
     let pattern = u64::from_le_bytes([c; 8]);
-    let mut x = s + 1;
-    while x + 8 <= w {
+    let diff = |x: usize| {
         let mut b = [0u8; 8];
         b.copy_from_slice(&class[x..x + 8]);
-        let diff = u64::from_le_bytes(b) ^ pattern;
-        if diff != 0 {
-            return x + (diff.trailing_zeros() / 8) as usize;
+        u64::from_le_bytes(b) ^ pattern
+    };
+    let mut x = s + 1;
+    while x + 8 <= w {
+        let d = diff(x);
+        if d != 0 {
+            return x + (d.trailing_zeros() / 8) as usize;
         }
         x += 8;
+        while x + 32 <= w && (diff(x) | diff(x + 8) | diff(x + 16) | diff(x + 24)) == 0 {
+            x += 32;
+        }
     }
     while x < w && class[x] == c {
         x += 1;
@@ -647,6 +1021,28 @@ fn find_blobs_banded<P: Pixel>(
     max_extent: u32,
     band_rows: usize,
 ) -> Vec<Blob> {
+    find_blobs_with(
+        img,
+        tile,
+        k,
+        min_contrast,
+        (min_area, min_extent, max_extent),
+        band_rows,
+        Kernels::detect(),
+    )
+}
+
+/// [`find_blobs_banded`] with the given 8-bit kernels; `filters` = (minimum area, minimum
+/// extent, maximum extent).
+fn find_blobs_with<P: Pixel>(
+    img: &GrayImage<P>,
+    tile: usize,
+    k: usize,
+    min_contrast: f32,
+    (min_area, min_extent, max_extent): (u32, u32, u32),
+    band_rows: usize,
+    kernels: Kernels,
+) -> Vec<Blob> {
     let tile = tile.max(2);
     let filters = Filters {
         min_area,
@@ -656,12 +1052,12 @@ fn find_blobs_banded<P: Pixel>(
         h: img.height(),
     };
     if let Some(img8) = (img as &dyn Any).downcast_ref::<GrayImage<u8>>() {
-        let (thr, tw) = tile_thresholds_u8(img8, tile, k, min_contrast);
+        let p = Fused8Params::new(tile, k, min_contrast, kernels);
         label_image(
             img8.height(),
             band_rows,
             filters,
-            |y: usize, s: &mut Scratch| classify_u8(img8, &thr, tw, tile, y, s),
+            |y: usize, s: &mut Scratch| classify_fused_u8(img8, p, y, s),
         )
     } else {
         let t = tile_thresholds(img, tile, k);
@@ -974,8 +1370,8 @@ mod tests {
     #[test]
     fn run_end_equals_a_byte_by_byte_scan() {
         let mut state = 99u64;
-        for len in [1usize, 7, 8, 9, 17, 64, 200] {
-            for run_scale in [1u64, 3, 12, 40] {
+        for len in [1usize, 7, 8, 9, 17, 64, 200, 1000] {
+            for run_scale in [1u64, 3, 12, 40, 150] {
                 let mut class = Vec::with_capacity(len);
                 let mut c = 0u8;
                 while class.len() < len {
@@ -1464,6 +1860,226 @@ mod tests {
                 let a: Vec<_> = whole.iter().map(key).collect();
                 let b: Vec<_> = banded.iter().map(key).collect();
                 assert_eq!(a, b, "band {band} rows, max_extent {max_extent}");
+            }
+        }
+    }
+
+    /// The kernels to test: the plain ones, and the AVX2 ones where the CPU has AVX2.
+    fn all_kernels() -> Vec<Kernels> {
+        let mut k = vec![Kernels::Plain];
+        if Kernels::detect() != Kernels::Plain {
+            k.push(Kernels::detect());
+        }
+        k
+    }
+
+    /// Test images for the 8-bit kernels: uniform noise (every grey value, box sums up to
+    /// 1020), the dot scene, the adversarial shapes, saturated blocks of 0 and 255, and sizes
+    /// that are not multiples of the tile.
+    fn u8_images() -> Vec<(&'static str, GrayImage<u8>)> {
+        let mut state = 5150u64;
+        let mut noise = |w: usize, h: usize| -> GrayImage<u8> {
+            let d = (0..w * h)
+                .map(|_| {
+                    state = state
+                        .wrapping_mul(6364136223846793005)
+                        .wrapping_add(1442695040888963407);
+                    (state >> 56) as u8
+                })
+                .collect();
+            GrayImage::new(w, h, d).expect("sizes")
+        };
+        let mut blocks = vec![128u8; 90 * 70];
+        for (i, v) in blocks.iter_mut().enumerate() {
+            let (x, y) = (i % 90, i / 90);
+            if (x / 5 + y / 7) % 3 == 0 {
+                *v = 255;
+            } else if (x / 3 + y / 4) % 4 == 0 {
+                *v = 0;
+            }
+        }
+        vec![
+            ("noise", noise(150, 120)),
+            ("noise odd", noise(61, 43)),
+            ("one row", noise(37, 1)),
+            ("one column", noise(1, 29)),
+            ("scene", scene(300, 260)),
+            (
+                "shapes",
+                GrayImage::new(240, 210, adversarial(240, 210)).expect("sizes"),
+            ),
+            ("blocks", GrayImage::new(90, 70, blocks).expect("sizes")),
+        ]
+    }
+
+    /// The fused pass (thresholds computed per tile row inside the bands, a ring of tile rows
+    /// reused across bands) classifies every row exactly as the two-pass reference (whole
+    /// grid of thresholds, then rows), with the plain and the AVX2 kernels, whatever the band
+    /// height and the order in which one job meets the bands.
+    #[test]
+    fn fused_classes_equal_the_two_pass_classes() {
+        let mut checked = 0usize;
+        for (what, img) in u8_images() {
+            let (w, h) = (img.width(), img.height());
+            for (tile, k) in [(8usize, 2usize), (8, 0), (3, 1), (5, 3), (16, 1)] {
+                for min_contrast in [8.0f32, 12.0, 40.0, 0.0, -1.0, 255.5, f32::NAN] {
+                    let (thr, tw) = tile_thresholds_u8(&img, tile, k, min_contrast);
+                    let mut s = Scratch::default();
+                    let reference: Vec<Vec<u8>> = (0..h)
+                        .map(|y| {
+                            classify_u8(&img, &thr, tw, tile, y, &mut s);
+                            s.class.clone()
+                        })
+                        .collect();
+                    for kernels in all_kernels() {
+                        let p = Fused8Params::new(tile, k, min_contrast, kernels);
+                        for band in [1usize, 3, 7, 13, 64, h] {
+                            let bands: Vec<usize> = (0..h.div_ceil(band)).collect();
+                            // Forward, backward, and every other band then the rest.
+                            let orders = [
+                                bands.clone(),
+                                bands.iter().rev().copied().collect(),
+                                bands
+                                    .iter()
+                                    .step_by(2)
+                                    .chain(bands.iter().skip(1).step_by(2))
+                                    .copied()
+                                    .collect::<Vec<_>>(),
+                            ];
+                            for order in &orders {
+                                let mut s = Scratch::default();
+                                for &b in order {
+                                    let rows = b * band..((b + 1) * band).min(h);
+                                    for (y, want) in rows.clone().zip(&reference[rows]) {
+                                        classify_fused_u8(&img, p, y, &mut s);
+                                        assert_eq!(s.class.len(), w);
+                                        assert!(
+                                            s.class == *want,
+                                            "{what}: row {y}, tile {tile}, k {k}, contrast \
+                                             {min_contrast}, {kernels:?}, band {band}"
+                                        );
+                                        checked += 1;
+                                    }
+                                }
+                            }
+                        }
+                    }
+                }
+            }
+        }
+        assert!(checked > 100_000, "{checked} rows");
+    }
+
+    /// The AVX2 kernels give the plain kernels' raw tile statistics and row classes, bit for
+    /// bit (the CPU running the tests may lack AVX2: then only the plain ones are tested, by
+    /// the test above).
+    #[test]
+    fn avx2_kernels_equal_the_plain_ones() {
+        let kernels = Kernels::detect();
+        if kernels == Kernels::Plain {
+            eprintln!("no AVX2 on this CPU: plain kernels only");
+            return;
+        }
+        for (what, img) in u8_images() {
+            let (w, h) = (img.width(), img.height());
+            for tile in [2usize, 3, 8, 16, 40] {
+                let (tw, th) = (w.div_ceil(tile), h.div_ceil(tile));
+                for r in 0..th {
+                    let mut out = Vec::new();
+                    for kern in [Kernels::Plain, kernels] {
+                        let mut c = Cols8::default();
+                        let (mut lo, mut hi) = (vec![0u8; tw], vec![0u8; tw]);
+                        let (mut blo, mut bhi) = (vec![0i16; tw], vec![0i16; tw]);
+                        match kern {
+                            Kernels::Plain => tile_row_stats_body(
+                                &img, tile, r, &mut c, &mut lo, &mut hi, &mut blo, &mut bhi,
+                            ),
+                            #[cfg(target_arch = "x86_64")]
+                            Kernels::Avx2 => unsafe {
+                                tile_row_stats_avx2(
+                                    &img, tile, r, &mut c, &mut lo, &mut hi, &mut blo, &mut bhi,
+                                )
+                            },
+                        }
+                        out.push((lo, hi, blo, bhi));
+                    }
+                    assert_eq!(out[0], out[1], "{what}: tile {tile}, tile row {r}");
+                    // The box sums are those of the definition (clamped 2 × 2 boxes).
+                    let (_, _, blo, bhi) = &out[0];
+                    for tx in 0..tw {
+                        let (mut mn, mut mx) = (i16::MAX, i16::MIN);
+                        for y in r * tile..((r + 1) * tile).min(h) {
+                            for x in tx * tile..((tx + 1) * tile).min(w) {
+                                let v = |xx: usize, yy: usize| {
+                                    i16::from(img.row(yy.min(h - 1))[xx.min(w - 1)])
+                                };
+                                let s = v(x, y) + v(x, y + 1) + v(x + 1, y) + v(x + 1, y + 1);
+                                mn = mn.min(s);
+                                mx = mx.max(s);
+                            }
+                        }
+                        assert_eq!((blo[tx], bhi[tx]), (mn, mx), "{what}: tile {tx}, {r}");
+                    }
+                }
+            }
+            let mut rng = 77u32;
+            let mut next = || {
+                rng = rng.wrapping_mul(1664525).wrapping_add(1013904223);
+                (rng >> 24) as u8
+            };
+            let row: Vec<u8> = (0..w).map(|_| next()).collect();
+            let thr: Vec<u8> = (0..w).map(|_| next()).collect();
+            let mask: Vec<u8> = (0..w).map(|_| if next() < 128 { 3 } else { 0 }).collect();
+            let (mut a, mut b) = (vec![9u8; w], vec![9u8; w]);
+            classify_row_body(&row, &thr, &mask, &mut a);
+            #[cfg(target_arch = "x86_64")]
+            unsafe {
+                classify_row_avx2(&row, &thr, &mask, &mut b)
+            };
+            assert_eq!(a, b, "{what}");
+            for i in 0..w {
+                let want = if mask[i] == 0 {
+                    0
+                } else if row[i] < thr[i] {
+                    2
+                } else {
+                    1
+                };
+                assert_eq!(a[i], want);
+            }
+        }
+        // Whole labelling, both kernels.
+        let img = scene(400, 700);
+        let plain = find_blobs_with(&img, 8, 2, 12.0, (4, 2, 40), 64, Kernels::Plain);
+        let fast = find_blobs_with(&img, 8, 2, 12.0, (4, 2, 40), 64, kernels);
+        assert!(plain.len() > 20);
+        assert_eq!(
+            plain.iter().map(full_key).collect::<Vec<_>>(),
+            fast.iter().map(full_key).collect::<Vec<_>>()
+        );
+    }
+
+    #[test]
+    fn fold_tiles_equals_a_plain_fold() {
+        let mut state = 3u64;
+        let (mut a, mut b) = (Vec::new(), Vec::new());
+        for n in [1usize, 2, 5, 8, 9, 16, 17, 63, 64, 200] {
+            let v: Vec<i16> = (0..n)
+                .map(|_| {
+                    state = state
+                        .wrapping_mul(6364136223846793005)
+                        .wrapping_add(1442695040888963407);
+                    (state >> 52) as i16 - 2048
+                })
+                .collect();
+            for tile in [1usize, 2, 3, 5, 7, 8, 9, 16, 40] {
+                let mut out = vec![0i16; n.div_ceil(tile)];
+                fold_tiles(&v, tile, &mut out, &mut a, &mut b, i16::min);
+                let want: Vec<i16> = v.chunks(tile).map(|c| *c.iter().min().unwrap()).collect();
+                assert_eq!(out, want, "min, n {n} tile {tile}");
+                fold_tiles(&v, tile, &mut out, &mut a, &mut b, i16::max);
+                let want: Vec<i16> = v.chunks(tile).map(|c| *c.iter().max().unwrap()).collect();
+                assert_eq!(out, want, "max, n {n} tile {tile}");
             }
         }
     }
