@@ -733,17 +733,19 @@ fn robust_fit(pts: &[(f64, f64)]) -> Option<DotFit> {
     let mut inl: Vec<(f64, f64)> = pts.to_vec();
     let mut w = vec![1.0; inl.len()];
     let mut conic = fit_ellipse_weighted(&inl, &w)?;
-    // Buffers reused over the iterations: |Sampson distance| of every point, and a copy for
-    // the median (selection, not a sort).
+    // Buffers reused over the iterations: |Sampson distance| of every point, and their bit
+    // patterns for the median (selection, not a sort). The distances have their sign bit
+    // clear (`abs`), and for such values `f64::total_cmp` is the order of the bits as
+    // integers, so the selected value is the same as selecting with `total_cmp`, bit for bit.
     let mut d: Vec<f64> = Vec::with_capacity(pts.len());
-    let mut ad: Vec<f64> = Vec::with_capacity(pts.len());
+    let mut ad: Vec<u64> = Vec::with_capacity(pts.len());
     for _ in 0..4 {
         d.clear();
         d.extend(pts.iter().map(|p| sampson_distance(&conic, p.0, p.1).abs()));
         ad.clear();
-        ad.extend_from_slice(&d);
+        ad.extend(d.iter().map(|v| v.to_bits()));
         let mid = ad.len() / 2;
-        let (_, &mut med, _) = ad.select_nth_unstable_by(mid, f64::total_cmp);
+        let med = f64::from_bits(*ad.select_nth_unstable(mid).1);
         let thr = (3.0 * 1.4826 * med).max(0.15);
         inl.clear();
         inl.extend(
@@ -793,11 +795,100 @@ fn orient(q: [f64; 6], centre: (f64, f64)) -> [f64; 6] {
     }
 }
 
+/// The `keep` decisions and Sobel gradients of the pixels that a first [`gradient_band`] pass
+/// visited, for the second pass of [`fit_support_scaled_shifted`] over nearly the same band
+/// (its conic moved by a fraction of a pixel): both are pure functions
+/// of the pixel (`keep` is a pure predicate of the position, the same closure in both
+/// passes), so the second pass reuses them instead of computing them again, with the same
+/// values. Covers the first pass's box grown by [`BAND_CACHE_MARGIN_PX`]; pixels outside it
+/// are computed as without the cache.
+struct BandCache {
+    x0: usize,
+    y0: usize,
+    w: usize,
+    h: usize,
+    /// Per pixel of the box: 0 not yet visited, 1 `keep` false, k ≥ 2 gradient `grad[k − 2]`.
+    slot: Vec<u32>,
+    grad: Vec<(f64, f64)>,
+}
+
+/// Margin (px) of [`BandCache`]'s box around the first pass's box, for the second pass's
+/// conic, which moves by a shift and a scale of the first's (a larger move only makes the
+/// pixels beyond the box uncached: they are computed directly, with the same values).
+const BAND_CACHE_MARGIN_PX: usize = 2;
+
+impl BandCache {
+    /// The cache for the passes of [`gradient_band`] around `e` with half-width `band` (px),
+    /// in an image of `w` × `h` pixels.
+    fn new(e: &Ellipse, band: f64, w: usize, h: usize) -> Self {
+        let (x0, y0, x1, y1) = band_box(e, band, w, h);
+        let m = BAND_CACHE_MARGIN_PX;
+        let (x0, y0) = (x0.saturating_sub(m).max(1), y0.saturating_sub(m).max(1));
+        let (x1, y1) = (
+            (x1 + m).min(w.saturating_sub(2)),
+            (y1 + m).min(h.saturating_sub(2)),
+        );
+        let (bw, bh) = (x1.saturating_sub(x0) + 1, y1.saturating_sub(y0) + 1);
+        // A box that cannot be cached (empty or absurdly large) is a zero-size one: every
+        // pixel is then outside it and computed directly.
+        let (bw, bh) = if x1 < x0 || y1 < y0 || bw.saturating_mul(bh) > 1 << 22 {
+            (0, 0)
+        } else {
+            (bw, bh)
+        };
+        Self {
+            x0,
+            y0,
+            w: bw,
+            h: bh,
+            slot: vec![0; bw * bh],
+            grad: Vec::new(),
+        }
+    }
+
+    /// The index of pixel (x, y) in the box, `None` outside it.
+    #[inline]
+    fn cell(&self, x: usize, y: usize) -> Option<usize> {
+        let (dx, dy) = (x.wrapping_sub(self.x0), y.wrapping_sub(self.y0));
+        (dx < self.w && dy < self.h).then(|| dy * self.w + dx)
+    }
+}
+
+/// The pixel box `gradient_band` scans around `e` with half-width `band`: (x0, y0, x1, y1),
+/// inclusive, kept off the image's outermost rows and columns (the Sobel support).
+fn band_box(e: &Ellipse, band: f64, w: usize, h: usize) -> (usize, usize, usize, usize) {
+    let reach = e.semi_major_px + band + 1.0;
+    let x0 = ((e.cx - reach).floor().max(1.0)) as usize;
+    let y0 = ((e.cy - reach).floor().max(1.0)) as usize;
+    let x1 = ((e.cx + reach).ceil() as usize).min(w.saturating_sub(2));
+    let y1 = ((e.cy + reach).ceil() as usize).min(h.saturating_sub(2));
+    (x0, y0, x1, y1)
+}
+
+/// The Sobel gradient (gx, gy) at pixel (x, y) (not on the image's outermost rows and
+/// columns), grey levels per px.
+#[inline(always)]
+fn sobel<P: Pixel>(img: &GrayImage<P>, x: usize, y: usize) -> (f64, f64) {
+    let w = img.width();
+    let i = y * w + x;
+    let d = |j: usize| img.at(j);
+    let gx = f64::from(
+        (d(i - w + 1) + 2.0 * d(i + 1) + d(i + w + 1))
+            - (d(i - w - 1) + 2.0 * d(i - 1) + d(i + w - 1)),
+    ) / 8.0;
+    let gy = f64::from(
+        (d(i + w - 1) + 2.0 * d(i + w) + d(i + w + 1))
+            - (d(i - w - 1) + 2.0 * d(i - w) + d(i - w + 1)),
+    ) / 8.0;
+    (gx, gy)
+}
+
 /// Pixels within `band` px (Sampson distance) of the conic `guess` whose Sobel gradient points
 /// along the outward normal (`sign` = +1: intensity increasing outward) within ~35°, and that
 /// pass `keep(x, y)`: (x, y, gx, gy) for [`fit_dual_conic`]. `keep` is a pure predicate of the
 /// position, tested before the Sobel gradient (the same pixels as after it; the ring support's
-/// sector test drops most of its band there, see [`FilledSectors`]).
+/// sector test drops most of its band there, see [`FilledSectors`]). `cache`, if any, holds
+/// the `keep` decisions and gradients of earlier passes with the same `keep` ([`BandCache`]).
 fn gradient_band<P: Pixel>(
     img: &GrayImage<P>,
     guess: &[f64; 6],
@@ -805,14 +896,10 @@ fn gradient_band<P: Pixel>(
     band: f64,
     sign: f64,
     keep: &impl Fn(f64, f64) -> bool,
+    mut cache: Option<&mut BandCache>,
 ) -> Vec<(f64, f64, f64, f64)> {
     let w = img.width();
-    let h = img.height();
-    let reach = e.semi_major_px + band + 1.0;
-    let x0 = ((e.cx - reach).floor().max(1.0)) as usize;
-    let y0 = ((e.cy - reach).floor().max(1.0)) as usize;
-    let x1 = ((e.cx + reach).ceil() as usize).min(w.saturating_sub(2));
-    let y1 = ((e.cy + reach).ceil() as usize).min(h.saturating_sub(2));
+    let (x0, y0, x1, y1) = band_box(e, band, w, img.height());
     let mut out = Vec::new();
     let [a, b, c, dd, ee, ff] = *guess;
     let band2 = band * band;
@@ -826,19 +913,34 @@ fn gradient_band<P: Pixel>(
             let v = a * xf * xf + b * xf * yf + c * yf * yf + dd * xf + ee * yf + ff;
             let vx = 2.0 * a * xf + b * yf + dd;
             let vy = b * xf + 2.0 * c * yf + ee;
-            if !(v * v <= band2 * (vx * vx + vy * vy)) || !keep(xf, yf) {
+            if !(v * v <= band2 * (vx * vx + vy * vy)) {
                 continue;
             }
-            let i = y * w + x;
-            let d = |j: usize| img.at(j);
-            let gx = f64::from(
-                (d(i - w + 1) + 2.0 * d(i + 1) + d(i + w + 1))
-                    - (d(i - w - 1) + 2.0 * d(i - 1) + d(i + w - 1)),
-            ) / 8.0;
-            let gy = f64::from(
-                (d(i + w - 1) + 2.0 * d(i + w) + d(i + w + 1))
-                    - (d(i - w - 1) + 2.0 * d(i - w) + d(i - w + 1)),
-            ) / 8.0;
+            let cell = cache
+                .as_deref_mut()
+                .and_then(|c| c.cell(x, y).map(|k| (c, k)));
+            let (gx, gy) = match cell {
+                Some((c, k)) => match c.slot[k] {
+                    0 => {
+                        if !keep(xf, yf) {
+                            c.slot[k] = 1;
+                            continue;
+                        }
+                        let g = sobel(img, x, y);
+                        c.grad.push(g);
+                        c.slot[k] = u32::try_from(c.grad.len() + 1).unwrap_or(0);
+                        g
+                    }
+                    1 => continue,
+                    s => c.grad[s as usize - 2],
+                },
+                None => {
+                    if !keep(xf, yf) {
+                        continue;
+                    }
+                    sobel(img, x, y)
+                }
+            };
             let (nx, ny) = (vx, vy);
             let gn = (gx * gx + gy * gy).sqrt();
             let nn = (nx * nx + ny * ny).sqrt();
@@ -932,8 +1034,8 @@ mod speed_tests {
     //! The shortcuts of the ray search and the gradient band (detspeed10) against the plain
     //! computations they replace.
     use super::{
-        band_row_spans, bilinear_peak, circular_sum, derivative_peak, fast_atan2, grid_score,
-        FilledSectors, FAST_ATAN2_MAX_ERR_RAD,
+        band_row_spans, bilinear_peak, circular_sum, derivative_peak, fast_atan2, gradient_band,
+        grid_score, orient, BandCache, FilledSectors, FAST_ATAN2_MAX_ERR_RAD,
     };
     use crate::detect::ellipse::Ellipse;
     use crate::detect::image::GrayImage;
@@ -947,6 +1049,110 @@ mod speed_tests {
                 .wrapping_mul(6364136223846793005)
                 .wrapping_add(1442695040888963407);
             (self.0 >> 11) as f64 / (1u64 << 53) as f64
+        }
+    }
+
+    /// A `gradient_band` pass with a [`BandCache`], first and second (reusing the first
+    /// pass's `keep` decisions and Sobel gradients), returns exactly what it returns without
+    /// one (computing everything): 200 random dots (1.5–40 px, both polarities, near the border
+    /// too) on a noisy rendered image, a sector-like `keep`, the second conic moved by up to
+    /// 3 px and scaled by 0.8–1.25 (beyond the cache's box, too).
+    #[test]
+    fn gradient_band_with_the_first_pass_cache_equals_a_fresh_pass() {
+        let mut rng = Lcg(13);
+        let (w, h) = (260usize, 200usize);
+        let mut reused = 0usize;
+        for k in 0..200 {
+            let r = 1.5 + 38.5 * rng.next();
+            let e = Ellipse {
+                cx: -10.0 + (w as f64 + 20.0) * rng.next(),
+                cy: -10.0 + (h as f64 + 20.0) * rng.next(),
+                semi_major_px: r,
+                semi_minor_px: r * (0.3 + 0.7 * rng.next()),
+                angle_rad: std::f64::consts::PI * rng.next(),
+            };
+            let dark = k % 2 == 0;
+            let q = e.conic();
+            let data: Vec<u8> = (0..w * h)
+                .map(|i| {
+                    let (x, y) = ((i % w) as f64, (i / w) as f64);
+                    let v = q[0] * x * x + q[1] * x * y + q[2] * y * y + q[3] * x + q[4] * y + q[5];
+                    let inside = 1.0 / (1.0 + (v / (r * 0.3)).exp());
+                    let (fg, bg) = if dark { (40.0, 200.0) } else { (210.0, 50.0) };
+                    (bg + (fg - bg) * inside + 12.0 * rng.next()) as u8
+                })
+                .collect();
+            let img = GrayImage::new(w, h, data).unwrap();
+            let sign = if dark { 1.0 } else { -1.0 };
+            let (cx, cy) = (e.cx, e.cy);
+            let keep = |x: f64, y: f64| ((y - cy).atan2(x - cx) * 3.0).sin() > -0.3;
+            let band = (0.5 + 3.0 * rng.next()).min(0.8 * e.semi_minor_px);
+            let mut cache = BandCache::new(&e, band, w, h);
+            let first = gradient_band(
+                &img,
+                &orient(q, (cx, cy)),
+                &e,
+                band,
+                sign,
+                &keep,
+                Some(&mut cache),
+            );
+            let first_fresh =
+                gradient_band(&img, &orient(q, (cx, cy)), &e, band, sign, &keep, None);
+            assert_eq!(bits(&first), bits(&first_fresh), "case {k}: first pass");
+            let s = 0.8 + 0.45 * rng.next();
+            let e2 = Ellipse {
+                cx: cx + 6.0 * (rng.next() - 0.5),
+                cy: cy + 6.0 * (rng.next() - 0.5),
+                semi_major_px: e.semi_major_px * s,
+                semi_minor_px: e.semi_minor_px * s,
+                ..e
+            };
+            let q2 = orient(e2.conic(), (e2.cx, e2.cy));
+            let cached = cache.grad.len();
+            let second = gradient_band(&img, &q2, &e2, band, sign, &keep, Some(&mut cache));
+            let second_fresh = gradient_band(&img, &q2, &e2, band, sign, &keep, None);
+            assert_eq!(bits(&second), bits(&second_fresh), "case {k}: second pass");
+            if cached > 0 && !second.is_empty() {
+                reused += 1;
+            }
+        }
+        assert!(reused > 100, "only {reused} cases reused a cache");
+    }
+
+    fn bits(v: &[(f64, f64, f64, f64)]) -> Vec<[u64; 4]> {
+        v.iter()
+            .map(|p| [p.0.to_bits(), p.1.to_bits(), p.2.to_bits(), p.3.to_bits()])
+            .collect()
+    }
+
+    /// The median selection of `robust_fit` on the distances' bit patterns picks the same
+    /// value as selecting with `f64::total_cmp` (non-negative values, ties, zeros, ∞ and NaN
+    /// of cleared sign, as `abs` leaves them).
+    #[test]
+    fn selection_on_bits_equals_total_cmp_selection_for_cleared_signs() {
+        let mut rng = Lcg(17);
+        for k in 0..3000 {
+            let n = 1 + k % 90;
+            let v: Vec<f64> = (0..n)
+                .map(|i| {
+                    let x = match (k + i) % 9 {
+                        0 => (rng.next() * 3.0).floor(),
+                        1 => -0.0,
+                        2 if k % 40 == 0 => f64::NAN,
+                        3 if k % 30 == 0 => f64::INFINITY,
+                        4 => 1e-300 * rng.next(),
+                        _ => 5.0 * rng.next() - 2.0,
+                    };
+                    x.abs()
+                })
+                .collect();
+            let mid = n / 2;
+            let mut a = v.clone();
+            let want = *a.select_nth_unstable_by(mid, f64::total_cmp).1;
+            let mut b: Vec<u64> = v.iter().map(|x| x.to_bits()).collect();
+            let got = f64::from_bits(*b.select_nth_unstable(mid).1);
+            assert_eq!(got.to_bits(), want.to_bits(), "case {k}");
         }
     }
 
@@ -1285,8 +1491,10 @@ fn refine_dual<P: Pixel>(
     let mut cur = *e;
     let mut q = cur.conic();
     let mut n = 0;
+    // No `BandCache` here: the band of a dot is narrow and its gradients cheap, and the
+    // cache's bookkeeping cost more than it saved (BENCHMARKS.md "Per-candidate cost").
     for _ in 0..2 {
-        let samples = gradient_band(img, &q, &cur, band, sign, keep);
+        let samples = gradient_band(img, &q, &cur, band, sign, keep, None);
         n = samples.len();
         if n < 12 {
             return None;
@@ -1331,15 +1539,19 @@ fn fit_support_scaled_shifted<P: Pixel>(
     };
     let band = band_units * e.semi_minor_px;
     let mut result = None;
+    let mut cache = BandCache::new(&cur, band, img.width(), img.height());
     for _ in 0..2 {
         let q = orient(cur.conic(), (cur.cx, cur.cy));
-        let px = gradient_band(img, &q, &cur, band, sign, keep);
+        let px = gradient_band(img, &q, &cur, band, sign, keep, Some(&mut cache));
         if px.len() < 12 {
             return None;
         }
         let am = cur.affine();
-        let mut ata = nalgebra::Matrix3::<f64>::zeros();
-        let mut atb = nalgebra::Vector3::<f64>::zeros();
+        // The normal equations' lower triangle only (the Cholesky factorisation reads no
+        // other entry): each entry the same sum of the same products `(g²·jᵢ)·jₖ` as the
+        // full outer product's, so the solution is the same, bit for bit.
+        let mut tri = [0.0f64; 6];
+        let mut atb = [0.0f64; 3];
         let mut rows = Vec::with_capacity(px.len());
         for &(x, y, gx, gy) in &px {
             let g2 = gx * gx + gy * gy;
@@ -1351,13 +1563,23 @@ fn fit_support_scaled_shifted<P: Pixel>(
             let h0 = (hx * hx + hy * hy).sqrt();
             // n·p − n·c = n·t + s·h0
             let rhs = nx * (x - cur.cx) + ny * (y - cur.cy);
-            let j = nalgebra::Vector3::new(nx, ny, h0);
-            ata += g2 * j * j.transpose();
-            atb += g2 * j * rhs;
-            rows.push((j, rhs, g2));
+            let j = [nx, ny, h0];
+            let mut k = 0;
+            for i in 0..3 {
+                let gi = g2 * j[i];
+                for &jk in &j[..=i] {
+                    tri[k] += gi * jk;
+                    k += 1;
+                }
+                atb[i] += gi * rhs;
+            }
+            rows.push((nalgebra::Vector3::new(nx, ny, h0), rhs, g2));
         }
+        let ata = nalgebra::Matrix3::new(
+            tri[0], tri[1], tri[3], tri[1], tri[2], tri[4], tri[3], tri[4], tri[5],
+        );
         let chol = ata.cholesky()?;
-        let sol = chol.solve(&atb);
+        let sol = chol.solve(&nalgebra::Vector3::from_column_slice(&atb));
         let sw: f64 = rows.iter().map(|r| r.2).sum();
         let rss: f64 = rows
             .iter()
@@ -2402,10 +2624,14 @@ fn process_candidate<P: Pixel>(
     // real case: 5.6 px off on the PhotoModeler sheet), and then the ray-edge fit is used if
     // it passes; a dot with neither is dropped rather than measured wrong.
     let on_edge = |el: &Ellipse| -> bool {
+        // The 64 directions (sin, cos) of t = 2πk/64, computed once per process (the same
+        // values as per call).
+        static EDGE_DIRS: std::sync::OnceLock<[(f64, f64); 64]> = std::sync::OnceLock::new();
+        let dirs =
+            EDGE_DIRS.get_or_init(|| std::array::from_fn(|k| (TAU * k as f64 / 64.0).sin_cos()));
         let ea = el.affine();
         let mut inside = 0usize;
-        for k in 0..64 {
-            let (s, co) = (TAU * k as f64 / 64.0).sin_cos();
+        for &(s, co) in dirs {
             let x = el.cx + ea[0][0] * co + ea[0][1] * s;
             let y = el.cy + ea[1][0] * co + ea[1][1] * s;
             let Some(v) = img.sample(x, y) else {

@@ -231,8 +231,9 @@ pub fn fit_ellipse_weighted(pts: &[(f64, f64)], w: &[f64]) -> Option<[f64; 6]> {
     }
 }
 
-/// Real eigenvalues of a general 3 × 3 matrix (roots of the characteristic cubic).
-fn real_eigenvalues(m: &Matrix3<f64>) -> Vec<f64> {
+/// Real eigenvalues of a general 3 × 3 matrix (roots of the characteristic cubic), as
+/// [`solve_cubic`] gives them.
+fn real_eigenvalues(m: &Matrix3<f64>) -> Roots {
     let tr = m.trace();
     let minors = m[(0, 0)] * m[(1, 1)] - m[(0, 1)] * m[(1, 0)] + m[(0, 0)] * m[(2, 2)]
         - m[(0, 2)] * m[(2, 0)]
@@ -243,8 +244,22 @@ fn real_eigenvalues(m: &Matrix3<f64>) -> Vec<f64> {
     solve_cubic(-tr, minors, -det)
 }
 
+/// Up to three real roots, in a fixed array (no allocation per fit); iterates over them.
+struct Roots {
+    v: [f64; 3],
+    n: usize,
+}
+
+impl IntoIterator for Roots {
+    type Item = f64;
+    type IntoIter = std::iter::Take<std::array::IntoIter<f64, 3>>;
+    fn into_iter(self) -> Self::IntoIter {
+        self.v.into_iter().take(self.n)
+    }
+}
+
 /// Real roots of x³ + a x² + b x + c.
-fn solve_cubic(a: f64, b: f64, c: f64) -> Vec<f64> {
+fn solve_cubic(a: f64, b: f64, c: f64) -> Roots {
     let q = (a * a - 3.0 * b) / 9.0;
     let r = (2.0 * a * a * a - 9.0 * a * b + 27.0 * c) / 54.0;
     let q3 = q * q * q;
@@ -252,15 +267,21 @@ fn solve_cubic(a: f64, b: f64, c: f64) -> Vec<f64> {
         let th = (r / q3.sqrt()).clamp(-1.0, 1.0).acos();
         let sq = -2.0 * q.sqrt();
         let tau = 2.0 * std::f64::consts::PI;
-        vec![
-            sq * (th / 3.0).cos() - a / 3.0,
-            sq * ((th + tau) / 3.0).cos() - a / 3.0,
-            sq * ((th - tau) / 3.0).cos() - a / 3.0,
-        ]
+        Roots {
+            v: [
+                sq * (th / 3.0).cos() - a / 3.0,
+                sq * ((th + tau) / 3.0).cos() - a / 3.0,
+                sq * ((th - tau) / 3.0).cos() - a / 3.0,
+            ],
+            n: 3,
+        }
     } else {
         let aa = -r.signum() * (r.abs() + (r * r - q3).sqrt()).cbrt();
         let bb = if aa != 0.0 { q / aa } else { 0.0 };
-        vec![aa + bb - a / 3.0]
+        Roots {
+            v: [aa + bb - a / 3.0, 0.0, 0.0],
+            n: 1,
+        }
     }
 }
 
@@ -357,8 +378,11 @@ pub fn fit_dual_conic(
     if samples.len() < 6 || !(s > 0.0) {
         return None;
     }
-    let mut ata = nalgebra::Matrix5::<f64>::zeros();
-    let mut atb = nalgebra::Vector5::<f64>::zeros();
+    // The normal equations' lower triangle only: the Cholesky factorisation reads no other
+    // entry, and each entry is the same sum of the same products `(g²·rowᵢ)·rowⱼ` as the full
+    // outer product's (so the solution is the same, bit for bit).
+    let mut tri = [0.0f64; 15];
+    let mut atb = [0.0f64; 5];
     for &(x, y, gx, gy) in samples {
         let g2 = gx * gx + gy * gy;
         if g2 <= 0.0 {
@@ -368,11 +392,40 @@ pub fn fit_dual_conic(
         let (a, b) = (gx / gn, gy / gn);
         let (xn, yn) = ((x - c0.0) / s, (y - c0.1) / s);
         let c = -(a * xn + b * yn);
-        let row = nalgebra::Vector5::new(a * a, a * b, b * b, a * c, b * c);
-        ata += g2 * row * row.transpose();
-        atb += g2 * row * (-c * c);
+        let row = [a * a, a * b, b * b, a * c, b * c];
+        let rhs = -c * c;
+        let mut k = 0;
+        for i in 0..5 {
+            let gi = g2 * row[i];
+            for &rj in &row[..=i] {
+                tri[k] += gi * rj;
+                k += 1;
+            }
+            atb[i] += gi * rhs;
+        }
     }
-    let sol = ata.cholesky()?.solve(&atb);
+    let mut ata = nalgebra::Matrix5::<f64>::zeros();
+    let mut k = 0;
+    for i in 0..5 {
+        for j in 0..=i {
+            ata[(i, j)] = tri[k];
+            ata[(j, i)] = tri[k];
+            k += 1;
+        }
+    }
+    let sol = ata
+        .cholesky()?
+        .solve(&nalgebra::Vector5::from_column_slice(&atb));
+    conic_from_dual_solution(&sol, c0, s)
+}
+
+/// The point conic (pixels) of the dual conic solution `sol` of [`fit_dual_conic`] in the
+/// coordinates normalised by `(c0, s)`.
+fn conic_from_dual_solution(
+    sol: &nalgebra::Vector5<f64>,
+    c0: (f64, f64),
+    s: f64,
+) -> Option<[f64; 6]> {
     let dual = Matrix3::new(
         sol[0],
         sol[1] / 2.0,
@@ -410,5 +463,90 @@ pub fn fit_dual_conic(
         Some(q)
     } else {
         None
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::{conic_from_dual_solution, fit_dual_conic};
+
+    /// `fit_dual_conic`'s normal equations as the full outer products (the form before the
+    /// lower-triangle accumulation), solved the same way: the reference of the test below.
+    fn fit_dual_conic_solution_reference(
+        samples: &[(f64, f64, f64, f64)],
+        c0: (f64, f64),
+        s: f64,
+    ) -> Option<nalgebra::Vector5<f64>> {
+        let mut ata = nalgebra::Matrix5::<f64>::zeros();
+        let mut atb = nalgebra::Vector5::<f64>::zeros();
+        for &(x, y, gx, gy) in samples {
+            let g2 = gx * gx + gy * gy;
+            if g2 <= 0.0 {
+                continue;
+            }
+            let gn = g2.sqrt();
+            let (a, b) = (gx / gn, gy / gn);
+            let (xn, yn) = ((x - c0.0) / s, (y - c0.1) / s);
+            let c = -(a * xn + b * yn);
+            let row = nalgebra::Vector5::new(a * a, a * b, b * b, a * c, b * c);
+            ata += g2 * row * row.transpose();
+            atb += g2 * row * (-c * c);
+        }
+        Some(ata.cholesky()?.solve(&atb))
+    }
+
+    /// The conic of `fit_dual_conic` from the lower-triangle normal equations equals the one
+    /// from the reference's full outer products bit for bit (200 noisy gradient bands of
+    /// random ellipses, 6–400 samples, zero gradients among them).
+    #[test]
+    fn fit_dual_conic_lower_triangle_equals_the_full_outer_products() {
+        let mut state = 23u64;
+        let mut rnd = move || {
+            state = state
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            (state >> 11) as f64 / (1u64 << 53) as f64
+        };
+        let mut fitted = 0;
+        for k in 0..200 {
+            let (cx, cy) = (50.0 + 900.0 * rnd(), 50.0 + 900.0 * rnd());
+            let (ra, rb, th) = (2.0 + 40.0 * rnd(), 1.0 + 30.0 * rnd(), 3.2 * rnd());
+            let n = 6 + (k * 7) % 395;
+            let samples: Vec<(f64, f64, f64, f64)> = (0..n)
+                .map(|i| {
+                    let t = std::f64::consts::TAU * (i as f64 + rnd()) / n as f64;
+                    let (ex, ey) = (ra * t.cos(), rb * t.sin());
+                    let (c, s) = (th.cos(), th.sin());
+                    let x = cx + c * ex - s * ey + 0.5 * (rnd() - 0.5);
+                    let y = cy + s * ex + c * ey + 0.5 * (rnd() - 0.5);
+                    let (nx, ny) = (rb * t.cos(), ra * t.sin());
+                    let g = if i % 17 == 0 { 0.0 } else { 5.0 + 50.0 * rnd() };
+                    let gx = g * (c * nx - s * ny) + rnd() - 0.5;
+                    let gy = g * (s * nx + c * ny) + rnd() - 0.5;
+                    if i % 17 == 0 {
+                        (x.round(), y.round(), 0.0, 0.0)
+                    } else {
+                        (x.round(), y.round(), gx, gy)
+                    }
+                })
+                .collect();
+            let (c0, s) = ((cx + 0.3, cy - 0.2), ra.max(rb));
+            let got = fit_dual_conic(&samples, c0, s);
+            let want = fit_dual_conic_solution_reference(&samples, c0, s);
+            match (
+                got,
+                want.and_then(|sol| conic_from_dual_solution(&sol, c0, s)),
+            ) {
+                (Some(q), Some(qr)) => {
+                    for (a, b) in q.iter().zip(qr.iter()) {
+                        assert_eq!(a.to_bits(), b.to_bits(), "case {k}");
+                    }
+                    fitted += 1;
+                }
+                (None, None) => {}
+                (g, w) => panic!("case {k}: {g:?} vs {w:?}"),
+            }
+        }
+        assert!(fitted > 150, "only {fitted} fits");
     }
 }

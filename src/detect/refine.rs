@@ -166,43 +166,79 @@ fn weighted_cost(res: &[f64], w: &[f64]) -> f64 {
 }
 
 /// Weighted cost and normal equations from stored residuals and Jacobian rows.
+///
+/// `JᵀWJ` is accumulated column by column of its lower triangle, the pixel loop inside: the
+/// (at most 10) accumulators of a column stay in registers (vectorised in pairs) instead of
+/// being loaded and stored for every pixel. Every entry is the same sum of the same products
+/// `(wᵢ·j[a])·j[b]` in the same (pixel) order as the row-wise form `normal_from_reference`
+/// (the unit test `normal_from_equals_the_reference_bit_for_bit`), so the result is the
+/// same, bit for bit; the upper triangle is mirrored from it.
 fn normal_from(buf: &EvalBuf, w: &[f64]) -> (f64, Normal) {
+    let mut cost = 0.0;
+    for (&r, &wi) in buf.res.iter().zip(w) {
+        cost += wi * r * r;
+    }
+    // The columns below are written out for the ten parameters.
+    const _: () = assert!(NP == 10);
+    // `tri[a·NP + b]` (b ≥ a) is entry (b, a) of the column-major matrix.
+    let mut tri = [0.0f64; NP * NP];
+    let mut jtr = [0.0f64; NP];
+    macro_rules! column {
+        ($a:literal) => {{
+            let mut acc = [0.0f64; NP - $a];
+            let mut acc_r = 0.0f64;
+            for ((&r, j), &wi) in buf.res.iter().zip(&buf.jac).zip(w) {
+                let wa = wi * j[$a];
+                for (t, &jb) in acc.iter_mut().zip(&j[$a..]) {
+                    *t += wa * jb;
+                }
+                acc_r += wa * r;
+            }
+            tri[$a * NP + $a..($a + 1) * NP].copy_from_slice(&acc);
+            jtr[$a] = acc_r;
+        }};
+    }
+    column!(0);
+    column!(1);
+    column!(2);
+    column!(3);
+    column!(4);
+    column!(5);
+    column!(6);
+    column!(7);
+    column!(8);
+    column!(9);
+    let mut jtj = SMatrix::<f64, NP, NP>::from_column_slice(&tri);
+    for a in 0..NP {
+        for b in a + 1..NP {
+            jtj[(a, b)] = jtj[(b, a)];
+        }
+    }
+    (cost, (jtj, SVector::<f64, NP>::from_column_slice(&jtr)))
+}
+
+/// The row-wise form of [`normal_from`] (upper triangle, mirrored): the reference of its test.
+#[cfg(test)]
+fn normal_from_reference(buf: &EvalBuf, w: &[f64]) -> (f64, Normal) {
     let mut cost = 0.0;
     let mut jtj = SMatrix::<f64, NP, NP>::zeros();
     let mut jtr = SVector::<f64, NP>::zeros();
     for ((&r, j), &wi) in buf.res.iter().zip(&buf.jac).zip(w) {
         cost += wi * r * r;
-        accumulate(&mut jtj, &mut jtr, j, wi, r);
-    }
-    mirror(&mut jtj);
-    (cost, (jtj, jtr))
-}
-
-#[inline]
-fn accumulate(
-    jtj: &mut SMatrix<f64, NP, NP>,
-    jtr: &mut SVector<f64, NP>,
-    j: &[f64; NP],
-    wi: f64,
-    r: f64,
-) {
-    // Upper triangle only (mirrored afterwards): half the work of the full outer product.
-    for a in 0..NP {
-        let wa = wi * j[a];
-        for b in a..NP {
-            jtj[(a, b)] += wa * j[b];
+        for a in 0..NP {
+            let wa = wi * j[a];
+            for b in a..NP {
+                jtj[(a, b)] += wa * j[b];
+            }
+            jtr[a] += wa * r;
         }
-        jtr[a] += wa * r;
     }
-}
-
-#[inline]
-fn mirror(jtj: &mut SMatrix<f64, NP, NP>) {
     for a in 0..NP {
         for b in 0..a {
             jtj[(a, b)] = jtj[(b, a)];
         }
     }
+    (cost, (jtj, jtr))
 }
 
 /// One Levenberg–Marquardt fit on the window around `e`, cold (from `bg`, `fg`, blur 0.9 px,
@@ -851,5 +887,41 @@ mod tests {
         }
         let (d, _, dd) = geometry(&g, g[0], g[1], 0.25);
         assert!(dd.is_none() && (d - signed_distance(&g, g[0], g[1])).abs() < 1e-12);
+    }
+
+    /// The column-wise lower-triangle accumulation of `normal_from` gives the row-wise
+    /// reference's cost, `JᵀWJ` and `JᵀWr` bit for bit (random residuals, Jacobian rows of
+    /// mixed magnitudes and signs, Huber-like weights; 0 to 400 pixels).
+    #[test]
+    fn normal_from_equals_the_reference_bit_for_bit() {
+        let mut state = 11u64;
+        let mut rnd = move || {
+            state = state
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            (state >> 11) as f64 / (1u64 << 53) as f64 - 0.5
+        };
+        for n in [0usize, 1, 2, 7, 31, 150, 400] {
+            let mut buf = EvalBuf::default();
+            let mut w = Vec::new();
+            for _ in 0..n {
+                buf.res.push(40.0 * rnd());
+                let mut j = [0.0; NP];
+                for (k, v) in j.iter_mut().enumerate() {
+                    *v = rnd() * 10f64.powi(k as i32 % 5 - 2);
+                }
+                buf.jac.push(j);
+                w.push(if rnd() > 0.3 { 1.0 } else { 0.5 + rnd() });
+            }
+            let (c, (m, v)) = normal_from(&buf, &w);
+            let (cr, (mr, vr)) = normal_from_reference(&buf, &w);
+            assert_eq!(c.to_bits(), cr.to_bits(), "cost, n = {n}");
+            for (a, b) in m.iter().zip(mr.iter()) {
+                assert_eq!(a.to_bits(), b.to_bits(), "JtWJ, n = {n}");
+            }
+            for (a, b) in v.iter().zip(vr.iter()) {
+                assert_eq!(a.to_bits(), b.to_bits(), "JtWr, n = {n}");
+            }
+        }
     }
 }
