@@ -8,7 +8,8 @@
 //! seeds; BENCHMARKS "Recall at 60–70° (recall8)"). The detector reads such a ring again on
 //! the dot's blur-aware intensity fit. This test renders every family's rings (3 ids each,
 //! black on white) at those sizes and tilts and asserts that most are read, every read
-//! with its own id (and, ignored as open work, that no other family's code book reads them).
+//! with its own id, and that no other family's code book reads them (wrongid9: the
+//! blurred-profile model's paper-level and first-read cross-checks).
 //!
 //! Renders: [`TargetPattern::is_dark_at`], 4 × 4 subsamples per pixel, Gaussian PSF, ±2 DN
 //! noise (`patch_render`), white carrier of 4.5 dot radii over grey, in a 1200 × 136 image
@@ -110,8 +111,8 @@ fn readings() -> Vec<(Family, u32, Family, Vec<u32>)> {
 
 /// Own-family rings at 64–70°, r 4.5–5.5 px, blur 0.8–1 px, 6 families × 3 ids × 54 views:
 /// never read with another id, and at least 450 of the 972 read (main before recall8: 406,
-/// recall8: 482; the rest mostly AICON rings and r 4.5 px at 70°, mean radius 2.6 px, where
-/// the vote and the small-dot profile model reject them).
+/// recall8: 482, wrongid9: 478; the rest mostly AICON rings and r 4.5 px at 70°, mean radius
+/// 2.6 px, where the vote and the small-dot profile model reject them).
 #[test]
 fn small_rings_at_64_to_70_deg_are_read_with_their_ids() {
     let all = readings();
@@ -138,11 +139,11 @@ fn small_rings_at_64_to_70_deg_are_read_with_their_ids() {
 
 /// The same renders read with every other family's code book of the same ring radii (a print
 /// that is exactly a ring of the other family skipped, `wrongid8::is_a_ring_of`): never an
-/// id. Ignored: these dots (mean radius 2.6–3.4 px) are below `wrongid8`'s asserted set, and
-/// a few are read (recall8: 4 of the readings, main before it: 1; BENCHMARKS "Recall at
-/// 60–70° (recall8)").
+/// id. These dots (mean radius 2.6–3.4 px) are below `wrongid8`'s asserted set; recall8 read
+/// 4 of the 2,160 readings (main before it: 1), all rings of two opposite one-sector gaps
+/// whose gap width the profile model fitted with a wrong paper level or on one of the two
+/// ellipses only (BENCHMARKS "Other-family rings on small oblique dots (wrongid9)").
 #[test]
-#[ignore = "open work: 4 other-family readings of mean radius < 3.75 px are read as ids (main before recall8: 1); BENCHMARKS.md, recall8"]
 fn small_rings_at_64_to_70_deg_are_not_read_by_other_families() {
     let all = readings();
     let foreign: Vec<_> = all

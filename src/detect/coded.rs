@@ -1866,6 +1866,14 @@ struct RingVote {
     ambiguous: bool,
 }
 
+/// The first read of a ring that only a second read decided: its profile and the sampling
+/// ellipse (`c`, `a`) it was read on, for the profile model's cross-check.
+struct FirstRead {
+    qm: Vec<f64>,
+    c: (f64, f64),
+    a: [[f64; 2]; 2],
+}
+
 /// The outcome of [`read_ring`].
 enum RingRead {
     Read(RingVote),
@@ -2496,7 +2504,9 @@ fn process_candidate<P: Pixel>(
     // band's outer edge along the minor axis, and a filled sector there reads half empty
     // there (BENCHMARKS "Recall at 60–70° (recall8)"). An undecided ring of a small dot is
     // read once more on the blur-aware intensity fit (`refine_small`, which a decided ring
-    // runs next anyway); every check below then uses that ellipse.
+    // runs next anyway); every check below then uses that ellipse. The first read's profile
+    // and sampling ellipse are kept for the profile model's cross-check (`first_read`).
+    let mut first_read: Option<FirstRead> = None;
     let (c, a, refined) = if rr.ambiguous {
         if radius > SMALL_DOT_RADIUS_PX {
             return reject(RejectReason::AmbiguousSector, radius * ro);
@@ -2509,7 +2519,8 @@ fn process_candidate<P: Pixel>(
         let (rc, ra) = ((rs.0.cx, rs.0.cy), rs.0.affine());
         match read_ring(img, rc, &ra, &rp, &norm) {
             RingRead::Read(r) if r.quiet_ok && !r.ambiguous => {
-                rr = r;
+                let first = std::mem::replace(&mut rr, r);
+                first_read = Some(FirstRead { qm: first.qm, c, a });
                 (rc, ra, Some(rs))
             }
             _ => return reject(RejectReason::AmbiguousSector, radius * ro),
@@ -2658,10 +2669,52 @@ fn process_candidate<P: Pixel>(
         };
         // A dot of a few px: its ring's profile may fit several sector counts about equally
         // (the blur a large part of its runs), so the own grid must be clearly better; on a
-        // larger dot, not worse.
+        // larger dot, not worse. On a dot of a few px the own fit's paper level must also be
+        // a plausible one (`GridFit::bright_plausible`): a one-sector run's blurred dip
+        // gives its width only through its area, width times contrast, so another family's
+        // gap can be fitted by this grid's narrower gap on a brighter paper, or by its wider
+        // gap on the darkest paper the model allows (wrongid9: every other-family reading of
+        // `tests/recall8.rs` that passed the ratio did one of the two).
         match verdict {
-            Some(v) if v.ratio >= need => {}
+            Some(v)
+                if v.ratio >= need
+                    && (!small
+                        || v.own.bright_plausible(
+                            limits.bright_min,
+                            profile::SMALL_DOT_BRIGHT_MAX,
+                        )) => {}
             _ => return reject(RejectReason::AmbiguousSectorCount, radius * ro),
+        }
+        // A ring read only on the second ellipse (the intensity fit, a few tenths of a px from
+        // the gradient fit along the minor axis): the verdict must hold on the first read's
+        // samples too, not worse for the own grid there. On the profile of a genuine ring
+        // both ellipses give the own grid; another family's ring that the second read made
+        // decidable fitted the own grid on one ellipse only (wrongid9: on `tests/recall8.rs`'s
+        // renders, and on a wider grid of r 4–5.5 px at 62–70°, every such reading had a
+        // ratio ≤ 0.34 on the first read's samples; 3 of 73 and 9 of 179 own-family second
+        // reads fell below 1).
+        if let Some(first) = &first_read {
+            let geom1 = profile::RingSamples::new(
+                first.c,
+                &first.a,
+                &circle_rhos,
+                &phis,
+                (e.cx, e.cy),
+                &dot_a,
+                (ri, ro),
+            );
+            let verdict1 = profile::compare_grids(
+                &first.qm,
+                nbits,
+                &others,
+                frame,
+                geom1.as_ref(),
+                limits,
+                profile::NOISE_FLOOR,
+            );
+            if !verdict1.is_some_and(|v| v.ratio >= profile::NOT_WORSE_RATIO) {
+                return reject(RejectReason::AmbiguousSectorCount, radius * ro);
+            }
         }
     }
     // Eccentricity correction from the ring boundaries on the filled sectors.

@@ -40,6 +40,15 @@ pub(super) const NOT_WORSE_RATIO: f64 = 1.0;
 /// ... with this noise floor (normalised profile units, RMS): residuals below it cannot tell
 /// grids apart.
 pub(super) const NOISE_FLOOR: f64 = 0.01;
+/// The highest empty-sector (paper) level ([`GridFit::bright`]) a ring of a small dot can
+/// have, normalised (1 = the median of the white gap between dot and ring). The gap's middle
+/// lies within ~1σ of the blurred dot and ring edges along the minor axis of a small oblique
+/// dot, so its median is darker than the paper, but by less than a fifth: own-family fits of
+/// the rendered rings of `tests/recall8.rs` (mean radius 2.6–3.9 px, 62–70°, blur σ 0.8–1
+/// px) stay at ≤ 1.19 (1,675 reads). A narrow run of a wrong grid is compensated by a
+/// brighter paper (the area of a blurred one-sector gap is its width times the contrast):
+/// other-family rings read with a narrower gap fit at 1.28–1.37 (wrongid9).
+pub(super) const SMALL_DOT_BRIGHT_MAX: f64 = 1.25;
 /// Two fits are the same printed ring when their edges agree to this fraction of the narrower
 /// sector ([`same_ring`]); the narrowest real difference, a 12-sector gap against a 14-sector
 /// one, moves each edge by 0.083 of a 14-sector.
@@ -93,6 +102,15 @@ pub(super) struct GridFit {
 }
 
 impl GridFit {
+    /// Whether the fit's empty-sector level is one the ring can have: above the lowest level
+    /// `bright_min` the fit may use (a fit held at that bound wanted a darker paper, i.e. its
+    /// empty runs are wider than the ring's: another grid's gap explained by this one's wider
+    /// one) and at most `bright_max` (see [`SMALL_DOT_BRIGHT_MAX`]).
+    #[must_use]
+    pub fn bright_plausible(&self, bright_min: f64, bright_max: f64) -> bool {
+        self.bright > bright_min && self.bright <= bright_max
+    }
+
     /// The sector edges of the fit: (print angle in turns, +1 where a filled run starts).
     #[must_use]
     pub fn edges(&self) -> Vec<(f64, f64)> {
