@@ -126,6 +126,8 @@ pub(crate) struct CandidateRounds {
     pub read_first: usize,
     /// Candidates never measured (parts of read targets).
     pub skipped: usize,
+    /// Of those, the light ones (white-on-black candidates).
+    pub skipped_light: usize,
     /// Rounds run.
     pub rounds: usize,
 }
@@ -254,6 +256,7 @@ fn process_candidates<P: Pixel>(
             .partition(|&&i| ring_parts::skippable(blobs[i], &rings));
         if rest.is_empty() {
             counts.skipped = skip.len();
+            counts.skipped_light = skip.iter().filter(|&&i| !blobs[i].dark).count();
             break;
         }
         todo = rest;

@@ -23,6 +23,7 @@
 use super::ellipse::Ellipse;
 use super::image::{GrayImage, Pixel};
 use super::{DetectOptions, DetectionKind, DetectionResult, Polarity};
+use rayon::prelude::*;
 use std::f64::consts::TAU;
 
 /// The white surround of a plain (uncoded) dot, in its dot radii: the simulator's and
@@ -135,76 +136,80 @@ pub(super) fn reject_rings_under_neighbour_carriers<P: Pixel>(
     let bits = cb.bits() as usize;
     let m = bits * SAMPLES_PER_SECTOR;
     let dets = &res.targets;
-    let mut hit = vec![false; dets.len()];
-    for (i, a) in dets.iter().enumerate() {
-        if a.kind != DetectionKind::Coded {
-            continue;
-        }
-        let Some(ea) = a.ellipse else {
-            continue;
-        };
-        let reach_a = ro * ea.semi_major_px;
-        let Some(inv_a) = inverse(&ea.affine()) else {
-            continue;
-        };
-        let own = Cover {
-            c: (ea.cx, ea.cy),
-            inv: inv_a,
-            carrier: 0.0,
-            ink: 0.0,
-            dot: 0.0,
-            opposite: false,
-        };
-        let detected = dets
-            .iter()
-            .enumerate()
-            .filter(|&(j, _)| j != i)
-            .filter_map(|(_, b)| {
-                Some(Neighbour {
-                    ellipse: b.ellipse?,
-                    polarity: b.polarity,
-                    carrier_radii: match b.kind {
-                        DetectionKind::Coded => ro + 1.0,
-                        _ => UNCODED_CARRIER_RADII,
-                    },
+    // Each coded detection is tested on its own (in parallel).
+    let hit: Vec<bool> = dets
+        .par_iter()
+        .enumerate()
+        .map(|(i, a)| {
+            if a.kind != DetectionKind::Coded {
+                return false;
+            }
+            let Some(ea) = a.ellipse else {
+                return false;
+            };
+            let reach_a = ro * ea.semi_major_px;
+            let Some(inv_a) = inverse(&ea.affine()) else {
+                return false;
+            };
+            let own = Cover {
+                c: (ea.cx, ea.cy),
+                inv: inv_a,
+                carrier: 0.0,
+                ink: 0.0,
+                dot: 0.0,
+                opposite: false,
+            };
+            let detected = dets
+                .iter()
+                .enumerate()
+                .filter(|&(j, _)| j != i)
+                .filter_map(|(_, b)| {
+                    Some(Neighbour {
+                        ellipse: b.ellipse?,
+                        polarity: b.polarity,
+                        carrier_radii: match b.kind {
+                            DetectionKind::Coded => ro + 1.0,
+                            _ => UNCODED_CARRIER_RADII,
+                        },
+                    })
+                });
+            let ratio = |e: &Ellipse| e.semi_minor_px / e.semi_major_px.max(1e-9);
+            let radius = |e: &Ellipse| (e.semi_minor_px * e.semi_major_px).sqrt();
+            let plausible = |b: &&Neighbour| {
+                let q = radius(&b.ellipse) / radius(&ea);
+                b.polarity == a.polarity
+                    && (REJECTED_RADIUS_RANGE.0..=REJECTED_RADIUS_RANGE.1).contains(&q)
+                    && ratio(&b.ellipse) >= REJECTED_MIN_AXIS_RATIO * ratio(&ea)
+            };
+            let covers: Vec<Cover> = detected
+                .chain(rejected_dots.iter().filter(plausible).copied())
+                .filter_map(|b| {
+                    let eb = b.ellipse;
+                    let k = b.carrier_radii;
+                    let reach = reach_a + k * eb.semi_major_px;
+                    if (eb.cx - ea.cx).abs() > reach || (eb.cy - ea.cy).abs() > reach {
+                        return None;
+                    }
+                    if own.rho(eb.cx, eb.cy) < ro + 0.5 {
+                        return None;
+                    }
+                    let margin = CARRIER_EDGE_MARGIN_PX / eb.semi_minor_px.max(1e-9);
+                    Some(Cover {
+                        c: (eb.cx, eb.cy),
+                        inv: inverse(&eb.affine())?,
+                        carrier: k - margin,
+                        ink: k - INK_DEPTH_PX / eb.semi_minor_px.max(1e-9),
+                        dot: 1.0 + margin,
+                        opposite: b.polarity.is_some() && b.polarity != a.polarity,
+                    })
                 })
-            });
-        let ratio = |e: &Ellipse| e.semi_minor_px / e.semi_major_px.max(1e-9);
-        let radius = |e: &Ellipse| (e.semi_minor_px * e.semi_major_px).sqrt();
-        let plausible = |b: &&Neighbour| {
-            let q = radius(&b.ellipse) / radius(&ea);
-            b.polarity == a.polarity
-                && (REJECTED_RADIUS_RANGE.0..=REJECTED_RADIUS_RANGE.1).contains(&q)
-                && ratio(&b.ellipse) >= REJECTED_MIN_AXIS_RATIO * ratio(&ea)
-        };
-        let covers: Vec<Cover> = detected
-            .chain(rejected_dots.iter().filter(plausible).copied())
-            .filter_map(|b| {
-                let eb = b.ellipse;
-                let k = b.carrier_radii;
-                let reach = reach_a + k * eb.semi_major_px;
-                if (eb.cx - ea.cx).abs() > reach || (eb.cy - ea.cy).abs() > reach {
-                    return None;
-                }
-                if own.rho(eb.cx, eb.cy) < ro + 0.5 {
-                    return None;
-                }
-                let margin = CARRIER_EDGE_MARGIN_PX / eb.semi_minor_px.max(1e-9);
-                Some(Cover {
-                    c: (eb.cx, eb.cy),
-                    inv: inverse(&eb.affine())?,
-                    carrier: k - margin,
-                    ink: k - INK_DEPTH_PX / eb.semi_minor_px.max(1e-9),
-                    dot: 1.0 + margin,
-                    opposite: b.polarity.is_some() && b.polarity != a.polarity,
-                })
-            })
-            .collect();
-        if covers.is_empty() {
-            continue;
-        }
-        hit[i] = ring_under_covers(img, &ea, ri, ro, m, &covers);
-    }
+                .collect();
+            if covers.is_empty() {
+                return false;
+            }
+            ring_under_covers(img, &ea, ri, ro, m, &covers)
+        })
+        .collect();
     super::coded::reject_as_occluded(res, &hit)
 }
 

@@ -153,21 +153,34 @@ pub(super) fn deferred(blobs: &[&Blob], ri: f64, ro: f64, max_dot_radius_px: f64
     // For each A (in parallel: each A's entries depend on A alone): its rank score, whether
     // it is a pattern around another candidate, and the candidates B that may be part of its
     // print.
-    let per_a: Vec<(f64, bool, Vec<usize>)> = (0..n)
+    let per_a: Vec<(f64, bool, Vec<usize>, Vec<usize>)> = (0..n)
         .into_par_iter()
         .map_init(Vec::new, |near, i| {
             let a = blobs[i];
             let Some(ea) = geo[i] else {
-                return (f64::INFINITY, false, Vec::new());
+                return (f64::INFINITY, false, Vec::new(), Vec::new());
             };
             let (hx, hy) = box_half_widths(&ea, PRINT_REACH * ro);
             grid.within(blobs, a.cx - hx, a.cy - hy, a.cx + hx, a.cy + hy, near);
             let (mut sx, mut sy, mut sw) = (0.0, 0.0, 0.0);
             let mut around_other = false;
             let mut parts = Vec::new();
+            let mut carriers = Vec::new();
             for &j in near.iter() {
                 let b = blobs[j];
-                if j == i || b.dark != a.dark {
+                if j == i {
+                    continue;
+                }
+                if b.dark != a.dark {
+                    // B of the other polarity around A (A's centroid on B's moment ellipse,
+                    // B the larger): the carrier of A's print (a light carrier around a dark
+                    // dot, or the dark surround of a light one).
+                    if geo[j].is_some_and(|eb| {
+                        let (u, v) = normalised(&eb, a.cx, a.cy);
+                        u.hypot(v) <= 1.0 && eb.semi_major_px > ea.semi_major_px
+                    }) {
+                        carriers.push(j);
+                    }
                     continue;
                 }
                 let (u, v) = normalised(&ea, b.cx, b.cy);
@@ -197,9 +210,15 @@ pub(super) fn deferred(blobs: &[&Blob], ri: f64, ro: f64, max_dot_radius_px: f64
             }
             parts.sort_unstable();
             let centrality = if sw > 0.0 { sx.hypot(sy) / sw } else { 0.0 };
-            (centrality + (1.0 - fill(i)).abs(), around_other, parts)
+            (
+                centrality + (1.0 - fill(i)).abs(),
+                around_other,
+                parts,
+                carriers,
+            )
         })
         .collect();
+    let carriers: Vec<Vec<usize>> = per_a.iter().map(|p| p.3.clone()).collect();
     let score: Vec<f64> = per_a.iter().map(|p| p.0).collect();
     let around_other: Vec<bool> = per_a.iter().map(|p| p.1).collect();
     let parts: Vec<Vec<usize>> = per_a.into_iter().map(|p| p.2).collect();
@@ -224,6 +243,11 @@ pub(super) fn deferred(blobs: &[&Blob], ri: f64, ro: f64, max_dot_radius_px: f64
             if around_a || parts[j].binary_search(&i).is_err() || before(i, j) {
                 out[j] = true;
             }
+        }
+        // A carrier of the other polarity around a dot-like A waits for A (it is owned by
+        // A's print if A is read: `skippable` owns across polarities, as the merge does).
+        for &j in &carriers[i] {
+            out[j] = true;
         }
     }
     out
@@ -382,9 +406,12 @@ pub(super) fn skippable(b: &Blob, rings: &ReadRings) -> bool {
     };
     let shift = outcome_shift_px(&e0);
     let ro = rings.ro;
-    let owned = rings
-        .near(b.cx, b.cy, b.dark, shift)
-        .any(|r| (b.cx - r.x).hypot(b.cy - r.y) + shift < r.reach);
+    // The merge owns across polarities (a coded target owns every outcome within its reach).
+    let owned = [b.dark, !b.dark].into_iter().any(|dark| {
+        rings
+            .near(b.cx, b.cy, dark, shift)
+            .any(|r| (b.cx - r.x).hypot(b.cy - r.y) + shift < r.reach)
+    });
     if !owned {
         return false;
     }
@@ -410,15 +437,18 @@ pub(super) fn skippable(b: &Blob, rings: &ReadRings) -> bool {
 
 #[cfg(test)]
 mod tests {
-    use crate::detect::coded::detect_coded_targets_counted;
+    use crate::detect::coded::{detect_coded_targets_counted, CandidateRounds};
     use crate::detect::{CodeBook, DetectOptions, DetectionKind, GrayImage};
     use crate::targets::{Family, Polarity, TargetPattern};
 
     /// A frame of metashape12 targets (ids 1–24, dot radii 4–9 px, seen frontal to 60°
     /// tilted at several azimuths, some pairs close enough that a ring's sectors lie near
     /// the neighbour's ring) and plain dots, black on white, 4 × 4 supersampled, with a
-    /// deterministic ±3 grey-level dither.
-    fn frame() -> GrayImage<u8> {
+    /// deterministic ±3 grey-level dither. With `carriers`, each print lies on a white
+    /// carrier disc (its quiet zone, 4.5 dot radii, as the simulator prints cage targets) on
+    /// a grey background, the plain dots moved off it: the carrier is then a light candidate
+    /// around the dark dot.
+    fn frame(carriers: bool) -> GrayImage<u8> {
         let (w, h) = (1200usize, 900usize);
         // (cx, cy, dot radius, tilt deg, azimuth deg, id; 0 = plain dot)
         let mut prints: Vec<(f64, f64, f64, f64, f64, u32)> = Vec::new();
@@ -432,9 +462,11 @@ mod tests {
                 let y = 110.0 + 215.0 * f64::from(row);
                 prints.push((x, y, r, tilt, az, id));
                 id += 1;
-                // A plain dot beside every other target, just outside its quiet zone.
+                // A plain dot beside every other target, just outside its quiet zone (and
+                // off its carrier).
                 if col % 2 == 0 {
-                    prints.push((x + 5.2 * r, y + 1.0 * r, 0.8 * r, tilt, az, 0));
+                    let off = if carriers { 6.5 } else { 5.2 };
+                    prints.push((x + off * r, y + 1.0 * r, 0.8 * r, tilt, az, 0));
                 }
             }
         }
@@ -457,27 +489,41 @@ mod tests {
         let mut data = vec![0u8; w * h];
         for yy in 0..h {
             for xx in 0..w {
-                let mut dark = 0u32;
+                let (mut dark, mut paper) = (0u32, 0u32);
                 for sy in 0..4 {
                     for sx in 0..4 {
                         let px = xx as f64 + (f64::from(sx) + 0.5) / 4.0 - 0.5;
                         let py = yy as f64 + (f64::from(sy) + 0.5) / 4.0 - 0.5;
-                        let hit = prints.iter().zip(&pats).any(|(&(cx, cy, r, t, az, _), p)| {
-                            let (dx, dy) = (px - cx, py - cy);
-                            if dx.abs() > 5.0 * r || dy.abs() > 5.0 * r {
-                                return false;
-                            }
-                            // Image offset → print plane: undo the azimuth rotation, then
-                            // the foreshortening along the azimuth direction.
-                            let (s, c) = az.to_radians().sin_cos();
-                            let u = (dx * c + dy * s) / t.to_radians().cos();
-                            let v = -dx * s + dy * c;
-                            p.is_dark_at(u, -v)
-                        });
-                        dark += u32::from(hit);
+                        // Print-plane offsets of the sample from each print near it.
+                        let mut near =
+                            prints
+                                .iter()
+                                .zip(&pats)
+                                .filter_map(|(&(cx, cy, r, t, az, _), p)| {
+                                    let (dx, dy) = (px - cx, py - cy);
+                                    if dx.abs() > 5.0 * r || dy.abs() > 5.0 * r {
+                                        return None;
+                                    }
+                                    // Image offset → print plane: undo the azimuth rotation,
+                                    // then the foreshortening along the azimuth direction.
+                                    let (s, c) = az.to_radians().sin_cos();
+                                    let u = (dx * c + dy * s) / t.to_radians().cos();
+                                    let v = -dx * s + dy * c;
+                                    Some((u, v, p))
+                                });
+                        let (mut ink, mut on_carrier) = (false, !carriers);
+                        for (u, v, p) in near.by_ref() {
+                            ink |= p.is_dark_at(u, -v);
+                            on_carrier |= p.family.is_some() && u.hypot(v) <= p.quiet_zone_radius();
+                        }
+                        dark += u32::from(ink);
+                        paper += u32::from(!ink && on_carrier);
                     }
                 }
-                let level = 210.0 - 170.0 * f64::from(dark) / 16.0;
+                let grey = 16 - dark - paper;
+                let level =
+                    (40.0 * f64::from(dark) + 210.0 * f64::from(paper) + 120.0 * f64::from(grey))
+                        / 16.0;
                 let dither = f64::from(((xx * 7 + yy * 13) % 7) as u8) - 3.0;
                 data[yy * w + xx] = (level + dither).round().clamp(0.0, 255.0) as u8;
             }
@@ -487,16 +533,27 @@ mod tests {
 
     /// The skipping of the parts of read targets changes nothing (targets, rejections, every
     /// field), and does skip: most targets are read in the first round and many of their
-    /// sectors never measured.
+    /// sectors never measured; on carriers, the light candidates never measured are at least
+    /// ¾ of the coded targets (the carriers around the dark dots; 1 of 24 without the
+    /// carriers' deferral, 24 with it, 2026-12-14).
     #[test]
     fn skipping_read_targets_parts_changes_no_result() {
-        let img = frame();
+        skipping_changes_no_result_on(&frame(false));
+        let (on_carriers, coded) = skipping_changes_no_result_on(&frame(true));
+        assert!(
+            on_carriers.skipped_light * 4 >= coded * 3,
+            "{on_carriers:?}, {coded} coded"
+        );
+    }
+
+    /// The rounds' counts and the number of coded targets.
+    fn skipping_changes_no_result_on(img: &GrayImage<u8>) -> (CandidateRounds, usize) {
         let opts = DetectOptions {
             codebook: Some(CodeBook::from_family(Family::Metashape12)),
             ..DetectOptions::default()
         };
-        let (with, rounds) = detect_coded_targets_counted(&img, &opts, true).unwrap();
-        let (without, all) = detect_coded_targets_counted(&img, &opts, false).unwrap();
+        let (with, rounds) = detect_coded_targets_counted(img, &opts, true).unwrap();
+        let (without, all) = detect_coded_targets_counted(img, &opts, false).unwrap();
         assert_eq!(with, without);
         let coded = with
             .targets
@@ -510,5 +567,6 @@ mod tests {
             "{rounds:?}, {coded} coded"
         );
         assert!(rounds.skipped >= 2 * coded, "{rounds:?}, {coded} coded");
+        (rounds, coded)
     }
 }
