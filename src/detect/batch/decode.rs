@@ -67,30 +67,24 @@ impl Sample for u16 {
 }
 
 /// Converts one row of `channels`-interleaved samples to grey (colour files: `channel`) into
-/// `out` (see the module documentation).
-fn gray_row<T: Sample>(
-    samples: impl Iterator<Item = T>,
-    channels: usize,
-    channel: Channel,
-    out: &mut [T],
-) {
-    let mut px = [T::default(); 4];
-    let mut k = 0;
-    let mut o = 0;
-    for s in samples {
-        px[k] = s;
-        k += 1;
-        if k == channels {
-            if o >= out.len() {
-                return;
+/// `out` (see the module documentation): as many pixels as both hold (a row is never shorter
+/// than `out` here). Grey rows are copied; the others are walked pixel by pixel.
+fn gray_row<T: Sample>(samples: &[T], channels: usize, channel: Channel, out: &mut [T]) {
+    match channels {
+        0 => {}
+        1 => {
+            let n = out.len().min(samples.len());
+            out[..n].copy_from_slice(&samples[..n]);
+        }
+        2 => {
+            for (o, px) in out.iter_mut().zip(samples.chunks_exact(2)) {
+                *o = px[0];
             }
-            out[o] = if channels >= 3 {
-                T::from_u32(channel_int(&px[..3], channel))
-            } else {
-                px[0]
-            };
-            o += 1;
-            k = 0;
+        }
+        _ => {
+            for (o, px) in out.iter_mut().zip(samples.chunks_exact(channels)) {
+                *o = T::from_u32(channel_int(&px[..3], channel));
+            }
         }
     }
 }
@@ -166,17 +160,21 @@ pub(super) fn decode_png<R: BufRead + Seek>(
         png::BitDepth::Sixteen => {
             check_size(w, h, 2)?;
             let mut out = vec![0u16; w * h];
+            // One row of native-endian samples, reused.
+            let mut samples: Vec<u16> = Vec::new();
             for (y, row_out) in out.chunks_exact_mut(w).enumerate() {
                 let row = match reader.next_row() {
                     Ok(Some(row)) => row,
                     Ok(None) => return Err(format!("PNG image data ends after row {y} of {h}")),
                     Err(e) => return Err(png_msg(&format!("row {y} of {h}"), e)),
                 };
-                let samples = row
-                    .data()
-                    .chunks_exact(2)
-                    .map(|b| u16::from_be_bytes([b[0], b[1]]));
-                gray_row(samples, channels, channel, row_out);
+                samples.clear();
+                samples.extend(
+                    row.data()
+                        .chunks_exact(2)
+                        .map(|b| u16::from_be_bytes([b[0], b[1]])),
+                );
+                gray_row(&samples, channels, channel, row_out);
             }
             GrayImage::new(w, h, out).map(GrayImageAny::U16)
         }
@@ -190,7 +188,7 @@ pub(super) fn decode_png<R: BufRead + Seek>(
                     Ok(None) => return Err(format!("PNG image data ends after row {y} of {h}")),
                     Err(e) => return Err(png_msg(&format!("row {y} of {h}"), e)),
                 };
-                gray_row(row.data().iter().copied(), channels, channel, row_out);
+                gray_row(row.data(), channels, channel, row_out);
             }
             GrayImage::new(w, h, out).map(GrayImageAny::U8)
         }
@@ -352,18 +350,13 @@ pub(super) fn decode_tiff<R: Read + Seek>(
             DecodingResult::U8(v) if bits == 8 => {
                 for (r, src) in v.chunks_exact(row_len).take(dh).enumerate() {
                     let o = (y0 + r) * w + x0;
-                    gray_row(src.iter().copied(), channels, channel, &mut out8[o..o + dw]);
+                    gray_row(src, channels, channel, &mut out8[o..o + dw]);
                 }
             }
             DecodingResult::U16(v) if bits == 16 => {
                 for (r, src) in v.chunks_exact(row_len).take(dh).enumerate() {
                     let o = (y0 + r) * w + x0;
-                    gray_row(
-                        src.iter().copied(),
-                        channels,
-                        channel,
-                        &mut out16[o..o + dw],
-                    );
+                    gray_row(src, channels, channel, &mut out16[o..o + dw]);
                 }
             }
             _ => {
