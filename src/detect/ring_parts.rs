@@ -380,15 +380,18 @@ fn neighbour_major_max(e: &Ellipse, max_dot_radius_px: f64) -> f64 {
 /// within [`outcome_shift_px`] of `b`'s centroid, its dot's semi-major axis within
 /// `FITTED_MAJOR` of `b`'s moment ellipse's. Two conditions, so that skipping changes no
 /// result:
-/// 1. *Owned*: `b`'s centroid lies within the reach of a read target of its polarity by more
-///    than that shift. Whatever `b` would give is then dropped by the merge: an uncoded
+/// 1. *Owned*: `b`'s centroid lies within the reach of a read target (of either polarity: the
+///    merge's duplicate and ownership tests do not look at polarity) by more than that shift.
+///    Whatever `b` would give is then dropped by the merge: an uncoded
 ///    detection or a coded one of lower rank clashes with the target (the merge keeps coded
 ///    targets first, by confidence, and a dropped detection affects no other), a rejection
 ///    is owned by the target (and an owned rejection takes no part in the merge's duplicate
 ///    test of the rejections). A coded reading of `b` that would outrank the target is
 ///    excluded by the target's own reading: `b` lies within its ring's reach, where the
 ///    target read every sector cleanly filled or empty with its transitions on the grid and
-///    radial, a clean gap and quiet zone, which a second print centred there would spoil.
+///    radial, a clean gap and quiet zone, which a second print centred there would spoil (a
+///    candidate of the other polarity there is the target's carrier or surround, whose centre
+///    is the target's dot, of the wrong tone for a dot of its polarity).
 /// 2. *No neighbour that matters*: a rejection made after the dot fit is a possible occluder
 ///    (`ring_check::Neighbour`, with `UNCODED_CARRIER_RADII`) of every coded target A of its
 ///    polarity, owned or not. `ring_check` uses it for A only if its centre is not within
