@@ -138,6 +138,11 @@ impl Grid {
 /// none. A dot with its ring sectors around it scores near 0 (less for more runs), a sector
 /// near 1 (the dot and the rest of its ring lie on one side), so the dot ranks first; ties
 /// by index (the order is strict, so the best-ranked candidate of a cluster never waits).
+///
+/// Across polarities: a candidate B of the other polarity that is a pattern around a
+/// dot-like A (A's centroid on B's moment ellipse, B the larger: the white carrier around a
+/// black-on-white print, the dark surround of a white-on-black one) waits too; [`skippable`]
+/// owns it once A is read (on a cage frame most carriers are then never measured).
 pub(super) fn deferred(blobs: &[&Blob], ri: f64, ro: f64, max_dot_radius_px: f64) -> Vec<bool> {
     let n = blobs.len();
     let geo: Vec<Option<Ellipse>> = blobs
