@@ -286,14 +286,7 @@ fn overlapping_runs(a: &[Run], b: &[Run], mut link: impl FnMut(usize, usize)) {
 fn dilate<T: Copy>(src: &[T], tw: usize, th: usize, k: usize, op: impl Fn(T, T) -> T) -> Vec<T> {
     let mut tmp = src.to_vec();
     for (s, t) in src.chunks_exact(tw).zip(tmp.chunks_exact_mut(tw)) {
-        for d in 1..=k.min(tw - 1) {
-            for (o, &v) in t[..tw - d].iter_mut().zip(&s[d..]) {
-                *o = op(*o, v);
-            }
-            for (o, &v) in t[d..].iter_mut().zip(&s[..tw - d]) {
-                *o = op(*o, v);
-            }
-        }
+        dilate_row_into(s, k, t, &op);
     }
     let mut out = tmp.clone();
     for d in 1..=k.min(th - 1) {
@@ -746,15 +739,40 @@ impl Fused8Params {
 
 /// `out[i] = op` over `v[i − k..=i + k]` (clipped to the row), by shifted copies.
 fn dilate_row<T: Copy>(v: &[T], k: usize, out: &mut Vec<T>, op: impl Fn(T, T) -> T) {
-    let n = v.len();
     out.clear();
     out.extend_from_slice(v);
+    dilate_row_into(v, k, out, op);
+}
+
+/// [`dilate_row`] into `out`, which holds a copy of `v`.
+fn dilate_row_into<T: Copy>(v: &[T], k: usize, out: &mut [T], op: impl Fn(T, T) -> T) {
+    let n = v.len();
     for d in 1..=k.min(n - 1) {
         for (o, &x) in out[..n - d].iter_mut().zip(&v[d..]) {
             *o = op(*o, x);
         }
         for (o, &x) in out[d..].iter_mut().zip(&v[..n - d]) {
             *o = op(*o, x);
+        }
+    }
+}
+
+/// `out` = `op` over the tile rows `rows` of a ring of `n` slots of `tw` values (tile row `r`
+/// in slot `r % n`), row by row from the first: the vertical dilation of
+/// [`Fused8::thresholds`].
+fn fold_ring_rows<T: Copy>(
+    ring: &[T],
+    rows: std::ops::Range<usize>,
+    (n, tw): (usize, usize),
+    out: &mut Vec<T>,
+    op: impl Fn(T, T) -> T,
+) {
+    let slot = |r: usize| &ring[(r % n) * tw..(r % n + 1) * tw];
+    out.clear();
+    out.extend_from_slice(slot(rows.start));
+    for r in rows.start + 1..rows.end {
+        for (o, &v) in out.iter_mut().zip(slot(r)) {
+            *o = op(*o, v);
         }
     }
 }
@@ -804,30 +822,10 @@ impl Fused8 {
             }
         }
         self.rows = (r0, r1);
-        let slot = |r: usize| (r % n) * tw..(r % n + 1) * tw;
-        self.vlo.clear();
-        self.vlo.extend_from_slice(&self.lo[slot(r0)]);
-        self.vhi.clear();
-        self.vhi.extend_from_slice(&self.hi[slot(r0)]);
-        self.vblo.clear();
-        self.vblo.extend_from_slice(&self.blo[slot(r0)]);
-        self.vbhi.clear();
-        self.vbhi.extend_from_slice(&self.bhi[slot(r0)]);
-        for r in r0 + 1..r1 {
-            let s = slot(r);
-            for (o, &v) in self.vlo.iter_mut().zip(&self.lo[s.clone()]) {
-                *o = (*o).min(v);
-            }
-            for (o, &v) in self.vhi.iter_mut().zip(&self.hi[s.clone()]) {
-                *o = (*o).max(v);
-            }
-            for (o, &v) in self.vblo.iter_mut().zip(&self.blo[s.clone()]) {
-                *o = (*o).min(v);
-            }
-            for (o, &v) in self.vbhi.iter_mut().zip(&self.bhi[s]) {
-                *o = (*o).max(v);
-            }
-        }
+        fold_ring_rows(&self.lo, r0..r1, (n, tw), &mut self.vlo, u8::min);
+        fold_ring_rows(&self.hi, r0..r1, (n, tw), &mut self.vhi, u8::max);
+        fold_ring_rows(&self.blo, r0..r1, (n, tw), &mut self.vblo, i16::min);
+        fold_ring_rows(&self.bhi, r0..r1, (n, tw), &mut self.vbhi, i16::max);
         dilate_row(&self.vlo, k, &mut self.dlo, u8::min);
         dilate_row(&self.vhi, k, &mut self.dhi, u8::max);
         dilate_row(&self.vblo, k, &mut self.dblo, i16::min);
@@ -1311,16 +1309,15 @@ where
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::detect::test_rng::Lcg;
 
     /// A synthetic image with dots of many sizes (some across band boundaries), long bars
     /// taller than several bands, and pseudo-random texture.
     fn scene(w: usize, h: usize) -> GrayImage<u8> {
         let mut data = vec![200u8; w * h];
-        let mut state = 12345u64;
+        let mut rng = Lcg(12345);
         let mut rnd = || {
-            state = state
-                .wrapping_mul(6364136223846793005)
-                .wrapping_add(1442695040888963407);
+            let state = rng.next_u64();
             (state >> 33) as u32
         };
         for v in &mut data {
@@ -1369,15 +1366,13 @@ mod tests {
 
     #[test]
     fn run_end_equals_a_byte_by_byte_scan() {
-        let mut state = 99u64;
+        let mut rng = Lcg(99);
         for len in [1usize, 7, 8, 9, 17, 64, 200, 1000] {
             for run_scale in [1u64, 3, 12, 40, 150] {
                 let mut class = Vec::with_capacity(len);
                 let mut c = 0u8;
                 while class.len() < len {
-                    state = state
-                        .wrapping_mul(6364136223846793005)
-                        .wrapping_add(1442695040888963407);
+                    let state = rng.next_u64();
                     let n = 1 + ((state >> 33) % run_scale) as usize;
                     c = (c + 1 + ((state >> 20) % 2) as u8) % 3;
                     class.extend(std::iter::repeat_n(c, n.min(len - class.len())));
@@ -1587,11 +1582,9 @@ mod tests {
     /// hole inside a dark component), and shapes touching the image border.
     fn adversarial(w: usize, h: usize) -> Vec<u8> {
         let mut d = vec![128u8; w * h];
-        let mut state = 777u64;
+        let mut rng = Lcg(777);
         for v in d.iter_mut() {
-            state = state
-                .wrapping_mul(6364136223846793005)
-                .wrapping_add(1442695040888963407);
+            let state = rng.next_u64();
             *v = 180 + ((state >> 33) % 17) as u8;
         }
         let mut set = |x: usize, y: usize, v: u8| {
@@ -1702,15 +1695,13 @@ mod tests {
     #[test]
     fn pixel_noise_does_not_make_a_flat_background_known() {
         let (w, h) = (240usize, 200usize);
-        let mut state = 31u64;
+        let mut rng = Lcg(31);
         let mut d: Vec<u8> = (0..w * h)
             .map(|_| {
                 // Sum of 4 uniform values in 0..4: range 0..=12, σ = √5 ≈ 2.2.
                 let mut s = 0u32;
                 for _ in 0..4 {
-                    state = state
-                        .wrapping_mul(6364136223846793005)
-                        .wrapping_add(1442695040888963407);
+                    let state = rng.next_u64();
                     s += ((state >> 33) % 4) as u32;
                 }
                 (100 + s) as u8
@@ -1742,12 +1733,10 @@ mod tests {
         let bands = [1, 2, 3, 7, 13, 64, 10_000];
         // Uniform noise: every grey value occurs, so pixels equal to a tile's mid-value (the
         // off-by-one cases of the integer threshold) occur too.
-        let mut state = 4242u64;
+        let mut rng = Lcg(4242);
         let noise: Vec<u8> = (0..150 * 120)
             .map(|_| {
-                state = state
-                    .wrapping_mul(6364136223846793005)
-                    .wrapping_add(1442695040888963407);
+                let state = rng.next_u64();
                 (state >> 56) as u8
             })
             .collect();
@@ -1877,13 +1866,11 @@ mod tests {
     /// 1020), the dot scene, the adversarial shapes, saturated blocks of 0 and 255, and sizes
     /// that are not multiples of the tile.
     fn u8_images() -> Vec<(&'static str, GrayImage<u8>)> {
-        let mut state = 5150u64;
+        let mut rng = Lcg(5150);
         let mut noise = |w: usize, h: usize| -> GrayImage<u8> {
             let d = (0..w * h)
                 .map(|_| {
-                    state = state
-                        .wrapping_mul(6364136223846793005)
-                        .wrapping_add(1442695040888963407);
+                    let state = rng.next_u64();
                     (state >> 56) as u8
                 })
                 .collect();
@@ -2061,14 +2048,12 @@ mod tests {
 
     #[test]
     fn fold_tiles_equals_a_plain_fold() {
-        let mut state = 3u64;
+        let mut rng = Lcg(3);
         let (mut a, mut b) = (Vec::new(), Vec::new());
         for n in [1usize, 2, 5, 8, 9, 16, 17, 63, 64, 200] {
             let v: Vec<i16> = (0..n)
                 .map(|_| {
-                    state = state
-                        .wrapping_mul(6364136223846793005)
-                        .wrapping_add(1442695040888963407);
+                    let state = rng.next_u64();
                     (state >> 52) as i16 - 2048
                 })
                 .collect();

@@ -3,8 +3,8 @@
 
 use super::candidates::{find_blobs, Blob};
 use super::ellipse::{
-    concentric_centre, conic_to_ellipse, fit_dual_conic, fit_ellipse_weighted, sampson_distance,
-    Ellipse,
+    accumulate_lower, concentric_centre, conic_to_ellipse, fit_dual_conic, fit_ellipse_weighted,
+    sampson_distance, symmetric_from_lower, Ellipse,
 };
 use super::image::{GrayImage, Pixel};
 use super::profile;
@@ -1042,18 +1042,7 @@ mod speed_tests {
     };
     use crate::detect::ellipse::Ellipse;
     use crate::detect::image::GrayImage;
-
-    /// A small deterministic generator (no test dependency on `rand`).
-    struct Lcg(u64);
-    impl Lcg {
-        fn next(&mut self) -> f64 {
-            self.0 = self
-                .0
-                .wrapping_mul(6364136223846793005)
-                .wrapping_add(1442695040888963407);
-            (self.0 >> 11) as f64 / (1u64 << 53) as f64
-        }
-    }
+    use crate::detect::test_rng::Lcg;
 
     /// A `gradient_band` pass with a [`BandCache`], first and second (reusing the first
     /// pass's `keep` decisions and Sobel gradients), returns exactly what it returns without
@@ -1566,22 +1555,10 @@ fn fit_support_scaled_shifted<P: Pixel>(
             let h0 = (hx * hx + hy * hy).sqrt();
             // n·p − n·c = n·t + s·h0
             let rhs = nx * (x - cur.cx) + ny * (y - cur.cy);
-            let j = [nx, ny, h0];
-            let mut k = 0;
-            for i in 0..3 {
-                let gi = g2 * j[i];
-                for &jk in &j[..=i] {
-                    tri[k] += gi * jk;
-                    k += 1;
-                }
-                atb[i] += gi * rhs;
-            }
+            accumulate_lower(&mut tri, &mut atb, &[nx, ny, h0], g2, rhs);
             rows.push((nalgebra::Vector3::new(nx, ny, h0), rhs, g2));
         }
-        let ata = nalgebra::Matrix3::new(
-            tri[0], tri[1], tri[3], tri[1], tri[2], tri[4], tri[3], tri[4], tri[5],
-        );
-        let chol = ata.cholesky()?;
+        let chol = symmetric_from_lower::<3, 6>(&tri).cholesky()?;
         let sol = chol.solve(&nalgebra::Vector3::from_column_slice(&atb));
         let sw: f64 = rows.iter().map(|r| r.2).sum();
         let rss: f64 = rows

@@ -392,31 +392,58 @@ pub fn fit_dual_conic(
         let (a, b) = (gx / gn, gy / gn);
         let (xn, yn) = ((x - c0.0) / s, (y - c0.1) / s);
         let c = -(a * xn + b * yn);
-        let row = [a * a, a * b, b * b, a * c, b * c];
-        let rhs = -c * c;
-        let mut k = 0;
-        for i in 0..5 {
-            let gi = g2 * row[i];
-            for &rj in &row[..=i] {
-                tri[k] += gi * rj;
-                k += 1;
-            }
-            atb[i] += gi * rhs;
-        }
+        accumulate_lower(
+            &mut tri,
+            &mut atb,
+            &[a * a, a * b, b * b, a * c, b * c],
+            g2,
+            -c * c,
+        );
     }
-    let mut ata = nalgebra::Matrix5::<f64>::zeros();
-    let mut k = 0;
-    for i in 0..5 {
-        for j in 0..=i {
-            ata[(i, j)] = tri[k];
-            ata[(j, i)] = tri[k];
-            k += 1;
-        }
-    }
-    let sol = ata
+    let sol = symmetric_from_lower::<5, 15>(&tri)
         .cholesky()?
         .solve(&nalgebra::Vector5::from_column_slice(&atb));
     conic_from_dual_solution(&sol, c0, s)
+}
+
+/// Adds the weighted outer product `g·row·rowᵀ` to the packed lower triangle `tri` (entries
+/// (0,0), (1,0), (1,1), (2,0), … row by row, `T` = N(N+1)/2) and `g·row·rhs` to `atb`. Each
+/// entry gets the product `(g·rowᵢ)·rowⱼ`, the same as the full outer product's, so normal
+/// equations accumulated this way and mirrored ([`symmetric_from_lower`]) are the full form's
+/// bit for bit (a Cholesky factorisation reads the lower triangle only).
+#[inline(always)]
+pub(super) fn accumulate_lower<const N: usize, const T: usize>(
+    tri: &mut [f64; T],
+    atb: &mut [f64; N],
+    row: &[f64; N],
+    g: f64,
+    rhs: f64,
+) {
+    let mut k = 0;
+    for i in 0..N {
+        let gi = g * row[i];
+        for &rj in &row[..=i] {
+            tri[k] += gi * rj;
+            k += 1;
+        }
+        atb[i] += gi * rhs;
+    }
+}
+
+/// The symmetric N × N matrix of the packed lower triangle `tri` ([`accumulate_lower`]).
+pub(super) fn symmetric_from_lower<const N: usize, const T: usize>(
+    tri: &[f64; T],
+) -> nalgebra::SMatrix<f64, N, N> {
+    let mut m = nalgebra::SMatrix::<f64, N, N>::zeros();
+    let mut k = 0;
+    for i in 0..N {
+        for j in 0..=i {
+            m[(i, j)] = tri[k];
+            m[(j, i)] = tri[k];
+            k += 1;
+        }
+    }
+    m
 }
 
 /// The point conic (pixels) of the dual conic solution `sol` of [`fit_dual_conic`] in the
@@ -469,6 +496,7 @@ fn conic_from_dual_solution(
 #[cfg(test)]
 mod tests {
     use super::{conic_from_dual_solution, fit_dual_conic};
+    use crate::detect::test_rng::Lcg;
 
     /// `fit_dual_conic`'s normal equations as the full outer products (the form before the
     /// lower-triangle accumulation), solved the same way: the reference of the test below.
@@ -500,13 +528,8 @@ mod tests {
     /// random ellipses, 6–400 samples, zero gradients among them).
     #[test]
     fn fit_dual_conic_lower_triangle_equals_the_full_outer_products() {
-        let mut state = 23u64;
-        let mut rnd = move || {
-            state = state
-                .wrapping_mul(6364136223846793005)
-                .wrapping_add(1442695040888963407);
-            (state >> 11) as f64 / (1u64 << 53) as f64
-        };
+        let mut rng = Lcg(23);
+        let mut rnd = move || rng.next();
         let mut fitted = 0;
         for k in 0..200 {
             let (cx, cy) = (50.0 + 900.0 * rnd(), 50.0 + 900.0 * rnd());

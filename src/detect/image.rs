@@ -528,6 +528,7 @@ fn keys(t: f32) -> [f32; 4] {
 #[cfg(test)]
 mod segment_tests {
     use super::GrayImage;
+    use crate::detect::test_rng::Lcg;
 
     /// Where `segment_inside` vouches for a ray, every incrementally stepped point samples,
     /// and `sample_inside` gives `sample`'s value bit for bit; rays ending just outside the
@@ -535,13 +536,8 @@ mod segment_tests {
     #[test]
     fn segment_inside_vouches_only_for_rays_that_sample_everywhere() {
         let (w, h) = (97usize, 61usize);
-        let mut state = 7u64;
-        let mut rnd = move || {
-            state = state
-                .wrapping_mul(6364136223846793005)
-                .wrapping_add(1442695040888963407);
-            (state >> 11) as f64 / (1u64 << 53) as f64
-        };
+        let mut rng = Lcg(7);
+        let mut rnd = move || rng.next();
         let data: Vec<u8> = (0..w * h)
             .map(|i| ((i * 37 + i / w * 11) % 251) as u8)
             .collect();

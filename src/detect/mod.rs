@@ -99,6 +99,8 @@ mod refine;
 mod ring_check;
 mod ring_parts;
 mod sigma;
+#[cfg(test)]
+mod test_rng;
 
 pub use self::chessboard::{
     chessboard_detections, corner_subpix, detect_chessboard, ChessboardError, ChessboardOptions,

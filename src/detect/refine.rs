@@ -664,6 +664,7 @@ fn phi_tail(z: f64) -> (f64, f64) {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::detect::test_rng::Lcg;
 
     /// Renders a blurred ellipse by supersampling (16 × 16 per pixel) and a separable
     /// Gaussian, independently of the model's erf form.
@@ -894,13 +895,8 @@ mod tests {
     /// mixed magnitudes and signs, Huber-like weights; 0 to 400 pixels).
     #[test]
     fn normal_from_equals_the_reference_bit_for_bit() {
-        let mut state = 11u64;
-        let mut rnd = move || {
-            state = state
-                .wrapping_mul(6364136223846793005)
-                .wrapping_add(1442695040888963407);
-            (state >> 11) as f64 / (1u64 << 53) as f64 - 0.5
-        };
+        let mut rng = Lcg(11);
+        let mut rnd = move || rng.next() - 0.5;
         for n in [0usize, 1, 2, 7, 31, 150, 400] {
             let mut buf = EvalBuf::default();
             let mut w = Vec::new();

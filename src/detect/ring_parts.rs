@@ -158,12 +158,17 @@ pub(super) fn deferred(blobs: &[&Blob], ri: f64, ro: f64, max_dot_radius_px: f64
     // For each A (in parallel: each A's entries depend on A alone): its rank score, whether
     // it is a pattern around another candidate, and the candidates B that may be part of its
     // print.
-    let per_a: Vec<(f64, bool, Vec<usize>, Vec<usize>)> = (0..n)
+    let per_a: Vec<PerA> = (0..n)
         .into_par_iter()
         .map_init(Vec::new, |near, i| {
             let a = blobs[i];
             let Some(ea) = geo[i] else {
-                return (f64::INFINITY, false, Vec::new(), Vec::new());
+                return PerA {
+                    score: f64::INFINITY,
+                    around_other: false,
+                    parts: Vec::new(),
+                    carriers: Vec::new(),
+                };
             };
             let (hx, hy) = box_half_widths(&ea, PRINT_REACH * ro);
             grid.within(blobs, a.cx - hx, a.cy - hy, a.cx + hx, a.cy + hy, near);
@@ -180,10 +185,7 @@ pub(super) fn deferred(blobs: &[&Blob], ri: f64, ro: f64, max_dot_radius_px: f64
                     // B of the other polarity around A (A's centroid on B's moment ellipse,
                     // B the larger): the carrier of A's print (a light carrier around a dark
                     // dot, or the dark surround of a light one).
-                    if geo[j].is_some_and(|eb| {
-                        let (u, v) = normalised(&eb, a.cx, a.cy);
-                        u.hypot(v) <= 1.0 && eb.semi_major_px > ea.semi_major_px
-                    }) {
+                    if geo[j].is_some_and(|eb| around(&eb, a, &ea)) {
                         carriers.push(j);
                     }
                     continue;
@@ -215,47 +217,58 @@ pub(super) fn deferred(blobs: &[&Blob], ri: f64, ro: f64, max_dot_radius_px: f64
             }
             parts.sort_unstable();
             let centrality = if sw > 0.0 { sx.hypot(sy) / sw } else { 0.0 };
-            (
-                centrality + (1.0 - fill(i)).abs(),
+            PerA {
+                score: centrality + (1.0 - fill(i)).abs(),
                 around_other,
                 parts,
                 carriers,
-            )
+            }
         })
         .collect();
-    let carriers: Vec<Vec<usize>> = per_a.iter().map(|p| p.3.clone()).collect();
-    let score: Vec<f64> = per_a.iter().map(|p| p.0).collect();
-    let around_other: Vec<bool> = per_a.iter().map(|p| p.1).collect();
-    let parts: Vec<Vec<usize>> = per_a.into_iter().map(|p| p.2).collect();
-    let before =
-        |a: usize, b: usize| -> bool { score[a] < score[b] || (score[a] == score[b] && a < b) };
+    let before = |a: usize, b: usize| -> bool {
+        let (sa, sb) = (per_a[a].score, per_a[b].score);
+        sa < sb || (sa == sb && a < b)
+    };
     let mut out = vec![false; n];
-    for (i, ps) in parts.iter().enumerate() {
+    for (i, pa) in per_a.iter().enumerate() {
         let Some(ea) = geo[i] else { continue };
         // Only a candidate that looks like a filled dot, not around another one, holds back.
-        if around_other[i] || !(DOT_FILL.0..=DOT_FILL.1).contains(&fill(i)) {
+        if pa.around_other || !(DOT_FILL.0..=DOT_FILL.1).contains(&fill(i)) {
             continue;
         }
-        for &j in ps {
+        for &j in &pa.parts {
             if out[j] {
                 continue;
             }
-            // B around A: A's centroid on B's moment ellipse and B the larger.
-            let around_a = geo[j].is_none_or(|eb| {
-                let (u, v) = normalised(&eb, blobs[i].cx, blobs[i].cy);
-                u.hypot(v) <= 1.0 && eb.semi_major_px > ea.semi_major_px
-            });
-            if around_a || parts[j].binary_search(&i).is_err() || before(i, j) {
+            let around_a = geo[j].is_none_or(|eb| around(&eb, blobs[i], &ea));
+            if around_a || per_a[j].parts.binary_search(&i).is_err() || before(i, j) {
                 out[j] = true;
             }
         }
         // A carrier of the other polarity around a dot-like A waits for A (it is owned by
         // A's print if A is read: `skippable` owns across polarities, as the merge does).
-        for &j in &carriers[i] {
+        for &j in &pa.carriers {
             out[j] = true;
         }
     }
     out
+}
+
+/// What [`deferred`] finds around one candidate A: its rank score, whether it is a pattern
+/// around another candidate, the candidates of its polarity that may be part of its print
+/// (sorted), and the candidates of the other polarity around it (its carrier).
+struct PerA {
+    score: f64,
+    around_other: bool,
+    parts: Vec<usize>,
+    carriers: Vec<usize>,
+}
+
+/// Whether a candidate of moment ellipse `eb` is a pattern around candidate `a` (moment
+/// ellipse `ea`): `a`'s centroid on `eb` and `eb` the larger.
+fn around(eb: &Ellipse, a: &Blob, ea: &Ellipse) -> bool {
+    let (u, v) = normalised(eb, a.cx, a.cy);
+    u.hypot(v) <= 1.0 && eb.semi_major_px > ea.semi_major_px
 }
 
 /// A coded target read and kept by the merge's duplicate rule: its detection's position
@@ -341,9 +354,15 @@ impl ReadRings {
         self.rings.len()
     }
 
-    /// The read targets of `dark`'s polarity whose dot centre lies within their `reach`
-    /// + `shift` of (x, y).
-    fn near(&self, x: f64, y: f64, dark: bool, shift: f64) -> impl Iterator<Item = &ReadRing> {
+    /// The read targets of polarity `dark` (`None`: either) whose dot centre lies within
+    /// their `reach` + `shift` of (x, y).
+    fn near(
+        &self,
+        x: f64,
+        y: f64,
+        dark: Option<bool>,
+        shift: f64,
+    ) -> impl Iterator<Item = &ReadRing> {
         let r = self.cell + shift;
         let (gx0, gx1) = (
             ((x - r) / self.cell).floor() as i64,
@@ -359,7 +378,7 @@ impl ReadRings {
             .flatten()
             .filter(move |&&k| {
                 let ring = &self.rings[k];
-                ring.dark == dark
+                dark.is_none_or(|d| ring.dark == d)
                     && (ring.ellipse.cx - x).hypot(ring.ellipse.cy - y) <= self.reach[k] + shift
             })
             .map(|&k| &self.rings[k])
@@ -415,16 +434,14 @@ pub(super) fn skippable(b: &Blob, rings: &ReadRings) -> bool {
     let shift = outcome_shift_px(&e0);
     let ro = rings.ro;
     // The merge owns across polarities (a coded target owns every outcome within its reach).
-    let owned = [b.dark, !b.dark].into_iter().any(|dark| {
-        rings
-            .near(b.cx, b.cy, dark, shift)
-            .any(|r| (b.cx - r.x).hypot(b.cy - r.y) + shift < r.reach)
-    });
+    let owned = rings
+        .near(b.cx, b.cy, None, shift)
+        .any(|r| (b.cx - r.x).hypot(b.cy - r.y) + shift < r.reach);
     if !owned {
         return false;
     }
     // Read targets farther than `near`'s bound fail the carrier's reach below.
-    rings.near(b.cx, b.cy, b.dark, shift).all(|r| {
+    rings.near(b.cx, b.cy, Some(b.dark), shift).all(|r| {
         let e = &r.ellipse;
         // Within A's ring: |A⁻¹ d| ≤ ρ(centroid) + shift / semi-minor.
         let (u, v) = normalised(e, b.cx, b.cy);
